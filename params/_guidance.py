@@ -1,0 +1,95 @@
+"""Guidance parameters: NSB tasks (``NSB_``), supervisor (``SUP_``) and maneuvering (``MAN_``).
+
+Paper values (Arrichiello et al., 2009): lambda1 = 1, lambda2 = 0.1, speed saturated to 1 m/s,
+a target counts as reached within 1.5 m. The other defaults are tuned on the QBoat-I profile so that
+the kinematic and the dynamic Echo Park runs succeed; the reason for each is in its description.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from params.spec import ParamSpec, ParamType
+from params.values import param
+
+__all__ = ["GUIDANCE_SPECS", "ManeuveringParams", "NsbParams", "SupervisorParams"]
+
+_DEG = math.pi / 180.0
+
+GUIDANCE_SPECS: tuple[ParamSpec, ...] = (
+    # --- NSB tasks -------------------------------------------------------------------------------
+    ParamSpec("NSB_LAMBDA1", 1.0, 0.0, 10.0, "1/s", "Obstacle-avoidance task gain (paper: 1)"),
+    ParamSpec("NSB_LAMBDA2", 0.1, 0.0, 5.0, "1/s", "Move-to-target task gain (paper: 0.1)"),
+    ParamSpec("NSB_VMAX", 1.0, 0.05, 5.0, "m/s", "Commanded speed saturation (paper: 1)"),
+    ParamSpec("NSB_SHORE_MARGIN", 3.0, 0.0, 50.0, "m", "Keep-inside margin from an inclusion fence"),
+    # --- supervisor ------------------------------------------------------------------------------
+    ParamSpec("SUP_REACH_RAD", 1.5, 0.1, 50.0, "m", "Target reached within this distance (paper: 1.5)"),
+    ParamSpec(
+        "SUP_ORDER",
+        0,
+        0,
+        1,
+        "enum",
+        "Target order: nearest unvisited (paper) or mission order",
+        ParamType.INT8,
+        {0: "nearest", 1: "mission"},
+    ),
+    ParamSpec("SUP_STALL_TIME", 60.0, 1.0, 3600.0, "s", "Skip a target after this long without progress"),
+    ParamSpec("SUP_STALL_DIST", 2.0, 0.1, 100.0, "m", "Progress: getting this much closer resets the stall timer"),
+    ParamSpec("SUP_HOLD_RAD", 3.0, 0.5, 100.0, "m", "Station-keeping radius around the restore point"),
+    ParamSpec("SUP_HOLD_TIME", 30.0, 0.0, 3600.0, "s", "Restore counts as reached after holding this long"),
+    # --- maneuvering -----------------------------------------------------------------------------
+    ParamSpec("MAN_KP1", 1.2, 0.0, 100.0, "N m/rad", "Heading P gain on differential thrust (eq. 10)"),
+    ParamSpec("MAN_KD1", 0.6, 0.0, 100.0, "N m s/rad", "Yaw-rate D gain on differential thrust (eq. 10)"),
+    ParamSpec("MAN_KP2", 1.0, 0.0, 10.0, "rad/rad", "Heading P gain on rudder angle (eq. 11)"),
+    ParamSpec("MAN_KD2", 0.4, 0.0, 10.0, "rad s/rad", "Yaw-rate D gain on rudder angle (eq. 11)"),
+    ParamSpec("MAN_KP3", 20.0, 0.0, 500.0, "N s/m", "Surge P gain on total thrust (eq. 12)"),
+    ParamSpec("MAN_KI3", 4.0, 0.0, 500.0, "N/m", "Surge I gain on total thrust (eq. 12)"),
+    ParamSpec("MAN_I_MAX", 15.0, 0.0, 100.0, "N", "Surge integrator limit (anti-windup)"),
+    ParamSpec("MAN_COG_MIN_SPD", 0.3, 0.0, 5.0, "m/s", "Below this speed the course is the heading"),
+    ParamSpec("MAN_RUD_MAX", 35.0 * _DEG, 0.0, 1.2, "rad", "Rudder angle limit"),
+    ParamSpec("MAN_THR_FWD", 10.0, 0.0, 1000.0, "N", "Forward thrust limit of one thruster"),
+    ParamSpec("MAN_THR_REV", 5.0, 0.0, 1000.0, "N", "Reverse thrust limit of one thruster (magnitude)"),
+    ParamSpec("MAN_THR_SPACING", 0.40, 0.01, 10.0, "m", "Distance between the two thrusters (b)"),
+)
+
+
+@dataclass(frozen=True, slots=True)
+class NsbParams:
+    """NSB task gains and saturation."""
+
+    obstacle_gain: float = param("NSB_LAMBDA1")
+    target_gain: float = param("NSB_LAMBDA2")
+    max_speed_m_s: float = param("NSB_VMAX")
+    shore_margin_m: float = param("NSB_SHORE_MARGIN")
+
+
+@dataclass(frozen=True, slots=True)
+class SupervisorParams:
+    """Target selection, acceptance, skipping and station keeping."""
+
+    reach_radius_m: float = param("SUP_REACH_RAD")
+    order: int = param("SUP_ORDER")
+    stall_time_s: float = param("SUP_STALL_TIME")
+    stall_progress_m: float = param("SUP_STALL_DIST")
+    hold_radius_m: float = param("SUP_HOLD_RAD")
+    hold_time_s: float = param("SUP_HOLD_TIME")
+
+
+@dataclass(frozen=True, slots=True)
+class ManeuveringParams:
+    """Heading autopilot (differential thrust and rudder), surge PI, actuator limits."""
+
+    kp_diff: float = param("MAN_KP1")
+    kd_diff: float = param("MAN_KD1")
+    kp_rudder: float = param("MAN_KP2")
+    kd_rudder: float = param("MAN_KD2")
+    kp_surge: float = param("MAN_KP3")
+    ki_surge: float = param("MAN_KI3")
+    integrator_limit_n: float = param("MAN_I_MAX")
+    course_min_speed_m_s: float = param("MAN_COG_MIN_SPD")
+    rudder_max_rad: float = param("MAN_RUD_MAX")
+    thrust_forward_max_n: float = param("MAN_THR_FWD")
+    thrust_reverse_max_n: float = param("MAN_THR_REV")
+    thruster_spacing_m: float = param("MAN_THR_SPACING")

@@ -1,0 +1,38 @@
+"""The one table of every tunable in the project.
+
+Each group's declarations live beside the typed values built from them (``_guidance.py``,
+``_companion.py``, ``_sim.py``, ``_autopilot.py``); this module joins them into the single table that
+the README, ``python -m params``, the PARAM protocol and ``.parm`` files all read. A name declared
+twice anywhere is an error at import time.
+"""
+
+from __future__ import annotations
+
+from params._autopilot import AUTOPILOT_SPECS
+from params._companion import COMPANION_SPECS
+from params._guidance import GUIDANCE_SPECS
+from params._sim import SIM_SPECS
+from params.spec import ParamError, ParamSpec
+
+__all__ = ["AUTOPILOT_SPECS", "COMPANION_SPECS", "GUIDANCE_SPECS", "PARAMS", "SIM_SPECS", "by_name"]
+
+#: Every parameter of the project (the autopilot emulation's ArduPilot names included).
+PARAMS: tuple[ParamSpec, ...] = GUIDANCE_SPECS + COMPANION_SPECS + SIM_SPECS + AUTOPILOT_SPECS
+
+
+def _index(specs: tuple[ParamSpec, ...]) -> dict[str, ParamSpec]:
+    table: dict[str, ParamSpec] = {}
+    for spec in specs:
+        if spec.name in table:
+            msg = f"{spec.name}: declared twice in the parameter table"
+            raise ParamError(msg)
+        table[spec.name] = spec
+    return table
+
+
+_BY_NAME = _index(PARAMS)
+
+
+def by_name(name: str) -> ParamSpec:
+    """The declaration of ``name`` (``KeyError`` if undeclared)."""
+    return _BY_NAME[name]
