@@ -1,12 +1,40 @@
-"""The simulator's own parameters (``SIM_``): clock, noise switches, contact handling.
+"""The simulator's own parameters (``SIM_``): clock, actuator wiring and time-outs, battery.
 
 Owned by :mod:`mavlink_sim`. The physical constants of a hull are in :mod:`params.vessels`.
 """
 
 from __future__ import annotations
 
-from params.spec import ParamSpec
+from dataclasses import dataclass
 
-__all__ = ["SIM_SPECS"]
+from params.spec import ParamSpec, ParamType
+from params.values import param
 
-SIM_SPECS: tuple[ParamSpec, ...] = (ParamSpec("SIM_PHYS_DT", 0.01, 0.001, 0.1, "s", "Physics integration step"),)
+__all__ = ["SIM_SPECS", "SimParams"]
+
+SIM_SPECS: tuple[ParamSpec, ...] = (
+    ParamSpec("SIM_PHYS_DT", 0.01, 0.001, 0.1, "s", "Physics integration step"),
+    ParamSpec("SIM_FRAME_DT", 0.1, 0.01, 1.0, "s", "Lockstep frame: simulated time advanced per frame"),
+    ParamSpec("SIM_LOCK_TMO", 0.02, 0.001, 5.0, "s", "Lockstep: wall-clock wait for actuator messages per frame"),
+    ParamSpec("SIM_CMD_TMO", 1.0, 0.1, 60.0, "s", "Actuator command time-out: outputs go neutral"),
+    ParamSpec("SIM_OUT_LEFT", 1, 1, 8, "", "Servo output wired to the left thruster", ParamType.INT8),
+    ParamSpec("SIM_OUT_RUDDER", 2, 1, 8, "", "Servo output wired to the rudder", ParamType.INT8),
+    ParamSpec("SIM_OUT_RIGHT", 3, 1, 8, "", "Servo output wired to the right thruster", ParamType.INT8),
+    ParamSpec("SIM_BATT_V", 16.0, 0.0, 60.0, "V", "Battery voltage reported"),
+    ParamSpec("SIM_BATT_MAH", 10000.0, 100.0, 1.0e6, "mAh", "Battery capacity"),
+)
+
+
+@dataclass(frozen=True, slots=True)
+class SimParams:
+    """The simulator's clock, wiring and time-outs (see :data:`SIM_SPECS`)."""
+
+    physics_step_s: float = param("SIM_PHYS_DT")
+    frame_s: float = param("SIM_FRAME_DT")
+    lockstep_timeout_s: float = param("SIM_LOCK_TMO")
+    command_timeout_s: float = param("SIM_CMD_TMO")
+    output_left: int = param("SIM_OUT_LEFT")
+    output_rudder: int = param("SIM_OUT_RUDDER")
+    output_right: int = param("SIM_OUT_RIGHT")
+    battery_v: float = param("SIM_BATT_V")
+    battery_mah: float = param("SIM_BATT_MAH")
