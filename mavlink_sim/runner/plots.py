@@ -1,0 +1,249 @@
+"""The paper's figures as PNGs (matplotlib, object API on the Agg canvas; no pyplot global state).
+
+From Arrichiello et al. 2009: the path over the map with the targets (numbered by mission sequence), the
+safety zones (the plan's fences) and the true obstacles and shore (the world); desired vs measured speed
+(``U_NSB`` vs ``U``); desired vs measured heading (``CHI_NSB`` vs ``CHI``, the course); the heading error
+(``E_CHI``). Each for the first 300 s of the mission and for the whole mission. Everything arrives here
+already in the local frame (metres north/east) and in seconds; this module does no file reading.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from matplotlib.figure import Figure
+
+from mavlink_sim.runner.tlog_read import Series
+from mavlink_sim.runner.track import FloatArray
+
+__all__ = ["FIRST_WINDOW_S", "MapLayers", "PathData", "draw_figures"]
+
+FIRST_WINDOW_S = 300.0
+NorthEast = tuple[float, float]
+
+
+@dataclass(frozen=True)
+class MapLayers:
+    """What is drawn under the path, in local metres.
+
+    Attributes
+    ----------
+    targets
+        ``(seq, north_m, east_m)``.
+    zone_circles
+        Safety zones from the plan: ``(north_m, east_m, radius_m, inclusion)``.
+    zone_polygons
+        ``(vertices, inclusion)``.
+    obstacle_circles
+        True obstacles from the world: ``(name, north_m, east_m, radius_m)``.
+    obstacle_polygons
+        ``(name, vertices)``.
+    shore
+        The shore polygon (inclusion), may be empty.
+    restore
+        The restore point (rally point, else home), if any.
+    """
+
+    targets: tuple[tuple[int, float, float], ...] = ()
+    zone_circles: tuple[tuple[float, float, float, bool], ...] = ()
+    zone_polygons: tuple[tuple[tuple[NorthEast, ...], bool], ...] = ()
+    obstacle_circles: tuple[tuple[str, float, float, float], ...] = ()
+    obstacle_polygons: tuple[tuple[str, tuple[NorthEast, ...]], ...] = ()
+    shore: tuple[NorthEast, ...] = ()
+    restore: NorthEast | None = None
+
+
+@dataclass(frozen=True)
+class PathData:
+    """The path to draw: time (s, same clock as ``t0_s`` in :func:`draw_figures`) and local position."""
+
+    t_s: FloatArray
+    north_m: FloatArray
+    east_m: FloatArray
+    label: str = "path"
+    contacts: tuple[NorthEast, ...] = field(default=())
+
+
+def _window(t_s: FloatArray, t0_s: float, span_s: float | None) -> np.ndarray:
+    rel = t_s - t0_s
+    if span_s is None:
+        return np.asarray(rel >= 0.0)
+    return np.asarray((rel >= 0.0) & (rel <= span_s))
+
+
+def _closed(vertices: Sequence[NorthEast]) -> tuple[list[float], list[float]]:
+    east = [v[1] for v in vertices] + [vertices[0][1]]
+    north = [v[0] for v in vertices] + [vertices[0][0]]
+    return east, north
+
+
+def _draw_map(fig: Figure, layers: MapLayers, path: PathData, *, t0_s: float, span_s: float | None, title: str) -> None:
+    ax = fig.add_subplot(1, 1, 1)
+    theta = np.linspace(0.0, 2.0 * math.pi, 73)
+    if layers.shore:
+        east, north = _closed(layers.shore)
+        ax.plot(east, north, color="saddlebrown", linewidth=2.0, label="shore")
+    for i, (name, n, e, r) in enumerate(layers.obstacle_circles):
+        ax.fill(e + r * np.sin(theta), n + r * np.cos(theta), color="dimgray", label="obstacle" if i == 0 else None)
+        ax.annotate(name, (e, n), fontsize=6, ha="center", va="center", color="white")
+    for i, (name, vertices) in enumerate(layers.obstacle_polygons):
+        east, north = _closed(vertices)
+        label = "obstacle" if i == 0 and not layers.obstacle_circles else None
+        ax.fill(east, north, color="dimgray", label=label)
+        ax.annotate(name, (float(np.mean(east[:-1])), float(np.mean(north[:-1]))), fontsize=6, ha="center")
+    first_zone = True
+    for n, e, r, inclusion in layers.zone_circles:
+        style = "-" if inclusion else "--"
+        ax.plot(e + r * np.sin(theta), n + r * np.cos(theta), style, color="tab:red", linewidth=1.0,
+                label="safety zone" if first_zone else None)  # fmt: skip
+        first_zone = False
+    for vertices, inclusion in layers.zone_polygons:
+        east, north = _closed(vertices)
+        ax.plot(east, north, "-" if inclusion else "--", color="tab:red", linewidth=1.0,
+                label="safety zone" if first_zone else None)  # fmt: skip
+        first_zone = False
+    if layers.targets:
+        ax.scatter([t[2] for t in layers.targets], [t[1] for t in layers.targets], marker="x", color="tab:blue",
+                   zorder=5, label="target")  # fmt: skip
+        for seq, n, e in layers.targets:
+            ax.annotate(str(seq), (e, n), textcoords="offset points", xytext=(3, 3), fontsize=7, color="tab:blue")
+    if layers.restore is not None:
+        ax.scatter([layers.restore[1]], [layers.restore[0]], marker="*", s=80, color="tab:green", zorder=6,
+                   label="restore")  # fmt: skip
+    mask = _window(path.t_s, t0_s, span_s)
+    if not mask.any():
+        mask = np.ones_like(path.t_s, dtype=bool)
+    if mask.any():
+        ax.plot(path.east_m[mask], path.north_m[mask], color="black", linewidth=1.0, label=path.label)
+        start = int(np.argmax(mask))
+        ax.scatter([path.east_m[start]], [path.north_m[start]], marker="o", color="black", zorder=6)
+    for n, e in path.contacts:
+        ax.scatter([e], [n], marker="X", s=90, color="red", zorder=7, label="contact")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_xlabel("east [m]")
+    ax.set_ylabel("north [m]")
+    ax.set_title(title)
+    ax.grid(True, linewidth=0.3)
+    ax.legend(loc="best", fontsize=7)
+
+
+def _wrapped_deg(values_rad: FloatArray) -> FloatArray:
+    """Degrees in [-180, 180), with NaN inserted where the angle wraps so the line is not drawn across."""
+    deg = np.degrees(np.mod(values_rad + math.pi, 2.0 * math.pi) - math.pi)
+    jumps = np.abs(np.diff(deg)) > 180.0
+    out = deg.astype(np.float64).copy()
+    out[1:][jumps] = np.nan
+    return out
+
+
+def _draw_series(
+    fig: Figure,
+    curves: Sequence[tuple[Series, str, str]],
+    *,
+    t0_s: float,
+    span_s: float | None,
+    ylabel: str,
+    title: str,
+    angle: bool,
+) -> None:
+    ax = fig.add_subplot(1, 1, 1)
+    for series, label, color in curves:
+        mask = _window(series.t_s, t0_s, span_s)
+        values = _wrapped_deg(series.value[mask]) if angle else series.value[mask]
+        ax.plot(series.t_s[mask] - t0_s, values, color=color, linewidth=0.9, label=label)
+    ax.set_xlabel("time since mission start [s]")
+    ax.set_ylabel(ylabel)
+    ax.set_title(title)
+    ax.grid(True, linewidth=0.3)
+    ax.legend(loc="best", fontsize=8)
+
+
+def _save(fig: Figure, path: Path) -> Path:
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    return path
+
+
+def draw_figures(
+    out_dir: str | Path,
+    layers: MapLayers,
+    path: PathData | None,
+    named: dict[str, Series],
+    *,
+    t0_s: float,
+    title: str = "",
+) -> list[Path]:
+    """Write the figures; returns the files written.
+
+    Parameters
+    ----------
+    out_dir
+        Directory (created if needed).
+    layers
+        Map layers.
+    path
+        The path (truth track or logged position), or None to skip the map.
+    named
+        NAMED_VALUE_FLOAT series (``U_NSB``, ``U``, ``CHI_NSB``, ``CHI``, ``E_CHI``); missing ones skip
+        their figure.
+    t0_s
+        Mission start on the series' clock; the time axes start there.
+    title
+        Prefix for the figure titles (the scenario name).
+    """
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    written: list[Path] = []
+    prefix = f"{title}: " if title else ""
+    for span_s, suffix, span_text in ((FIRST_WINDOW_S, "300s", "first 300 s"), (None, "full", "whole mission")):
+        if path is not None and len(path.t_s):
+            fig = Figure(figsize=(6.4, 7.2))
+            _draw_map(fig, layers, path, t0_s=t0_s, span_s=span_s, title=f"{prefix}path, {span_text}")
+            written.append(_save(fig, out / f"path_{suffix}.png"))
+        if "U_NSB" in named and "U" in named:
+            fig = Figure(figsize=(8.0, 3.6))
+            curves = [(named["U_NSB"], "desired $U_{NSB}$", "tab:red"), (named["U"], "measured $U$", "tab:blue")]
+            _draw_series(
+                fig,
+                curves,
+                t0_s=t0_s,
+                span_s=span_s,
+                ylabel="speed [m/s]",
+                title=f"{prefix}speed, {span_text}",
+                angle=False,
+            )
+            written.append(_save(fig, out / f"speed_{suffix}.png"))
+        if "CHI_NSB" in named and "CHI" in named:
+            fig = Figure(figsize=(8.0, 3.6))
+            curves = [
+                (named["CHI_NSB"], "desired $\\chi_{NSB}$", "tab:red"),
+                (named["CHI"], "measured $\\chi$", "tab:blue"),
+            ]
+            _draw_series(
+                fig,
+                curves,
+                t0_s=t0_s,
+                span_s=span_s,
+                ylabel="course [deg]",
+                title=f"{prefix}heading, {span_text}",
+                angle=True,
+            )
+            written.append(_save(fig, out / f"heading_{suffix}.png"))
+        if "E_CHI" in named:
+            fig = Figure(figsize=(8.0, 3.6))
+            curves = [(named["E_CHI"], "$\\chi_{NSB} - \\chi$", "tab:purple")]
+            _draw_series(
+                fig,
+                curves,
+                t0_s=t0_s,
+                span_s=span_s,
+                ylabel="heading error [deg]",
+                title=f"{prefix}heading error, {span_text}",
+                angle=True,
+            )
+            written.append(_save(fig, out / f"heading_error_{suffix}.png"))
+    return written

@@ -1,0 +1,228 @@
+"""Read a flight log (``.tlog``) into arrays for the report and the figures.
+
+A ``.tlog`` is the standard MAVLink telemetry log: each frame is preceded by 8 bytes of big-endian
+microseconds since the Unix epoch. It is read with pymavlink's ``mavutil.mavlink_connection`` on the file
+(the log reader pymavlink ships for exactly this; ``MAVLINK20=1`` is set before the import so MAVLink 2
+frames decode with the full dialect). The runner's live MAVLink traffic never goes through ``mavutil``.
+
+Times: every series is in flight-controller time (``time_boot_ms`` / 1000, seconds). Messages without their
+own time (STATUSTEXT, MISSION_ITEM_REACHED, COMMAND_ACK) get the latest flight-controller time seen before
+them in the log, so events and series share one clock whether the log comes from the simulator or a boat.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from mavlink_sim.runner.events import EventKind, RunEvent, parse_statustext
+from mavlink_sim.runner.track import FloatArray
+
+__all__ = ["FlightLog", "Series", "TlogError", "read_tlog"]
+
+os.environ["MAVLINK20"] = "1"
+from pymavlink import mavutil  # (MAVLINK20 must be set first)
+from pymavlink.dialects.v20.ardupilotmega import MAVLink_message
+
+MAV_CMD_MISSION_START = 300
+MAV_RESULT_ACCEPTED = 0
+COMPANION_COMPID = 191
+_TIMED = frozenset(
+    {"ATTITUDE", "GLOBAL_POSITION_INT", "LOCAL_POSITION_NED", "SYSTEM_TIME", "NAMED_VALUE_FLOAT", "SERVO_OUTPUT_RAW"}
+)
+
+
+class TlogError(ValueError):
+    """A log that cannot be read; ``str`` is ``"<file>: <reason>"``."""
+
+
+@dataclass(frozen=True)
+class Series:
+    """A time series: ``t_s`` (flight-controller seconds) and ``value``, both of shape (n,)."""
+
+    t_s: FloatArray
+    value: FloatArray
+
+
+@dataclass(frozen=True)
+class FlightLog:
+    """What a flight log holds for the runner.
+
+    Attributes
+    ----------
+    path
+        The file.
+    named
+        NAMED_VALUE_FLOAT series by name (``U_NSB``, ``CHI_NSB``, ``U``, ``CHI``, ``E_CHI``, ...).
+    position_t_s, lat_deg, lon_deg, heading_deg, velocity_north_m_s, velocity_east_m_s
+        GLOBAL_POSITION_INT from the autopilot (heading NaN where unknown).
+    events
+        STATUSTEXT and MISSION_ITEM_REACHED, classified, with flight-controller times.
+    mission_start_s
+        Flight-controller time of the first accepted MAV_CMD_MISSION_START, else of the first HEARTBEAT
+        showing the autopilot armed in AUTO; None if neither is in the log.
+    home
+        ``(lat_deg, lon_deg)`` from HOME_POSITION, if any.
+    targets
+        ``(seq, lat_deg, lon_deg)`` of NAV_WAYPOINT items seen in a mission upload or download.
+    fence_circles
+        ``(lat_deg, lon_deg, radius_m, inclusion)`` seen in a fence transfer.
+    fence_polygons
+        Polygons as tuples of ``(lat_deg, lon_deg)``, with their ``inclusion`` flag.
+    frames
+        Number of messages read.
+    """
+
+    path: str
+    named: dict[str, Series]
+    position_t_s: FloatArray
+    lat_deg: FloatArray
+    lon_deg: FloatArray
+    heading_deg: FloatArray
+    velocity_north_m_s: FloatArray
+    velocity_east_m_s: FloatArray
+    events: tuple[RunEvent, ...]
+    mission_start_s: float | None
+    home: tuple[float, float] | None
+    targets: tuple[tuple[int, float, float], ...]
+    fence_circles: tuple[tuple[float, float, float, bool], ...] = ()
+    fence_polygons: tuple[tuple[tuple[tuple[float, float], ...], bool], ...] = ()
+    frames: int = 0
+
+
+@dataclass
+class _Builder:
+    named_t: dict[str, list[float]] = field(default_factory=dict)
+    named_v: dict[str, list[float]] = field(default_factory=dict)
+    position: list[tuple[float, float, float, float, float, float]] = field(default_factory=list)
+    events: list[RunEvent] = field(default_factory=list)
+    mission_start_s: float | None = None
+    armed_auto_s: float | None = None
+    home: tuple[float, float] | None = None
+    targets: dict[int, tuple[float, float]] = field(default_factory=dict)
+    fence: dict[int, tuple[int, float, float, float]] = field(default_factory=dict)
+    now_s: float | None = None
+    frames: int = 0
+
+
+def _handle(b: _Builder, msg: MAVLink_message, autopilot_sysid: int) -> None:
+    kind = msg.get_type()
+    src_sys = msg.get_srcSystem()
+    src_comp = msg.get_srcComponent()
+    if kind in _TIMED and src_sys == autopilot_sysid:
+        b.now_s = msg.time_boot_ms / 1000.0
+    if kind == "NAMED_VALUE_FLOAT":
+        name = msg.name.rstrip("\x00") if isinstance(msg.name, str) else msg.name.decode().rstrip("\x00")
+        b.named_t.setdefault(name, []).append(msg.time_boot_ms / 1000.0)
+        b.named_v.setdefault(name, []).append(float(msg.value))
+    elif kind == "GLOBAL_POSITION_INT" and src_comp == 1:
+        hdg = msg.hdg
+        b.position.append(
+            (
+                msg.time_boot_ms / 1000.0,
+                msg.lat / 1e7,
+                msg.lon / 1e7,
+                math.nan if hdg == 65535 else hdg / 100.0,
+                msg.vx / 100.0,
+                msg.vy / 100.0,
+            )
+        )
+    elif kind == "STATUSTEXT":
+        b.events.append(parse_statustext(str(msg.text), b.now_s))
+    elif kind == "MISSION_ITEM_REACHED" and src_comp == COMPANION_COMPID:
+        b.events.append(RunEvent(EventKind.ITEM_REACHED, "", int(msg.seq), b.now_s))
+    elif kind == "COMMAND_ACK" and src_comp == 1:
+        if msg.command == MAV_CMD_MISSION_START and msg.result == MAV_RESULT_ACCEPTED and b.mission_start_s is None:
+            b.mission_start_s = b.now_s
+    elif kind == "HEARTBEAT" and src_comp == 1 and b.armed_auto_s is None:
+        armed = bool(msg.base_mode & mavutil.mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
+        if armed and msg.custom_mode == 10:
+            b.armed_auto_s = b.now_s
+    elif kind == "HOME_POSITION" and b.home is None:
+        b.home = (msg.latitude / 1e7, msg.longitude / 1e7)
+    elif kind == "MISSION_ITEM_INT":
+        _mission_item(b, msg)
+
+
+def _mission_item(b: _Builder, msg: MAVLink_message) -> None:
+    mission_type = getattr(msg, "mission_type", 0)
+    command = msg.command
+    lat, lon = msg.x / 1e7, msg.y / 1e7
+    if mission_type == 0 and command == 16 and msg.seq > 0:
+        b.targets[int(msg.seq)] = (lat, lon)
+    elif mission_type == 1 and command in (5001, 5002, 5003, 5004):
+        b.fence[int(msg.seq)] = (command, lat, lon, float(msg.param1))
+
+
+def _fences(
+    fence: dict[int, tuple[int, float, float, float]],
+) -> tuple[tuple[tuple[float, float, float, bool], ...], tuple[tuple[tuple[tuple[float, float], ...], bool], ...]]:
+    circles: list[tuple[float, float, float, bool]] = []
+    polygons: list[tuple[tuple[tuple[float, float], ...], bool]] = []
+    items = [fence[k] for k in sorted(fence)]
+    i = 0
+    while i < len(items):
+        command, lat, lon, p1 = items[i]
+        if command in (5003, 5004):
+            circles.append((lat, lon, p1, command == 5003))
+            i += 1
+            continue
+        count = max(int(p1), 1)
+        vertices = tuple((v[1], v[2]) for v in items[i : i + count])
+        polygons.append((vertices, command == 5001))
+        i += count
+    return tuple(circles), tuple(polygons)
+
+
+def read_tlog(path: str | Path, autopilot_sysid: int = 1) -> FlightLog:
+    """Read a ``.tlog``.
+
+    Raises
+    ------
+    TlogError
+        Missing file, or a file in which no MAVLink message could be decoded.
+    """
+    name = str(path)
+    if not Path(path).is_file():
+        raise TlogError(f"{name}: not found")
+    b = _Builder()
+    connection = mavutil.mavlink_connection(name, dialect="ardupilotmega", robust_parsing=True)
+    try:
+        while True:
+            msg = connection.recv_msg()
+            if msg is None:
+                break
+            if msg.get_type() == "BAD_DATA":
+                continue
+            b.frames += 1
+            _handle(b, msg, autopilot_sysid)
+    finally:
+        connection.close()
+    if b.frames == 0:
+        raise TlogError(f"{name}: no MAVLink messages in the file (is it a .tlog?)")
+    position = np.array(b.position, dtype=np.float64).reshape(-1, 6)
+    circles, polygons = _fences(b.fence)
+    return FlightLog(
+        path=name,
+        named={
+            k: Series(np.array(b.named_t[k], dtype=np.float64), np.array(b.named_v[k], dtype=np.float64))
+            for k in b.named_t
+        },
+        position_t_s=position[:, 0].copy(),
+        lat_deg=position[:, 1].copy(),
+        lon_deg=position[:, 2].copy(),
+        heading_deg=position[:, 3].copy(),
+        velocity_north_m_s=position[:, 4].copy(),
+        velocity_east_m_s=position[:, 5].copy(),
+        events=tuple(b.events),
+        mission_start_s=b.mission_start_s if b.mission_start_s is not None else b.armed_auto_s,
+        home=b.home,
+        targets=tuple((seq, lat, lon) for seq, (lat, lon) in sorted(b.targets.items())),
+        fence_circles=circles,
+        fence_polygons=polygons,
+        frames=b.frames,
+    )

@@ -1,0 +1,145 @@
+"""The simulator's truth track CSV: read it whole after a run, or follow its tail during one.
+
+Header (exact, INTERFACES C)::
+
+    t_s,lat,lon,north_m,east_m,heading_deg,course_deg,speed_mps,yaw_rate_dps,thrust_left_n,thrust_right_n,
+    rudder_deg,wind_speed_mps,wind_from_deg,contact
+
+``north_m``/``east_m`` are metres from the world's origin; ``contact`` is the name of what was hit or empty.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from numpy.typing import NDArray
+
+__all__ = ["TRACK_COLUMNS", "FloatArray", "Track", "TrackError", "TrackTail", "load_track", "parse_track"]
+
+FloatArray = NDArray[np.float64]
+
+TRACK_COLUMNS = (
+    "t_s",
+    "lat",
+    "lon",
+    "north_m",
+    "east_m",
+    "heading_deg",
+    "course_deg",
+    "speed_mps",
+    "yaw_rate_dps",
+    "thrust_left_n",
+    "thrust_right_n",
+    "rudder_deg",
+    "wind_speed_mps",
+    "wind_from_deg",
+    "contact",
+)
+_HEADER = ",".join(TRACK_COLUMNS)
+
+
+class TrackError(ValueError):
+    """A track file that cannot be read; ``str`` is ``"<file>: <where>: <reason>"``."""
+
+
+@dataclass(frozen=True)
+class Track:
+    """A truth track, one array per numeric column (SI units except where the column name says deg).
+
+    Attributes
+    ----------
+    columns
+        Numeric columns by name, each of shape (n,).
+    contact
+        The ``contact`` column, one string per row (empty when nothing is touched).
+    """
+
+    columns: dict[str, FloatArray]
+    contact: tuple[str, ...]
+
+    def __getitem__(self, name: str) -> FloatArray:
+        return self.columns[name]
+
+    def __len__(self) -> int:
+        return len(self.contact)
+
+
+def load_track(path: str | Path) -> Track:
+    """Read a whole track file (an incomplete last line, as left by a killed writer, is ignored)."""
+    name = str(path)
+    try:
+        text = Path(path).read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise TrackError(f"{name}: file: not found") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise TrackError(f"{name}: file: cannot read: {exc}") from exc
+    return parse_track(text, name)
+
+
+def parse_track(text: str, name: str = "<track>") -> Track:
+    """Parse the text of a track file (see :func:`load_track`)."""
+    lines = text.split("\n")
+    if lines[0].strip() != _HEADER:
+        raise TrackError(f"{name}: line 1: header is not {_HEADER!r}")
+    if not text.endswith("\n"):
+        lines = lines[:-1]  # the writer was stopped mid-line
+    numeric = len(TRACK_COLUMNS) - 1
+    rows: list[list[float]] = []
+    contact: list[str] = []
+    for number, line in enumerate(lines[1:], start=2):
+        if not line.strip():
+            continue
+        fields = line.rstrip("\r").split(",")
+        if len(fields) != len(TRACK_COLUMNS):
+            raise TrackError(f"{name}: line {number}: {len(fields)} fields, expected {len(TRACK_COLUMNS)}")
+        try:
+            rows.append([float(f) for f in fields[:numeric]])
+        except ValueError as exc:
+            raise TrackError(f"{name}: line {number}: {exc}") from exc
+        contact.append(fields[numeric].strip())
+    data = np.array(rows, dtype=np.float64).reshape(-1, numeric)
+    columns = {column: data[:, i].copy() for i, column in enumerate(TRACK_COLUMNS[:numeric])}
+    return Track(columns=columns, contact=tuple(contact))
+
+
+class TrackTail:
+    """Follow a track file while the simulator writes it: the latest simulated time and any contact.
+
+    Parameters
+    ----------
+    path
+        The track file (it may not exist yet).
+    """
+
+    def __init__(self, path: str | Path) -> None:
+        self._path = Path(path)
+        self._offset = 0
+        self._partial = b""
+        self.time_s: float | None = None
+        self.contact: str | None = None
+
+    def poll(self) -> None:
+        """Read what was appended since the last call and update :attr:`time_s` and :attr:`contact`."""
+        try:
+            with self._path.open("rb") as handle:
+                handle.seek(self._offset)
+                chunk = handle.read()
+        except FileNotFoundError:
+            return
+        self._offset += len(chunk)
+        data = self._partial + chunk
+        lines = data.split(b"\n")
+        self._partial = lines.pop()
+        for line in lines:
+            fields = line.split(b",")
+            if len(fields) != len(TRACK_COLUMNS) or fields[0] == b"t_s":
+                continue
+            try:
+                self.time_s = float(fields[0])
+            except ValueError:
+                continue
+            name = fields[-1].strip().decode("utf-8", "replace")
+            if name and self.contact is None:
+                self.contact = name
