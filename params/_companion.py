@@ -1,18 +1,34 @@
 """The companion service's parameters: actuator output (``OUT_``) and the service itself (``COMP_``).
 
-Owned by the companion; guidance never reads these.
+Owned by the companion; guidance never reads these. The output defaults match the simulator's
+ArduPilot flavour (outputs 1 left thruster, 2 rudder, 3 right thruster; PWM 1100/1500/1900;
+QBoat-I thrust curve T = T_fwd c|c| forward, T_rev c|c| reverse, dead band 0.02).
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 from params.spec import ParamSpec, ParamType
 from params.values import param
 
-__all__ = ["COMPANION_SPECS", "OutputParams", "ServiceParams"]
+__all__ = ["COMPANION_SPECS", "FailsafeParams", "OutputParams", "ServiceParams"]
+
+_DEG = math.pi / 180.0
+
+#: OUT_PROFILE values.
+PROFILE_SERVO = 0
+PROFILE_RC_OVERRIDE = 1
+PROFILE_ACTUATOR = 2
+
+#: COMP_GCS_ACTION values.
+GCS_LOSS_CONTINUE = 0
+GCS_LOSS_HOLD = 1
+GCS_LOSS_RETURN = 2
 
 COMPANION_SPECS: tuple[ParamSpec, ...] = (
+    # --- actuator output -------------------------------------------------------------------------
     ParamSpec(
         "OUT_PROFILE",
         0,
@@ -23,19 +39,77 @@ COMPANION_SPECS: tuple[ParamSpec, ...] = (
         ParamType.INT8,
         {0: "ardupilot DO_SET_SERVO", 1: "ardupilot RC_CHANNELS_OVERRIDE", 2: "px4 DO_SET_ACTUATOR"},
     ),
+    ParamSpec(
+        "OUT_CH_LEFT", 1, 1, 16, "", "Output (servo/RC channel/actuator slot) of the left thruster", ParamType.INT8
+    ),
+    ParamSpec("OUT_CH_RUDDER", 2, 1, 16, "", "Output (servo/RC channel/actuator slot) of the rudder", ParamType.INT8),
+    ParamSpec(
+        "OUT_CH_RIGHT", 3, 1, 16, "", "Output (servo/RC channel/actuator slot) of the right thruster", ParamType.INT8
+    ),
+    ParamSpec("OUT_PWM_MIN", 1100, 800, 1500, "us", "PWM at full reverse / full port rudder", ParamType.INT16),
+    ParamSpec(
+        "OUT_PWM_TRIM", 1500, 1000, 2000, "us", "PWM at neutral (stopped thruster, centred rudder)", ParamType.INT16
+    ),
+    ParamSpec("OUT_PWM_MAX", 1900, 1500, 2200, "us", "PWM at full forward / full starboard rudder", ParamType.INT16),
+    ParamSpec("OUT_THR_FWD", 10.0, 0.1, 1000.0, "N", "Thrust curve: thrust at full forward command (T = T_fwd c|c|)"),
+    ParamSpec("OUT_THR_REV", 5.0, 0.1, 1000.0, "N", "Thrust curve: thrust magnitude at full reverse command"),
+    ParamSpec("OUT_DEADBAND", 0.02, 0.0, 0.5, "", "Thrust curve: normalised commands below this give no thrust"),
+    ParamSpec("OUT_RUD_MAX", 35.0 * _DEG, 0.01, 1.5, "rad", "Rudder angle at full normalised command"),
+    ParamSpec(
+        "OUT_RC_SYSID", 255, 1, 255, "", "System id RC overrides are sent from (the FC's SYSID_MYGCS)", ParamType.INT16
+    ),
+    ParamSpec("OUT_RC_HZ", 10.0, 2.0, 50.0, "Hz", "RC override refresh rate (keeps the FC's override time-out away)"),
+    # --- service ---------------------------------------------------------------------------------
     ParamSpec("COMP_CTRL_HZ", 10.0, 1.0, 50.0, "Hz", "Control rate"),
+    ParamSpec("COMP_POS_TMO", 1.5, 0.1, 30.0, "s", "Position older than this (FC time) -> neutral outputs"),
+    ParamSpec("COMP_FC_TMO", 3.0, 0.5, 30.0, "s", "No FC heartbeat for this long -> link lost, neutral"),
+    ParamSpec("COMP_GCS_TMO", 5.0, 0.5, 120.0, "s", "No GCS heartbeat for this long -> GCS link lost"),
+    ParamSpec(
+        "COMP_GCS_ACTION",
+        0,
+        0,
+        2,
+        "enum",
+        "What to do when the ground station link is lost",
+        ParamType.INT8,
+        {GCS_LOSS_CONTINUE: "continue", GCS_LOSS_HOLD: "hold", GCS_LOSS_RETURN: "return"},
+    ),
+    ParamSpec("COMP_NVF_HZ", 10.0, 0.0, 50.0, "Hz", "Rate of NAMED_VALUE_FLOAT guidance internals (0 = off)"),
 )
 
 
 @dataclass(frozen=True, slots=True)
 class OutputParams:
-    """How demands become actuator messages."""
+    """How demands become actuator messages: profile, channel mapping, PWM range, thrust curve."""
 
     profile: int = param("OUT_PROFILE")
+    channel_left: int = param("OUT_CH_LEFT")
+    channel_rudder: int = param("OUT_CH_RUDDER")
+    channel_right: int = param("OUT_CH_RIGHT")
+    pwm_min_us: int = param("OUT_PWM_MIN")
+    pwm_trim_us: int = param("OUT_PWM_TRIM")
+    pwm_max_us: int = param("OUT_PWM_MAX")
+    thrust_forward_n: float = param("OUT_THR_FWD")
+    thrust_reverse_n: float = param("OUT_THR_REV")
+    deadband: float = param("OUT_DEADBAND")
+    rudder_max_rad: float = param("OUT_RUD_MAX")
+    rc_sysid: int = param("OUT_RC_SYSID")
+    rc_rate_hz: float = param("OUT_RC_HZ")
 
 
 @dataclass(frozen=True, slots=True)
 class ServiceParams:
-    """Rates, time-outs and failsafe choices of the service."""
+    """Rates of the service."""
 
     control_rate_hz: float = param("COMP_CTRL_HZ")
+    internals_rate_hz: float = param("COMP_NVF_HZ")
+
+
+@dataclass(frozen=True, slots=True)
+class FailsafeParams:
+    """Time-outs and the ground-station-loss action."""
+
+    position_timeout_s: float = param("COMP_POS_TMO")
+    fc_timeout_s: float = param("COMP_FC_TMO")
+    gcs_timeout_s: float = param("COMP_GCS_TMO")
+    gcs_loss_action: int = param("COMP_GCS_ACTION")

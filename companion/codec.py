@@ -1,0 +1,531 @@
+"""MAVLink encoding and decoding: the only module of the service that imports pymavlink.
+
+pymavlink's generated ``ardupilotmega`` dialect (MAVLink 2 framing) is used purely as a codec: a
+:class:`Decoder` per link turns bytes into :class:`Frame` values (the raw bytes kept for routing,
+the header ids, the target ids, and -- for the messages the service reads -- one of our own frozen
+message types); an :class:`Encoder` per source identity packs the messages the service sends.
+Units are converted here and only here: degE7, cdeg, cm/s and milliseconds become degrees, radians,
+metres per second and seconds.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+from pymavlink.dialects.v20 import ardupilotmega as _mav
+
+__all__ = [
+    "GLOBAL_FRAMES",
+    "Attitude",
+    "Command",
+    "CommandAck",
+    "Decoder",
+    "Encoder",
+    "Frame",
+    "GlobalPosition",
+    "GpsRaw",
+    "Heartbeat",
+    "HomePosition",
+    "Message",
+    "MissionAck",
+    "MissionClearAll",
+    "MissionCount",
+    "MissionCurrent",
+    "MissionItem",
+    "MissionRequest",
+    "MissionRequestList",
+    "MissionSetCurrent",
+    "ParamRequestList",
+    "ParamRequestRead",
+    "ParamSet",
+    "StatusText",
+]
+
+# --- numbers the rest of the service uses (re-exported so nobody else imports pymavlink) ----------
+MAV_TYPE_ONBOARD_CONTROLLER = _mav.MAV_TYPE_ONBOARD_CONTROLLER
+MAV_TYPE_GCS = _mav.MAV_TYPE_GCS
+MAV_AUTOPILOT_INVALID = _mav.MAV_AUTOPILOT_INVALID
+MAV_AUTOPILOT_ARDUPILOTMEGA = _mav.MAV_AUTOPILOT_ARDUPILOTMEGA
+MAV_STATE_STANDBY = _mav.MAV_STATE_STANDBY
+MAV_STATE_ACTIVE = _mav.MAV_STATE_ACTIVE
+MAV_STATE_CRITICAL = _mav.MAV_STATE_CRITICAL
+MAV_MODE_FLAG_SAFETY_ARMED = _mav.MAV_MODE_FLAG_SAFETY_ARMED
+MAV_RESULT_ACCEPTED = _mav.MAV_RESULT_ACCEPTED
+MAV_RESULT_UNSUPPORTED = _mav.MAV_RESULT_UNSUPPORTED
+MAV_RESULT_DENIED = _mav.MAV_RESULT_DENIED
+MAV_RESULT_IN_PROGRESS = _mav.MAV_RESULT_IN_PROGRESS
+MAV_MISSION_ACCEPTED = _mav.MAV_MISSION_ACCEPTED
+MAV_MISSION_TYPE_MISSION = _mav.MAV_MISSION_TYPE_MISSION
+MAV_MISSION_TYPE_FENCE = _mav.MAV_MISSION_TYPE_FENCE
+MAV_MISSION_TYPE_RALLY = _mav.MAV_MISSION_TYPE_RALLY
+MAV_MISSION_TYPE_ALL = _mav.MAV_MISSION_TYPE_ALL
+MISSION_STATE_PAUSED = 4
+MAV_CMD_NAV_WAYPOINT = _mav.MAV_CMD_NAV_WAYPOINT
+MAV_CMD_NAV_RETURN_TO_LAUNCH = _mav.MAV_CMD_NAV_RETURN_TO_LAUNCH
+MAV_CMD_DO_CHANGE_SPEED = _mav.MAV_CMD_DO_CHANGE_SPEED
+MAV_CMD_NAV_FENCE_RETURN_POINT = 5000
+MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION = 5001
+MAV_CMD_NAV_FENCE_POLYGON_VERTEX_EXCLUSION = 5002
+MAV_CMD_NAV_FENCE_CIRCLE_INCLUSION = 5003
+MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION = 5004
+MAV_CMD_NAV_RALLY_POINT = 5100
+MAV_CMD_DO_SET_SERVO = _mav.MAV_CMD_DO_SET_SERVO
+MAV_CMD_DO_SET_ACTUATOR = 187
+MAV_CMD_DO_SET_MISSION_CURRENT = 224
+MAV_CMD_REQUEST_MESSAGE = 512
+MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES = 520
+MAV_CMD_SET_MESSAGE_INTERVAL = 511
+MSG_ID_AUTOPILOT_VERSION = _mav.MAVLINK_MSG_ID_AUTOPILOT_VERSION
+MSG_ID_HOME_POSITION = _mav.MAVLINK_MSG_ID_HOME_POSITION
+MSG_ID_HEARTBEAT = _mav.MAVLINK_MSG_ID_HEARTBEAT
+MSG_ID_GLOBAL_POSITION_INT = _mav.MAVLINK_MSG_ID_GLOBAL_POSITION_INT
+MSG_ID_ATTITUDE = _mav.MAVLINK_MSG_ID_ATTITUDE
+MAV_SEVERITY_CRITICAL = _mav.MAV_SEVERITY_CRITICAL
+MAV_SEVERITY_ERROR = _mav.MAV_SEVERITY_ERROR
+MAV_SEVERITY_WARNING = _mav.MAV_SEVERITY_WARNING
+MAV_SEVERITY_NOTICE = _mav.MAV_SEVERITY_NOTICE
+MAV_SEVERITY_INFO = _mav.MAV_SEVERITY_INFO
+#: Capabilities the companion's own AUTOPILOT_VERSION advertises: MAVLINK2 | PARAM_ENCODE_C_CAST.
+COMPANION_CAPABILITIES = _mav.MAV_PROTOCOL_CAPABILITY_MAVLINK2 | 131072
+
+#: Frames whose x/y are degE7 integers in MISSION_ITEM_INT (QGC and MAVSDK scale 0 and 3 too).
+GLOBAL_FRAMES = frozenset({0, 3, 5, 6})
+STATUSTEXT_LENGTH = 50
+_DEG_E7 = 1e-7
+_CDEG_TO_RAD = math.pi / 18000.0
+
+
+# --- our message types ----------------------------------------------------------------------------
+@dataclass(frozen=True, slots=True)
+class Heartbeat:
+    """HEARTBEAT (0)."""
+
+    type: int
+    autopilot: int
+    base_mode: int
+    custom_mode: int
+    system_status: int
+
+    @property
+    def is_armed(self) -> bool:
+        """Whether the safety-armed bit is set."""
+        return bool(self.base_mode & MAV_MODE_FLAG_SAFETY_ARMED)
+
+
+@dataclass(frozen=True, slots=True)
+class GlobalPosition:
+    """GLOBAL_POSITION_INT (33) in SI units; ``heading_rad`` is ``None`` when the FC sends 65535."""
+
+    time_s: float
+    lat_deg: float
+    lon_deg: float
+    velocity_north_m_s: float
+    velocity_east_m_s: float
+    heading_rad: float | None
+
+
+@dataclass(frozen=True, slots=True)
+class Attitude:
+    """ATTITUDE (30): yaw and yaw rate."""
+
+    time_s: float
+    yaw_rad: float
+    yaw_rate_rad_s: float
+
+
+@dataclass(frozen=True, slots=True)
+class GpsRaw:
+    """GPS_RAW_INT (24): only the fix type is read."""
+
+    fix_type: int
+
+
+@dataclass(frozen=True, slots=True)
+class HomePosition:
+    """HOME_POSITION (242)."""
+
+    lat_deg: float
+    lon_deg: float
+
+
+@dataclass(frozen=True, slots=True)
+class MissionCount:
+    """MISSION_COUNT (44)."""
+
+    count: int
+    mission_type: int
+
+
+@dataclass(frozen=True, slots=True)
+class MissionItem:
+    """MISSION_ITEM_INT (73); ``x``/``y`` stay as sent (degE7 for global frames)."""
+
+    seq: int
+    frame: int
+    command: int
+    param1: float
+    param2: float
+    param3: float
+    param4: float
+    x: int
+    y: int
+    z: float
+    mission_type: int
+
+    @property
+    def lat_deg(self) -> float:
+        """Latitude in degrees (global frames)."""
+        return self.x * _DEG_E7
+
+    @property
+    def lon_deg(self) -> float:
+        """Longitude in degrees (global frames)."""
+        return self.y * _DEG_E7
+
+
+@dataclass(frozen=True, slots=True)
+class MissionRequest:
+    """MISSION_REQUEST_INT (51) or the legacy MISSION_REQUEST (40)."""
+
+    seq: int
+    mission_type: int
+
+
+@dataclass(frozen=True, slots=True)
+class MissionRequestList:
+    """MISSION_REQUEST_LIST (43)."""
+
+    mission_type: int
+
+
+@dataclass(frozen=True, slots=True)
+class MissionAck:
+    """MISSION_ACK (47)."""
+
+    result: int
+    mission_type: int
+
+
+@dataclass(frozen=True, slots=True)
+class MissionClearAll:
+    """MISSION_CLEAR_ALL (45)."""
+
+    mission_type: int
+
+
+@dataclass(frozen=True, slots=True)
+class MissionCurrent:
+    """MISSION_CURRENT (42)."""
+
+    seq: int
+    total: int
+    mission_state: int
+
+
+@dataclass(frozen=True, slots=True)
+class MissionSetCurrent:
+    """MISSION_SET_CURRENT (41)."""
+
+    seq: int
+
+
+@dataclass(frozen=True, slots=True)
+class Command:
+    """COMMAND_LONG (76) or COMMAND_INT (75); for COMMAND_INT params 5/6 are x/y as sent."""
+
+    command: int
+    params: tuple[float, float, float, float, float, float, float]
+    confirmation: int = 0
+    is_int: bool = False
+    frame: int = 0
+
+
+@dataclass(frozen=True, slots=True)
+class CommandAck:
+    """COMMAND_ACK (77)."""
+
+    command: int
+    result: int
+
+
+@dataclass(frozen=True, slots=True)
+class ParamRequestList:
+    """PARAM_REQUEST_LIST (21)."""
+
+
+@dataclass(frozen=True, slots=True)
+class ParamRequestRead:
+    """PARAM_REQUEST_READ (20)."""
+
+    name: str
+    index: int
+
+
+@dataclass(frozen=True, slots=True)
+class ParamSet:
+    """PARAM_SET (23)."""
+
+    name: str
+    value: float
+    type: int
+
+
+@dataclass(frozen=True, slots=True)
+class StatusText:
+    """STATUSTEXT (253)."""
+
+    severity: int
+    text: str
+
+
+Message = (
+    Heartbeat
+    | GlobalPosition
+    | Attitude
+    | GpsRaw
+    | HomePosition
+    | MissionCount
+    | MissionItem
+    | MissionRequest
+    | MissionRequestList
+    | MissionAck
+    | MissionClearAll
+    | MissionCurrent
+    | MissionSetCurrent
+    | Command
+    | CommandAck
+    | ParamRequestList
+    | ParamRequestRead
+    | ParamSet
+    | StatusText
+)
+
+
+@dataclass(frozen=True, slots=True)
+class Frame:
+    """One received MAVLink frame.
+
+    Attributes
+    ----------
+    raw
+        The bytes exactly as received (routers forward these, never a re-encoding).
+    msg_id
+        The MAVLink message id.
+    src_system, src_component
+        Header ids of the sender.
+    target_system, target_component
+        The message's target fields; 0 when it has none (broadcast).
+    message
+        Our typed view of it, or ``None`` for messages the service does not read.
+    """
+
+    raw: bytes
+    msg_id: int
+    src_system: int
+    src_component: int
+    target_system: int
+    target_component: int
+    message: Message | None
+
+
+def _heartbeat(m: Any) -> Heartbeat:  # noqa: ANN401 - pymavlink messages are untyped
+    return Heartbeat(m.type, m.autopilot, m.base_mode, m.custom_mode, m.system_status)
+
+
+def _global_position(m: Any) -> GlobalPosition:  # noqa: ANN401
+    heading = None if m.hdg == 65535 else m.hdg * _CDEG_TO_RAD
+    return GlobalPosition(m.time_boot_ms * 1e-3, m.lat * _DEG_E7, m.lon * _DEG_E7, m.vx * 0.01, m.vy * 0.01, heading)
+
+
+def _attitude(m: Any) -> Attitude:  # noqa: ANN401
+    return Attitude(m.time_boot_ms * 1e-3, m.yaw, m.yawspeed)
+
+
+def _mission_item(m: Any) -> MissionItem:  # noqa: ANN401
+    return MissionItem(m.seq, m.frame, m.command, m.param1, m.param2, m.param3, m.param4, m.x, m.y, m.z, m.mission_type)
+
+
+def _command_long(m: Any) -> Command:  # noqa: ANN401
+    params = (m.param1, m.param2, m.param3, m.param4, m.param5, m.param6, m.param7)
+    return Command(m.command, params, m.confirmation)
+
+
+def _command_int(m: Any) -> Command:  # noqa: ANN401
+    params = (m.param1, m.param2, m.param3, m.param4, float(m.x), float(m.y), m.z)
+    return Command(m.command, params, 0, is_int=True, frame=m.frame)
+
+
+_CONVERTERS: dict[int, Callable[[Any], Message]] = {
+    _mav.MAVLINK_MSG_ID_HEARTBEAT: _heartbeat,
+    _mav.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: _global_position,
+    _mav.MAVLINK_MSG_ID_ATTITUDE: _attitude,
+    _mav.MAVLINK_MSG_ID_GPS_RAW_INT: lambda m: GpsRaw(m.fix_type),
+    _mav.MAVLINK_MSG_ID_HOME_POSITION: lambda m: HomePosition(m.latitude * _DEG_E7, m.longitude * _DEG_E7),
+    _mav.MAVLINK_MSG_ID_MISSION_COUNT: lambda m: MissionCount(m.count, m.mission_type),
+    _mav.MAVLINK_MSG_ID_MISSION_ITEM_INT: _mission_item,
+    _mav.MAVLINK_MSG_ID_MISSION_REQUEST_INT: lambda m: MissionRequest(m.seq, m.mission_type),
+    _mav.MAVLINK_MSG_ID_MISSION_REQUEST: lambda m: MissionRequest(m.seq, m.mission_type),
+    _mav.MAVLINK_MSG_ID_MISSION_REQUEST_LIST: lambda m: MissionRequestList(m.mission_type),
+    _mav.MAVLINK_MSG_ID_MISSION_ACK: lambda m: MissionAck(m.type, m.mission_type),
+    _mav.MAVLINK_MSG_ID_MISSION_CLEAR_ALL: lambda m: MissionClearAll(m.mission_type),
+    _mav.MAVLINK_MSG_ID_MISSION_CURRENT: lambda m: MissionCurrent(m.seq, m.total, m.mission_state),
+    _mav.MAVLINK_MSG_ID_MISSION_SET_CURRENT: lambda m: MissionSetCurrent(m.seq),
+    _mav.MAVLINK_MSG_ID_COMMAND_LONG: _command_long,
+    _mav.MAVLINK_MSG_ID_COMMAND_INT: _command_int,
+    _mav.MAVLINK_MSG_ID_COMMAND_ACK: lambda m: CommandAck(m.command, m.result),
+    _mav.MAVLINK_MSG_ID_PARAM_REQUEST_LIST: lambda m: ParamRequestList(),
+    _mav.MAVLINK_MSG_ID_PARAM_REQUEST_READ: lambda m: ParamRequestRead(m.param_id, m.param_index),
+    _mav.MAVLINK_MSG_ID_PARAM_SET: lambda m: ParamSet(m.param_id, m.param_value, m.param_type),
+    _mav.MAVLINK_MSG_ID_STATUSTEXT: lambda m: StatusText(m.severity, m.text),
+}
+
+
+class Decoder:
+    """Bytes from one link -> :class:`Frame` values (one decoder per link: parsing keeps state).
+
+    Frames with a bad CRC are dropped and counted in :attr:`bad_frames`; messages the dialect does
+    not know are still returned (``message=None``) so that they can be routed.
+    """
+
+    def __init__(self) -> None:
+        self._mav = _mav.MAVLink(None)
+        self._mav.robust_parsing = True
+        self.bad_frames = 0
+
+    def feed(self, data: bytes) -> list[Frame]:
+        """Parse ``data`` (any number of whole or partial frames); return the complete frames."""
+        messages = self._mav.parse_buffer(data)
+        if not messages:
+            return []
+        frames: list[Frame] = []
+        for m in messages:
+            msg_id = m.get_msgId()
+            if msg_id < 0:  # MAVLINK_MSG_ID_BAD_DATA
+                self.bad_frames += 1
+                continue
+            converter = _CONVERTERS.get(msg_id)
+            typed: Message | None = None
+            if converter is not None:
+                try:
+                    typed = converter(m)
+                except (AttributeError, TypeError, ValueError):
+                    self.bad_frames += 1
+                    continue
+            frames.append(
+                Frame(
+                    bytes(m.get_msgbuf()),
+                    msg_id,
+                    m.get_srcSystem(),
+                    m.get_srcComponent(),
+                    getattr(m, "target_system", 0),
+                    getattr(m, "target_component", 0),
+                    typed,
+                )
+            )
+        return frames
+
+
+def _text(value: str, size: int) -> bytes:
+    return value.encode("utf-8")[:size]
+
+
+class Encoder:
+    """Packs the messages the service sends, from one source identity (system id, component id).
+
+    The system id may change (it is latched from the autopilot's heartbeat): assign
+    :attr:`system_id`.
+    """
+
+    def __init__(self, system_id: int, component_id: int) -> None:
+        self._mav = _mav.MAVLink(None, srcSystem=system_id, srcComponent=component_id)
+
+    @property
+    def system_id(self) -> int:
+        """The source system id of the packed frames."""
+        return int(self._mav.srcSystem)
+
+    @system_id.setter
+    def system_id(self, value: int) -> None:
+        self._mav.srcSystem = value
+
+    @property
+    def component_id(self) -> int:
+        """The source component id of the packed frames."""
+        return int(self._mav.srcComponent)
+
+    def _pack(self, message: Any) -> bytes:  # noqa: ANN401
+        return bytes(message.pack(self._mav))
+
+    def heartbeat(self, system_status: int) -> bytes:
+        """HEARTBEAT of an onboard controller (type 18, autopilot INVALID, modes 0)."""
+        return self._pack(
+            _mav.MAVLink_heartbeat_message(MAV_TYPE_ONBOARD_CONTROLLER, MAV_AUTOPILOT_INVALID, 0, 0, system_status, 3)
+        )
+
+    def gcs_heartbeat(self) -> bytes:
+        """HEARTBEAT of a ground station (for the RC override identity and test peers)."""
+        return self._pack(_mav.MAVLink_heartbeat_message(MAV_TYPE_GCS, MAV_AUTOPILOT_INVALID, 0, 0, 4, 3))
+
+    def statustext(self, severity: int, text: str, chunk_id: int = 0, chunk_seq: int = 0) -> bytes:
+        """STATUSTEXT; ``text`` must already fit 50 bytes (see :mod:`companion.statustext`)."""
+        return self._pack(
+            _mav.MAVLink_statustext_message(severity, _text(text, STATUSTEXT_LENGTH), chunk_id, chunk_seq)
+        )
+
+    def named_value_float(self, time_s: float, name: str, value: float) -> bytes:
+        """NAMED_VALUE_FLOAT with ``time_boot_ms`` from the FC clock."""
+        time_ms = max(0, min(int(time_s * 1000.0), 0xFFFFFFFF))
+        return self._pack(_mav.MAVLink_named_value_float_message(time_ms, _text(name, 10), value))
+
+    def command_long(
+        self, target_system: int, target_component: int, command: int, params: Sequence[float], confirmation: int = 0
+    ) -> bytes:
+        """COMMAND_LONG with up to 7 params (missing ones are 0)."""
+        p = [float(x) for x in params] + [0.0] * (7 - len(params))
+        return self._pack(
+            _mav.MAVLink_command_long_message(target_system, target_component, command, confirmation, *p[:7])
+        )
+
+    def command_ack(self, target_system: int, target_component: int, command: int, result: int) -> bytes:
+        """COMMAND_ACK addressed to the sender of the command."""
+        return self._pack(_mav.MAVLink_command_ack_message(command, result, 0, 0, target_system, target_component))
+
+    def autopilot_version(self, flight_sw_version: int) -> bytes:
+        """AUTOPILOT_VERSION of the companion component."""
+        return self._pack(
+            _mav.MAVLink_autopilot_version_message(
+                COMPANION_CAPABILITIES, flight_sw_version, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8, 0, 0, 0, [0] * 18
+            )
+        )
+
+    def mission_request_list(self, target_system: int, target_component: int, mission_type: int) -> bytes:
+        """MISSION_REQUEST_LIST."""
+        return self._pack(_mav.MAVLink_mission_request_list_message(target_system, target_component, mission_type))
+
+    def mission_request_int(self, target_system: int, target_component: int, seq: int, mission_type: int) -> bytes:
+        """MISSION_REQUEST_INT."""
+        return self._pack(_mav.MAVLink_mission_request_int_message(target_system, target_component, seq, mission_type))
+
+    def mission_ack(self, target_system: int, target_component: int, result: int, mission_type: int) -> bytes:
+        """MISSION_ACK."""
+        return self._pack(_mav.MAVLink_mission_ack_message(target_system, target_component, result, mission_type))
+
+    def mission_item_reached(self, seq: int) -> bytes:
+        """MISSION_ITEM_REACHED."""
+        return self._pack(_mav.MAVLink_mission_item_reached_message(seq))
+
+    def mission_set_current(self, target_system: int, target_component: int, seq: int) -> bytes:
+        """MISSION_SET_CURRENT."""
+        return self._pack(_mav.MAVLink_mission_set_current_message(target_system, target_component, seq))
+
+    def param_value(self, name: str, value: float, param_type: int, count: int, index: int) -> bytes:
+        """PARAM_VALUE."""
+        return self._pack(_mav.MAVLink_param_value_message(_text(name, 16), value, param_type, count, index))
+
+    def rc_channels_override(self, target_system: int, target_component: int, channels: Sequence[int]) -> bytes:
+        """RC_CHANNELS_OVERRIDE with 18 channel values (0/65535 conventions are the caller's)."""
+        values = list(channels) + [0] * (18 - len(channels))
+        return self._pack(_mav.MAVLink_rc_channels_override_message(target_system, target_component, *values[:18]))

@@ -1,0 +1,310 @@
+"""Mission, fence and rally download from the flight controller, and conversion to a guidance Mission.
+
+Two parts:
+
+* :func:`build_mission` (pure): the three item lists -> :class:`guidance.Mission` in the local frame,
+  plus the origin and the operator warnings for every item the companion cannot honour.
+  ``NAV_WAYPOINT`` items are targets (param2 = acceptance radius, 0 = ``SUP_REACH_RAD``); exclusion
+  circles and polygons are avoidance zones, inclusion ones keep-inside zones; the first rally point is
+  the restore point, else home. In the ArduPilot flavour mission seq 0 is home and is the origin;
+  otherwise the origin is HOME_POSITION. ``NAV_RETURN_TO_LAUNCH`` agrees with what the supervisor does
+  anyway (go to the restore point at the end) and needs no warning; everything else is reported.
+* :class:`MissionClient` (async): the client side of the mission protocol towards component 1
+  (MISSION_REQUEST_LIST, MISSION_REQUEST_INT per item with time-outs and re-requests, duplicates and
+  stray items ignored, final MISSION_ACK).
+
+The caller (the app) re-downloads at start, after every FC reconnect and whenever it sees a change
+notice: a MISSION_ACK(ACCEPTED) from the FC ending an upload that passed through the router, or a
+MISSION_CLEAR_ALL. (pymavlink 2.4.50 has no ``MISSION_CURRENT.mission_id``, so plan-id change notices
+are not available; see the MAVLink notes, section 1.1.)
+"""
+
+from __future__ import annotations
+
+import asyncio
+import math
+import zlib
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+from companion import codec
+from companion.codec import MissionAck, MissionCount, MissionItem
+from companion.errors import MissionSyncError
+from companion.state import LocalFrame
+from guidance import CircleZone, Mission, PolygonZone, Target, Zone
+
+__all__ = ["MissionClient", "SyncedMission", "build_mission", "mission_identity"]
+
+_COMMAND_NAMES = {
+    codec.MAV_CMD_DO_CHANGE_SPEED: "DO_CHANGE_SPEED",
+    17: "LOITER_UNLIM",
+    19: "LOITER_TIME",
+    93: "NAV_DELAY",
+    177: "DO_JUMP",
+    183: "DO_SET_SERVO",
+    179: "DO_SET_HOME",
+}
+
+
+@dataclass(frozen=True, slots=True)
+class SyncedMission:
+    """A converted plan: the guidance mission, its origin and the warnings for the operator."""
+
+    mission: Mission
+    origin_lat_deg: float
+    origin_lon_deg: float
+    warnings: tuple[str, ...]
+    mission_item_count: int
+
+
+def mission_identity(lists: Sequence[Sequence[MissionItem]]) -> int:
+    """CRC32 of the items of the three lists (never 0 for a non-empty plan)."""
+    crc = 0
+    for items in lists:
+        for it in items:
+            text = (
+                f"{it.mission_type},{it.seq},{it.frame},{it.command},{it.param1:.6g},{it.param2:.6g},"
+                f"{it.param3:.6g},{it.param4:.6g},{it.x},{it.y};"
+            )
+            crc = zlib.crc32(text.encode("ascii"), crc)
+    if crc == 0 and any(lists):
+        crc = 1
+    return crc
+
+
+def _name(command: int) -> str:
+    return _COMMAND_NAMES.get(command, f"cmd {command}")
+
+
+def build_mission(
+    mission_items: Sequence[MissionItem],
+    fence_items: Sequence[MissionItem],
+    rally_items: Sequence[MissionItem],
+    *,
+    home_in_mission: bool = True,
+    home_lat_lon_deg: tuple[float, float] | None = None,
+) -> SyncedMission | None:
+    """Convert the FC's three lists into a guidance :class:`Mission`.
+
+    Parameters
+    ----------
+    mission_items, fence_items, rally_items
+        The downloaded lists, in seq order.
+    home_in_mission
+        ArduPilot flavour: mission seq 0 is home (the origin) and not a target.
+    home_lat_lon_deg
+        HOME_POSITION, used as the origin when seq 0 is not home (PX4) or the mission is empty.
+
+    Returns
+    -------
+    SyncedMission or None
+        ``None`` when there is no origin yet (nothing to anchor the local frame to).
+    """
+    first = 0
+    origin: tuple[float, float] | None = home_lat_lon_deg
+    if home_in_mission and mission_items:
+        home = mission_items[0]
+        if home.frame in codec.GLOBAL_FRAMES and (home.x or home.y):
+            origin = (home.lat_deg, home.lon_deg)
+        first = 1
+    if origin is None:
+        return None
+    converter = _Converter(LocalFrame(*origin))
+    targets = converter.targets(mission_items[first:])
+    zones = converter.zones(fence_items)
+    default_restore = (
+        (0.0, 0.0) if home_in_mission or home_lat_lon_deg is None else converter.frame.to_local(*home_lat_lon_deg)
+    )
+    restore = converter.restore(rally_items, default_restore)
+    identity = mission_identity((mission_items, fence_items, rally_items))
+    mission = Mission(targets, zones, restore[0], restore[1], identity)
+    return SyncedMission(mission, origin[0], origin[1], tuple(converter.warnings), len(mission_items))
+
+
+class _Converter:
+    """Item lists -> guidance values in one local frame, collecting operator warnings."""
+
+    def __init__(self, frame: LocalFrame) -> None:
+        self.frame = frame
+        self.warnings: list[str] = []
+
+    def local(self, item: MissionItem) -> tuple[float, float] | None:
+        if item.frame not in codec.GLOBAL_FRAMES:
+            self.warnings.append(f"Item {item.seq}: frame {item.frame} unsupported")
+            return None
+        return self.frame.to_local(item.lat_deg, item.lon_deg)
+
+    def targets(self, items: Sequence[MissionItem]) -> tuple[Target, ...]:
+        targets: list[Target] = []
+        for item in items:
+            if item.command == codec.MAV_CMD_NAV_WAYPOINT:
+                point = self.local(item)
+                if point is None:
+                    continue
+                radius = item.param2 if math.isfinite(item.param2) and item.param2 > 0 else 0.0
+                if item.param1 > 0:
+                    self.warnings.append(f"Item {item.seq}: hold time ignored")
+                targets.append(Target(item.seq, point[0], point[1], radius))
+            elif item.command != codec.MAV_CMD_NAV_RETURN_TO_LAUNCH:
+                # RTL agrees with the supervisor (restore point after the last target): no warning.
+                self.warnings.append(f"Item {item.seq}: {_name(item.command)} ignored")
+        return tuple(targets)
+
+    def zones(self, items: Sequence[MissionItem]) -> tuple[Zone, ...]:
+        zones: list[Zone] = []
+        index = 0
+        while index < len(items):
+            item = items[index]
+            if item.command in _POLYGON_COMMANDS:
+                polygon, used = self.polygon(items, index, len([z for z in zones if isinstance(z, PolygonZone)]) + 1)
+                if polygon is not None:
+                    zones.append(polygon)
+                index += used
+                continue
+            if item.command in _CIRCLE_COMMANDS:
+                circle = self.circle(item)
+                if circle is not None:
+                    zones.append(circle)
+            elif item.command == codec.MAV_CMD_NAV_FENCE_RETURN_POINT:
+                self.warnings.append(f"Fence item {item.seq}: return point ignored")
+            else:
+                self.warnings.append(f"Fence item {item.seq}: {_name(item.command)} ignored")
+            index += 1
+        return tuple(zones)
+
+    def polygon(self, items: Sequence[MissionItem], index: int, number: int) -> tuple[PolygonZone | None, int]:
+        item = items[index]
+        count = int(item.param1) if math.isfinite(item.param1) else 0
+        group = items[index : index + count] if count >= 3 else []
+        if len(group) != count or any(g.command != item.command or int(g.param1) != count for g in group):
+            self.warnings.append(f"Fence item {item.seq}: incomplete polygon ignored")
+            return None, 1
+        points = [self.local(g) for g in group]
+        vertices = tuple(p for p in points if p is not None)
+        if len(vertices) != count:
+            return None, count
+        inclusion = item.command == codec.MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION
+        kind = "keep-in" if inclusion else "polygon"
+        return PolygonZone(vertices, inclusion=inclusion, name=f"{kind} {number}"), count
+
+    def circle(self, item: MissionItem) -> CircleZone | None:
+        point = self.local(item)
+        if point is None:
+            return None
+        if not (math.isfinite(item.param1) and item.param1 > 0):
+            self.warnings.append(f"Fence item {item.seq}: circle radius {item.param1:g} ignored")
+            return None
+        inclusion = item.command == codec.MAV_CMD_NAV_FENCE_CIRCLE_INCLUSION
+        kind = "keep-in circle" if inclusion else "circle"
+        return CircleZone(point[0], point[1], item.param1, inclusion, f"{kind} {item.seq}")
+
+    def restore(self, items: Sequence[MissionItem], default: tuple[float, float]) -> tuple[float, float]:
+        rally_points = [r for r in items if r.command == codec.MAV_CMD_NAV_RALLY_POINT]
+        for r in items:
+            if r.command != codec.MAV_CMD_NAV_RALLY_POINT:
+                self.warnings.append(f"Rally item {r.seq}: {_name(r.command)} ignored")
+        if not rally_points:
+            return default
+        if len(rally_points) > 1:
+            self.warnings.append(f"Restore: rally 1 of {len(rally_points)} used")
+        point = self.local(rally_points[0])
+        return default if point is None else point
+
+
+_POLYGON_COMMANDS = (codec.MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION, codec.MAV_CMD_NAV_FENCE_POLYGON_VERTEX_EXCLUSION)
+_CIRCLE_COMMANDS = (codec.MAV_CMD_NAV_FENCE_CIRCLE_INCLUSION, codec.MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION)
+
+
+class MissionClient:
+    """Downloads one list (mission, fence or rally) from the FC's component 1.
+
+    Parameters
+    ----------
+    send
+        Sends one packed frame to the flight controller.
+    encoder
+        Packs our requests (as the companion component).
+    target
+        (system id, component id) of the autopilot; read at each download (the sysid is latched late).
+    item_timeout_s, retries
+        Re-request an item (or the list) after this long, this many times, then fail.
+    """
+
+    def __init__(
+        self,
+        send: Callable[[bytes], None],
+        encoder: codec.Encoder,
+        target: Callable[[], tuple[int, int]],
+        item_timeout_s: float = 0.5,
+        retries: int = 5,
+    ) -> None:
+        self._send = send
+        self._encoder = encoder
+        self._target = target
+        self._item_timeout_s = item_timeout_s
+        self._retries = retries
+        self._inbox: asyncio.Queue[MissionCount | MissionItem | MissionAck] = asyncio.Queue()
+        self.rerequests = 0
+
+    def feed(self, message: MissionCount | MissionItem | MissionAck) -> None:
+        """Hand over a mission message the FC addressed to the companion."""
+        self._inbox.put_nowait(message)
+
+    async def _next(self, deadline: float) -> MissionCount | MissionItem | MissionAck | None:
+        loop = asyncio.get_running_loop()
+        remaining = deadline - loop.time()
+        if remaining <= 0:
+            return None
+        try:
+            async with asyncio.timeout(remaining):
+                return await self._inbox.get()
+        except TimeoutError:
+            return None
+
+    async def download(self, mission_type: int) -> list[MissionItem]:
+        """The FC's list of ``mission_type``, in seq order.
+
+        Raises
+        ------
+        MissionSyncError
+            On a time-out after all retries, or an error MISSION_ACK from the FC.
+        """
+        while not self._inbox.empty():  # stale answers from an earlier, abandoned transfer
+            self._inbox.get_nowait()
+        system, component = self._target()
+        count = await self._count(system, component, mission_type)
+        items = [await self._item(system, component, mission_type, seq, count) for seq in range(count)]
+        self._send(self._encoder.mission_ack(system, component, codec.MAV_MISSION_ACCEPTED, mission_type))
+        return items
+
+    async def _count(self, system: int, component: int, mission_type: int) -> int:
+        loop = asyncio.get_running_loop()
+        for _attempt in range(self._retries):
+            self._send(self._encoder.mission_request_list(system, component, mission_type))
+            deadline = loop.time() + 2 * self._item_timeout_s
+            while (message := await self._next(deadline)) is not None:
+                if isinstance(message, MissionCount) and message.mission_type == mission_type:
+                    return message.count
+                if isinstance(message, MissionAck) and message.mission_type == mission_type:
+                    raise self._error(mission_type, f"refused with MISSION_ACK {message.result}")
+            self.rerequests += 1
+        raise self._error(mission_type, f"no MISSION_COUNT after {self._retries} requests")
+
+    async def _item(self, system: int, component: int, mission_type: int, seq: int, count: int) -> MissionItem:
+        loop = asyncio.get_running_loop()
+        for _attempt in range(self._retries):
+            self._send(self._encoder.mission_request_int(system, component, seq, mission_type))
+            deadline = loop.time() + self._item_timeout_s
+            while (message := await self._next(deadline)) is not None:
+                if isinstance(message, MissionItem):
+                    if message.seq == seq and message.mission_type == mission_type:
+                        return message
+                elif isinstance(message, MissionAck) and message.mission_type == mission_type:
+                    raise self._error(mission_type, f"item {seq}: refused with MISSION_ACK {message.result}")
+            self.rerequests += 1
+        raise self._error(mission_type, f"item {seq} of {count} not received after {self._retries} requests")
+
+    @staticmethod
+    def _error(mission_type: int, reason: str) -> MissionSyncError:
+        names = {0: "mission", 1: "fence", 2: "rally"}
+        return MissionSyncError(f"{names.get(mission_type, mission_type)} download: {reason}")
