@@ -1,0 +1,718 @@
+"""MQTT bridge: vessel state, guidance internals and events as JSON, for dashboards and fleet logs.
+
+The bridge is a side channel. The control loop calls the synchronous ``publish_*`` methods, which
+only store or queue a value and return (a few microseconds, never awaiting, never raising, whether
+or not a broker is reachable). One task, :meth:`MqttBridge.run`, does all the network work with
+aiomqtt: it connects, publishes, and reconnects with exponential back-off forever.
+
+Topics (``P`` = ``{topic_prefix}/{vessel_id}``, e.g. ``nsb/boat``)
+    ``P/status``
+        ``online`` (retained, QoS 1) once connected; ``offline`` (retained, QoS 1) on a clean
+        shutdown, and as the connection's will, so the broker publishes it if the bridge dies or
+        loses its link without saying goodbye. Plain text, not JSON (as Home Assistant's
+        availability topics).
+    ``P/state``
+        The latest mapping given to :meth:`MqttBridge.publish_state`, as a JSON object, QoS 0, at
+        most ``state_rate_hz``. Values are never queued: a newer one replaces an unsent older one
+        (a stale vessel state is worth less than none).
+    ``P/internals``
+        Same for :meth:`MqttBridge.publish_internals` (guidance internals), also at most
+        ``state_rate_hz``.
+    ``P/events``
+        Every mapping given to :meth:`MqttBridge.publish_event`, in order, QoS 1, each as a JSON
+        object with two keys added: ``bridge_seq`` (1, 2, 3 ... per bridge; gaps are drops, repeats
+        are the at-least-once redelivery that QoS 1 allows) and ``bridge_unix_s`` (wall-clock time
+        the event was queued, since it may be delivered much later). Events wait in a bounded
+        buffer (``event_buffer``) while the broker is away and are delivered, in order, after it
+        returns; an event leaves the buffer only once the broker has acknowledged it (PUBACK). When
+        the buffer is full the oldest event is dropped and counted; before the next delivered event
+        the bridge publishes ``{"kind": "events_dropped", "dropped": N, "dropped_total": M}`` there.
+
+JSON is strict (RFC 8259): non-finite floats become ``null``; enums become their value; dataclasses,
+tuples, sets and numpy scalars/arrays become objects, arrays and numbers; anything else its ``str``.
+
+Errors. A bad URL or configuration raises :class:`ValueError` naming the bad part (scheme, host,
+port, a query key, a TLS file) when the config or bridge is built, i.e. at start-up. After that
+nothing raises out of :meth:`MqttBridge.run` but cancellation: broker errors are logged on each
+change of state (lost, still failing, back) and counted, and an unexpected error is logged with its
+traceback and retried like a broker error, so the MQTT side channel can never take the control loop
+down with it.
+
+Single thread. The ``publish_*`` methods must be called from the event loop's thread.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import dataclasses
+import enum
+import json
+import logging
+import math
+import numbers
+import ssl
+import time
+from collections import deque
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any, Final
+from urllib.parse import SplitResult, parse_qsl, unquote, urlsplit
+
+import aiomqtt
+
+__all__ = ["STATUS_OFFLINE", "STATUS_ONLINE", "MqttBridge", "MqttConfig", "Topics", "to_json"]
+
+_LOG = logging.getLogger(__name__)
+
+STATUS_ONLINE: Final = "online"
+STATUS_OFFLINE: Final = "offline"
+
+_DEFAULT_PORTS: Final = {"mqtt": 1883, "mqtts": 8883}
+_TOPIC_FORBIDDEN: Final = ("+", "#", "\0")
+
+
+# -------------------------------------------------------------------------------------------------
+# configuration
+# -------------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class MqttConfig:
+    """Where and how the bridge connects, and what it publishes.
+
+    Parameters
+    ----------
+    host
+        Broker host name or address.
+    port
+        Broker TCP port (1883 plain, 8883 TLS by convention).
+    username, password
+        Credentials, or ``None`` for an anonymous connection (a password needs a user name).
+    tls
+        Connect with TLS. The broker's certificate is always verified against ``ca_file`` (or the
+        system's CAs if ``None``), host name included; there is no insecure mode.
+    ca_file
+        PEM file of the CA(s) that signed the broker's certificate (TLS only).
+    cert_file, key_file
+        PEM client certificate and its key, for brokers that require one (TLS only; the key may
+        also be in ``cert_file``).
+    topic_prefix
+        First topic levels (may contain ``/``, no wildcards), e.g. ``nsb`` or ``fleet/nsb``.
+    vessel_id
+        One topic level naming this vessel.
+    state_rate_hz
+        Highest rate of ``state`` and of ``internals`` messages (each).
+    event_buffer
+        Events kept while the broker is away; when full the oldest is dropped.
+    keepalive_s
+        MQTT keep-alive: the broker declares the bridge gone (and publishes its will) after 1.5x this.
+    connect_timeout_s
+        Time-out for connecting and for each acknowledged publish.
+    reconnect_min_s, reconnect_max_s
+        Exponential back-off between connection attempts: from the minimum, doubling, capped.
+    shutdown_timeout_s
+        On cancellation, time allowed to deliver buffered events and the ``offline`` status.
+    client_id
+        MQTT client identifier; ``None`` lets the client pick a random one.
+
+    Raises
+    ------
+    ValueError
+        If a value is out of range or inconsistent; the message names the field.
+    """
+
+    host: str
+    port: int = 1883
+    username: str | None = None
+    password: str | None = field(default=None, repr=False)
+    tls: bool = False
+    ca_file: str | None = None
+    cert_file: str | None = None
+    key_file: str | None = None
+    topic_prefix: str = "nsb"
+    vessel_id: str = "boat"
+    state_rate_hz: float = 2.0
+    event_buffer: int = 1000
+    keepalive_s: int = 10
+    connect_timeout_s: float = 5.0
+    reconnect_min_s: float = 0.2
+    reconnect_max_s: float = 5.0
+    shutdown_timeout_s: float = 1.0
+    client_id: str | None = None
+
+    def __post_init__(self) -> None:  # noqa: PLR0912 (one check per field)
+        problems: list[str] = []
+        if not self.host or any(c.isspace() for c in self.host):
+            problems.append(f"host {self.host!r}: must be a non-empty host name or address")
+        if isinstance(self.port, bool) or not isinstance(self.port, int) or not 1 <= self.port <= 65535:
+            problems.append(f"port {self.port!r}: must be an integer in 1..65535")
+        if self.password is not None and self.username is None:
+            problems.append("password: given without a username")
+        if not self.tls:
+            problems.extend(
+                f"{name}: given but TLS is off (use mqtts:// or tls=True)"
+                for name in ("ca_file", "cert_file", "key_file")
+                if getattr(self, name) is not None
+            )
+        if self.key_file is not None and self.cert_file is None:
+            problems.append("key_file: given without a cert_file")
+        levels = self.topic_prefix.split("/")
+        if not self.topic_prefix or "" in levels or any(c in self.topic_prefix for c in _TOPIC_FORBIDDEN):
+            problems.append(f"topic_prefix {self.topic_prefix!r}: needs non-empty levels without '+', '#'")
+        if not self.vessel_id or any(c in self.vessel_id for c in (*_TOPIC_FORBIDDEN, "/")):
+            problems.append(f"vessel_id {self.vessel_id!r}: must be one non-empty topic level (no '/', '+', '#')")
+        for name in ("state_rate_hz", "connect_timeout_s", "reconnect_min_s", "shutdown_timeout_s"):
+            value = getattr(self, name)
+            if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
+                problems.append(f"{name} {value!r}: must be a positive number")
+        if not (isinstance(self.reconnect_max_s, int | float) and self.reconnect_max_s >= self.reconnect_min_s):
+            problems.append(f"reconnect_max_s {self.reconnect_max_s!r}: must be >= reconnect_min_s")
+        if isinstance(self.event_buffer, bool) or not isinstance(self.event_buffer, int) or self.event_buffer < 1:
+            problems.append(f"event_buffer {self.event_buffer!r}: must be an integer >= 1")
+        if isinstance(self.keepalive_s, bool) or not isinstance(self.keepalive_s, int) or self.keepalive_s < 1:
+            problems.append(f"keepalive_s {self.keepalive_s!r}: must be an integer >= 1")
+        if problems:
+            raise ValueError("MQTT config: " + "; ".join(problems))
+
+    @classmethod
+    def from_url(cls, url: str, **overrides: Any) -> MqttConfig:  # noqa: ANN401 (field values of any type)
+        """Build a config from ``mqtt://[user[:password]@]host[:port][?key=value&...]`` (``mqtts://`` for TLS).
+
+        User name and password are percent-decoded (write ``@`` as ``%40``). The default port is
+        1883 for ``mqtt`` and 8883 for ``mqtts``. Query keys set other fields: ``topic_prefix``,
+        ``vessel_id``, ``state_rate_hz``, ``event_buffer``, ``ca_file``, ``cert_file``, ``key_file``,
+        ``client_id``. Keyword ``overrides`` (any field) win over the URL.
+
+        Raises
+        ------
+        ValueError
+            Naming the bad part: scheme, host, port, path, a query key or value (the password is
+            never echoed).
+        TypeError
+            If an override is not a field of :class:`MqttConfig`.
+        """
+        parts = urlsplit(url.strip())
+        shown = _redacted(parts)
+        where = f"MQTT URL {shown!r}"
+        scheme = parts.scheme.lower()
+        if scheme not in _DEFAULT_PORTS:
+            msg = f"{where}: scheme {parts.scheme!r} is not supported (use mqtt:// or mqtts://)"
+            raise ValueError(msg)
+        if not parts.hostname:
+            msg = f"{where}: host is missing (mqtt://host:port)"
+            raise ValueError(msg)
+        try:
+            port = parts.port
+        except ValueError:
+            port_text = parts.netloc.rpartition("@")[2].rpartition("]")[2].rpartition(":")[2]
+            msg = f"{where}: port {port_text!r} is not a number in 1..65535"
+            raise ValueError(msg) from None
+        if port is not None and not 1 <= port <= 65535:
+            msg = f"{where}: port {port} is not a number in 1..65535"
+            raise ValueError(msg)
+        if parts.path not in ("", "/"):
+            msg = f"{where}: path {parts.path!r} is not supported (set the topic with ?topic_prefix=...)"
+            raise ValueError(msg)
+        if parts.fragment:
+            msg = f"{where}: fragment {parts.fragment!r} is not supported"
+            raise ValueError(msg)
+        values: dict[str, Any] = {
+            "host": parts.hostname,
+            "port": port if port is not None else _DEFAULT_PORTS[scheme],
+            "tls": scheme == "mqtts",
+            "username": unquote(parts.username) if parts.username is not None else None,
+            "password": unquote(parts.password) if parts.password is not None else None,
+        }
+        values.update(_query_values(parts.query, where))
+        known = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(overrides) - known)
+        if unknown:
+            msg = f"MqttConfig.from_url: unknown override(s) {unknown}"
+            raise TypeError(msg)
+        values.update(overrides)
+        try:
+            return cls(**values)
+        except ValueError as exc:
+            msg = f"{where}: {exc}"
+            raise ValueError(msg) from None
+
+    def ssl_context(self) -> ssl.SSLContext | None:
+        """The verified TLS context (CA, optional client certificate), or ``None`` without TLS.
+
+        Raises
+        ------
+        ValueError
+            If a certificate or key file cannot be read or used; the message names the file.
+        """
+        if not self.tls:
+            return None
+        try:
+            context = ssl.create_default_context(cafile=self.ca_file)
+        except (OSError, ssl.SSLError) as exc:
+            msg = f"MQTT config: ca_file {self.ca_file!r}: {_os_reason(exc)}"
+            raise ValueError(msg) from None
+        if self.cert_file is not None:
+            try:
+                context.load_cert_chain(self.cert_file, self.key_file)
+            except (OSError, ssl.SSLError) as exc:
+                msg = f"MQTT config: cert_file {self.cert_file!r} / key_file {self.key_file!r}: {_os_reason(exc)}"
+                raise ValueError(msg) from None
+        return context
+
+    @property
+    def address(self) -> str:
+        """``host:port`` for log lines (no credentials)."""
+        return f"[{self.host}]:{self.port}" if ":" in self.host else f"{self.host}:{self.port}"
+
+
+_QUERY_KEYS: Final = {
+    "topic_prefix": str,
+    "vessel_id": str,
+    "state_rate_hz": float,
+    "event_buffer": int,
+    "ca_file": str,
+    "cert_file": str,
+    "key_file": str,
+    "client_id": str,
+}
+
+
+def _query_values(query: str, where: str) -> dict[str, object]:
+    """Config fields set by the URL's query (``?vessel_id=b2&state_rate_hz=5``)."""
+    try:
+        pairs = parse_qsl(query, keep_blank_values=True, strict_parsing=bool(query))
+    except ValueError:
+        msg = f"{where}: query {query!r} is not key=value&key=value"
+        raise ValueError(msg) from None
+    values: dict[str, object] = {}
+    for key, text in pairs:
+        convert = _QUERY_KEYS.get(key)
+        if convert is None:
+            msg = f"{where}: query key {key!r} is not one of {', '.join(sorted(_QUERY_KEYS))}"
+            raise ValueError(msg)
+        try:
+            values[key] = convert(text)
+        except ValueError:
+            msg = f"{where}: query key {key!r}: {text!r} is not a valid {convert.__name__}"
+            raise ValueError(msg) from None
+    return values
+
+
+def _redacted(parts: SplitResult) -> str:
+    """The URL with its password replaced by ``***``, for error messages."""
+    if parts.password is None:
+        return parts.geturl()
+    user_info, _, host = parts.netloc.rpartition("@")
+    user = user_info.partition(":")[0]
+    return parts._replace(netloc=f"{user}:***@{host}").geturl()
+
+
+def _os_reason(exc: OSError | ssl.SSLError) -> str:
+    return exc.strerror or str(exc) if isinstance(exc, OSError) and not isinstance(exc, ssl.SSLError) else str(exc)
+
+
+@dataclass(frozen=True)
+class Topics:
+    """The four topics of one vessel."""
+
+    status: str
+    state: str
+    internals: str
+    events: str
+
+    @classmethod
+    def of(cls, config: MqttConfig) -> Topics:
+        """Topics ``{topic_prefix}/{vessel_id}/...`` of ``config``."""
+        base = f"{config.topic_prefix}/{config.vessel_id}"
+        return cls(f"{base}/status", f"{base}/state", f"{base}/internals", f"{base}/events")
+
+
+# -------------------------------------------------------------------------------------------------
+# strict JSON
+# -------------------------------------------------------------------------------------------------
+_MAX_DEPTH: Final = 32
+
+
+def _plain(value: object, depth: int = 0) -> object:  # noqa: PLR0911, PLR0912 (one case per kind of value)
+    """``value`` as JSON-ready Python: finite numbers or None, str, bool, lists, str-keyed dicts."""
+    if value is None or isinstance(value, bool | str):
+        return value
+    if isinstance(value, enum.Enum):
+        inner = value.value
+        return inner if isinstance(inner, str | int) and not isinstance(inner, bool) else value.name
+    if isinstance(value, int):
+        return int(value)
+    if isinstance(value, float):
+        return float(value) if math.isfinite(value) else None
+    if depth >= _MAX_DEPTH:
+        return str(value)
+    if isinstance(value, Mapping):
+        return {_key(k): _plain(v, depth + 1) for k, v in value.items()}
+    if dataclasses.is_dataclass(value) and not isinstance(value, type):
+        return {f.name: _plain(getattr(value, f.name), depth + 1) for f in dataclasses.fields(value)}
+    if isinstance(value, list | tuple):
+        return [_plain(v, depth + 1) for v in value]
+    if isinstance(value, set | frozenset):
+        items = [_plain(v, depth + 1) for v in value]
+        with contextlib.suppress(TypeError):
+            items.sort()
+        return items
+    if isinstance(value, numbers.Integral):
+        return int(value)
+    if isinstance(value, numbers.Real):
+        number = float(value)
+        return number if math.isfinite(number) else None
+    if isinstance(value, bytes | bytearray | memoryview):
+        return bytes(value).hex()
+    tolist = getattr(value, "tolist", None)  # numpy arrays and scalars, without importing numpy
+    if callable(tolist):
+        return _plain(tolist(), depth + 1)
+    return str(value)
+
+
+def _key(key: object) -> str:
+    if isinstance(key, str):
+        return key
+    if isinstance(key, enum.Enum):
+        return str(key.value) if isinstance(key.value, str | int) else key.name
+    return str(key)
+
+
+def to_json(value: object) -> bytes:
+    """Strict, compact UTF-8 JSON of ``value`` (non-finite floats as ``null``; see the module docstring)."""
+    return json.dumps(_plain(value), allow_nan=False, separators=(",", ":"), ensure_ascii=False).encode()
+
+
+# -------------------------------------------------------------------------------------------------
+# the bridge
+# -------------------------------------------------------------------------------------------------
+@dataclass
+class _Latest:
+    """A latest-value mailbox: a newer value replaces an unsent older one."""
+
+    value: dict[Any, Any] | None = None
+    wake: asyncio.Event = field(default_factory=asyncio.Event)
+    last_sent_s: float = -math.inf
+    sent: int = 0
+    replaced: int = 0
+
+    def put(self, value: dict[Any, Any]) -> None:
+        if self.value is not None:
+            self.replaced += 1
+        self.value = value
+        self.wake.set()
+
+
+class MqttBridge:
+    """Publishes vessel state, guidance internals and events to an MQTT broker (see the module docstring).
+
+    Parameters
+    ----------
+    config
+        Broker and topics.
+
+    Raises
+    ------
+    ValueError
+        If the TLS files in ``config`` cannot be loaded (naming the file).
+
+    Examples
+    --------
+    >>> bridge = MqttBridge(MqttConfig.from_url("mqtt://127.0.0.1:1883"))  # doctest: +SKIP
+    >>> async with asyncio.TaskGroup() as tg:  # doctest: +SKIP
+    ...     tg.create_task(bridge.run(), name="companion.mqtt")
+    ...     bridge.publish_state({"lat": 34.07, "lon": -118.26, "heading_rad": 1.2})
+    ...     bridge.publish_event({"kind": "target_reached", "seq": 7, "time_s": 12.5})
+    """
+
+    def __init__(self, config: MqttConfig) -> None:
+        self._config = config
+        self._ssl_context = config.ssl_context()
+        self._topics = Topics.of(config)
+        self._state = _Latest()
+        self._internals = _Latest()
+        self._events: deque[tuple[int, bytes]] = deque()
+        self._events_wake = asyncio.Event()
+        self._next_seq = 1
+        self._events_published = 0
+        self._events_dropped = 0
+        self._drops_unreported = 0
+        self._encode_failures = 0
+        self._connected = False
+        self._connections = 0
+        self._failures = 0
+        self._running = False
+
+    # -- what the control loop calls -------------------------------------------------------------
+    def publish_state(self, state: Mapping[str, object]) -> None:
+        """Offer the vessel state; sent as JSON on ``.../state`` at most ``state_rate_hz`` (latest wins, QoS 0).
+
+        Never blocks, never raises.
+        """
+        try:
+            self._state.put(dict(state))
+        except Exception:  # a side channel must not raise into the control loop
+            self._encode_failed("state")
+
+    def publish_internals(self, values: Mapping[str, object]) -> None:
+        """Offer guidance internals; sent as JSON on ``.../internals`` like :meth:`publish_state`.
+
+        Never blocks, never raises.
+        """
+        try:
+            self._internals.put(dict(values))
+        except Exception:
+            self._encode_failed("internals")
+
+    def publish_event(self, event: Mapping[str, object]) -> None:
+        """Queue an event for ``.../events`` (QoS 1, in order, kept while the broker is away).
+
+        The JSON gets ``bridge_seq`` and ``bridge_unix_s`` added. When ``event_buffer`` events are
+        waiting, the oldest is dropped and counted. Never blocks, never raises.
+        """
+        try:
+            seq = self._next_seq
+            payload = to_json({**event, "bridge_seq": seq, "bridge_unix_s": round(time.time(), 6)})
+        except Exception:
+            self._encode_failed("event")
+            return
+        self._next_seq += 1
+        if len(self._events) >= self._config.event_buffer:
+            self._events.popleft()
+            self._events_dropped += 1
+            self._drops_unreported += 1
+            if self._events_dropped == 1:
+                _LOG.warning(
+                    "MQTT event buffer full (%d events, broker %s away): dropping the oldest (counted)",
+                    self._config.event_buffer,
+                    self._config.address,
+                )
+        self._events.append((seq, payload))
+        self._events_wake.set()
+
+    # -- what an operator or a test may look at --------------------------------------------------
+    @property
+    def config(self) -> MqttConfig:
+        """The configuration."""
+        return self._config
+
+    @property
+    def topics(self) -> Topics:
+        """The topics this bridge publishes to."""
+        return self._topics
+
+    @property
+    def is_connected(self) -> bool:
+        """Whether a broker connection is up right now."""
+        return self._connected
+
+    @property
+    def connections(self) -> int:
+        """Successful connections so far (1 + reconnections)."""
+        return self._connections
+
+    @property
+    def connect_failures(self) -> int:
+        """Connection attempts or sessions that failed."""
+        return self._failures
+
+    @property
+    def events_pending(self) -> int:
+        """Events waiting for the broker's acknowledgement."""
+        return len(self._events)
+
+    @property
+    def events_published(self) -> int:
+        """Events the broker acknowledged."""
+        return self._events_published
+
+    @property
+    def events_dropped(self) -> int:
+        """Events dropped because the buffer was full."""
+        return self._events_dropped
+
+    @property
+    def states_published(self) -> int:
+        """``state`` messages sent."""
+        return self._state.sent
+
+    @property
+    def encode_failures(self) -> int:
+        """Values that could not be turned into JSON (each logged once per kind)."""
+        return self._encode_failures
+
+    # -- the task --------------------------------------------------------------------------------
+    async def run(self) -> None:
+        """Connect, publish and reconnect with exponential back-off, until cancelled.
+
+        On cancellation it spends up to ``shutdown_timeout_s`` delivering buffered events and the
+        retained ``offline`` status, disconnects cleanly and re-raises. It raises nothing else.
+
+        Raises
+        ------
+        RuntimeError
+            If this bridge is already running.
+        """
+        if self._running:
+            msg = "MqttBridge.run: already running"
+            raise RuntimeError(msg)
+        self._running = True
+        try:
+            await self._run_forever()
+        finally:
+            self._running = False
+            self._connected = False
+
+    async def _run_forever(self) -> None:
+        config = self._config
+        delay_s = config.reconnect_min_s
+        failing = False
+        while True:
+            reason = ""
+            connections_before = self._connections
+            try:
+                await self._session()
+            except* (aiomqtt.MqttError, OSError) as group:
+                reason = _reason(group)
+            except* Exception as group:
+                reason = _reason(group)
+                _LOG.error("MQTT bridge: unexpected error (retrying)", exc_info=group)
+            task = asyncio.current_task()
+            if task is not None and task.cancelling():
+                # A TaskGroup that saw errors while we were being cancelled raises the errors, not
+                # the cancellation: honour it here.
+                raise asyncio.CancelledError
+            self._failures += 1
+            if self._connections > connections_before:  # it was up, then lost
+                _LOG.warning(
+                    "MQTT connection to %s lost: %s; %d events buffered, reconnecting",
+                    config.address,
+                    reason,
+                    len(self._events),
+                )
+                delay_s = config.reconnect_min_s
+                failing = False
+            elif not failing:
+                _LOG.warning(
+                    "MQTT broker %s: cannot connect: %s; retrying with back-off up to %.1f s",
+                    config.address,
+                    reason,
+                    config.reconnect_max_s,
+                )
+                failing = True
+            else:
+                _LOG.debug("MQTT broker %s: still failing: %s", config.address, reason)
+            await asyncio.sleep(delay_s)
+            delay_s = min(delay_s * 2.0, config.reconnect_max_s)
+
+    async def _session(self) -> None:
+        config = self._config
+        client = aiomqtt.Client(
+            config.host,
+            config.port,
+            username=config.username,
+            password=config.password,
+            identifier=config.client_id,
+            will=aiomqtt.Will(self._topics.status, STATUS_OFFLINE, qos=1, retain=True),
+            tls_context=self._ssl_context,
+            keepalive=config.keepalive_s,
+            timeout=config.connect_timeout_s,
+            clean_session=True,
+            logger=logging.getLogger(__name__ + ".client"),
+        )
+        async with client:
+            self._connected = True
+            self._connections += 1
+            if self._connections == 1 and self._failures == 0:
+                _LOG.info("MQTT connected to %s, publishing under %s/", config.address, self._topics.status[:-7])
+            else:
+                _LOG.info("MQTT connected to %s (connection %d)", config.address, self._connections)
+            try:
+                await client.publish(self._topics.status, STATUS_ONLINE, qos=1, retain=True)
+                async with asyncio.TaskGroup() as tasks:
+                    tasks.create_task(self._watch(client), name="companion.mqtt.watch")
+                    tasks.create_task(self._send_events(client), name="companion.mqtt.events")
+                    tasks.create_task(
+                        self._send_latest(client, self._state, self._topics.state), name="companion.mqtt.state"
+                    )
+                    tasks.create_task(
+                        self._send_latest(client, self._internals, self._topics.internals),
+                        name="companion.mqtt.internals",
+                    )
+            except asyncio.CancelledError:
+                self._connected = False
+                await self._goodbye(client)
+                raise
+            finally:
+                self._connected = False
+
+    @staticmethod
+    async def _watch(client: aiomqtt.Client) -> None:
+        """Notice a lost connection while idle: with no subscriptions the iterator only ends by raising."""
+        async for _ in client.messages:
+            pass
+        msg = "connection closed"
+        raise aiomqtt.MqttError(msg)
+
+    async def _send_events(self, client: aiomqtt.Client) -> None:
+        while True:
+            self._events_wake.clear()
+            await self._drain_events(client)
+            await self._events_wake.wait()
+
+    async def _drain_events(self, client: aiomqtt.Client) -> None:
+        topic = self._topics.events
+        while self._drops_unreported or self._events:
+            if self._drops_unreported:
+                dropped = self._drops_unreported
+                report = {"kind": "events_dropped", "dropped": dropped, "dropped_total": self._events_dropped}
+                await client.publish(topic, to_json(report), qos=1)
+                self._drops_unreported -= dropped
+                continue
+            seq, payload = self._events[0]
+            await client.publish(topic, payload, qos=1)
+            # While we waited for PUBACK the buffer may have overflowed and dropped this very event.
+            if self._events and self._events[0][0] == seq:
+                self._events.popleft()
+            self._events_published += 1
+
+    async def _send_latest(self, client: aiomqtt.Client, slot: _Latest, topic: str) -> None:
+        loop = asyncio.get_running_loop()
+        period_s = 1.0 / self._config.state_rate_hz
+        while True:
+            slot.wake.clear()
+            if slot.value is None:
+                await slot.wake.wait()
+                continue
+            wait_s = slot.last_sent_s + period_s - loop.time()
+            if wait_s > 0.0:
+                await asyncio.sleep(wait_s)
+                continue  # take whatever is latest after the wait
+            value, slot.value = slot.value, None
+            slot.last_sent_s = loop.time()
+            await client.publish(topic, to_json(value), qos=0)
+            slot.sent += 1
+
+    async def _goodbye(self, client: aiomqtt.Client) -> None:
+        """Best effort on shutdown: deliver the buffered events, then ``offline`` (a clean disconnect sends no will)."""
+        try:
+            async with asyncio.timeout(self._config.shutdown_timeout_s):
+                await self._drain_events(client)
+                await client.publish(self._topics.status, STATUS_OFFLINE, qos=1, retain=True)
+        except (aiomqtt.MqttError, OSError, TimeoutError) as exc:
+            _LOG.warning("MQTT shutdown: %s; %d events undelivered", str(exc) or type(exc).__name__, len(self._events))
+
+    def _encode_failed(self, what: str) -> None:
+        self._encode_failures += 1
+        if self._encode_failures == 1:
+            _LOG.exception("MQTT %s could not be encoded as JSON (dropped; further failures counted)", what)
+
+
+def _reason(group: BaseExceptionGroup[BaseException]) -> str:
+    """A one-line reason from the first leaf exception of ``group``."""
+    exc: BaseException = group
+    while isinstance(exc, BaseExceptionGroup):
+        exc = exc.exceptions[0]
+    text = str(exc)
+    if isinstance(exc, aiomqtt.MqttError) and exc.__cause__ is not None:
+        text = f"{text} ({exc.__cause__})"
+    return text or type(exc).__name__
