@@ -1,0 +1,224 @@
+"""3-DOF manoeuvring model of a surface vessel (surge, sway, yaw), in plain Python floats.
+
+Notation (Fossen)
+-----------------
+``eta = (north_m, east_m, psi_rad)``
+    Position of the centre of gravity in the local NED frame and heading ``psi`` (0 = north, positive
+    clockwise seen from above, i.e. bow to starboard).
+``nu = (u, v, r)``
+    Body-frame surge and sway speed of the hull *relative to the water* (m/s) and yaw rate (rad/s).
+    Over ground the hull moves with ``nu + R(psi)^T v_c`` where ``v_c`` is the (uniform, constant) current.
+``tau``
+    Forces and moment of the thrusters, the rudder and the wind in body axes (N, N, N m).
+
+Model
+-----
+``eta_dot = R(psi) nu + v_c`` and ``M nu_dot + C(nu) nu + D(nu) nu = tau`` with
+
+* ``M = diag(m - X_udot, m - Y_vdot, I_z - N_rdot)`` (rigid body at the CG plus added mass);
+* ``C(nu) nu`` = rigid-body Coriolis-centripetal ``(-m r v, m r u, 0)`` plus the added-mass terms
+  ``(Y_vdot v r, -X_udot u r, (X_udot - Y_vdot) u v)``; the last one is the destabilising Munk moment.
+  Writing the model in the water-relative ``nu`` is exact for an irrotational constant current because the
+  rigid-body Coriolis matrix is parametrised independently of the linear velocity (Fossen 2011, Prop. 8.1);
+* ``D(nu) nu``: linear plus quadratic damping, sway and yaw linear terms grow with ``|u|``
+  (see :class:`params.vessels.VesselProfile`);
+* thrusters: ``X = T_l + T_r``, ``N = (b / 2) (T_l - T_r)`` (more left thrust: bow to starboard);
+* rudder at ``x_R`` (aft, negative) sees the local flow ``(u, v + x_R r)``; the flat-plate normal force
+  ``0.5 rho A_R C_L U_R^2 sin(alpha_e)`` with ``alpha_e`` the angle between the flow and the rudder (rudder
+  angle minus inflow angle) is split into surge drag, sway force and yaw moment ``x_R Y_R``. A positive
+  rudder angle (trailing edge to starboard) pushes the stern to port: bow to starboard. For small angles and
+  no sideslip this is the seed paper's ``alpha u^2 sin(delta) cos(delta)`` term;
+* wind (Fossen's simplified loads): with ``a`` the air velocity relative to the hull in body axes,
+  ``X = 0.5 rho_a c_x A_F |a| a_x``, ``Y = 0.5 rho_a c_y A_L |a| a_y``,
+  ``N = -rho_a c_n A_L L a_x a_y`` (``c_n sin(2 gamma)`` written without trigonometry).
+
+The input vector ``u`` of :func:`derivatives` is
+``(thrust_left_n, thrust_right_n, rudder_rad, wind_north_m_s, wind_east_m_s, current_north_m_s,
+current_east_m_s)``: wind is the velocity of the air (towards where it blows), current that of the water.
+"""
+
+from __future__ import annotations
+
+from math import cos, sin, sqrt
+from typing import NamedTuple
+
+from params.vessels import VesselProfile
+
+__all__ = ["ModelParams", "State", "derivatives", "model_params", "step_rk4"]
+
+State = tuple[float, float, float, float, float, float]
+"""``(north_m, east_m, psi_rad, u_m_s, v_m_s, r_rad_s)``; ``u`` and ``v`` relative to the water."""
+
+Inputs = tuple[float, float, float, float, float, float, float]
+
+
+class ModelParams(NamedTuple):
+    """Precomputed constants of :func:`derivatives` (a tuple, so the hot path unpacks it in one go)."""
+
+    m11_kg: float
+    m22_kg: float
+    m33_kg_m2: float
+    coriolis_vr_kg: float  # m - Y_vdot
+    coriolis_ur_kg: float  # m - X_udot
+    munk_kg: float  # X_udot - Y_vdot
+    x_u: float
+    x_uu: float
+    y_v: float
+    y_vu: float
+    y_vv: float
+    n_r: float
+    n_ru: float
+    n_rr: float
+    half_spacing_m: float
+    rudder_x_m: float
+    rudder_gain: float  # 0.5 rho A_R C_L
+    wind_x_gain: float  # 0.5 rho_a c_x A_F
+    wind_y_gain: float  # 0.5 rho_a c_y A_L
+    wind_n_gain: float  # rho_a c_n A_L L
+
+
+def model_params(profile: VesselProfile) -> ModelParams:
+    """The constants of the model for ``profile``."""
+    p = profile
+    return ModelParams(
+        m11_kg=p.mass_kg - p.added_mass_surge_kg,
+        m22_kg=p.mass_kg - p.added_mass_sway_kg,
+        m33_kg_m2=p.yaw_inertia_kg_m2 - p.added_mass_yaw_kg_m2,
+        coriolis_vr_kg=p.mass_kg - p.added_mass_sway_kg,
+        coriolis_ur_kg=p.mass_kg - p.added_mass_surge_kg,
+        munk_kg=p.added_mass_surge_kg - p.added_mass_sway_kg,
+        x_u=p.surge_damping_n_s_m,
+        x_uu=p.surge_damping_quadratic_n_s2_m2,
+        y_v=p.sway_damping_n_s_m,
+        y_vu=p.sway_damping_per_speed_n_s2_m2,
+        y_vv=p.sway_damping_quadratic_n_s2_m2,
+        n_r=p.yaw_damping_n_m_s,
+        n_ru=p.yaw_damping_per_speed_n_s2,
+        n_rr=p.yaw_damping_quadratic_n_m_s2,
+        half_spacing_m=0.5 * p.thruster_spacing_m,
+        rudder_x_m=p.rudder_x_m,
+        rudder_gain=0.5 * p.water_density_kg_m3 * p.rudder_area_m2 * p.rudder_lift_slope_per_rad,
+        wind_x_gain=0.5 * p.air_density_kg_m3 * p.wind_cx * p.wind_area_frontal_m2,
+        wind_y_gain=0.5 * p.air_density_kg_m3 * p.wind_cy * p.wind_area_lateral_m2,
+        wind_n_gain=p.air_density_kg_m3 * p.wind_cn * p.wind_area_lateral_m2 * p.length_m,
+    )
+
+
+def derivatives(t: float, x: State, u: Inputs, params: ModelParams) -> State:
+    """Time derivative of the state (python-control ``updfcn`` shape).
+
+    Parameters
+    ----------
+    t : float
+        Time in seconds (unused: the model is time invariant; kept for the standard signature).
+    x : State
+        ``(north_m, east_m, psi_rad, u_m_s, v_m_s, r_rad_s)``, ``u`` and ``v`` relative to the water.
+    u : tuple of float
+        ``(thrust_left_n, thrust_right_n, rudder_rad, wind_north_m_s, wind_east_m_s, current_north_m_s,
+        current_east_m_s)``.
+    params : ModelParams
+        From :func:`model_params`.
+
+    Returns
+    -------
+    State
+        ``(north_dot, east_dot, psi_dot, u_dot, v_dot, r_dot)``.
+    """
+    del t
+    _, _, psi, ur, vr, r = x
+    thrust_l, thrust_r, delta, wind_n, wind_e, cur_n, cur_e = u
+    (
+        m11,
+        m22,
+        m33,
+        c_vr,
+        c_ur,
+        munk,
+        x_u,
+        x_uu,
+        y_v,
+        y_vu,
+        y_vv,
+        n_r,
+        n_ru,
+        n_rr,
+        half_b,
+        x_rud,
+        k_rud,
+        k_wx,
+        k_wy,
+        k_wn,
+    ) = params
+    c = cos(psi)
+    s = sin(psi)
+
+    # Rudder: flat-plate normal force from the local flow at the rudder.
+    fx = thrust_l + thrust_r
+    fy = 0.0
+    fn = half_b * (thrust_l - thrust_r)
+    if k_rud != 0.0:
+        v_rud = vr + x_rud * r
+        sd = sin(delta)
+        cd = cos(delta)
+        normal = -k_rud * sqrt(ur * ur + v_rud * v_rud) * (ur * sd + v_rud * cd)
+        fx += normal * sd
+        y_rud = normal * cd
+        fy += y_rud
+        fn += x_rud * y_rud
+
+    # Wind on the projected areas, from the air velocity relative to the moving hull.
+    if wind_n != 0.0 or wind_e != 0.0:
+        air_x = c * (wind_n - cur_n) + s * (wind_e - cur_e) - ur
+        air_y = -s * (wind_n - cur_n) + c * (wind_e - cur_e) - vr
+        air = sqrt(air_x * air_x + air_y * air_y)
+        fx += k_wx * air * air_x
+        fy += k_wy * air * air_y
+        fn -= k_wn * air_x * air_y
+
+    abs_u = abs(ur)
+    u_dot = (fx + c_vr * vr * r + (x_u + x_uu * abs_u) * ur) / m11
+    v_dot = (fy - c_ur * ur * r + (y_v + y_vu * abs_u + y_vv * abs(vr)) * vr) / m22
+    r_dot = (fn - munk * ur * vr + (n_r + n_ru * abs_u + n_rr * abs(r)) * r) / m33
+    return (c * ur - s * vr + cur_n, s * ur + c * vr + cur_e, r, u_dot, v_dot, r_dot)
+
+
+def step_rk4(t: float, x: State, u: Inputs, dt: float, params: ModelParams) -> State:
+    """One classical Runge-Kutta step of :func:`derivatives` with the input held over the step."""
+    h = 0.5 * dt
+    k1 = derivatives(t, x, u, params)
+    x2 = (
+        x[0] + h * k1[0],
+        x[1] + h * k1[1],
+        x[2] + h * k1[2],
+        x[3] + h * k1[3],
+        x[4] + h * k1[4],
+        x[5] + h * k1[5],
+    )
+    k2 = derivatives(t + h, x2, u, params)
+    x3 = (
+        x[0] + h * k2[0],
+        x[1] + h * k2[1],
+        x[2] + h * k2[2],
+        x[3] + h * k2[3],
+        x[4] + h * k2[4],
+        x[5] + h * k2[5],
+    )
+    k3 = derivatives(t + h, x3, u, params)
+    x4 = (
+        x[0] + dt * k3[0],
+        x[1] + dt * k3[1],
+        x[2] + dt * k3[2],
+        x[3] + dt * k3[3],
+        x[4] + dt * k3[4],
+        x[5] + dt * k3[5],
+    )
+    k4 = derivatives(t + dt, x4, u, params)
+    w = dt / 6.0
+    return (
+        x[0] + w * (k1[0] + 2.0 * (k2[0] + k3[0]) + k4[0]),
+        x[1] + w * (k1[1] + 2.0 * (k2[1] + k3[1]) + k4[1]),
+        x[2] + w * (k1[2] + 2.0 * (k2[2] + k3[2]) + k4[2]),
+        x[3] + w * (k1[3] + 2.0 * (k2[3] + k3[3]) + k4[3]),
+        x[4] + w * (k1[4] + 2.0 * (k2[4] + k3[4]) + k4[4]),
+        x[5] + w * (k1[5] + 2.0 * (k2[5] + k3[5]) + k4[5]),
+    )

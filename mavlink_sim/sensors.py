@@ -1,0 +1,216 @@
+"""Sensors of the boat as a flight controller sees them (u-blox-class GPS, MEMS compass and gyro).
+
+Figures from VESSEL.md:
+
+* GPS (default 1 Hz): a slowly varying position error per axis (first-order Gauss-Markov, sigma 1.6 m,
+  time constant 90 s) plus 0.4 m white noise per axis (about 2 m CEP); velocity noise 0.07 m/s per axis
+  (about 0.1 m/s on the speed over ground); course over ground from the noisy velocity (meaningless below
+  about 0.3 m/s, as on a real receiver).
+* Compass (default 32 Hz): 0.5 deg white noise, a constant bias of 1 deg (sign from the seed) and a
+  heading-dependent deviation of 1.5 deg amplitude (one cycle per turn, phase from the seed). The sensor
+  measures magnetic heading (true minus the declination, 12 deg east at Echo Park Lake); the published value
+  is corrected back to *true* heading, as ArduPilot does with its declination parameter.
+* Rate gyro (default 120 Hz): white noise of 0.05 deg/s/sqrt(Hz) over the sensor's bandwidth (rate / 2)
+  and a turn-on bias of a few tenths of a deg/s (normal, sigma 0.3 deg/s).
+* Fused estimate (what GLOBAL_POSITION_INT / LOCAL_POSITION_NED / ATTITUDE carry): truth plus the *same*
+  slowly varying GPS error (clipped to 3 sigma, so bounded), smooth; velocity with a small slowly varying
+  error; heading with the compass's bias and deviation and a little slow noise; yaw rate with a small
+  residual gyro bias (the estimator removes most of the turn-on bias).
+
+Every call advances that sensor's own noise process to ``truth.t_s``; the slowly varying position error is
+shared by :meth:`Sensors.gps` and :meth:`Sensors.fused`. Random numbers come from
+``numpy.random.default_rng(seed)``: the same seed and call sequence give the same readings.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from mavlink_sim.boat import Truth, wrap_to_pi
+from mavlink_sim.world import SensorRates
+
+__all__ = [
+    "DECLINATION_ECHO_PARK_RAD",
+    "Estimate",
+    "GpsFix",
+    "NoiseFigures",
+    "Sensors",
+]
+
+DECLINATION_ECHO_PARK_RAD = math.radians(12.0)
+_DEG = math.pi / 180.0
+
+
+@dataclass(frozen=True, slots=True)
+class NoiseFigures:
+    """Noise levels of the sensors (SI units; defaults from VESSEL.md)."""
+
+    gps_slow_sigma_m: float = 1.6
+    gps_slow_tau_s: float = 90.0
+    gps_white_sigma_m: float = 0.4
+    gps_velocity_sigma_m_s: float = 0.07
+    compass_white_sigma_rad: float = 0.5 * _DEG
+    compass_bias_rad: float = 1.0 * _DEG
+    compass_deviation_rad: float = 1.5 * _DEG
+    gyro_density_rad_s_sqrt_hz: float = 0.05 * _DEG
+    gyro_bias_sigma_rad_s: float = 0.3 * _DEG
+    fused_velocity_sigma_m_s: float = 0.03
+    fused_velocity_tau_s: float = 2.0
+    fused_heading_sigma_rad: float = 0.3 * _DEG
+    fused_heading_tau_s: float = 20.0
+    fused_yaw_rate_bias_rad_s: float = 0.05 * _DEG
+    fused_error_bound_sigmas: float = 3.0
+
+
+@dataclass(frozen=True, slots=True)
+class GpsFix:
+    """One GPS reading in the local frame (``fix_type`` as GPS_FIX_TYPE: 3 = 3D fix)."""
+
+    north_m: float
+    east_m: float
+    velocity_north_m_s: float
+    velocity_east_m_s: float
+    speed_m_s: float
+    course_rad: float
+    fix_type: int
+    eph_m: float
+    satellites: int
+
+
+@dataclass(frozen=True, slots=True)
+class Estimate:
+    """The flight controller's fused estimate (heading true, (-pi, pi])."""
+
+    north_m: float
+    east_m: float
+    velocity_north_m_s: float
+    velocity_east_m_s: float
+    heading_rad: float
+    yaw_rate_rad_s: float
+
+
+class _Markov:
+    """A first-order Gauss-Markov process advanced to an absolute time (variable step)."""
+
+    def __init__(self, sigma: float, tau_s: float, rng: np.random.Generator) -> None:
+        self.sigma = sigma
+        self.tau_s = tau_s
+        self.rng = rng
+        self.value = sigma * float(rng.standard_normal())
+        self.t_s: float | None = None
+
+    def at(self, t_s: float) -> float:
+        if self.t_s is None:
+            self.t_s = t_s
+        elif t_s > self.t_s:
+            a = math.exp(-(t_s - self.t_s) / self.tau_s)
+            self.value = a * self.value + self.sigma * math.sqrt(1.0 - a * a) * float(self.rng.standard_normal())
+            self.t_s = t_s
+        return self.value
+
+
+class Sensors:
+    """Noisy readings of the truth.
+
+    Parameters
+    ----------
+    rates : SensorRates
+        Rates of the GPS, compass and gyro (the gyro's bandwidth sets its per-sample noise).
+    seed : int
+        Seed of every noise process.
+    declination_rad : float
+        Magnetic declination (east positive) applied to the compass.
+    noise : NoiseFigures
+        Noise levels.
+    """
+
+    def __init__(
+        self,
+        rates: SensorRates,
+        seed: int,
+        declination_rad: float = DECLINATION_ECHO_PARK_RAD,
+        noise: NoiseFigures | None = None,
+    ) -> None:
+        self.rates = rates
+        self.declination_rad = declination_rad
+        self.noise = noise or NoiseFigures()
+        n = self.noise
+        root = np.random.SeedSequence(seed)
+        gps_rng, fused_rng, compass_rng, gyro_rng, slow_rng = (np.random.default_rng(s) for s in root.spawn(5))
+        self._gps_rng = gps_rng
+        self._compass_rng = compass_rng
+        self._gyro_rng = gyro_rng
+        self._slow_north = _Markov(n.gps_slow_sigma_m, n.gps_slow_tau_s, slow_rng)
+        self._slow_east = _Markov(n.gps_slow_sigma_m, n.gps_slow_tau_s, slow_rng)
+        self._fused_vn = _Markov(n.fused_velocity_sigma_m_s, n.fused_velocity_tau_s, fused_rng)
+        self._fused_ve = _Markov(n.fused_velocity_sigma_m_s, n.fused_velocity_tau_s, fused_rng)
+        self._fused_heading = _Markov(n.fused_heading_sigma_rad, n.fused_heading_tau_s, fused_rng)
+        self.compass_bias_rad = n.compass_bias_rad * (1.0 if compass_rng.random() < 0.5 else -1.0)
+        self.compass_deviation_phase_rad = float(compass_rng.uniform(0.0, math.tau))
+        self.gyro_bias_rad_s = n.gyro_bias_sigma_rad_s * float(gyro_rng.standard_normal())
+        self.fused_yaw_rate_bias_rad_s = n.fused_yaw_rate_bias_rad_s * (1.0 if gyro_rng.random() < 0.5 else -1.0)
+        self._gyro_sigma = n.gyro_density_rad_s_sqrt_hz * math.sqrt(0.5 * rates.gyro_hz)
+
+    def slow_position_error_m(self, t_s: float) -> tuple[float, float]:
+        """The shared slowly varying position error (north, east) at ``t_s``, bounded."""
+        bound = self.noise.fused_error_bound_sigmas * self.noise.gps_slow_sigma_m
+        en = max(-bound, min(bound, self._slow_north.at(t_s)))
+        ee = max(-bound, min(bound, self._slow_east.at(t_s)))
+        return en, ee
+
+    def gps(self, truth: Truth) -> GpsFix:
+        """One GPS fix of ``truth``."""
+        n = self.noise
+        rng = self._gps_rng
+        en, ee = self.slow_position_error_m(truth.t_s)
+        white = rng.standard_normal(4).tolist()
+        vn = truth.velocity_north_m_s + n.gps_velocity_sigma_m_s * white[2]
+        ve = truth.velocity_east_m_s + n.gps_velocity_sigma_m_s * white[3]
+        return GpsFix(
+            north_m=truth.north_m + en + n.gps_white_sigma_m * white[0],
+            east_m=truth.east_m + ee + n.gps_white_sigma_m * white[1],
+            velocity_north_m_s=vn,
+            velocity_east_m_s=ve,
+            speed_m_s=math.hypot(vn, ve),
+            course_rad=math.atan2(ve, vn),
+            fix_type=3,
+            eph_m=math.hypot(n.gps_slow_sigma_m, n.gps_white_sigma_m) * math.sqrt(2.0),
+            satellites=12,
+        )
+
+    def _deviation(self, magnetic_rad: float) -> float:
+        return self.noise.compass_deviation_rad * math.sin(magnetic_rad + self.compass_deviation_phase_rad)
+
+    def compass(self, truth: Truth) -> float:
+        """Heading (true, (-pi, pi]) from the magnetometer: noise, bias and deviation, declination applied."""
+        magnetic = truth.heading_rad - self.declination_rad
+        reading = (
+            magnetic
+            + self.compass_bias_rad
+            + self._deviation(magnetic)
+            + self.noise.compass_white_sigma_rad * float(self._compass_rng.standard_normal())
+        )
+        return wrap_to_pi(reading + self.declination_rad)
+
+    def gyro(self, truth: Truth) -> float:
+        """Yaw rate (rad/s, + bow to starboard) from the rate gyro: turn-on bias plus white noise."""
+        return truth.r_rad_s + self.gyro_bias_rad_s + self._gyro_sigma * float(self._gyro_rng.standard_normal())
+
+    def fused(self, truth: Truth) -> Estimate:
+        """The flight controller's fused estimate of ``truth`` (smooth, bounded slowly varying error)."""
+        en, ee = self.slow_position_error_m(truth.t_s)
+        magnetic = truth.heading_rad - self.declination_rad
+        heading = (
+            truth.heading_rad + self.compass_bias_rad + self._deviation(magnetic) + self._fused_heading.at(truth.t_s)
+        )
+        return Estimate(
+            north_m=truth.north_m + en,
+            east_m=truth.east_m + ee,
+            velocity_north_m_s=truth.velocity_north_m_s + self._fused_vn.at(truth.t_s),
+            velocity_east_m_s=truth.velocity_east_m_s + self._fused_ve.at(truth.t_s),
+            heading_rad=wrap_to_pi(heading),
+            yaw_rate_rad_s=truth.r_rad_s + self.fused_yaw_rate_bias_rad_s,
+        )

@@ -1,0 +1,531 @@
+"""The simulator's world: what the boat can hit, weather, sensors, from a ``world.toml`` file.
+
+File format (see ``mavlink_sim/scenarios/echo_park/world.toml``)::
+
+    [origin]    lat, lon (degrees)                                         required
+    [vessel]    profile (a name in params.vessels), start = {north, east, heading_deg}   required
+    [shore]     points = [[north, east], ...]  inclusion polygon           optional (open water)
+    [[obstacle]] name, shape = "circle": north, east, radius
+                 name, shape = "polygon": points = [[north, east], ...]    optional, any number
+    [wind]      mean_speed, gust_speed (m/s), from_deg                     optional (calm)
+    [current]   speed (m/s), to_deg                                        optional (none)
+    [sensors]   gps_rate_hz, compass_rate_hz, gyro_rate_hz                 optional (1, 32, 120)
+    [run]       seed                                                       optional (0)
+
+Inside a table every key is required and unknown keys are refused (a typo never passes silently).
+Coordinates are metres north/east of the origin. Any problem raises :class:`WorldError` with the message
+``"<file>: <key>: <reason>"``.
+
+Geometry: :func:`clearance_m` is the signed distance of a point to the nearest true shape (negative inside
+an obstacle or outside the shore); :func:`hull_gap` is the distance between the hull footprint (the
+``length x beam`` rectangle at the CG, rotated with the heading) and the nearest shape, 0 when they touch.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+from params.vessels import VESSELS
+
+__all__ = [
+    "CircleObstacle",
+    "Current",
+    "HullPose",
+    "Obstacle",
+    "PolygonObstacle",
+    "SensorRates",
+    "Wind",
+    "World",
+    "WorldError",
+    "clearance_m",
+    "hull_corners",
+    "hull_gap",
+    "load_world",
+    "point_in_polygon",
+]
+
+Point = tuple[float, float]
+SHORE_NAME = "shore"
+
+
+class WorldError(ValueError):
+    """A bad ``world.toml``; ``str()`` is ``"<file>: <key>: <reason>"``."""
+
+    def __init__(self, path: str, key: str, reason: str) -> None:
+        super().__init__(f"{path}: {key}: {reason}")
+        self.path = path
+        self.key = key
+        self.reason = reason
+
+
+@dataclass(frozen=True, slots=True)
+class CircleObstacle:
+    """A round obstacle (island, fountain)."""
+
+    name: str
+    north_m: float
+    east_m: float
+    radius_m: float
+
+
+@dataclass(frozen=True, slots=True)
+class PolygonObstacle:
+    """A polygonal obstacle (dock); vertices ``(north_m, east_m)`` in order."""
+
+    name: str
+    points: tuple[Point, ...]
+
+
+Obstacle = CircleObstacle | PolygonObstacle
+
+
+@dataclass(frozen=True, slots=True)
+class Wind:
+    """Mean wind speed, typical peak gust and the mean direction it blows from (true)."""
+
+    mean_speed_m_s: float = 0.0
+    gust_speed_m_s: float = 0.0
+    from_rad: float = 0.0
+
+
+@dataclass(frozen=True, slots=True)
+class Current:
+    """Uniform current: speed and the direction the water flows towards (true)."""
+
+    speed_m_s: float = 0.0
+    to_rad: float = 0.0
+
+
+@dataclass(frozen=True, slots=True)
+class SensorRates:
+    """Sensor update rates."""
+
+    gps_hz: float = 1.0
+    compass_hz: float = 32.0
+    gyro_hz: float = 120.0
+
+
+@dataclass(frozen=True, slots=True)
+class World:
+    """Everything the simulator knows and the boat does not."""
+
+    path: str
+    origin_lat_deg: float
+    origin_lon_deg: float
+    vessel_profile: str
+    start_north_m: float
+    start_east_m: float
+    start_heading_rad: float
+    shore: tuple[Point, ...] = ()
+    obstacles: tuple[Obstacle, ...] = ()
+    wind: Wind = Wind()
+    current: Current = Current()
+    sensors: SensorRates = SensorRates()
+    seed: int = 0
+
+
+# ----------------------------------------------------------------------------------------------- geometry
+
+
+def point_in_polygon(north: float, east: float, points: Sequence[Point]) -> bool:
+    """Whether the point is inside the polygon (even-odd rule)."""
+    inside = False
+    n = len(points)
+    j = n - 1
+    for i in range(n):
+        ni, ei = points[i]
+        nj, ej = points[j]
+        if (ei > east) != (ej > east):
+            cross_n = ni + (east - ei) * (nj - ni) / (ej - ei)
+            if north < cross_n:
+                inside = not inside
+        j = i
+    return inside
+
+
+def _segment_distance(p: Point, a: Point, b: Point) -> float:
+    pn, pe = p
+    an, ae = a
+    dn = b[0] - an
+    de = b[1] - ae
+    length2 = dn * dn + de * de
+    t = 0.0 if length2 == 0.0 else max(0.0, min(1.0, ((pn - an) * dn + (pe - ae) * de) / length2))
+    return math.hypot(pn - (an + t * dn), pe - (ae + t * de))
+
+
+def _boundary_distance(p: Point, points: Sequence[Point]) -> float:
+    return min(_segment_distance(p, points[i - 1], points[i]) for i in range(len(points)))
+
+
+def _orient(a: Point, b: Point, c: Point) -> float:
+    return (b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0])
+
+
+def _on_segment(p: Point, q: Point, r: Point) -> bool:
+    return min(p[0], q[0]) <= r[0] <= max(p[0], q[0]) and min(p[1], q[1]) <= r[1] <= max(p[1], q[1])
+
+
+def _segments_cross(a: Point, b: Point, c: Point, d: Point) -> bool:
+    """Whether the closed segments ab and cd intersect."""
+    o1 = _orient(a, b, c)
+    o2 = _orient(a, b, d)
+    o3 = _orient(c, d, a)
+    o4 = _orient(c, d, b)
+    if o1 * o2 < 0.0 and o3 * o4 < 0.0:
+        return True
+    return (
+        (o1 == 0.0 and _on_segment(a, b, c))
+        or (o2 == 0.0 and _on_segment(a, b, d))
+        or (o3 == 0.0 and _on_segment(c, d, a))
+        or (o4 == 0.0 and _on_segment(c, d, b))
+    )
+
+
+def clearance_m(world: World, north_m: float, east_m: float) -> float:
+    """Signed distance from the point to the nearest true obstacle or the shore (negative inside one).
+
+    ``math.inf`` in open water without shapes.
+    """
+    best = math.inf
+    p = (north_m, east_m)
+    for obstacle in world.obstacles:
+        if isinstance(obstacle, CircleObstacle):
+            d = math.hypot(north_m - obstacle.north_m, east_m - obstacle.east_m) - obstacle.radius_m
+        else:
+            d = _boundary_distance(p, obstacle.points)
+            if point_in_polygon(north_m, east_m, obstacle.points):
+                d = -d
+        best = min(best, d)
+    if world.shore:
+        d = _boundary_distance(p, world.shore)
+        if not point_in_polygon(north_m, east_m, world.shore):
+            d = -d
+        best = min(best, d)
+    return best
+
+
+@dataclass(frozen=True, slots=True)
+class HullPose:
+    """The hull footprint: a ``length_m x beam_m`` rectangle centred on the CG, rotated with the heading."""
+
+    north_m: float
+    east_m: float
+    heading_rad: float
+    length_m: float
+    beam_m: float
+
+    def corners(self) -> tuple[Point, ...]:
+        """The four corners (bow-starboard, stern-starboard, stern-port, bow-port)."""
+        c = math.cos(self.heading_rad)
+        s = math.sin(self.heading_rad)
+        hl = 0.5 * self.length_m
+        hb = 0.5 * self.beam_m
+        return tuple(
+            (self.north_m + c * x - s * y, self.east_m + s * x + c * y)
+            for x, y in ((hl, hb), (-hl, hb), (-hl, -hb), (hl, -hb))
+        )
+
+    def distance_m(self, north_m: float, east_m: float) -> float:
+        """Distance from a point to the footprint (0 inside)."""
+        c = math.cos(self.heading_rad)
+        s = math.sin(self.heading_rad)
+        dn = north_m - self.north_m
+        de = east_m - self.east_m
+        qx = abs(c * dn + s * de) - 0.5 * self.length_m
+        qy = abs(-s * dn + c * de) - 0.5 * self.beam_m
+        return math.hypot(max(qx, 0.0), max(qy, 0.0))
+
+
+def hull_corners(
+    north_m: float, east_m: float, heading_rad: float, *, length_m: float, beam_m: float
+) -> tuple[Point, ...]:
+    """The four corners of the hull footprint (bow-starboard, stern-starboard, stern-port, bow-port)."""
+    return HullPose(north_m, east_m, heading_rad, length_m, beam_m).corners()
+
+
+def _hull_polygon_gap(hull: HullPose, corners: tuple[Point, ...], points: Sequence[Point]) -> float:
+    """Distance between the footprint and a polygon's boundary (0 when their edges touch or cross)."""
+    for i in range(len(points)):
+        a = points[i - 1]
+        b = points[i]
+        for j in range(4):
+            if _segments_cross(a, b, corners[j - 1], corners[j]):
+                return 0.0
+    from_vertices = min(hull.distance_m(pn, pe) for pn, pe in points)
+    from_corners = min(_boundary_distance(c, points) for c in corners)
+    return min(from_vertices, from_corners)
+
+
+def hull_gap(
+    world: World, north_m: float, east_m: float, heading_rad: float, *, length_m: float, beam_m: float
+) -> tuple[float, str | None]:
+    """Distance between the hull footprint and the nearest true shape, and that shape's name.
+
+    Returns
+    -------
+    gap_m : float
+        0 when the footprint touches or overlaps an obstacle or leaves the shore; ``math.inf`` when the
+        world has no shapes.
+    name : str or None
+        The nearest (or touched) obstacle's name, ``"shore"``, or None without shapes.
+    """
+    hull = HullPose(north_m, east_m, heading_rad, length_m, beam_m)
+    corners = hull.corners()
+    best = math.inf
+    best_name: str | None = None
+    for obstacle in world.obstacles:
+        if isinstance(obstacle, CircleObstacle):
+            gap = max(0.0, hull.distance_m(obstacle.north_m, obstacle.east_m) - obstacle.radius_m)
+        else:
+            gap = _hull_polygon_gap(hull, corners, obstacle.points)
+            if gap > 0.0 and point_in_polygon(corners[0][0], corners[0][1], obstacle.points):
+                gap = 0.0  # the hull lies inside the polygon
+        if gap < best:
+            best, best_name = gap, obstacle.name
+        if best == 0.0:
+            return 0.0, best_name
+    if world.shore:
+        gap = _hull_polygon_gap(hull, corners, world.shore)
+        if gap > 0.0 and not point_in_polygon(corners[0][0], corners[0][1], world.shore):
+            gap = 0.0  # the hull lies outside the shore
+        if gap < best:
+            best, best_name = gap, SHORE_NAME
+    return best, best_name
+
+
+# ------------------------------------------------------------------------------------------------ loading
+
+_TOP_KEYS = {"origin", "vessel", "shore", "obstacle", "wind", "current", "sensors", "run"}
+
+
+class _Reader:
+    """Typed access to one TOML table with errors naming the file and the dotted key."""
+
+    def __init__(self, path: str, table: Mapping[str, object], prefix: str) -> None:
+        self.path = path
+        self.table = table
+        self.prefix = prefix
+
+    def key(self, name: str) -> str:
+        return f"{self.prefix}.{name}" if self.prefix else name
+
+    def error(self, name: str, reason: str) -> WorldError:
+        return WorldError(self.path, self.key(name), reason)
+
+    def only(self, allowed: set[str]) -> None:
+        for name in self.table:
+            if name not in allowed:
+                raise self.error(name, f"unknown key (expected one of: {', '.join(sorted(allowed))})")
+
+    def raw(self, name: str) -> object:
+        if name not in self.table:
+            raise self.error(name, "missing key")
+        return self.table[name]
+
+    def number(self, name: str, minimum: float | None = None, maximum: float | None = None) -> float:
+        value = self.raw(name)
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise self.error(name, f"expected a number, got {type(value).__name__} {value!r}")
+        number = float(value)
+        if not math.isfinite(number):
+            raise self.error(name, f"expected a finite number, got {number!r}")
+        if minimum is not None and number < minimum:
+            raise self.error(name, f"{number:g} is below the minimum {minimum:g}")
+        if maximum is not None and number > maximum:
+            raise self.error(name, f"{number:g} is above the maximum {maximum:g}")
+        return number
+
+    def positive(self, name: str) -> float:
+        number = self.number(name)
+        if number <= 0.0:
+            raise self.error(name, f"must be positive, got {number:g}")
+        return number
+
+    def string(self, name: str) -> str:
+        value = self.raw(name)
+        if not isinstance(value, str) or not value:
+            raise self.error(name, f"expected a non-empty string, got {value!r}")
+        return value
+
+    def integer(self, name: str) -> int:
+        value = self.raw(name)
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise self.error(name, f"expected an integer, got {value!r}")
+        if value < 0:
+            raise self.error(name, f"must be >= 0, got {value}")
+        return value
+
+    def sub(self, name: str) -> _Reader:
+        value = self.raw(name)
+        if not isinstance(value, Mapping):
+            raise self.error(name, f"expected a table, got {type(value).__name__}")
+        return _Reader(self.path, value, self.key(name))
+
+    def polygon(self, name: str) -> tuple[Point, ...]:
+        value = self.raw(name)
+        if not isinstance(value, list):
+            raise self.error(name, f"expected a list of [north, east] pairs, got {type(value).__name__}")
+        points: list[Point] = []
+        for i, item in enumerate(value):
+            ok = (
+                isinstance(item, list)
+                and len(item) == 2
+                and all(isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v) for v in item)
+            )
+            if not ok:
+                raise self.error(f"{name}[{i}]", f"expected a [north, east] pair of finite numbers, got {item!r}")
+            points.append((float(item[0]), float(item[1])))
+        _check_polygon(points, lambda reason: self.error(name, reason))
+        return tuple(points)
+
+
+def _check_polygon(points: list[Point], error: Callable[[str], WorldError]) -> None:
+    if len(points) > 1 and points[0] == points[-1]:
+        points.pop()  # a closed ring is fine
+    if len(points) < 3:
+        raise error(f"a polygon needs at least 3 distinct points, got {len(points)}")
+    area = 0.0
+    for i in range(len(points)):
+        an, ae = points[i - 1]
+        bn, be = points[i]
+        area += an * be - bn * ae
+    if abs(area) < 1e-9:
+        raise error("degenerate polygon (zero area)")
+    n = len(points)
+    for i in range(n):
+        for j in range(i + 1, n):
+            if j == i + 1 or (i == 0 and j == n - 1):
+                continue  # adjacent edges share a vertex
+            if _segments_cross(points[i - 1], points[i], points[j - 1], points[j]):
+                raise error(f"self-intersecting polygon (edges {i} and {j} cross)")
+
+
+def load_world(path: str | Path) -> World:
+    """Read and validate a ``world.toml``.
+
+    Raises
+    ------
+    WorldError
+        With ``"<file>: <key>: <reason>"`` for an unreadable file, bad TOML, a missing key, a wrong type,
+        a bad polygon, an unknown vessel profile or a start pose that touches a shape.
+    """
+    name = str(path)
+    try:
+        text = Path(path).read_text(encoding="utf-8")
+    except OSError as exc:
+        raise WorldError(name, "(file)", exc.strerror or str(exc)) from None
+    except UnicodeDecodeError as exc:
+        raise WorldError(name, "(file)", f"not UTF-8 text: {exc.reason}") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise WorldError(name, "(toml)", str(exc)) from None
+    top = _Reader(name, data, "")
+    top.only(_TOP_KEYS)
+
+    origin = top.sub("origin")
+    origin.only({"lat", "lon"})
+    vessel_table = top.sub("vessel")
+    vessel_table.only({"profile", "start"})
+    profile = vessel_table.string("profile")
+    if profile not in VESSELS:
+        raise vessel_table.error("profile", f"unknown vessel profile {profile!r} (known: {', '.join(sorted(VESSELS))})")
+    start = vessel_table.sub("start")
+    start.only({"north", "east", "heading_deg"})
+    shore: tuple[Point, ...] = ()
+    if "shore" in data:
+        shore_table = top.sub("shore")
+        shore_table.only({"points"})
+        shore = shore_table.polygon("points")
+
+    world = World(
+        path=name,
+        origin_lat_deg=origin.number("lat", -90.0, 90.0),
+        origin_lon_deg=origin.number("lon", -180.0, 180.0),
+        vessel_profile=profile,
+        start_north_m=start.number("north"),
+        start_east_m=start.number("east"),
+        start_heading_rad=math.radians(start.number("heading_deg")),
+        shore=shore,
+        obstacles=_obstacles(name, data.get("obstacle")),
+        wind=_wind(top) if "wind" in data else Wind(),
+        current=_current(top) if "current" in data else Current(),
+        sensors=_sensors(top) if "sensors" in data else SensorRates(),
+        seed=_seed(top) if "run" in data else 0,
+    )
+    hull = VESSELS[profile]
+    gap, touched = hull_gap(
+        world,
+        world.start_north_m,
+        world.start_east_m,
+        world.start_heading_rad,
+        length_m=hull.length_m,
+        beam_m=hull.beam_m,
+    )
+    if gap <= 0.0:
+        where = "outside the shore" if touched == SHORE_NAME else f"touching obstacle {touched!r}"
+        raise WorldError(name, "vessel.start", f"the hull at the start pose is {where}")
+    return world
+
+
+def _obstacles(path: str, raw: object) -> tuple[Obstacle, ...]:
+    if raw is None:
+        return ()
+    if not isinstance(raw, list):
+        raise WorldError(path, "obstacle", "expected an array of tables ([[obstacle]])")
+    obstacles: list[Obstacle] = []
+    seen: set[str] = set()
+    for i, item in enumerate(raw):
+        if not isinstance(item, Mapping):
+            raise WorldError(path, f"obstacle[{i}]", "expected a table")
+        reader = _Reader(path, item, f"obstacle[{i}]")
+        obstacle_name = reader.string("name")
+        if obstacle_name in seen:
+            raise reader.error("name", f"duplicate obstacle name {obstacle_name!r}")
+        if obstacle_name == SHORE_NAME:
+            raise reader.error("name", f"{SHORE_NAME!r} is reserved for the shore")
+        seen.add(obstacle_name)
+        shape = reader.string("shape")
+        if shape == "circle":
+            reader.only({"name", "shape", "north", "east", "radius"})
+            obstacles.append(
+                CircleObstacle(obstacle_name, reader.number("north"), reader.number("east"), reader.positive("radius"))
+            )
+        elif shape == "polygon":
+            reader.only({"name", "shape", "points"})
+            obstacles.append(PolygonObstacle(obstacle_name, reader.polygon("points")))
+        else:
+            raise reader.error("shape", f"unknown shape {shape!r} (expected 'circle' or 'polygon')")
+    return tuple(obstacles)
+
+
+def _wind(top: _Reader) -> Wind:
+    w = top.sub("wind")
+    w.only({"mean_speed", "gust_speed", "from_deg"})
+    mean = w.number("mean_speed", 0.0, 40.0)
+    gust = w.number("gust_speed", 0.0, 60.0)
+    if gust < mean:
+        raise w.error("gust_speed", f"the gust speed {gust:g} m/s is below the mean speed {mean:g} m/s")
+    return Wind(mean, gust, math.radians(w.number("from_deg")) % math.tau)
+
+
+def _current(top: _Reader) -> Current:
+    c = top.sub("current")
+    c.only({"speed", "to_deg"})
+    return Current(c.number("speed", 0.0, 5.0), math.radians(c.number("to_deg")) % math.tau)
+
+
+def _sensors(top: _Reader) -> SensorRates:
+    s = top.sub("sensors")
+    s.only({"gps_rate_hz", "compass_rate_hz", "gyro_rate_hz"})
+    return SensorRates(s.positive("gps_rate_hz"), s.positive("compass_rate_hz"), s.positive("gyro_rate_hz"))
+
+
+def _seed(top: _Reader) -> int:
+    run = top.sub("run")
+    run.only({"seed"})
+    return run.integer("seed")
