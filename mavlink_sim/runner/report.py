@@ -85,7 +85,9 @@ class RunFacts:
     wall_time_s
         Wall time from the simulator's start to the end of the run.
     sim_elapsed_s
-        Simulated time that passed in the same span, if known.
+        Simulated time that passed during ``sim_wall_s``, if known (the realtime factor's numerator).
+    sim_wall_s
+        The wall time over which ``sim_elapsed_s`` passed (None: ``wall_time_s``).
     extras
         Anything else to put in the report (seed, profile, mode, ...).
     """
@@ -99,6 +101,7 @@ class RunFacts:
     wall_time_s: float
     sim_elapsed_s: float | None
     extras: Mapping[str, object]
+    sim_wall_s: float | None = None
 
 
 def path_length(north_m: Sequence[float] | np.ndarray, east_m: Sequence[float] | np.ndarray) -> float:
@@ -178,8 +181,9 @@ def build_report(
     if facts.stop_reason == ExitReason.RESTORE_REACHED and not completed:
         exit_reason = ExitReason.CONTACT if collisions else ExitReason.TARGETS_MISSED
     factor = None
-    if facts.sim_elapsed_s is not None and facts.wall_time_s > 0:
-        factor = facts.sim_elapsed_s / facts.wall_time_s
+    span_wall = facts.sim_wall_s if facts.sim_wall_s is not None else facts.wall_time_s
+    if facts.sim_elapsed_s is not None and span_wall > 0:
+        factor = facts.sim_elapsed_s / span_wall
     report: dict[str, object] = {
         "scenario": facts.scenario,
         "completed": completed,

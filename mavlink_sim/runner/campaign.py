@@ -1,0 +1,160 @@
+"""``nsb-run --campaign N``: the scenario with N seeds, in parallel processes, and a summary table.
+
+Each run is its own ``python -m mavlink_sim.runner --seed S --quiet --no-plots`` (so its simulator and
+companion are separate processes on their own free ports), at most ``jobs`` at once (default: the core
+count). The summary gives min / median / max of the report's numeric fields over the runs that left a
+report; ``campaign.json`` holds the summary and every report.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import os
+import statistics
+import sys
+import time
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+
+from mavlink_sim.runner.progress import ProgressBar
+
+__all__ = ["SUMMARY_FIELDS", "format_table", "run_campaign", "summarize"]
+
+SUMMARY_FIELDS = (
+    "targets_reached",
+    "targets_skipped",
+    "collisions",
+    "min_clearance_m",
+    "mission_time_s",
+    "path_length_m",
+    "wall_time_s",
+    "realtime_factor",
+)
+
+
+def summarize(reports: Sequence[Mapping[str, object]], fields: Sequence[str] = SUMMARY_FIELDS) -> dict[str, object]:
+    """Min / median / max of each numeric field over the reports (None values are left out).
+
+    Returns
+    -------
+    ``{"runs": n, "completed": k, "fields": {name: {"min", "median", "max", "n"}}}``; a field no report
+    has a number for gets ``None`` statistics and ``n = 0``.
+    """
+    stats: dict[str, dict[str, float | int | None]] = {}
+    for name in fields:
+        values = [float(v) for r in reports if isinstance(v := r.get(name), int | float) and not isinstance(v, bool)]
+        if values:
+            stats[name] = {
+                "min": min(values),
+                "median": statistics.median(values),
+                "max": max(values),
+                "n": len(values),
+            }
+        else:
+            stats[name] = {"min": None, "median": None, "max": None, "n": 0}
+    return {
+        "runs": len(reports),
+        "completed": sum(1 for r in reports if r.get("completed") is True),
+        "fields": stats,
+    }
+
+
+def _cell(value: object) -> str:
+    if value is None:
+        return "-"
+    if isinstance(value, float):
+        return f"{value:.2f}" if abs(value) < 1000 else f"{value:.0f}"
+    return str(value)
+
+
+def format_table(summary: Mapping[str, object]) -> str:
+    """The summary as a fixed-width text table."""
+    fields = summary["fields"]
+    assert isinstance(fields, Mapping)
+    lines = [f"{'field':<18}{'min':>10}{'median':>10}{'max':>10}{'n':>5}"]
+    for name, stat in fields.items():
+        lines.append(
+            f"{name:<18}{_cell(stat['min']):>10}{_cell(stat['median']):>10}{_cell(stat['max']):>10}{stat['n']:>5}"
+        )
+    lines.append(f"completed: {summary['completed']}/{summary['runs']}")
+    return "\n".join(lines)
+
+
+async def _one(
+    argv: list[str], run_dir: Path, gate: asyncio.Semaphore, progress: ProgressBar, state: dict[str, int]
+) -> tuple[int, dict[str, object] | None]:
+    async with gate:
+        with (run_dir / "runner.out").open("wb") as log:
+            process = await asyncio.create_subprocess_exec(
+                *argv, stdin=asyncio.subprocess.DEVNULL, stdout=log, stderr=asyncio.subprocess.STDOUT
+            )
+            try:
+                status = await process.wait()
+            except asyncio.CancelledError:
+                process.terminate()
+                await process.wait()
+                raise
+    state["done"] += 1
+    progress.update(state["done"], state["total"], None, None, label="runs")
+    try:
+        report = json.loads((run_dir / "report.json").read_text(encoding="utf-8"))
+    except (OSError, json.JSONDecodeError):
+        return status, None
+    return status, report if isinstance(report, dict) else None
+
+
+async def _all(
+    commands: list[tuple[int, list[str], Path]], jobs: int, progress: ProgressBar
+) -> list[tuple[int, dict[str, object] | None]]:
+    gate = asyncio.Semaphore(jobs)
+    state = {"done": 0, "total": len(commands)}
+    progress.update(0, len(commands), None, None, label="runs")
+    return list(await asyncio.gather(*(_one(argv, d, gate, progress, state) for _, argv, d in commands)))
+
+
+def run_campaign(
+    *,
+    world_path: Path,
+    plan_path: Path,
+    out_dir: Path,
+    seeds: Sequence[int],
+    jobs: int | None,
+    timeout_s: float,
+    speedup: float | None,
+    quiet: bool,
+) -> int:
+    """Fly every seed, write ``OUT/campaign/campaign.json``, print the table; 0 if every run completed."""
+    base = out_dir / "campaign"
+    commands = []
+    for seed in seeds:
+        run_dir = base / f"seed_{seed}"
+        run_dir.mkdir(parents=True, exist_ok=True)
+        argv = [sys.executable, "-m", "mavlink_sim.runner", "--world", str(world_path), "--plan", str(plan_path)]
+        argv += ["--seed", str(seed), "--quiet", "--no-plots", "--out", str(run_dir), "--timeout-s", repr(timeout_s)]
+        if speedup is not None:
+            argv += ["--speedup", repr(speedup)]
+        commands.append((seed, argv, run_dir))
+    workers = max(1, jobs if jobs is not None else (os.cpu_count() or 1))
+    progress = ProgressBar(sys.stderr, enabled=not quiet)
+    wall0 = time.monotonic()
+    results = asyncio.run(_all(commands, workers, progress))
+    progress.close()
+    reports = []
+    runs = []
+    for (seed, _, run_dir), (status, report) in zip(commands, results, strict=True):
+        runs.append({"seed": seed, "exit_status": status, "dir": str(run_dir), "report": report})
+        reports.append(report if report is not None else {"completed": False})
+    summary = summarize(reports)
+    summary["wall_time_s"] = round(time.monotonic() - wall0, 1)
+    summary["jobs"] = workers
+    document = {"world": str(world_path), "plan": str(plan_path), "summary": summary, "runs": runs}
+    base.mkdir(parents=True, exist_ok=True)
+    (base / "campaign.json").write_text(json.dumps(document, indent=2) + "\n", encoding="utf-8")
+    if not quiet:
+        for (seed, _, _), (status, report) in zip(commands, results, strict=True):
+            reason = report.get("exit_reason") if report else f"no report (exit status {status})"
+            print(f"seed {seed}: {reason}", file=sys.stderr)
+        print(format_table(summary), file=sys.stderr)
+        print(f"campaign: {base / 'campaign.json'}", file=sys.stderr)
+    return 0 if summary["completed"] == len(seeds) else 1

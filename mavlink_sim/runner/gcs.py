@@ -1,0 +1,168 @@
+"""The ground station of a run: MAVSDK (a MAVLink client this project did not write), as QGroundControl.
+
+It listens where a ground station listens (``udpin://127.0.0.1:PORT``, the companion's ``--gcs udpout``),
+waits for the autopilot's heartbeat (routed through the companion), imports the QGroundControl plan with
+MAVSDK's own importer, uploads mission, geofence and rally points, arms and starts the mission (MAVSDK sends
+``DO_SET_MODE(AUTO)`` then ``MAV_CMD_MISSION_START``), and turns what it hears (STATUSTEXT from any
+component, MISSION_ITEM_REACHED from the companion) into :class:`~mavlink_sim.runner.events.RunEvent`.
+MAVSDK's own log lines go to the Python logger ``mavlink_sim.runner.gcs.mavsdk``, not the console.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import json
+import logging
+from collections.abc import AsyncGenerator
+from pathlib import Path
+from types import TracebackType
+
+from mavsdk import LogLevel, log_subscribe
+from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
+from mavsdk.asyncio.plugins.action import ActionAsync
+from mavsdk.asyncio.plugins.mavlink_direct import MavlinkDirectAsync
+from mavsdk.asyncio.plugins.mission_raw import MissionRawAsync
+
+from mavlink_sim.runner.events import EventKind, RunEvent, parse_statustext
+
+__all__ = ["GroundStation", "GroundStationError"]
+
+_log = logging.getLogger(__name__)
+_mavsdk_log = logging.getLogger(__name__ + ".mavsdk")
+COMPANION_COMPID = 191
+_LEVELS = {LogLevel.DEBUG: logging.DEBUG, LogLevel.INFO: logging.INFO, LogLevel.WARN: logging.WARNING}
+
+
+class GroundStationError(RuntimeError):
+    """A ground-station step failed (no vehicle, upload refused, arming refused, ...)."""
+
+
+def _route_mavsdk_log(level: LogLevel, message: str, file: str | None, line: int) -> bool:
+    _mavsdk_log.log(_LEVELS.get(level, logging.ERROR), "%s", message)
+    return True  # suppress MAVSDK's own console output (it would break the progress bar)
+
+
+class GroundStation:
+    """MAVSDK as the operator's ground station; an async context manager.
+
+    Parameters
+    ----------
+    url
+        MAVSDK connection URL, e.g. ``udpin://127.0.0.1:14550``.
+    """
+
+    def __init__(self, url: str) -> None:
+        self.url = url
+        self._mavsdk: Mavsdk | None = None
+        self._system: object | None = None
+        self._mission: MissionRawAsync | None = None
+        self._action: ActionAsync | None = None
+        self._direct: MavlinkDirectAsync | None = None
+        self._events: asyncio.Queue[RunEvent] = asyncio.Queue()
+        self._listeners: list[asyncio.Task[None]] = []
+
+    async def __aenter__(self) -> GroundStation:
+        log_subscribe(_route_mavsdk_log)
+        self._mavsdk = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
+        await self._mavsdk.add_any_connection(self.url)
+        return self
+
+    async def __aexit__(
+        self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
+    ) -> None:
+        for task in self._listeners:
+            task.cancel()
+        for task in self._listeners:
+            with contextlib.suppress(asyncio.CancelledError):
+                await task
+        self._listeners.clear()
+        for plugin in (self._direct, self._action, self._mission):
+            if plugin is not None:
+                plugin.destroy()
+        self._direct = self._action = self._mission = None
+        if self._mavsdk is not None:
+            self._mavsdk.destroy()
+            self._mavsdk = None
+
+    async def connect(self, timeout_s: float) -> None:
+        """Wait for the autopilot (its heartbeat through the companion) and start listening for events."""
+        assert self._mavsdk is not None
+        system = await self._mavsdk.first_autopilot(timeout_s=timeout_s)
+        if system is None:
+            raise GroundStationError(f"{self.url}: no autopilot heartbeat within {timeout_s:.0f} s")
+        self._system = system
+        self._mission = MissionRawAsync(system)
+        self._action = ActionAsync(system)
+        self._direct = MavlinkDirectAsync(system)
+        for name in ("STATUSTEXT", "MISSION_ITEM_REACHED"):
+            self._listeners.append(asyncio.create_task(self._listen(name), name=f"runner.gcs.{name}"))
+
+    async def _listen(self, message_name: str) -> None:
+        assert self._direct is not None
+        async for message in self._direct.subscribe_message(message_name):
+            try:
+                fields = json.loads(message.fields_json)
+            except json.JSONDecodeError:
+                _log.warning("%s: unreadable fields %r", message_name, message.fields_json)
+                continue
+            if message_name == "STATUSTEXT":
+                event = parse_statustext(str(fields.get("text", "")))
+                _log.info("STATUSTEXT %d/%d: %s", message.system_id, message.component_id, event.text)
+                self._events.put_nowait(event)
+            elif message.component_id == COMPANION_COMPID:
+                self._events.put_nowait(RunEvent(EventKind.ITEM_REACHED, "", int(fields.get("seq", -1))))
+
+    async def events(self) -> AsyncGenerator[RunEvent, None]:
+        """Events in arrival order, forever."""
+        while True:
+            yield await self._events.get()
+
+    def pending_events(self) -> list[RunEvent]:
+        """Events that arrived and were not taken yet (non-blocking)."""
+        out = []
+        while not self._events.empty():
+            out.append(self._events.get_nowait())
+        return out
+
+    async def upload_plan(self, plan_path: str | Path) -> tuple[int, int, int]:
+        """Import the plan with MAVSDK and upload mission, geofence and rally points.
+
+        Returns
+        -------
+        (mission items, geofence items, rally points) uploaded.
+        """
+        assert self._mission is not None
+        try:
+            data = await self._mission.import_qgroundcontrol_mission(str(plan_path))
+        except Exception as exc:
+            raise GroundStationError(f"{plan_path}: MAVSDK could not import the plan: {exc}") from exc
+        steps = (
+            ("mission", self._mission.upload_mission, data.mission_items),
+            ("geofence", self._mission.upload_geofence, data.geofence_items),
+            ("rally points", self._mission.upload_rally_points, data.rally_items),
+        )
+        for what, upload, items in steps:
+            if not items:
+                continue
+            try:
+                await upload(items)
+            except Exception as exc:
+                raise GroundStationError(f"{plan_path}: {what} upload failed: {exc}") from exc
+            _log.info("uploaded %d %s items", len(items), what)
+        return len(data.mission_items), len(data.geofence_items), len(data.rally_items)
+
+    async def arm_and_start(self, attempts: int = 10, retry_s: float = 1.0) -> None:
+        """Arm, then start the mission (retried a few times: a fresh vehicle may still be getting ready)."""
+        assert self._action is not None
+        assert self._mission is not None
+        for what, call in (("arm", self._action.arm), ("start_mission", self._mission.start_mission)):
+            for attempt in range(1, attempts + 1):
+                try:
+                    await call()
+                    break
+                except Exception as exc:
+                    if attempt == attempts:
+                        raise GroundStationError(f"{what} refused {attempts} times: {exc}") from exc
+                    _log.info("%s failed (%s), retrying", what, exc)
+                    await asyncio.sleep(retry_s)

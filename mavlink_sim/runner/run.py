@@ -1,0 +1,386 @@
+"""Fly one scenario end to end through the real MAVLink stack.
+
+Order of events (every message crosses a real loopback socket):
+
+1. pick free loopback UDP ports P1 (simulator) and P2 (ground station);
+2. MAVSDK starts listening on ``udpin://127.0.0.1:P2``, where QGroundControl would listen;
+3. ``python -m mavlink_sim --world W --lockstep --track T --listen udpin:127.0.0.1:P1 [--seed N]``, wait for
+   ``nsb-sim: ready``;
+4. ``python -m companion --fc udpout:127.0.0.1:P1 --gcs udpout:127.0.0.1:P2 --tlog L --state-dir <tmp>``
+   (the companion's defaults otherwise, as on a boat), wait for ``nsb-companion: ready``;
+5. MAVSDK waits for the autopilot's heartbeat through the companion, imports and uploads the plan
+   (mission, geofence, rally points), arms and starts the mission;
+6. follow the STATUSTEXTs and MISSION_ITEM_REACHED, and the truth track's tail for simulated time and
+   contacts; stop on ``Restore reached``, a contact, the simulated time-out, the wall-clock time-out, or a
+   child that exits;
+7. SIGTERM the companion (neutral outputs, flushed tlog) then the simulator (flushed track), SIGKILL after
+   a grace period;
+8. compute the report from the truth track, the world and the events (with flight-controller times from
+   the companion's tlog), write it, draw the figures.
+
+Times in the report are simulated: the tlog's events carry the flight controller's ``time_boot_ms``, which
+the simulator counts from its own start, the same clock as the track's ``t_s``.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import functools
+import json
+import logging
+import math
+import sys
+import tempfile
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from mavlink_sim.runner.events import EventKind, RunEvent, reached_order, with_time
+from mavlink_sim.runner.gcs import GroundStation, GroundStationError
+from mavlink_sim.runner.plots import PathData, draw_figures
+from mavlink_sim.runner.ports import free_udp_ports
+from mavlink_sim.runner.processes import ChildProcess, ProcessFailedError
+from mavlink_sim.runner.progress import ProgressBar
+from mavlink_sim.runner.report import ExitReason, RunFacts, build_report
+from mavlink_sim.runner.scenario import Scenario
+from mavlink_sim.runner.tlog_read import FlightLog, TlogError, read_tlog
+from mavlink_sim.runner.track import Track, TrackError, TrackTail, load_track
+from mavlink_sim.world import clearance_m
+
+__all__ = ["RunConfig", "RunOutcome", "fly", "run_scenario"]
+
+_log = logging.getLogger(__name__)
+
+SIM_READY = "nsb-sim: ready"
+COMPANION_READY = "nsb-companion: ready"
+LOCKSTEP_MIN_SPEEDUP = 4.0
+"""Lockstep never runs slower than this (the simulator's 20 ms wall time-out per 0.1 s frame gives 5x)."""
+
+
+@dataclass(frozen=True)
+class RunConfig:
+    """Everything one run needs.
+
+    Attributes
+    ----------
+    world_path, plan_path
+        The scenario files.
+    out_dir
+        Where the child logs go.
+    report_path, track_path, tlog_path
+        Output files.
+    plots_dir
+        Where the figures go, or None for none.
+    lockstep
+        Lockstep clock (else real time scaled by ``speedup``).
+    speedup
+        Real-time factor when not in lockstep.
+    timeout_s
+        Simulated time after which the run stops as failed.
+    wall_timeout_s
+        Wall time after which the run stops as failed (None: derived from ``timeout_s`` and the clock).
+    seed
+        Random seed for the simulator (None: the world's).
+    quiet
+        No progress bar.
+    startup_timeout_s
+        Per child, and for MAVSDK to see the autopilot.
+    """
+
+    world_path: Path
+    plan_path: Path
+    out_dir: Path
+    report_path: Path
+    track_path: Path
+    tlog_path: Path
+    plots_dir: Path | None
+    lockstep: bool = True
+    speedup: float = 1.0
+    timeout_s: float = 3600.0
+    wall_timeout_s: float | None = None
+    seed: int | None = None
+    quiet: bool = False
+    startup_timeout_s: float = 30.0
+    extra_sim_args: tuple[str, ...] = ()
+    extra_companion_args: tuple[str, ...] = ()
+
+    def wall_limit_s(self) -> float:
+        """The wall-clock time-out actually used."""
+        if self.wall_timeout_s is not None:
+            return self.wall_timeout_s
+        speed = LOCKSTEP_MIN_SPEEDUP if self.lockstep else self.speedup
+        return self.timeout_s / speed + 120.0
+
+
+@dataclass
+class RunOutcome:
+    """What the live part of a run found out (the report is computed from this afterwards)."""
+
+    stop_reason: str = ExitReason.ERROR
+    detail: str = ""
+    events: list[RunEvent] = field(default_factory=list)
+    mission_start_s: float | None = None
+    sim_start_wall: float | None = None
+    mission_start_wall: float | None = None
+    stop_wall: float | None = None
+    wall_time_s: float = 0.0
+    uploaded: tuple[int, int, int] = (0, 0, 0)
+
+
+def sim_command(config: RunConfig, sim_port: int) -> list[str]:
+    """The simulator's command line."""
+    argv = [sys.executable, "-m", "mavlink_sim", "--world", str(config.world_path)]
+    argv += ["--lockstep"] if config.lockstep else ["--speedup", repr(config.speedup)]
+    argv += ["--track", str(config.track_path), "--listen", f"udpin:127.0.0.1:{sim_port}"]
+    if config.seed is not None:
+        argv += ["--seed", str(config.seed)]
+    return argv + list(config.extra_sim_args)
+
+
+def companion_command(config: RunConfig, sim_port: int, gcs_port: int, state_dir: str) -> list[str]:
+    """The companion's command line: its defaults, only the endpoints and files differ."""
+    argv = [sys.executable, "-m", "companion", "--fc", f"udpout:127.0.0.1:{sim_port}"]
+    argv += ["--gcs", f"udpout:127.0.0.1:{gcs_port}", "--tlog", str(config.tlog_path), "--state-dir", state_dir]
+    return argv + list(config.extra_companion_args)
+
+
+class _Follower:
+    """Decides when to stop, from the events and the track's tail; draws the progress bar."""
+
+    def __init__(self, config: RunConfig, targets_total: int, progress: ProgressBar, outcome: RunOutcome) -> None:
+        self.config = config
+        self.total = targets_total
+        self.progress = progress
+        self.outcome = outcome
+        self.tail = TrackTail(config.track_path)
+        self.reached: set[int] = set()
+        self.wall_start = time.monotonic()
+        self.first_sim: tuple[float, float] | None = None  # (wall, sim) when the track first had a time
+
+    def speedup(self) -> float | None:
+        if self.first_sim is None or self.tail.time_s is None:
+            return None
+        wall = time.monotonic() - self.first_sim[0]
+        return (self.tail.time_s - self.first_sim[1]) / wall if wall > 0.5 else None
+
+    def on_event(self, event: RunEvent) -> str | None:
+        """Record one event; returns a stop reason when it ends the run."""
+        event = with_time(event, self.tail.time_s)
+        self.outcome.events.append(event)
+        if event.kind in (EventKind.REACHED, EventKind.ITEM_REACHED) and event.seq is not None:
+            self.reached.add(event.seq)
+        if event.kind in (EventKind.REACHED, EventKind.SKIPPED, EventKind.CONTACT, EventKind.RESTORE):
+            self.progress.message(f"t={event.sim_time_s or 0.0:7.1f} s  {event.kind.value}: {event.text}")
+        if event.kind is EventKind.RESTORE:
+            self.outcome.detail = event.text
+            return ExitReason.RESTORE_REACHED
+        if event.kind is EventKind.CONTACT:
+            self.outcome.detail = event.text
+            return ExitReason.CONTACT
+        return None
+
+    def on_tick(self) -> str | None:
+        """Poll the track; returns a stop reason on a contact or a time-out."""
+        self.tail.poll()
+        now = time.monotonic()
+        if self.first_sim is None and self.tail.time_s is not None:
+            self.first_sim = (now, self.tail.time_s)
+        self.progress.update(len(self.reached), self.total, self.tail.time_s, self.speedup())
+        if self.tail.contact is not None:
+            self.outcome.detail = self.tail.contact
+            self.outcome.events.append(RunEvent(EventKind.CONTACT, self.tail.contact, None, self.tail.time_s))
+            return ExitReason.CONTACT
+        if self.tail.time_s is not None and self.tail.time_s >= self.config.timeout_s:
+            self.outcome.detail = f"simulated time {self.tail.time_s:.1f} s >= --timeout-s {self.config.timeout_s:g}"
+            return ExitReason.TIMEOUT
+        if now - self.wall_start >= self.config.wall_limit_s():
+            self.outcome.detail = f"wall time {now - self.wall_start:.0f} s >= {self.config.wall_limit_s():.0f} s"
+            return ExitReason.TIMEOUT
+        return None
+
+
+async def _follow(
+    gcs: GroundStation, follower: _Follower, children: Sequence[ChildProcess], tick_s: float = 0.2
+) -> str:
+    events = gcs.events()
+    exits = {asyncio.ensure_future(child.wait_exit()): child for child in children}
+    try:
+        while True:
+            next_event = asyncio.ensure_future(anext(events))
+            done, _ = await asyncio.wait({next_event, *exits}, timeout=tick_s, return_when=asyncio.FIRST_COMPLETED)
+            if next_event in done:
+                reason = follower.on_event(next_event.result())
+                if reason is not None:
+                    return reason
+            else:
+                next_event.cancel()
+                with contextlib.suppress(asyncio.CancelledError, StopAsyncIteration):
+                    await next_event
+            for future, child in exits.items():
+                if future in done:
+                    follower.outcome.detail = f"{child.name} exited with status {future.result()}:\n{child.tail()}"
+                    return ExitReason.PROCESS_EXITED
+            reason = follower.on_tick()
+            if reason is not None:
+                return reason
+    finally:
+        for future in exits:
+            future.cancel()
+        await asyncio.gather(*exits, return_exceptions=True)
+        await events.aclose()
+
+
+async def fly(config: RunConfig, scenario: Scenario, progress: ProgressBar) -> RunOutcome:
+    """Run the processes and the ground station until the mission ends one way or another."""
+    outcome = RunOutcome()
+    sim_port, gcs_port = free_udp_ports(2)
+    for path in (config.track_path, config.tlog_path):
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.unlink(missing_ok=True)
+    wall0 = time.monotonic()
+    with tempfile.TemporaryDirectory(prefix="nsb-run-") as state_dir:
+        sim = ChildProcess("nsb-sim", sim_command(config, sim_port), config.out_dir / "sim.log")
+        companion = ChildProcess(
+            "nsb-companion", companion_command(config, sim_port, gcs_port, state_dir), config.out_dir / "companion.log"
+        )
+        follower = _Follower(config, len(scenario.targets), progress, outcome)
+        try:
+            async with GroundStation(f"udpin://127.0.0.1:{gcs_port}") as gcs:
+                progress.message(f"nsb-run: {scenario.name}: starting the simulator on udp 127.0.0.1:{sim_port}")
+                await sim.start(SIM_READY, config.startup_timeout_s)
+                outcome.sim_start_wall = time.monotonic()
+                await companion.start(COMPANION_READY, config.startup_timeout_s)
+                progress.message(f"nsb-run: companion up, ground station (MAVSDK) on udp 127.0.0.1:{gcs_port}")
+                await gcs.connect(config.startup_timeout_s)
+                outcome.uploaded = await gcs.upload_plan(config.plan_path)
+                m, f, r = outcome.uploaded
+                progress.message(f"nsb-run: uploaded {m} mission items, {f} fence items, {r} rally points")
+                await gcs.arm_and_start()
+                follower.tail.poll()
+                outcome.mission_start_s = follower.tail.time_s
+                outcome.mission_start_wall = time.monotonic()
+                progress.message("nsb-run: armed, mission started")
+                for event in gcs.pending_events():
+                    follower.on_event(event)
+                outcome.stop_reason = await _follow(gcs, follower, (sim, companion))
+        except (ProcessFailedError, GroundStationError) as exc:
+            outcome.stop_reason = ExitReason.ERROR
+            outcome.detail = str(exc)
+        finally:
+            outcome.stop_wall = time.monotonic()
+            progress.close()
+            await companion.stop()
+            await sim.stop()
+            start = outcome.sim_start_wall if outcome.sim_start_wall is not None else wall0
+            outcome.wall_time_s = outcome.stop_wall - start
+    return outcome
+
+
+def _log_events_cover(log: FlightLog, live: Sequence[RunEvent]) -> bool:
+    """True when the tlog heard at least what the live ground station heard (then its times are used)."""
+    reached_log = {e.seq for e in reached_order(log.events)}
+    reached_live = {e.seq for e in reached_order(live)}
+    kinds_log = {e.kind for e in log.events}
+    needed = {e.kind for e in live if e.kind in (EventKind.RESTORE, EventKind.SKIPPED)}
+    return reached_live <= reached_log and needed <= kinds_log
+
+
+def _read_outputs(config: RunConfig) -> tuple[Track | None, FlightLog | None, list[str]]:
+    notes: list[str] = []
+    track: Track | None = None
+    flight_log: FlightLog | None = None
+    try:
+        track = load_track(config.track_path)
+    except TrackError as exc:
+        notes.append(f"track: {exc}")
+    try:
+        flight_log = read_tlog(config.tlog_path)
+    except TlogError as exc:
+        notes.append(f"tlog: {exc}")
+    return track, flight_log, notes
+
+
+def run_scenario(config: RunConfig, scenario: Scenario, progress: ProgressBar) -> tuple[dict[str, object], int]:
+    """Fly, then report and draw; returns the report and the exit status (0 completed, 1 failed)."""
+    outcome = asyncio.run(fly(config, scenario, progress))
+    track, flight_log, notes = _read_outputs(config)
+    events: Sequence[RunEvent] = outcome.events
+    mission_start = outcome.mission_start_s
+    time_source = "track tail (live)"
+    if flight_log is not None and _log_events_cover(flight_log, outcome.events):
+        live_contacts = [e for e in outcome.events if e.kind is EventKind.CONTACT]
+        log_contacts = [e for e in flight_log.events if e.kind is EventKind.CONTACT]
+        events = list(flight_log.events) + (live_contacts if not log_contacts else [])
+        if flight_log.mission_start_s is not None:
+            mission_start = flight_log.mission_start_s
+        time_source = "tlog (flight-controller time)"
+    sim_elapsed = None
+    wall = outcome.wall_time_s
+    overall = None
+    if track is not None and len(track):
+        sim_elapsed = float(track["t_s"][-1] - track["t_s"][0])
+        overall = round(sim_elapsed / wall, 1) if wall > 0 else None
+        if mission_start is not None and outcome.mission_start_wall is not None and outcome.stop_wall is not None:
+            # the factor of the mission itself: before it starts the companion sends nothing and the
+            # lockstep clock only advances on its wall-clock time-out
+            sim_elapsed = float(track["t_s"][-1]) - mission_start
+            wall = outcome.stop_wall - outcome.mission_start_wall
+    facts = RunFacts(
+        scenario=scenario.name,
+        stop_reason=outcome.stop_reason,
+        detail=outcome.detail,
+        targets=scenario.targets,
+        events=tuple(events),
+        mission_start_s=mission_start,
+        wall_time_s=outcome.wall_time_s,
+        sim_elapsed_s=sim_elapsed,
+        sim_wall_s=wall,
+        extras={
+            "seed": config.seed if config.seed is not None else scenario.world.seed,
+            "profile": scenario.world.vessel_profile,
+            "clock": "lockstep" if config.lockstep else f"speedup {config.speedup:g}",
+            "mission_start_s": None if mission_start is None else round(mission_start, 2),
+            "realtime_factor_overall": overall,
+            "event_times": time_source,
+            "uploaded": {"mission": outcome.uploaded[0], "fence": outcome.uploaded[1], "rally": outcome.uploaded[2]},
+            "world": str(config.world_path),
+            "plan": str(config.plan_path),
+            "track": str(config.track_path),
+            "tlog": str(config.tlog_path),
+            "notes": notes,
+        },
+    )
+    clearance = functools.partial(clearance_m, scenario.world)
+    report = build_report(facts, track, clearance)
+    if config.plots_dir is not None:
+        report["figures"] = [str(p) for p in _figures(config, scenario, track, flight_log, mission_start)]
+    config.report_path.parent.mkdir(parents=True, exist_ok=True)
+    config.report_path.write_text(json.dumps(report, indent=2, allow_nan=False) + "\n", encoding="utf-8")
+    return report, 0 if report["completed"] else 1
+
+
+def _figures(
+    config: RunConfig,
+    scenario: Scenario,
+    track: Track | None,
+    flight_log: FlightLog | None,
+    mission_start_s: float | None,
+) -> list[Path]:
+    assert config.plots_dir is not None
+    path = None
+    if track is not None and len(track):
+        contacts = tuple(
+            (float(track["north_m"][i]), float(track["east_m"][i])) for i, name in enumerate(track.contact) if name
+        )[:1]
+        path = PathData(track["t_s"], track["north_m"], track["east_m"], "truth track", contacts)
+    t0 = mission_start_s
+    if t0 is None or not math.isfinite(t0):
+        t0 = float(track["t_s"][0]) if track is not None and len(track) else 0.0
+    named = flight_log.named if flight_log is not None else {}
+    try:
+        return draw_figures(config.plots_dir, scenario.layers(), path, named, t0_s=t0, title=scenario.name)
+    except (OSError, ValueError) as exc:
+        _log.error("figures: %s", exc)
+        return []
