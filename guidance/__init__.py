@@ -1,5 +1,15 @@
 """NSB guidance for an under-actuated boat: pure math, no I/O, no clocks, no asyncio, no pymavlink."""
 
+from guidance.step import (
+    GuidanceMemory,
+    Internals,
+    StepOutput,
+    control_step,
+    initial_memory,
+    restore_memory,
+    skip_target,
+    task_bitmask,
+)
 from guidance.types import (
     NEUTRAL,
     ActuatorCommand,
@@ -23,11 +33,19 @@ __all__ = [
     "Directive",
     "Event",
     "EventKind",
+    "GuidanceMemory",
     "GuidanceParams",
+    "Internals",
     "Mission",
     "Phase",
     "PolygonZone",
+    "StepOutput",
     "Target",
     "VesselState",
     "Zone",
+    "control_step",
+    "initial_memory",
+    "restore_memory",
+    "skip_target",
+    "task_bitmask",
 ]

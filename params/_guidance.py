@@ -23,6 +23,11 @@ GUIDANCE_SPECS: tuple[ParamSpec, ...] = (
     ParamSpec("NSB_LAMBDA2", 0.1, 0.0, 5.0, "1/s", "Move-to-target task gain (paper: 0.1)"),
     ParamSpec("NSB_VMAX", 1.0, 0.05, 5.0, "m/s", "Commanded speed saturation (paper: 1)"),
     ParamSpec("NSB_SHORE_MARGIN", 3.0, 0.0, 50.0, "m", "Keep-inside margin from an inclusion fence"),
+    ParamSpec(
+        "NSB_ESC_TAN", 0.17, 0.0, 1.0, "", "Escape when the target's tangent share at a zone is below this (sin 10 deg)"
+    ),
+    ParamSpec("NSB_ESC_TIME", 12.0, 1.0, 600.0, "s", "Escape when avoiding this long without getting closer"),
+    ParamSpec("NSB_ESC_DIST", 1.0, 0.1, 50.0, "m", "Getting this much closer (or moving this far) counts as progress"),
     # --- supervisor ------------------------------------------------------------------------------
     ParamSpec("SUP_REACH_RAD", 1.5, 0.1, 50.0, "m", "Target reached within this distance (paper: 1.5)"),
     ParamSpec(
@@ -35,10 +40,11 @@ GUIDANCE_SPECS: tuple[ParamSpec, ...] = (
         ParamType.INT8,
         {0: "nearest", 1: "mission"},
     ),
-    ParamSpec("SUP_STALL_TIME", 60.0, 1.0, 3600.0, "s", "Skip a target after this long without progress"),
+    ParamSpec("SUP_STALL_TIME", 150.0, 1.0, 3600.0, "s", "Skip a target after this long without progress"),
     ParamSpec("SUP_STALL_DIST", 2.0, 0.1, 100.0, "m", "Progress: getting this much closer resets the stall timer"),
     ParamSpec("SUP_HOLD_RAD", 3.0, 0.5, 100.0, "m", "Station-keeping radius around the restore point"),
     ParamSpec("SUP_HOLD_TIME", 30.0, 0.0, 3600.0, "s", "Restore counts as reached after holding this long"),
+    ParamSpec("SUP_HOLD_SPD", 0.3, 0.0, 5.0, "m/s", "Least speed asked for when station keeping drives back"),
     # --- maneuvering -----------------------------------------------------------------------------
     ParamSpec("MAN_KP1", 1.2, 0.0, 100.0, "N m/rad", "Heading P gain on differential thrust (eq. 10)"),
     ParamSpec("MAN_KD1", 0.6, 0.0, 100.0, "N m s/rad", "Yaw-rate D gain on differential thrust (eq. 10)"),
@@ -63,6 +69,9 @@ class NsbParams:
     target_gain: float = param("NSB_LAMBDA2")
     max_speed_m_s: float = param("NSB_VMAX")
     shore_margin_m: float = param("NSB_SHORE_MARGIN")
+    escape_tangent_ratio: float = param("NSB_ESC_TAN")
+    escape_time_s: float = param("NSB_ESC_TIME")
+    escape_progress_m: float = param("NSB_ESC_DIST")
 
 
 @dataclass(frozen=True, slots=True)
@@ -75,6 +84,7 @@ class SupervisorParams:
     stall_progress_m: float = param("SUP_STALL_DIST")
     hold_radius_m: float = param("SUP_HOLD_RAD")
     hold_time_s: float = param("SUP_HOLD_TIME")
+    hold_speed_m_s: float = param("SUP_HOLD_SPD")
 
 
 @dataclass(frozen=True, slots=True)

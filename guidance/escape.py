@@ -1,0 +1,242 @@
+"""Escape: the rule that keeps NSB obstacle avoidance from stalling the boat.
+
+Plain NSB avoidance projects the move-to-target velocity on the tangent of the zone. Two situations
+leave nothing to project:
+
+1. **Dead behind a round zone**: the target velocity points straight at the centre, its tangent part
+   is zero, the boat stops at the edge (an unstable equilibrium that GPS noise may or may not break).
+2. **A concave zone** (a U-shaped pier open towards the boat, or a zone wedged against the shore):
+   the tangent parts of two faces cancel in a corner, or the target lies behind the bottom of the U.
+
+The rule (a bug-style boundary following, with a consistent side):
+
+* **On** (ESCAPE_ON) while moving to a point, when an obstacle task is active and either
+  (a) the target velocity's tangent share ``|t . v| / |v|`` at that zone is below ``NSB_ESC_TAN``
+  while it points into the zone, or (b) the boat has been avoiding for ``NSB_ESC_TIME`` without
+  getting ``NSB_ESC_DIST`` closer to the point. The zone is the highest-priority active obstacle.
+* **Side**: +1 circulates with the tangent t = (-n_e, n_n) (n the zone's outward normal), -1 against
+  it. It is the sign of the target velocity's tangent part, or when that is below 1e-3 of the
+  speed, of the boat's own velocity along t, or else +1. The side is kept (hysteresis) for the
+  whole escape.
+* **While on**: the lowest-priority velocity is not the target velocity but boundary following,
+  ``v_max * unit(side t - k n)`` with k = 0.3 + 0.5 * (distance outside the zone), which hugs the
+  boundary (the obstacle task on top keeps the boat out of it; concave corners are passed because the
+  closest-point normal turns with the boundary). Every other zone task still applies.
+* **Blocked**: if the boat moves less than ``NSB_ESC_DIST`` in ``NSB_ESC_TIME`` (e.g. the zone meets
+  the shore), the side flips.
+* **Off** (ESCAPE_OFF) when the target velocity no longer points into the zone (n . v >= 0) and the
+  boat is closer to the point than where the escape began (Bug2's leave condition), or when the point
+  changes. The supervisor's stall time-out stays the final guard: an escape that never ends makes the
+  target skipped, never chased forever.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, replace
+
+from guidance.supervisor import Progress
+from guidance.tasks import Constraint, ConstraintKind
+from params import NsbParams
+
+__all__ = ["EscapeDecision", "EscapeState", "follow_velocity", "update_escape"]
+
+_SIDE_EPS = 1e-3
+
+
+@dataclass(frozen=True, slots=True)
+class EscapeState:
+    """An escape in progress.
+
+    Attributes
+    ----------
+    zone_index
+        Index of the zone being followed in the mission's zones.
+    zone_name
+        Its name, for events.
+    side
+        +1 or -1 (see the module docstring).
+    start_distance_m
+        Distance to the point when the escape began.
+    goal_north_m, goal_east_m
+        The point the escape is for (a new point ends it).
+    anchor_north_m, anchor_east_m, anchor_time_s
+        Where the boat was when it last moved ``NSB_ESC_DIST`` (blocked detection).
+    flips
+        How many times the side flipped.
+    """
+
+    zone_index: int
+    zone_name: str
+    side: int
+    start_distance_m: float
+    goal_north_m: float
+    goal_east_m: float
+    anchor_north_m: float
+    anchor_east_m: float
+    anchor_time_s: float
+    flips: int = 0
+
+
+@dataclass(frozen=True, slots=True)
+class EscapeDecision:
+    """The result of :func:`update_escape`: the new state and whether it turned on or off."""
+
+    state: EscapeState | None
+    progress: Progress | None
+    turned_on: bool = False
+    turned_off: bool = False
+    reason: str = ""
+
+
+def _tangent_share(c: Constraint, vn: float, ve: float) -> tuple[float, float]:
+    """(normal part, tangent part) of v at the constraint's zone (outward normal n, t = (-n_e, n_n))."""
+    return c.jac_n * vn + c.jac_e * ve, -c.jac_e * vn + c.jac_n * ve
+
+
+def follow_velocity(c: Constraint, side: int, max_speed_m_s: float) -> tuple[float, float]:
+    """Boundary-following velocity around the zone of ``c`` (an obstacle constraint).
+
+    ``v_max * unit(side t - k n)``, k = 0.3 + 0.5 * max(0, distance outside the zone).
+    """
+    outside_m = max(-c.error_m, 0.0)
+    k = 0.3 + 0.5 * outside_m
+    tn, te = -c.jac_e * side, c.jac_n * side
+    vn, ve = tn - k * c.jac_n, te - k * c.jac_e
+    norm = math.hypot(vn, ve)
+    return max_speed_m_s * vn / norm, max_speed_m_s * ve / norm
+
+
+def update_escape(
+    state: EscapeState | None,
+    progress: Progress | None,
+    constraints: Sequence[Constraint],
+    *,
+    active_names: Sequence[str],
+    goal_velocity_ne: tuple[float, float],
+    goal_ne: tuple[float, float],
+    position_ne: tuple[float, float],
+    velocity_ne: tuple[float, float],
+    time_s: float,
+    params: NsbParams,
+) -> EscapeDecision:
+    """One period of the escape rule.
+
+    Parameters
+    ----------
+    state
+        The escape in progress, or None.
+    progress
+        Progress towards the point while avoiding (trigger (b)), or None when not avoiding.
+    constraints
+        Every zone constraint at the vessel, indexed by the zone's position in the mission.
+    active_names
+        Tasks active in the nominal composition (target velocity at the bottom), highest first.
+    goal_velocity_ne
+        The move-to-target velocity (north, east), m/s.
+    goal_ne
+        The point moved to.
+    position_ne, velocity_ne
+        The vessel.
+    time_s
+        Flight-controller time.
+    params
+        ``NSB_`` parameters.
+
+    Returns
+    -------
+    EscapeDecision
+    """
+    distance = math.hypot(goal_ne[0] - position_ne[0], goal_ne[1] - position_ne[1])
+    if state is not None:
+        return _continue(
+            state,
+            constraints,
+            goal_velocity_ne=goal_velocity_ne,
+            goal_ne=goal_ne,
+            position_ne=position_ne,
+            distance_m=distance,
+            time_s=time_s,
+            params=params,
+        )
+    if not any(name.startswith(("obstacle:", "keep_inside:")) for name in active_names):
+        return EscapeDecision(None, None)
+    progress = (
+        Progress(distance, time_s) if progress is None else progress.update(distance, time_s, params.escape_progress_m)
+    )
+    chosen, reason = _trigger(constraints, active_names, goal_velocity_ne, progress, time_s=time_s, params=params)
+    if chosen is None:
+        return EscapeDecision(None, progress)
+    gn, ge = goal_velocity_ne
+    _, tangent_part = _tangent_share(chosen, gn, ge)
+    if abs(tangent_part) > _SIDE_EPS * math.hypot(gn, ge):
+        side = 1 if tangent_part > 0.0 else -1
+    else:
+        _, own = _tangent_share(chosen, *velocity_ne)
+        side = -1 if own < -_SIDE_EPS else 1
+    zone_name = chosen.name.split(":", 1)[-1]
+    new = EscapeState(
+        chosen.zone_index, zone_name, side, distance, goal_ne[0], goal_ne[1], position_ne[0], position_ne[1], time_s
+    )
+    return EscapeDecision(new, None, turned_on=True, reason=reason)
+
+
+def _trigger(
+    constraints: Sequence[Constraint],
+    active_names: Sequence[str],
+    goal_velocity_ne: tuple[float, float],
+    progress: Progress,
+    *,
+    time_s: float,
+    params: NsbParams,
+) -> tuple[Constraint | None, str]:
+    """The obstacle to escape round and why, or (None, "")."""
+    gn, ge = goal_velocity_ne
+    speed = math.hypot(gn, ge)
+    obstacles = [
+        c for c in constraints if c.kind is ConstraintKind.OBSTACLE and c.error_m > 0.0 and c.name in active_names
+    ]
+    if not obstacles or speed <= 0.0:
+        return None, ""
+    for c in obstacles:
+        normal_part, tangent_part = _tangent_share(c, gn, ge)
+        if normal_part < 0.0 and abs(tangent_part) < params.escape_tangent_ratio * speed:
+            return c, f"target behind {c.name.split(':', 1)[-1]}"
+    if progress.stalled_for_s(time_s) > params.escape_time_s:
+        chosen = max(obstacles, key=lambda c: c.error_m)
+        return chosen, f"no progress at {chosen.name.split(':', 1)[-1]}"
+    return None, ""
+
+
+def _continue(
+    state: EscapeState,
+    constraints: Sequence[Constraint],
+    *,
+    goal_velocity_ne: tuple[float, float],
+    goal_ne: tuple[float, float],
+    position_ne: tuple[float, float],
+    distance_m: float,
+    time_s: float,
+    params: NsbParams,
+) -> EscapeDecision:
+    """An escape in progress: end it, flip its side when blocked, or keep it."""
+    if (state.goal_north_m, state.goal_east_m) != goal_ne:
+        return EscapeDecision(None, None, turned_off=True, reason="new goal")
+    normal_part, _ = _tangent_share(constraints[state.zone_index], *goal_velocity_ne)
+    if normal_part >= 0.0 and distance_m < state.start_distance_m:
+        return EscapeDecision(None, None, turned_off=True, reason=f"clear of {state.zone_name}")
+    north_m, east_m = position_ne
+    moved = math.hypot(north_m - state.anchor_north_m, east_m - state.anchor_east_m)
+    if moved >= params.escape_progress_m:
+        state = replace(state, anchor_north_m=north_m, anchor_east_m=east_m, anchor_time_s=time_s)
+    elif time_s - state.anchor_time_s > params.escape_time_s:
+        state = replace(
+            state,
+            side=-state.side,
+            flips=state.flips + 1,
+            anchor_north_m=north_m,
+            anchor_east_m=east_m,
+            anchor_time_s=time_s,
+        )
+    return EscapeDecision(state, None)

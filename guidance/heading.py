@@ -1,0 +1,191 @@
+"""Maneuvering: heading autopilot (differential thrust and rudder), surge PI, thrust allocation.
+
+Symbols
+-------
+chi : course, the direction of the velocity over ground (``atan2(v_e, v_n)``); below
+``MAN_COG_MIN_SPD`` the course is meaningless and the heading psi stands in for it.
+e_chi = wrap(chi_NSB - chi) : course error. r : yaw rate (+ bow to starboard, NED).
+U : speed over ground, e_U = U_NSB - U. t_l, t_r : left / right thrust (N, + forward). b : thruster
+spacing. delta : rudder angle (+ bow to starboard).
+
+Notes
+-----
+Sign convention (NED, the simulator's): more thrust on the left thruster turns the bow to starboard,
+so the thrusters' yaw moment is N = (t_l - t_r) b / 2. The paper writes eq. 10 as
+(t_r - t_l) b / 2 = Kp1 e + Kd1 r with its own axes; here the same PD reads
+
+* eq. 10: N_d = Kp1 e_chi - Kd1 r, i.e. t_l - t_r = 2 N_d / b (the D term damps the turn);
+* eq. 11: delta = Kp2 e_chi - Kd2 r, clipped to +-``MAN_RUD_MAX``;
+* eq. 12: t_l + t_r = (Kp3 e_U + I) cos(e_chi / 2)^4 with I = integral of Ki3 e_U dt, clamped to
+  +-``MAN_I_MAX`` and frozen while the allocation saturates in the direction e_U pushes
+  (conditional integration: anti-windup). The cos^4 factor gives full surge only when the course error
+  is small.
+
+Allocation keeps turning authority first: the differential D = t_l - t_r is clipped to what the pair
+can give (|D| <= T_fwd + T_rev), then the sum S = t_l + t_r to the interval that leaves both thrusters
+inside [-T_rev, T_fwd] for that D.
+
+:func:`step` is pure: it returns the demand and the *new* :class:`HeadingSurgeState`; nothing is
+hidden in an object, so a trajectory can be replayed exactly.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from guidance.geometry import wrap_to_pi
+from guidance.types import ActuatorCommand
+from params import ManeuveringParams
+
+__all__ = ["HeadingSurgeState", "ManeuverOutput", "allocate", "course_over_ground", "step"]
+
+
+@dataclass(frozen=True, slots=True)
+class HeadingSurgeState:
+    """Controller memory: the surge integrator I (newtons of total thrust)."""
+
+    surge_integral_n: float = 0.0
+
+
+@dataclass(frozen=True, slots=True)
+class ManeuverOutput:
+    """One maneuvering step.
+
+    Attributes
+    ----------
+    command
+        Thrusts (N) and rudder (rad), within the limits.
+    state
+        The controller memory for the next step.
+    course_rad
+        chi used (course over ground, or the heading below ``MAN_COG_MIN_SPD``).
+    heading_error_rad
+        e_chi = wrap(chi_NSB - chi).
+    speed_m_s, speed_error_m_s
+        U and e_U = U_NSB - U.
+    moment_n_m, surge_n
+        The PD yaw-moment demand (eq. 10) and the total thrust after allocation.
+    """
+
+    command: ActuatorCommand
+    state: HeadingSurgeState
+    course_rad: float
+    heading_error_rad: float
+    speed_m_s: float
+    speed_error_m_s: float
+    moment_n_m: float
+    surge_n: float
+
+
+def course_over_ground(velocity_n_m_s: float, velocity_e_m_s: float, heading_rad: float, min_speed_m_s: float) -> float:
+    """Course chi = atan2(v_e, v_n), or the heading when the speed is below ``min_speed_m_s``."""
+    if math.hypot(velocity_n_m_s, velocity_e_m_s) < min_speed_m_s:
+        return wrap_to_pi(heading_rad)
+    return math.atan2(velocity_e_m_s, velocity_n_m_s)
+
+
+def allocate(surge_n: float, moment_n_m: float, gains: ManeuveringParams) -> tuple[float, float, float]:
+    """Split a total thrust and a yaw moment over the two thrusters, turning first.
+
+    Parameters
+    ----------
+    surge_n
+        Wanted t_l + t_r (N).
+    moment_n_m
+        Wanted yaw moment N (N m, + bow to starboard).
+    gains
+        Thruster limits ``MAN_THR_FWD`` / ``MAN_THR_REV`` and spacing ``MAN_THR_SPACING``.
+
+    Returns
+    -------
+    tuple
+        (t_l, t_r, S): each thrust in [-T_rev, T_fwd]; S the total actually allocated.
+    """
+    fwd = gains.thrust_forward_max_n
+    rev = gains.thrust_reverse_max_n
+    diff = 2.0 * moment_n_m / gains.thruster_spacing_m
+    diff_max = fwd + rev
+    diff = min(max(diff, -diff_max), diff_max)
+    low = -2.0 * rev + abs(diff)
+    high = 2.0 * fwd - abs(diff)
+    total = min(max(surge_n, low), high)
+    left = 0.5 * (total + diff)
+    right = 0.5 * (total - diff)
+    # guard the last ulp so that the limits hold exactly
+    left = min(max(left, -rev), fwd)
+    right = min(max(right, -rev), fwd)
+    return left, right, total
+
+
+def step(
+    state: HeadingSurgeState,
+    *,
+    velocity_n_m_s: float,
+    velocity_e_m_s: float,
+    heading_rad: float,
+    yaw_rate_rad_s: float,
+    speed_desired_m_s: float,
+    course_desired_rad: float,
+    gains: ManeuveringParams,
+    dt_s: float,
+    hold_heading: bool = False,
+) -> ManeuverOutput:
+    """One period of the heading autopilot and surge PI (eqs. 10-12) plus allocation.
+
+    Parameters
+    ----------
+    state
+        Controller memory from the previous period.
+    velocity_n_m_s, velocity_e_m_s
+        Velocity over ground.
+    heading_rad, yaw_rate_rad_s
+        psi and r.
+    speed_desired_m_s, course_desired_rad
+        U_NSB and chi_NSB.
+    gains
+        The ``MAN_`` parameters.
+    dt_s
+        Time since the previous period (>= 0; 0 on the first call: no integration).
+    hold_heading
+        Station keeping: steer the *heading* to ``course_desired_rad`` with differential thrust only,
+        no surge, integrator reset.
+
+    Returns
+    -------
+    ManeuverOutput
+    """
+    speed = math.hypot(velocity_n_m_s, velocity_e_m_s)
+    if hold_heading:
+        chi = wrap_to_pi(heading_rad)
+    else:
+        chi = course_over_ground(velocity_n_m_s, velocity_e_m_s, heading_rad, gains.course_min_speed_m_s)
+    error = wrap_to_pi(course_desired_rad - chi)
+    moment = gains.kp_diff * error - gains.kd_diff * yaw_rate_rad_s
+    rudder = gains.kp_rudder * error - gains.kd_rudder * yaw_rate_rad_s
+    rudder = min(max(rudder, -gains.rudder_max_rad), gains.rudder_max_rad)
+    speed_error = speed_desired_m_s - speed
+    if hold_heading:
+        left, right, total = allocate(0.0, moment, gains)
+        return ManeuverOutput(
+            ActuatorCommand(left, right, rudder), HeadingSurgeState(0.0), chi, error, speed, speed_error, moment, total
+        )
+    dt = dt_s if dt_s > 0.0 else 0.0
+    limit = gains.integrator_limit_n
+    integral = state.surge_integral_n + gains.ki_surge * speed_error * dt
+    integral = min(max(integral, -limit), limit)
+    scale = math.cos(0.5 * error) ** 4
+    wanted = (gains.kp_surge * speed_error + integral) * scale
+    left, right, total = allocate(wanted, moment, gains)
+    if (total < wanted and speed_error > 0.0) or (total > wanted and speed_error < 0.0):
+        integral = state.surge_integral_n  # saturated in the direction e_U pushes: do not wind up
+    return ManeuverOutput(
+        ActuatorCommand(left, right, rudder),
+        HeadingSurgeState(integral),
+        chi,
+        error,
+        speed,
+        speed_error,
+        moment,
+        total,
+    )

@@ -1,0 +1,523 @@
+"""The control step: supervisor -> NSB (with escape) -> maneuvering, one pure function per period.
+
+:func:`control_step` is what the companion calls on each new vessel state (INTERFACES section A). It
+takes the state, the mission, the parameters and the memory returned by the previous call, and
+returns the actuator command, the new memory, the events of this period and the internals worth
+plotting. Time comes only from ``state.time_s`` (flight-controller time): dt is the difference of
+consecutive states, 0 on the first call and whenever time does not advance.
+
+Behaviour at the edges:
+
+* ``state`` None, or any field NaN/infinite -> :data:`~guidance.types.NEUTRAL`, the surge integrator
+  reset, and one INVALID_STATE event when the invalid episode begins (not on every period: events are
+  reported once when they happen). The supervisor's memory is kept.
+* Directive.STOP -> NEUTRAL, integrators reset, the escape dropped, phase IDLE.
+* Directive.HOLD -> station keeping at the position where the hold began (released when another
+  directive comes). Directive.RETURN -> station keeping at the restore point, the targets untouched.
+  Going back to RUN restarts the stall clock of the current target.
+* A memory from another ``mission_id`` (once it has seen one) is replaced by a fresh one.
+* Avoidance events: AVOIDANCE_ON (detail: the active zone tasks) when a zone task becomes active,
+  AVOIDANCE_OFF after :data:`AVOIDANCE_OFF_DELAY_S` without any, so that the boundary chattering that
+  set-based tasks show does not flood the operator.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass, field, replace
+from functools import lru_cache
+
+from guidance.escape import EscapeState, follow_velocity, update_escape
+from guidance.heading import HeadingSurgeState
+from guidance.heading import step as maneuver_step
+from guidance.nsb import NsbOutput, compose_planar
+from guidance.supervisor import (
+    Goal,
+    GoalMode,
+    Progress,
+    StationState,
+    SupervisorMemory,
+    station_keep,
+    supervise,
+)
+from guidance.tasks import ZoneTask, tasks_for_zones
+from guidance.types import (
+    NEUTRAL,
+    ActuatorCommand,
+    Directive,
+    Event,
+    EventKind,
+    GuidanceParams,
+    Mission,
+    Phase,
+    VesselState,
+    Zone,
+)
+from params import NsbParams
+
+__all__ = [
+    "AVOIDANCE_OFF_DELAY_S",
+    "TASK_BITS",
+    "GuidanceMemory",
+    "Internals",
+    "StepOutput",
+    "control_step",
+    "initial_memory",
+    "restore_memory",
+    "skip_target",
+    "task_bitmask",
+]
+
+#: AVOIDANCE_OFF is reported once no zone task has been active for this long.
+AVOIDANCE_OFF_DELAY_S = 2.0
+
+#: The companion's TASKS bitmask: task-name prefix -> bit.
+TASK_BITS: dict[str, int] = {"obstacle": 1, "target": 2, "keep_inside": 4, "hold": 8, "escape": 16}
+
+
+def task_bitmask(active_tasks: Iterable[str]) -> int:
+    """The TASKS bitmask (1 obstacle, 2 target, 4 keep-inside, 8 hold, 16 escape) of task names."""
+    mask = 0
+    for name in active_tasks:
+        mask |= TASK_BITS.get(name.split(":", 1)[0], 0)
+    return mask
+
+
+@dataclass(frozen=True, slots=True)
+class GuidanceMemory:
+    """Everything the step remembers between periods (frozen: each step returns a new one).
+
+    Attributes
+    ----------
+    supervisor
+        Visited/skipped sets, current target, station keeping.
+    mission_id
+        The mission this memory belongs to (None until the first step).
+    last_time_s
+        ``time_s`` of the last valid state.
+    maneuver
+        The surge integrator.
+    escape
+        The escape in progress, if any.
+    escape_progress
+        Progress while avoiding (escape trigger (b)).
+    avoidance_on, avoidance_last_s
+        Whether AVOIDANCE_ON has been reported, and when a zone task was last active.
+    hold_station
+        Station keeping for Directive.HOLD.
+    invalid
+        The last state was missing or NaN.
+    last_directive
+        The directive of the last step.
+    pending
+        Events queued by :func:`skip_target`, sent at the next step.
+    """
+
+    supervisor: SupervisorMemory = field(default_factory=SupervisorMemory)
+    mission_id: int | None = None
+    last_time_s: float | None = None
+    maneuver: HeadingSurgeState = field(default_factory=HeadingSurgeState)
+    escape: EscapeState | None = None
+    escape_progress: Progress | None = None
+    avoidance_on: bool = False
+    avoidance_last_s: float = -math.inf
+    hold_station: StationState | None = None
+    invalid: bool = False
+    last_directive: Directive = Directive.RUN
+    pending: tuple[tuple[EventKind, int | None, str], ...] = ()
+
+    @property
+    def visited(self) -> frozenset[int]:
+        """Mission seqs of the targets reached."""
+        return self.supervisor.visited
+
+    @property
+    def skipped(self) -> frozenset[int]:
+        """Mission seqs of the targets given up."""
+        return self.supervisor.skipped
+
+    @property
+    def target_seq(self) -> int | None:
+        """The current target's seq, or None."""
+        return self.supervisor.target_seq
+
+
+def initial_memory() -> GuidanceMemory:
+    """A fresh memory: nothing visited, no target yet."""
+    return GuidanceMemory()
+
+
+def restore_memory(visited: Iterable[int], skipped: Iterable[int] = ()) -> GuidanceMemory:
+    """A memory that continues a mission: ``visited`` and ``skipped`` are never selected again."""
+    return GuidanceMemory(SupervisorMemory(visited=frozenset(visited), skipped=frozenset(skipped)))
+
+
+def skip_target(memory: GuidanceMemory, seq: int | None = None) -> GuidanceMemory:
+    """Operator skip (``seq`` None: give up the current target) or set-current (``seq``: go there next).
+
+    Skipping queues a TARGET_SKIPPED event ("operator") for the next step. Setting the current target
+    takes ``seq`` out of the visited and skipped sets and makes it the target (if the mission has no
+    such seq the next step selects as usual).
+    """
+    sup = memory.supervisor
+    if seq is None:
+        if sup.target_seq is None:
+            return memory
+        sup = replace(sup, skipped=sup.skipped | {sup.target_seq}, target_seq=None, progress=None)
+        pending = (*memory.pending, (EventKind.TARGET_SKIPPED, memory.supervisor.target_seq, "operator"))
+        return replace(memory, supervisor=sup, pending=pending, escape=None, escape_progress=None)
+    sup = replace(
+        sup,
+        visited=sup.visited - {seq},
+        skipped=sup.skipped - {seq},
+        target_seq=seq,
+        progress=None,
+        all_done=False,
+    )
+    return replace(memory, supervisor=sup, escape=None, escape_progress=None)
+
+
+@dataclass(frozen=True, slots=True)
+class Internals:
+    """What is worth plotting and telling the operator (the paper's figures).
+
+    Attributes
+    ----------
+    speed_desired_m_s, course_desired_rad
+        U_NSB and chi_NSB (for DRIFT: 0 and the heading kept).
+    speed_m_s, course_rad
+        U and chi (course over ground, heading at low speed).
+    heading_error_rad, speed_error_m_s
+        wrap(chi_NSB - chi) and U_NSB - U.
+    active_tasks
+        Task names, highest priority first (``obstacle:<zone>``, ``keep_inside:<zone>``, ``target``,
+        ``hold``, ``escape``).
+    phase
+        Supervisor phase.
+    target_seq
+        Current target, or None.
+    distance_to_target_m
+        Distance to the point moved to (target, restore or hold point); 0 when there is none.
+    escape
+        Whether the escape rule is on.
+    velocity_desired_n_m_s, velocity_desired_e_m_s
+        v_NSB.
+    saturated
+        Whether the NSB saturation cut anything.
+    """
+
+    speed_desired_m_s: float
+    course_desired_rad: float
+    speed_m_s: float
+    course_rad: float
+    heading_error_rad: float
+    speed_error_m_s: float
+    active_tasks: tuple[str, ...]
+    phase: Phase
+    target_seq: int | None
+    distance_to_target_m: float
+    escape: bool
+    velocity_desired_n_m_s: float = 0.0
+    velocity_desired_e_m_s: float = 0.0
+    saturated: bool = False
+
+    @property
+    def tasks_mask(self) -> int:
+        """The TASKS bitmask of :attr:`active_tasks`."""
+        return task_bitmask(self.active_tasks)
+
+
+@dataclass(frozen=True, slots=True)
+class StepOutput:
+    """One control period's result."""
+
+    command: ActuatorCommand
+    memory: GuidanceMemory
+    events: tuple[Event, ...]
+    internals: Internals
+
+
+@lru_cache(maxsize=16)
+def _zone_tasks(zones: tuple[Zone, ...], nsb: NsbParams) -> tuple[ZoneTask, ...]:
+    return tasks_for_zones(zones, nsb)
+
+
+def _idle_internals(phase: Phase, memory: GuidanceMemory) -> Internals:
+    return Internals(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, (), phase, memory.supervisor.target_seq, 0.0, False)
+
+
+def _state_is_valid(state: VesselState | None) -> bool:
+    if state is None:
+        return False
+    return all(
+        math.isfinite(x)
+        for x in (
+            state.time_s,
+            state.north_m,
+            state.east_m,
+            state.velocity_north_m_s,
+            state.velocity_east_m_s,
+            state.heading_rad,
+            state.yaw_rate_rad_s,
+        )
+    )
+
+
+def _stopped(
+    memory: GuidanceMemory, events: list[Event], phase: Phase, time_s: float | None, directive: Directive
+) -> StepOutput:
+    new = replace(
+        memory,
+        maneuver=HeadingSurgeState(),
+        escape=None,
+        escape_progress=None,
+        last_time_s=time_s if time_s is not None else memory.last_time_s,
+        last_directive=directive,
+    )
+    return StepOutput(NEUTRAL, new, tuple(events), _idle_internals(phase, new))
+
+
+def control_step(
+    state: VesselState | None,
+    mission: Mission,
+    params: GuidanceParams,
+    memory: GuidanceMemory,
+    directive: Directive = Directive.RUN,
+) -> StepOutput:
+    """One control period: supervisor -> NSB (with escape) -> maneuvering.
+
+    Parameters
+    ----------
+    state
+        The vessel now, or None if there is no valid estimate.
+    mission
+        Targets, zones, restore point.
+    params
+        Guidance parameters.
+    memory
+        What the previous call returned (:func:`initial_memory` at the start).
+    directive
+        RUN, HOLD, RETURN or STOP.
+
+    Returns
+    -------
+    StepOutput
+        Never a NaN command.
+
+    Raises
+    ------
+    guidance.geometry.GuidanceDimensionError
+        If a zone of the mission is malformed (fewer than 3 polygon vertices, bad radius).
+    """
+    if not _state_is_valid(state) or state is None:
+        events: list[Event] = []
+        if not memory.invalid:
+            when = memory.last_time_s if memory.last_time_s is not None else 0.0
+            detail = "no vessel state" if state is None else "vessel state has NaN or infinite fields"
+            events.append(Event(EventKind.INVALID_STATE, when, None, detail))
+        return _stopped(replace(memory, invalid=True), events, Phase.IDLE, None, directive)
+    time_s = state.time_s
+    if memory.mission_id is not None and memory.mission_id != mission.mission_id:
+        memory = GuidanceMemory()
+    if memory.mission_id is None:
+        memory = replace(memory, mission_id=mission.mission_id)
+    last = memory.last_time_s
+    dt = time_s - last if last is not None and time_s > last else 0.0
+    events = [Event(kind, time_s, seq, detail) for kind, seq, detail in memory.pending]
+    memory = replace(memory, invalid=False, pending=())
+    if directive is Directive.STOP:
+        return _stopped(memory, events, Phase.IDLE, time_s, directive)
+
+    zone_tasks = _zone_tasks(mission.zones, params.nsb)
+    memory, goal, phase = _plan(
+        state, mission, params, memory=memory, directive=directive, zone_tasks=zone_tasks, dt=dt, events=events
+    )
+    memory, out = _guide(state, params.nsb, memory=memory, goal=goal, zone_tasks=zone_tasks, events=events)
+    return _maneuver(state, params, memory=memory, goal=goal, phase=phase, out=out, dt=dt, events=events)
+
+
+def _plan(
+    state: VesselState,
+    mission: Mission,
+    params: GuidanceParams,
+    *,
+    memory: GuidanceMemory,
+    directive: Directive,
+    zone_tasks: tuple[ZoneTask, ...],
+    dt: float,
+    events: list[Event],
+) -> tuple[GuidanceMemory, Goal, Phase]:
+    """Supervisor (RUN / RETURN) or the HOLD station: where to go this period."""
+    north, east = state.north_m, state.east_m
+    sup = memory.supervisor
+    if directive is Directive.RUN and memory.last_directive is not Directive.RUN:
+        sup = replace(sup, progress=None)  # the stall clock restarts after a pause
+    hold_station = memory.hold_station
+    if directive is Directive.HOLD:
+        if hold_station is None:
+            hold_station = StationState(north, east)
+        hold_station, goal = station_keep(
+            hold_station,
+            north_m=north,
+            east_m=east,
+            velocity_n_m_s=state.velocity_north_m_s,
+            velocity_e_m_s=state.velocity_east_m_s,
+            time_s=state.time_s,
+            dt_s=dt,
+            params=params.supervisor,
+        )
+        phase = Phase.HOLDING
+    else:
+        hold_station = None
+        sup, goal, phase, sup_events = supervise(
+            sup,
+            mission,
+            zone_tasks,
+            north_m=north,
+            east_m=east,
+            velocity_n_m_s=state.velocity_north_m_s,
+            velocity_e_m_s=state.velocity_east_m_s,
+            time_s=state.time_s,
+            dt_s=dt,
+            params=params.supervisor,
+            go_home=directive is Directive.RETURN,
+        )
+        events.extend(sup_events)
+    return replace(memory, supervisor=sup, hold_station=hold_station, last_directive=directive), goal, phase
+
+
+def _guide(
+    state: VesselState,
+    nsb: NsbParams,
+    *,
+    memory: GuidanceMemory,
+    goal: Goal,
+    zone_tasks: tuple[ZoneTask, ...],
+    events: list[Event],
+) -> tuple[GuidanceMemory, NsbOutput]:
+    """NSB composition with the escape rule, and the avoidance events."""
+    north, east = state.north_m, state.east_m
+    time_s = state.time_s
+    seq = memory.supervisor.target_seq
+    constraints = [task.constraint(north, east) for task in zone_tasks]
+    ordered = sorted((c for c in constraints if c.error_m > 0.0), key=lambda c: -c.error_m)
+    lowest_name = "target" if goal.mode is GoalMode.TARGET else "hold"
+    goal_n, goal_e = _goal_velocity(goal, north, east, nsb)
+    vmax = nsb.max_speed_m_s
+    out = compose_planar(
+        ordered, goal_n, goal_e, max_speed_m_s=vmax, lowest_name=lowest_name, lowest_error_m=goal.distance_m
+    )
+    escape, escape_progress = memory.escape, memory.escape_progress
+    if goal.mode in (GoalMode.TARGET, GoalMode.STATION):
+        decision = update_escape(
+            escape,
+            escape_progress,
+            constraints,
+            active_names=out.active,
+            goal_velocity_ne=(goal_n, goal_e),
+            goal_ne=(goal.north_m, goal.east_m),
+            position_ne=(north, east),
+            velocity_ne=(state.velocity_north_m_s, state.velocity_east_m_s),
+            time_s=time_s,
+            params=nsb,
+        )
+        escape, escape_progress = decision.state, decision.progress
+        if decision.turned_on:
+            events.append(Event(EventKind.ESCAPE_ON, time_s, seq, decision.reason))
+        if decision.turned_off:
+            events.append(Event(EventKind.ESCAPE_OFF, time_s, seq, decision.reason))
+    elif escape is not None:
+        events.append(Event(EventKind.ESCAPE_OFF, time_s, seq, "station keeping"))
+        escape, escape_progress = None, None
+    if escape is not None:
+        fol_n, fol_e = follow_velocity(constraints[escape.zone_index], escape.side, vmax)
+        out = compose_planar(
+            ordered, fol_n, fol_e, max_speed_m_s=vmax, lowest_name="escape", lowest_error_m=goal.distance_m
+        )
+    memory = replace(memory, escape=escape, escape_progress=escape_progress)
+    return _avoidance_events(memory, out, time_s, events), out
+
+
+def _maneuver(
+    state: VesselState,
+    params: GuidanceParams,
+    *,
+    memory: GuidanceMemory,
+    goal: Goal,
+    phase: Phase,
+    out: NsbOutput,
+    dt: float,
+    events: list[Event],
+) -> StepOutput:
+    """Heading autopilot and surge PI on (U_NSB, chi_NSB), and the internals."""
+    active = out.active
+    hold_heading = goal.mode is GoalMode.DRIFT
+    speed_d = out.speed_m_s
+    if hold_heading:
+        course_d = goal.heading_rad if goal.heading_rad is not None else state.heading_rad
+        active = (*active, "hold")
+        speed_d = 0.0
+    elif speed_d > 0.0:
+        course_d = out.course_rad
+    else:
+        course_d = state.heading_rad
+    man = maneuver_step(
+        memory.maneuver,
+        velocity_n_m_s=state.velocity_north_m_s,
+        velocity_e_m_s=state.velocity_east_m_s,
+        heading_rad=state.heading_rad,
+        yaw_rate_rad_s=state.yaw_rate_rad_s,
+        speed_desired_m_s=speed_d,
+        course_desired_rad=course_d,
+        gains=params.maneuvering,
+        dt_s=dt,
+        hold_heading=hold_heading,
+    )
+    memory = replace(memory, maneuver=man.state, last_time_s=state.time_s)
+    internals = Internals(
+        speed_d,
+        course_d,
+        man.speed_m_s,
+        man.course_rad,
+        man.heading_error_rad,
+        man.speed_error_m_s,
+        active,
+        phase,
+        memory.supervisor.target_seq,
+        goal.distance_m,
+        memory.escape is not None,
+        out.velocity_n_m_s,
+        out.velocity_e_m_s,
+        out.saturated,
+    )
+    return StepOutput(man.command, memory, tuple(events), internals)
+
+
+def _goal_velocity(goal: Goal, north_m: float, east_m: float, nsb: NsbParams) -> tuple[float, float]:
+    """The move-to-target CLIK velocity lambda2 (p_g - p), raised to the goal's speed floor."""
+    if goal.mode in (GoalMode.DRIFT, GoalMode.IDLE):
+        return 0.0, 0.0
+    vn = nsb.target_gain * (goal.north_m - north_m)
+    ve = nsb.target_gain * (goal.east_m - east_m)
+    floor = min(goal.min_speed_m_s, nsb.max_speed_m_s)
+    speed = math.hypot(vn, ve)
+    if 0.0 < speed < floor:
+        vn, ve = vn * floor / speed, ve * floor / speed
+    return vn, ve
+
+
+def _avoidance_events(memory: GuidanceMemory, out: NsbOutput, time_s: float, events: list[Event]) -> GuidanceMemory:
+    zones = _zone_names(out.active)
+    if zones:
+        if not memory.avoidance_on:
+            events.append(Event(EventKind.AVOIDANCE_ON, time_s, memory.supervisor.target_seq, ", ".join(zones)))
+        return replace(memory, avoidance_on=True, avoidance_last_s=time_s)
+    if memory.avoidance_on and time_s - memory.avoidance_last_s >= AVOIDANCE_OFF_DELAY_S:
+        events.append(Event(EventKind.AVOIDANCE_OFF, time_s, memory.supervisor.target_seq, ""))
+        return replace(memory, avoidance_on=False)
+    return memory
+
+
+def _zone_names(active: Sequence[str]) -> list[str]:
+    return [name.split(":", 1)[1] for name in active if name.startswith(("obstacle:", "keep_inside:"))]

@@ -1,0 +1,410 @@
+"""Supervisor: which point the boat heads for, and when a target counts as reached or skipped.
+
+Rules (paper, plus what a field boat needs):
+
+* **Selection** when there is no current target (at the start, after a target is reached or skipped):
+  the *nearest unvisited* target (``SUP_ORDER`` = 0, the paper) or the lowest mission seq not yet
+  done (``SUP_ORDER`` = 1). The choice then stays until the target is reached or skipped, so the boat
+  does not flip between two targets while it goes round a zone. Ties go to the lower seq.
+* **Acceptance**: within the item's radius (mission param2), 0 meaning ``SUP_REACH_RAD``.
+* **Unreachable**: a target inside an exclusion zone, outside an inclusion zone, or deeper inside the
+  shore margin than its acceptance radius can bridge, is skipped as soon as it is selected; a target
+  that the boat has not got ``SUP_STALL_DIST`` closer to for ``SUP_STALL_TIME`` is skipped too. Each
+  skip is a TARGET_SKIPPED event with the reason; a skipped target is never chased again.
+* **Restore**: when every target is visited or skipped (ALL_TARGETS_DONE, once), go to the restore
+  point and keep it (:class:`StationState`): drive back with the move-to-target task (at least
+  ``SUP_HOLD_SPD``) when more than 0.6 ``SUP_HOLD_RAD`` away, and inside 0.25 ``SUP_HOLD_RAD`` stop
+  thrusting and turn the bow into the drift (an under-actuated boat cannot hold a position, but it
+  can let the drift take it stern first and drive straight back). RESTORE_REACHED after
+  ``SUP_HOLD_TIME`` spent continuously within ``SUP_HOLD_RAD``.
+
+Everything is a pure function of frozen values; the control step stores the returned
+:class:`SupervisorMemory`.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, replace
+
+from guidance.tasks import ConstraintKind, KeepInsideCircleTask, KeepInsidePolygonTask, ZoneTask
+from guidance.types import Event, EventKind, Mission, Phase, Target
+from params import SupervisorParams
+
+__all__ = [
+    "DRIFT_FILTER_TIME_S",
+    "Goal",
+    "GoalMode",
+    "Progress",
+    "StationState",
+    "SupervisorMemory",
+    "accept_radius_m",
+    "select_target",
+    "station_keep",
+    "supervise",
+    "unreachable_reason",
+]
+
+#: Time constant of the low-pass filter that estimates the drift velocity while station keeping.
+DRIFT_FILTER_TIME_S = 10.0
+_DRIVE_BACK_FRACTION = 0.6
+_DRIFT_FRACTION = 0.25
+
+
+@dataclass(frozen=True, slots=True)
+class Progress:
+    """Best distance to a goal so far and when it was last improved by the progress step."""
+
+    best_distance_m: float
+    since_s: float
+
+    def update(self, distance_m: float, time_s: float, step_m: float) -> Progress:
+        """A new tracker: improved (and the clock reset) when ``step_m`` closer than the best."""
+        if distance_m < self.best_distance_m - step_m:
+            return Progress(distance_m, time_s)
+        return self
+
+    def stalled_for_s(self, time_s: float) -> float:
+        """How long since the last improvement."""
+        return time_s - self.since_s
+
+
+class GoalMode(enum.Enum):
+    """What the boat does this period."""
+
+    IDLE = "idle"  # nothing to do (no targets and no restore, or stopped)
+    TARGET = "target"  # move to a target
+    STATION = "station"  # station keeping: drive back towards the point
+    DRIFT = "drift"  # station keeping: no surge, bow into the drift
+
+
+@dataclass(frozen=True, slots=True)
+class StationState:
+    """Station keeping around a point.
+
+    Attributes
+    ----------
+    north_m, east_m
+        The point kept.
+    drifting
+        Whether the boat is in the drift sub-state.
+    inside_since_s
+        When the boat last entered ``SUP_HOLD_RAD`` (None while outside).
+    reached_reported
+        Whether RESTORE_REACHED has been sent.
+    drift_n_m_s, drift_e_m_s
+        Low-pass estimate of the drift velocity (measured while drifting).
+    """
+
+    north_m: float
+    east_m: float
+    drifting: bool = False
+    inside_since_s: float | None = None
+    reached_reported: bool = False
+    drift_n_m_s: float = 0.0
+    drift_e_m_s: float = 0.0
+
+
+@dataclass(frozen=True, slots=True)
+class Goal:
+    """The supervisor's decision for one period.
+
+    Attributes
+    ----------
+    mode
+        See :class:`GoalMode`.
+    north_m, east_m
+        The point to move to (target, restore or hold point).
+    distance_m
+        Distance from the vessel to it (NaN-free; 0 when idle).
+    target
+        The current target in TARGET mode.
+    min_speed_m_s
+        A floor on the move-to-target speed (station keeping drive-back), else 0.
+    heading_rad
+        The heading to keep in DRIFT mode (bow into the drift), or None to keep the present one.
+    """
+
+    mode: GoalMode
+    north_m: float
+    east_m: float
+    distance_m: float
+    target: Target | None = None
+    min_speed_m_s: float = 0.0
+    heading_rad: float | None = None
+
+
+@dataclass(frozen=True, slots=True)
+class SupervisorMemory:
+    """What the supervisor remembers between periods.
+
+    Attributes
+    ----------
+    visited, skipped
+        Mission seqs reached, and given up (both never selected again).
+    target_seq
+        The current target, or None (select at the next period).
+    announced_seq
+        The last target a TARGET_SELECTED event was sent for.
+    progress
+        Progress towards the current target (stall detection).
+    all_done
+        ALL_TARGETS_DONE has been sent.
+    station
+        Station keeping state (restore point, or the HOLD point), or None.
+    """
+
+    visited: frozenset[int] = frozenset()
+    skipped: frozenset[int] = frozenset()
+    target_seq: int | None = None
+    announced_seq: int | None = None
+    progress: Progress | None = None
+    all_done: bool = False
+    station: StationState | None = None
+
+
+def accept_radius_m(target: Target, params: SupervisorParams) -> float:
+    """The target's own acceptance radius, or ``SUP_REACH_RAD`` when it is 0 (or not positive)."""
+    radius = target.accept_radius_m
+    return radius if radius > 0.0 and math.isfinite(radius) else params.reach_radius_m
+
+
+def select_target(
+    targets: Sequence[Target], done: frozenset[int], north_m: float, east_m: float, order: int
+) -> Target | None:
+    """The next target: nearest not in ``done`` (order 0) or lowest seq not in ``done`` (order 1).
+
+    Ties in distance go to the lower seq. None when every target is done.
+    """
+    best: Target | None = None
+    best_key = (math.inf, math.inf)
+    for target in targets:
+        if target.seq in done:
+            continue
+        if order == 1:
+            key = (float(target.seq), 0.0)
+        else:
+            key = (math.hypot(target.north_m - north_m, target.east_m - east_m), float(target.seq))
+        if key < best_key:
+            best, best_key = target, key
+    return best
+
+
+def unreachable_reason(target: Target, zone_tasks: Sequence[ZoneTask], accept_m: float) -> str | None:
+    """Why ``target`` cannot be reached through the zones, or None if it can.
+
+    A target inside an exclusion zone, outside an inclusion zone, or inside an inclusion zone's margin
+    by more than its acceptance radius is unreachable (the avoidance tasks would never let the boat
+    get within ``accept_m``).
+    """
+    for task in zone_tasks:
+        c = task.constraint(target.north_m, target.east_m)
+        if c.kind is ConstraintKind.OBSTACLE:
+            if c.error_m > 0.0:
+                return f"inside exclusion zone {task.zone_name}"
+        elif isinstance(task, KeepInsideCircleTask | KeepInsidePolygonTask):
+            margin = task.margin_m
+            inside_m = margin - c.error_m
+            if inside_m < 0.0:
+                return f"outside inclusion zone {task.zone_name}"
+            if inside_m + accept_m < margin:
+                return f"within the {margin:g} m margin of {task.zone_name}"
+    return None
+
+
+def station_keep(
+    station: StationState,
+    *,
+    north_m: float,
+    east_m: float,
+    velocity_n_m_s: float,
+    velocity_e_m_s: float,
+    time_s: float,
+    dt_s: float,
+    params: SupervisorParams,
+) -> tuple[StationState, Goal]:
+    """One period of station keeping around ``station``'s point.
+
+    Returns
+    -------
+    tuple
+        The new :class:`StationState` and the :class:`Goal` (STATION or DRIFT).
+    """
+    distance = math.hypot(station.north_m - north_m, station.east_m - east_m)
+    radius = params.hold_radius_m
+    drifting = station.drifting
+    if drifting and distance > _DRIVE_BACK_FRACTION * radius:
+        drifting = False
+    elif not drifting and distance < _DRIFT_FRACTION * radius:
+        drifting = True
+    inside_since = station.inside_since_s
+    if distance <= radius:
+        if inside_since is None:
+            inside_since = time_s
+    else:
+        inside_since = None
+    drift_n, drift_e = station.drift_n_m_s, station.drift_e_m_s
+    if drifting and dt_s > 0.0:
+        alpha = min(dt_s / DRIFT_FILTER_TIME_S, 1.0)
+        drift_n += alpha * (velocity_n_m_s - drift_n)
+        drift_e += alpha * (velocity_e_m_s - drift_e)
+    new = replace(station, drifting=drifting, inside_since_s=inside_since, drift_n_m_s=drift_n, drift_e_m_s=drift_e)
+    if drifting:
+        heading = math.atan2(-drift_e, -drift_n) if math.hypot(drift_n, drift_e) > 0.02 else None
+        return new, Goal(GoalMode.DRIFT, station.north_m, station.east_m, distance, heading_rad=heading)
+    return new, Goal(GoalMode.STATION, station.north_m, station.east_m, distance, min_speed_m_s=params.hold_speed_m_s)
+
+
+def _target_by_seq(mission: Mission, seq: int | None) -> Target | None:
+    if seq is None:
+        return None
+    for target in mission.targets:
+        if target.seq == seq:
+            return target
+    return None
+
+
+def supervise(
+    memory: SupervisorMemory,
+    mission: Mission,
+    zone_tasks: Sequence[ZoneTask],
+    *,
+    north_m: float,
+    east_m: float,
+    velocity_n_m_s: float,
+    velocity_e_m_s: float,
+    time_s: float,
+    dt_s: float,
+    params: SupervisorParams,
+    go_home: bool = False,
+) -> tuple[SupervisorMemory, Goal, Phase, tuple[Event, ...]]:
+    """One supervisor period for Directive.RUN (or RETURN with ``go_home``).
+
+    Parameters
+    ----------
+    memory
+        From the previous period.
+    mission
+        Targets, zones and the restore point.
+    zone_tasks
+        The mission's zone tasks (for the unreachable check).
+    north_m, east_m, velocity_n_m_s, velocity_e_m_s
+        The vessel.
+    time_s, dt_s
+        Flight-controller time and the period.
+    params
+        ``SUP_`` parameters.
+    go_home
+        RTL: leave the targets alone and keep the restore point.
+
+    Returns
+    -------
+    tuple
+        (new memory, goal, phase, events).
+    """
+    events: list[Event] = []
+    if not go_home:
+        memory, goal, events = _run_targets(
+            memory, mission, zone_tasks, north_m=north_m, east_m=east_m, time_s=time_s, params=params
+        )
+        if goal is not None:
+            return memory, goal, Phase.TRANSIT, tuple(events)
+    station = memory.station
+    if station is None or (station.north_m, station.east_m) != (mission.restore_north_m, mission.restore_east_m):
+        station = StationState(mission.restore_north_m, mission.restore_east_m)
+    station, goal = station_keep(
+        station,
+        north_m=north_m,
+        east_m=east_m,
+        velocity_n_m_s=velocity_n_m_s,
+        velocity_e_m_s=velocity_e_m_s,
+        time_s=time_s,
+        dt_s=dt_s,
+        params=params,
+    )
+    if (
+        not station.reached_reported
+        and station.inside_since_s is not None
+        and time_s - station.inside_since_s >= params.hold_time_s
+    ):
+        station = replace(station, reached_reported=True)
+        events.append(Event(EventKind.RESTORE_REACHED, time_s, None, "restore point held"))
+    phase = Phase.HOLDING if station.inside_since_s is not None or station.reached_reported else Phase.RESTORE
+    return replace(memory, station=station), goal, phase, tuple(events)
+
+
+def _run_targets(
+    memory: SupervisorMemory,
+    mission: Mission,
+    zone_tasks: Sequence[ZoneTask],
+    *,
+    north_m: float,
+    east_m: float,
+    time_s: float,
+    params: SupervisorParams,
+) -> tuple[SupervisorMemory, Goal | None, list[Event]]:
+    events: list[Event] = []
+    visited, skipped = memory.visited, memory.skipped
+    target = _target_by_seq(mission, memory.target_seq)
+    progress = memory.progress
+    if target is not None and (target.seq in visited or target.seq in skipped):
+        target = None
+    # a bounded loop: each pass either returns or moves one target into visited/skipped
+    for _ in range(len(mission.targets) + 1):
+        if target is None:
+            target = select_target(mission.targets, visited | skipped, north_m, east_m, params.order)
+            if target is None:
+                break
+            progress = None
+            reason = unreachable_reason(target, zone_tasks, accept_radius_m(target, params))
+            if reason is not None:
+                skipped = skipped | {target.seq}
+                events.append(Event(EventKind.TARGET_SKIPPED, time_s, target.seq, reason))
+                target = None
+                continue
+        distance = math.hypot(target.north_m - north_m, target.east_m - east_m)
+        if distance <= accept_radius_m(target, params):
+            visited = visited | {target.seq}
+            events.append(Event(EventKind.TARGET_REACHED, time_s, target.seq, f"within {distance:.1f} m"))
+            target = None
+            continue
+        progress = (
+            Progress(distance, time_s)
+            if progress is None
+            else progress.update(distance, time_s, params.stall_progress_m)
+        )
+        if progress.stalled_for_s(time_s) > params.stall_time_s:
+            skipped = skipped | {target.seq}
+            events.append(
+                Event(
+                    EventKind.TARGET_SKIPPED,
+                    time_s,
+                    target.seq,
+                    f"no progress for {params.stall_time_s:g} s",
+                )
+            )
+            target = None
+            continue
+        announced = memory.announced_seq
+        if announced != target.seq:
+            events.append(Event(EventKind.TARGET_SELECTED, time_s, target.seq, f"{distance:.1f} m away"))
+            announced = target.seq
+        new = replace(
+            memory,
+            visited=visited,
+            skipped=skipped,
+            target_seq=target.seq,
+            announced_seq=announced,
+            progress=progress,
+            all_done=False,
+        )
+        return new, Goal(GoalMode.TARGET, target.north_m, target.east_m, distance, target=target), events
+    all_done = memory.all_done
+    if not all_done:
+        all_done = True
+        detail = f"{len(visited)} reached, {len(skipped)} skipped"
+        events.append(Event(EventKind.ALL_TARGETS_DONE, time_s, None, detail))
+    new = replace(memory, visited=visited, skipped=skipped, target_seq=None, progress=None, all_done=all_done)
+    return new, None, events

@@ -1,0 +1,417 @@
+"""NSB tasks: task function sigma(p), Jacobian J(p) and CLIK velocity, for a point p = (north_m, east_m).
+
+Each task is a frozen, slotted dataclass that holds only its configuration; its methods are pure.
+
+Symbols
+-------
+p : (2,) array, vessel position (north_m, east_m).
+sigma, sigma_d : task value and desired value. J : task Jacobian (d sigma / d p).
+v_i = J^+ (sigma_dot_d + lambda_i (sigma_d - sigma)) : the task's closed-loop inverse kinematics
+(CLIK) velocity, with sigma_dot_d = 0 for every task here.
+
+Tasks
+-----
+* :class:`ExclusionCircleTask`: sigma = |p - c|, sigma_d = R (the fence radius: the zone *is* the
+  safety region, as in the paper), J = r^T with r the unit vector from the centre to the vessel.
+* :class:`ExclusionPolygonTask`: sigma = signed distance to the polygon (positive outside),
+  sigma_d = 0 (the edge), J = n^T with n the outward normal.
+* :class:`KeepInsidePolygonTask` / :class:`KeepInsideCircleTask` (an inclusion fence, the shore):
+  sigma = distance inside the boundary, sigma_d = the shore margin, J = inward normal^T.
+* :class:`MoveToTargetTask`: sigma = p, J = I, v = lambda (p_g - p).
+
+The 1-D (zone) tasks are *set-based*: :meth:`is_active` is true only while the vessel is inside the
+safety region (sigma < sigma_d) **and** the lower-priority velocity would take it deeper
+(J v_lower < 0); otherwise the task is left out of the composition. Their J is a unit row, so
+J^+ = J^T and the null-space projector is I - J^T J, the tangent. The hot path evaluates them with
+:meth:`ZoneTask.constraint`, which returns plain floats.
+
+References
+----------
+F. Arrichiello, S. Chiaverini, T. I. Fossen, "Formation control of marine surface vessels using the
+null-space-based behavioral control", and F. Arrichiello et al., "Experiments of the NSB approach
+on a QBoat-I at Echo Park Lake", AIM 2009. G. Antonelli, F. Arrichiello, S. Chiaverini, "The
+null-space-based behavioral control for autonomous robotic systems", Intel. Serv. Robotics 2008.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from collections.abc import Iterable
+from dataclasses import dataclass
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+
+from guidance._arrays import FloatArray
+from guidance.geometry import GuidanceDimensionError, Nearest, circle_nearest, polygon_nearest
+from guidance.types import CircleZone, PolygonZone, Zone
+from params import NsbParams
+
+__all__ = [
+    "Constraint",
+    "ConstraintKind",
+    "ExclusionCircleTask",
+    "ExclusionPolygonTask",
+    "KeepInsideCircleTask",
+    "KeepInsidePolygonTask",
+    "MoveToTargetTask",
+    "Task",
+    "ZoneTask",
+    "tasks_for_zones",
+]
+
+
+def _point(p: FloatArray) -> tuple[float, float]:
+    if p.shape != (2,):
+        msg = f"p: expected shape (2,) (north_m, east_m), got {p.shape}"
+        raise GuidanceDimensionError(msg)
+    return float(p[0]), float(p[1])
+
+
+@runtime_checkable
+class Task(Protocol):
+    """What :func:`guidance.nsb.compose` needs from a task."""
+
+    @property
+    def name(self) -> str:
+        """Short label for telemetry (``target``, ``obstacle:<zone>``, ``keep_inside:<zone>``)."""
+        ...
+
+    def value(self, p: FloatArray) -> FloatArray:
+        """sigma(p), shape (m,)."""
+        ...
+
+    def jacobian(self, p: FloatArray) -> FloatArray:
+        """J(p), shape (m, 2)."""
+        ...
+
+    def velocity(self, p: FloatArray) -> FloatArray:
+        """The CLIK velocity J^+ lambda (sigma_d - sigma), shape (2,), m/s."""
+        ...
+
+    def error(self, p: FloatArray) -> FloatArray:
+        """sigma_d - sigma, shape (m,)."""
+        ...
+
+    def is_active(self, p: FloatArray, lower_velocity: FloatArray) -> bool:
+        """Whether the task takes part, given the velocity composed from the lower-priority tasks."""
+        ...
+
+
+class ConstraintKind(enum.Enum):
+    """Which family a 1-D task belongs to (the companion's TASKS bitmask tells them apart)."""
+
+    OBSTACLE = "obstacle"
+    KEEP_INSIDE = "keep_inside"
+
+
+@dataclass(frozen=True, slots=True)
+class Constraint:
+    """A zone task evaluated at the vessel, in plain floats.
+
+    Attributes
+    ----------
+    name
+        The task's label.
+    kind
+        Obstacle or keep-inside.
+    zone_index
+        Index of the zone in the mission's zone list.
+    jac_n, jac_e
+        The unit Jacobian row J (obstacle: outward normal; keep-inside: inward normal).
+    error_m
+        sigma_d - sigma: how deep the vessel is inside the safety region (> 0 inside).
+    speed_m_s
+        lambda (sigma_d - sigma): the CLIK velocity is ``speed_m_s * J``.
+    """
+
+    name: str
+    kind: ConstraintKind
+    zone_index: int
+    jac_n: float
+    jac_e: float
+    error_m: float
+    speed_m_s: float
+
+    def is_active(self, lower_n_m_s: float, lower_e_m_s: float) -> bool:
+        """Inside the safety region and the lower-priority velocity goes deeper (J v < 0)."""
+        return self.error_m > 0.0 and self.jac_n * lower_n_m_s + self.jac_e * lower_e_m_s < 0.0
+
+
+class _RowTask:
+    """Shared numpy face of the 1-D zone tasks (J a unit row, sigma_dot_d = 0)."""
+
+    __slots__ = ()
+
+    def constraint(self, north_m: float, east_m: float) -> Constraint:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def _sigma(self, north_m: float, east_m: float) -> float:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def value(self, p: FloatArray) -> FloatArray:
+        """sigma(p), shape (1,), metres."""
+        return np.array([self._sigma(*_point(p))])
+
+    def jacobian(self, p: FloatArray) -> FloatArray:
+        """J(p), shape (1, 2): the unit row of :meth:`constraint`."""
+        c = self.constraint(*_point(p))
+        return np.array([[c.jac_n, c.jac_e]])
+
+    def velocity(self, p: FloatArray) -> FloatArray:
+        """J^T lambda (sigma_d - sigma), shape (2,), m/s (J^+ = J^T for a unit row)."""
+        c = self.constraint(*_point(p))
+        return np.array([c.speed_m_s * c.jac_n, c.speed_m_s * c.jac_e])
+
+    def error(self, p: FloatArray) -> FloatArray:
+        """sigma_d - sigma, shape (1,), metres (> 0 inside the safety region)."""
+        return np.array([self.constraint(*_point(p)).error_m])
+
+    def is_active(self, p: FloatArray, lower_velocity: FloatArray) -> bool:
+        """Inside the safety region and ``lower_velocity`` goes deeper."""
+        vn, ve = _point(lower_velocity)
+        return self.constraint(*_point(p)).is_active(vn, ve)
+
+
+@dataclass(frozen=True, slots=True)
+class ExclusionCircleTask(_RowTask):
+    """Obstacle avoidance for an exclusion circle: sigma = |p - c|, sigma_d = radius, J = r^T."""
+
+    center_n_m: float
+    center_e_m: float
+    radius_m: float
+    gain: float
+    zone_name: str = ""
+    zone_index: int = 0
+
+    @property
+    def name(self) -> str:
+        """``obstacle:<zone name>``."""
+        return f"obstacle:{self.zone_name}"
+
+    def nearest(self, north_m: float, east_m: float) -> Nearest:
+        """Closest point and outward normal of the circle."""
+        return circle_nearest(self.center_n_m, self.center_e_m, self.radius_m, north_m, east_m)
+
+    def _sigma(self, north_m: float, east_m: float) -> float:
+        return self.nearest(north_m, east_m).distance_m + self.radius_m
+
+    def constraint(self, north_m: float, east_m: float) -> Constraint:
+        """J = r^T, error = R - |p - c|."""
+        near = self.nearest(north_m, east_m)
+        error = -near.distance_m
+        return Constraint(
+            self.name,
+            ConstraintKind.OBSTACLE,
+            self.zone_index,
+            near.normal_north,
+            near.normal_east,
+            error,
+            self.gain * error,
+        )
+
+
+@dataclass(frozen=True, slots=True)
+class ExclusionPolygonTask(_RowTask):
+    """Obstacle avoidance for an exclusion polygon: sigma = signed distance, sigma_d = 0, J = n^T."""
+
+    vertices_ne_m: tuple[tuple[float, float], ...]
+    gain: float
+    zone_name: str = ""
+    zone_index: int = 0
+
+    @property
+    def name(self) -> str:
+        """``obstacle:<zone name>``."""
+        return f"obstacle:{self.zone_name}"
+
+    def nearest(self, north_m: float, east_m: float) -> Nearest:
+        """Closest boundary point and outward normal of the polygon."""
+        return polygon_nearest(self.vertices_ne_m, north_m, east_m)
+
+    def _sigma(self, north_m: float, east_m: float) -> float:
+        return self.nearest(north_m, east_m).distance_m
+
+    def constraint(self, north_m: float, east_m: float) -> Constraint:
+        """J = outward normal, error = -signed distance."""
+        near = self.nearest(north_m, east_m)
+        error = -near.distance_m
+        return Constraint(
+            self.name,
+            ConstraintKind.OBSTACLE,
+            self.zone_index,
+            near.normal_north,
+            near.normal_east,
+            error,
+            self.gain * error,
+        )
+
+
+@dataclass(frozen=True, slots=True)
+class KeepInsidePolygonTask(_RowTask):
+    """Keep inside an inclusion polygon: sigma = distance inside, sigma_d = margin, J = inward normal."""
+
+    vertices_ne_m: tuple[tuple[float, float], ...]
+    margin_m: float
+    gain: float
+    zone_name: str = ""
+    zone_index: int = 0
+
+    @property
+    def name(self) -> str:
+        """``keep_inside:<zone name>``."""
+        return f"keep_inside:{self.zone_name}"
+
+    def nearest(self, north_m: float, east_m: float) -> Nearest:
+        """Closest boundary point and outward normal of the polygon."""
+        return polygon_nearest(self.vertices_ne_m, north_m, east_m)
+
+    def _sigma(self, north_m: float, east_m: float) -> float:
+        return -self.nearest(north_m, east_m).distance_m
+
+    def constraint(self, north_m: float, east_m: float) -> Constraint:
+        """J = -outward normal, error = margin - distance inside."""
+        near = self.nearest(north_m, east_m)
+        error = self.margin_m + near.distance_m
+        return Constraint(
+            self.name,
+            ConstraintKind.KEEP_INSIDE,
+            self.zone_index,
+            -near.normal_north,
+            -near.normal_east,
+            error,
+            self.gain * error,
+        )
+
+
+@dataclass(frozen=True, slots=True)
+class KeepInsideCircleTask(_RowTask):
+    """Keep inside an inclusion circle: sigma = R - |p - c|, sigma_d = margin, J = -r^T."""
+
+    center_n_m: float
+    center_e_m: float
+    radius_m: float
+    margin_m: float
+    gain: float
+    zone_name: str = ""
+    zone_index: int = 0
+
+    @property
+    def name(self) -> str:
+        """``keep_inside:<zone name>``."""
+        return f"keep_inside:{self.zone_name}"
+
+    def nearest(self, north_m: float, east_m: float) -> Nearest:
+        """Closest point and outward normal of the circle."""
+        return circle_nearest(self.center_n_m, self.center_e_m, self.radius_m, north_m, east_m)
+
+    def _sigma(self, north_m: float, east_m: float) -> float:
+        return -self.nearest(north_m, east_m).distance_m
+
+    def constraint(self, north_m: float, east_m: float) -> Constraint:
+        """J = -r^T, error = margin - (R - |p - c|)."""
+        near = self.nearest(north_m, east_m)
+        error = self.margin_m + near.distance_m
+        return Constraint(
+            self.name,
+            ConstraintKind.KEEP_INSIDE,
+            self.zone_index,
+            -near.normal_north,
+            -near.normal_east,
+            error,
+            self.gain * error,
+        )
+
+
+ZoneTask = ExclusionCircleTask | ExclusionPolygonTask | KeepInsidePolygonTask | KeepInsideCircleTask
+
+
+@dataclass(frozen=True, slots=True)
+class MoveToTargetTask:
+    """Move to a point: sigma = p, J = I, v = lambda (p_g - p)."""
+
+    target_n_m: float
+    target_e_m: float
+    gain: float
+
+    @property
+    def name(self) -> str:
+        """``target``."""
+        return "target"
+
+    def value(self, p: FloatArray) -> FloatArray:
+        """The value sigma = p, shape (2,)."""
+        _point(p)
+        return np.array(p, dtype=np.float64)
+
+    def jacobian(self, p: FloatArray) -> FloatArray:
+        """J = I (2x2)."""
+        _point(p)
+        return np.eye(2)
+
+    def velocity(self, p: FloatArray) -> FloatArray:
+        """The CLIK velocity lambda (p_g - p), m/s."""
+        vn, ve = self.velocity_ne(*_point(p))
+        return np.array([vn, ve])
+
+    def error(self, p: FloatArray) -> FloatArray:
+        """p_g - p, shape (2,), metres."""
+        north_m, east_m = _point(p)
+        return np.array([self.target_n_m - north_m, self.target_e_m - east_m])
+
+    def velocity_ne(self, north_m: float, east_m: float) -> tuple[float, float]:
+        """The CLIK velocity in plain floats (north, east), m/s."""
+        return self.gain * (self.target_n_m - north_m), self.gain * (self.target_e_m - east_m)
+
+    def is_active(self, p: FloatArray, lower_velocity: FloatArray) -> bool:
+        """Always active."""
+        return True
+
+
+def tasks_for_zones(zones: Iterable[Zone], params: NsbParams) -> tuple[ZoneTask, ...]:
+    """One zone task per fence: exclusion -> obstacle avoidance, inclusion -> keep inside.
+
+    Parameters
+    ----------
+    zones
+        The mission's fences, in order; each task remembers its index in this order.
+    params
+        Gains (``NSB_LAMBDA1`` for every zone task) and the shore margin (``NSB_SHORE_MARGIN``).
+
+    Returns
+    -------
+    tuple of zone tasks
+        Unnamed zones are called ``zone<index>``.
+
+    Raises
+    ------
+    GuidanceDimensionError
+        For a polygon with fewer than three vertices or a circle with a negative or non-finite radius,
+        naming the zone.
+    """
+    tasks: list[ZoneTask] = []
+    gain = params.obstacle_gain
+    for index, zone in enumerate(zones):
+        name = zone.name or f"zone{index}"
+        if isinstance(zone, CircleZone):
+            if not zone.radius_m >= 0.0 or not math.isfinite(zone.radius_m):
+                msg = f"zone {index} ({name}): radius_m {zone.radius_m!r} must be a finite number >= 0"
+                raise GuidanceDimensionError(msg)
+            if zone.inclusion:
+                tasks.append(
+                    KeepInsideCircleTask(
+                        zone.north_m, zone.east_m, zone.radius_m, params.shore_margin_m, gain, name, index
+                    )
+                )
+            else:
+                tasks.append(ExclusionCircleTask(zone.north_m, zone.east_m, zone.radius_m, gain, name, index))
+        elif isinstance(zone, PolygonZone):
+            if len(zone.vertices_ne_m) < 3:
+                msg = f"zone {index} ({name}): a polygon needs at least 3 vertices, got {len(zone.vertices_ne_m)}"
+                raise GuidanceDimensionError(msg)
+            if zone.inclusion:
+                tasks.append(KeepInsidePolygonTask(zone.vertices_ne_m, params.shore_margin_m, gain, name, index))
+            else:
+                tasks.append(ExclusionPolygonTask(zone.vertices_ne_m, gain, name, index))
+    return tuple(tasks)
