@@ -1,0 +1,183 @@
+"""``nsb-companion``: the command line, the TOML configuration, logging, and ``asyncio.run``.
+
+Configuration comes from defaults, then the TOML file (``--config``), then the command line; the
+parameter values from their defaults, then the ``.parm`` file (``--params``, also where PARAM_SET
+changes are saved), then the ``[params]`` table of the TOML file. Bad input exits with status 2 and
+one line naming the file, option or field and the reason. SIGTERM/SIGINT: neutral outputs, logs
+flushed, exit 0.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import logging
+import sys
+import tomllib
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from companion.app import Companion, CompanionConfig, run
+from companion.errors import CompanionError, ConfigError
+from companion.link import parse_endpoint
+from companion.mqtt import MqttConfig
+from companion.paramserver import COMPONENT_SPECS
+from params import ParamError, ParamValues, read_parm
+
+__all__ = ["build_config", "main", "parse_args"]
+
+_DEFAULT_FC = "udpout:127.0.0.1:14560"
+_DEFAULT_GCS = "udpout:127.0.0.1:14550"
+_CONFIG_KEYS = {"fc", "gcs", "params", "state_dir", "tlog", "mqtt", "log_level", "mqtt_prefix", "vessel_id"}
+_MQTT_TLS_KEYS = ("ca_file", "cert_file", "key_file")
+
+
+def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
+    """The command line."""
+    parser = argparse.ArgumentParser(
+        prog="nsb-companion",
+        description="NSB guidance companion service: routes MAVLink between the flight controller and ground "
+        "stations, downloads the mission, and drives the thrusters and rudder.",
+    )
+    parser.add_argument("--config", type=Path, help="TOML configuration file (CLI options override it)")
+    parser.add_argument(
+        "--fc",
+        help=f"flight controller endpoint (default {_DEFAULT_FC}); udpin:, udpout:, tcp:, "
+        "tcpin:HOST:PORT or /dev/ttyX:BAUD",
+    )
+    parser.add_argument("--gcs", action="append", help=f"ground station endpoint, may repeat (default {_DEFAULT_GCS})")
+    parser.add_argument("--params", type=Path, help=".parm file: loaded at start, PARAM_SET changes saved to it")
+    parser.add_argument("--state-dir", type=Path, help="directory for mission progress (default ./companion-state)")
+    parser.add_argument("--tlog", type=Path, help="record all MAVLink traffic to this .tlog file")
+    parser.add_argument("--mqtt", action="append", help="MQTT broker URL mqtt[s]://user:pass@host:port, may repeat")
+    parser.add_argument("--mqtt-prefix", help="MQTT topic prefix (default nsb)")
+    parser.add_argument("--vessel-id", help="MQTT vessel id (default boat)")
+    parser.add_argument("--mqtt-ca-file", help="CA certificate for mqtts://")
+    parser.add_argument("--mqtt-cert-file", help="client certificate for mqtts://")
+    parser.add_argument("--mqtt-key-file", help="client key for mqtts://")
+    parser.add_argument("--log-level", help="DEBUG, INFO, WARNING (default) or ERROR")
+    return parser.parse_args(argv)
+
+
+def _read_toml(path: Path) -> dict[str, Any]:
+    try:
+        with path.open("rb") as handle:
+            data = tomllib.load(handle)
+    except OSError as exc:
+        msg = f"{path}: cannot read: {exc.strerror or exc}"
+        raise ConfigError(msg) from exc
+    except tomllib.TOMLDecodeError as exc:
+        msg = f"{path}: {exc}"
+        raise ConfigError(msg) from exc
+    table = data.get("companion", {})
+    unknown = set(table) - _CONFIG_KEYS - {f"mqtt_{k}" for k in _MQTT_TLS_KEYS}
+    if unknown:
+        msg = f"{path}: [companion]: unknown key(s) {', '.join(sorted(unknown))}"
+        raise ConfigError(msg)
+    extra = set(data) - {"companion", "params"}
+    if extra:
+        msg = f"{path}: unknown table(s) {', '.join(sorted(extra))} (expected [companion] and [params])"
+        raise ConfigError(msg)
+    return data
+
+
+def _as_list(value: object, where: str) -> list[str]:
+    if isinstance(value, str):
+        return [value]
+    if isinstance(value, list) and all(isinstance(v, str) for v in value):
+        return list(value)
+    msg = f"{where}: expected a string or a list of strings"
+    raise ConfigError(msg)
+
+
+def build_config(args: argparse.Namespace) -> tuple[CompanionConfig, str]:
+    """Merge defaults, the TOML file and the CLI into a typed config; also return the log level."""
+    data: dict[str, Any] = _read_toml(args.config) if args.config else {}
+    where = str(args.config) if args.config else "config"
+    table: dict[str, Any] = data.get("companion", {})
+
+    def pick(name: str, cli: object, default: object) -> Any:  # noqa: ANN401
+        return cli if cli is not None else table.get(name, default)
+
+    fc = str(pick("fc", args.fc, _DEFAULT_FC))
+    gcs = args.gcs if args.gcs is not None else _as_list(table.get("gcs", [_DEFAULT_GCS]), f"{where}: gcs")
+    for endpoint in (fc, *gcs):
+        parse_endpoint(endpoint)  # LinkError names the bad endpoint
+    params_path = pick("params", args.params, None)
+    params_path = Path(params_path) if params_path is not None else None
+    overrides: dict[str, float] = {}
+    if params_path is not None and params_path.exists():
+        overrides |= read_parm(params_path, COMPONENT_SPECS)
+    toml_params = data.get("params", {})
+    for name, value in toml_params.items():
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            msg = f"{where}: [params]: {name}: {value!r} is not a number"
+            raise ConfigError(msg)
+        overrides[name] = float(value)
+    try:
+        values = ParamValues(COMPONENT_SPECS, overrides)
+    except ParamError as exc:
+        msg = f"{where}: [params]: {exc}"
+        raise ConfigError(msg) from exc
+    mqtt_urls = args.mqtt if args.mqtt is not None else _as_list(table.get("mqtt", []), f"{where}: mqtt")
+    mqtt_options: dict[str, Any] = {}
+    prefix = pick("mqtt_prefix", args.mqtt_prefix, None)
+    vessel = pick("vessel_id", args.vessel_id, None)
+    if prefix is not None:
+        mqtt_options["topic_prefix"] = str(prefix)
+    if vessel is not None:
+        mqtt_options["vessel_id"] = str(vessel)
+    for key in _MQTT_TLS_KEYS:
+        value = pick(f"mqtt_{key}", getattr(args, f"mqtt_{key}"), None)
+        if value is not None:
+            mqtt_options[key] = str(value)
+    try:
+        mqtt = tuple(MqttConfig.from_url(url, **mqtt_options) for url in mqtt_urls)
+    except ValueError as exc:
+        msg = f"--mqtt: {exc}"
+        raise ConfigError(msg) from exc
+    tlog = pick("tlog", args.tlog, None)
+    config = CompanionConfig(
+        fc=fc,
+        gcs=tuple(gcs),
+        values=values,
+        params_path=params_path,
+        state_dir=Path(pick("state_dir", args.state_dir, "companion-state")),
+        tlog=Path(tlog) if tlog is not None else None,
+        mqtt=mqtt,
+    )
+    level = str(pick("log_level", args.log_level, "WARNING")).upper()
+    if level not in ("DEBUG", "INFO", "WARNING", "ERROR"):
+        msg = f"{where}: log_level: {level!r} is not DEBUG, INFO, WARNING or ERROR"
+        raise ConfigError(msg)
+    return config, level
+
+
+def _ready(app: Companion) -> None:
+    del app
+    sys.stdout.write("nsb-companion: ready\n")
+    sys.stdout.flush()
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point; returns the exit status."""
+    args = parse_args(argv)
+    try:
+        config, level = build_config(args)
+    except (CompanionError, ParamError) as exc:
+        sys.stderr.write(f"nsb-companion: {exc}\n")
+        return 2
+    logging.basicConfig(level=level, format="%(asctime)s %(levelname)s %(name)s: %(message)s", stream=sys.stderr)
+    try:
+        asyncio.run(run(config, ready=_ready))
+    except CompanionError as exc:
+        sys.stderr.write(f"nsb-companion: {exc}\n")
+        return 2
+    except KeyboardInterrupt:
+        return 0
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

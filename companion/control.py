@@ -1,0 +1,178 @@
+"""The control step's wiring: rate gating in FC time, guidance memory, and what events mean for the operator.
+
+:class:`Controller` holds what persists between periods (the mission, the guidance memory, the next
+step time) and calls :func:`guidance.control_step` on a new vehicle state at ``COMP_CTRL_HZ``, timed
+by the flight controller's clock (``time_boot_ms``), never the wall clock: the same code runs in real
+time, sped up or in lockstep. :func:`event_report` turns guidance events into the texts and mission
+messages of INTERFACES D; :func:`internals_values` into the NAMED_VALUE_FLOAT values.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from companion import codec
+from companion.persistence import Progress
+from guidance import (
+    Directive,
+    Event,
+    EventKind,
+    GuidanceMemory,
+    GuidanceParams,
+    Internals,
+    Mission,
+    StepOutput,
+    VesselState,
+    control_step,
+    initial_memory,
+    restore_memory,
+    skip_target,
+    task_bitmask,
+)
+
+__all__ = ["Controller", "EventReport", "event_report", "internals_values"]
+
+#: Steps come due this much early, so FC timestamps in whole milliseconds do not skip a period.
+_EARLY_S = 0.002
+
+
+@dataclass(frozen=True, slots=True)
+class EventReport:
+    """What one event means on the wire: an operator text, a reached item, a new current item."""
+
+    severity: int | None = None
+    text: str = ""
+    reached_seq: int | None = None
+    current_seq: int | None = None
+    persist: bool = False
+
+
+def event_report(event: Event, mission: Mission, memory: GuidanceMemory) -> EventReport:  # noqa: PLR0911 - one case per kind
+    """The texts and mission messages for ``event`` (after ``memory`` was updated by the step)."""
+    kind = event.kind
+    info = codec.MAV_SEVERITY_INFO
+    if kind is EventKind.TARGET_REACHED:
+        total = len(mission.targets)
+        text = f"Target {len(memory.visited)}/{total} reached (seq {event.seq})"
+        return EventReport(info, text, reached_seq=event.seq, persist=True)
+    if kind is EventKind.TARGET_SKIPPED:
+        text = f"Target seq {event.seq} skipped: {event.detail or 'unreachable'}"
+        return EventReport(codec.MAV_SEVERITY_WARNING, text, persist=True)
+    if kind is EventKind.TARGET_SELECTED:
+        return EventReport(current_seq=event.seq)
+    if kind is EventKind.AVOIDANCE_ON:
+        return EventReport(
+            codec.MAV_SEVERITY_NOTICE, f"Avoidance on: {event.detail}" if event.detail else "Avoidance on"
+        )
+    if kind is EventKind.AVOIDANCE_OFF:
+        return EventReport(info, "Avoidance off")
+    if kind is EventKind.ESCAPE_ON:
+        return EventReport(codec.MAV_SEVERITY_WARNING, "Escape on")
+    if kind is EventKind.ESCAPE_OFF:
+        return EventReport(info, "Escape off")
+    if kind is EventKind.ALL_TARGETS_DONE:
+        return EventReport(info, "All targets done, restoring")
+    if kind is EventKind.RESTORE_REACHED:
+        return EventReport(info, "Restore reached")
+    # EventKind.INVALID_STATE (mypy checks that every kind is handled above)
+    return EventReport(
+        codec.MAV_SEVERITY_WARNING, f"Invalid state: {event.detail}" if event.detail else "Invalid state"
+    )
+
+
+def _finite(value: float) -> float:
+    return value if math.isfinite(value) else 0.0
+
+
+def internals_values(internals: Internals) -> tuple[tuple[str, float], ...]:
+    """NAMED_VALUE_FLOAT names and values (INTERFACES D)."""
+    tasks = task_bitmask(internals.active_tasks)
+    if internals.escape:
+        tasks |= 16
+    return (
+        ("U_NSB", _finite(internals.speed_desired_m_s)),
+        ("CHI_NSB", _finite(internals.course_desired_rad)),
+        ("U", _finite(internals.speed_m_s)),
+        ("CHI", _finite(internals.course_rad)),
+        ("E_CHI", _finite(internals.heading_error_rad)),
+        ("E_U", _finite(internals.speed_error_m_s)),
+        ("TASKS", float(tasks)),
+    )
+
+
+class Controller:
+    """Mission, guidance memory and step timing.
+
+    Parameters
+    ----------
+    params
+        Guidance parameters (swapped in by :meth:`set_params` after a PARAM_SET).
+    control_rate_hz
+        Steps per second of FC time.
+    """
+
+    def __init__(self, params: GuidanceParams, control_rate_hz: float) -> None:
+        self.params = params
+        self.period_s = 1.0 / control_rate_hz
+        self.mission: Mission | None = None
+        self.memory: GuidanceMemory = initial_memory()
+        self._next_s: float | None = None
+        self.steps = 0
+
+    def set_params(self, params: GuidanceParams, control_rate_hz: float) -> None:
+        """Swap in new parameters."""
+        self.params = params
+        self.period_s = 1.0 / control_rate_hz
+
+    @property
+    def has_mission(self) -> bool:
+        """Whether there is anything to do (targets or zones)."""
+        return self.mission is not None and bool(self.mission.targets or self.mission.zones)
+
+    def set_mission(self, mission: Mission, progress: Progress | None) -> bool:
+        """Use ``mission``; keep or restore progress if it is the same plan. Returns whether progress was restored."""
+        same = self.mission is not None and self.mission.mission_id == mission.mission_id
+        self.mission = mission
+        if same:
+            return False
+        if progress is not None and progress.mission_id == mission.mission_id:
+            self.memory = restore_memory(progress.visited, progress.skipped)
+            return True
+        self.memory = initial_memory()
+        return False
+
+    def progress(self) -> Progress | None:
+        """The progress to persist."""
+        if self.mission is None:
+            return None
+        return Progress(self.mission.mission_id, frozenset(self.memory.visited), frozenset(self.memory.skipped))
+
+    def skip(self, seq: int | None) -> None:
+        """The operator set the current item (or asked to skip the current target)."""
+        self.memory = skip_target(self.memory, seq)
+
+    def due(self, time_s: float) -> bool:
+        """Whether a step is due at FC time ``time_s`` (and if so, schedule the next one)."""
+        next_s = self._next_s
+        if next_s is None or time_s < next_s - self.period_s - 1.0:  # first step, or the FC rebooted
+            self._next_s = time_s + self.period_s
+            return True
+        if time_s + _EARLY_S < next_s:
+            return False
+        # Keep the phase while on time; after a gap in telemetry start a new schedule.
+        self._next_s = next_s + self.period_s if time_s - next_s < self.period_s else time_s + self.period_s
+        return True
+
+    def reset_timing(self) -> None:
+        """Forget the schedule (after a pause in telemetry)."""
+        self._next_s = None
+
+    def step(self, state: VesselState | None, directive: Directive) -> StepOutput | None:
+        """One guidance step; ``None`` without a mission."""
+        if self.mission is None:
+            return None
+        out = control_step(state, self.mission, self.params, self.memory, directive)
+        self.memory = out.memory
+        self.steps += 1
+        return out

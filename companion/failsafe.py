@@ -1,0 +1,84 @@
+"""What the companion may do now: the pure decision from the vehicle's mode and the failsafes.
+
+:func:`decide` maps the situation to a :class:`guidance.Directive`, or ``None`` for "idle: send
+nothing" (the flight controller is not asking for companion control):
+
+* FC link lost (no autopilot heartbeat for ``COMP_FC_TMO``) -> ``None``: commands to a flight
+  controller that does not answer are pointless; neutral is sent once at the transition.
+* disarmed -> ``None``; armed and in a mode the companion does not drive (MANUAL...) -> ``None``.
+* armed in AUTO or GUIDED: position older than ``COMP_POS_TMO`` (FC time) -> ``STOP`` (neutral, kept
+  up every period); mission PAUSED -> ``HOLD``; ground-station link lost (it was there and went quiet
+  for ``COMP_GCS_TMO``) -> ``COMP_GCS_ACTION`` (continue / hold / return); else ``RUN``.
+* armed in HOLD/LOITER -> ``HOLD``; in RTL/SMART_RTL -> ``RETURN`` (both still stop on a stale position).
+
+Mode numbers: ArduPilot Rover custom modes; for a PX4 autopilot the main/sub mode in custom_mode
+are mapped onto the same meanings (:func:`mode_meaning`).
+"""
+
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass
+
+from guidance import Directive
+from params._companion import GCS_LOSS_CONTINUE, GCS_LOSS_HOLD
+
+__all__ = ["ModeMeaning", "Situation", "decide", "mode_meaning"]
+
+MAV_AUTOPILOT_PX4 = 12
+
+
+class ModeMeaning(enum.Enum):
+    """What a flight-controller mode means for the companion."""
+
+    DRIVE = "drive"  # AUTO, GUIDED: the companion flies the mission
+    HOLD = "hold"
+    RETURN = "return"
+    OTHER = "other"  # MANUAL and the rest: hands off
+
+
+_ARDUPILOT_MODES = {10: ModeMeaning.DRIVE, 15: ModeMeaning.DRIVE, 4: ModeMeaning.HOLD, 5: ModeMeaning.HOLD}
+_ARDUPILOT_MODES |= {11: ModeMeaning.RETURN, 12: ModeMeaning.RETURN}
+
+
+def mode_meaning(autopilot: int, custom_mode: int) -> ModeMeaning:
+    """Map a HEARTBEAT's custom mode to its meaning for the companion."""
+    if autopilot == MAV_AUTOPILOT_PX4:
+        main_mode = (custom_mode >> 16) & 0xFF
+        sub_mode = (custom_mode >> 24) & 0xFF
+        if main_mode == 6:  # OFFBOARD
+            return ModeMeaning.DRIVE
+        if main_mode == 4:  # AUTO
+            return {4: ModeMeaning.DRIVE, 3: ModeMeaning.HOLD, 5: ModeMeaning.RETURN}.get(sub_mode, ModeMeaning.OTHER)
+        return ModeMeaning.OTHER
+    return _ARDUPILOT_MODES.get(custom_mode, ModeMeaning.OTHER)
+
+
+@dataclass(frozen=True, slots=True)
+class Situation:
+    """Everything :func:`decide` looks at."""
+
+    fc_link_ok: bool
+    armed: bool
+    mode: ModeMeaning
+    mission_paused: bool
+    position_fresh: bool
+    gcs_link_lost: bool
+    gcs_loss_action: int
+
+
+def decide(s: Situation) -> Directive | None:  # noqa: PLR0911 - one rule per line reads best
+    """The directive for guidance, or ``None`` to stay idle (send nothing)."""
+    if not s.fc_link_ok or not s.armed or s.mode is ModeMeaning.OTHER:
+        return None
+    if not s.position_fresh:
+        return Directive.STOP
+    if s.mode is ModeMeaning.HOLD:
+        return Directive.HOLD
+    if s.mode is ModeMeaning.RETURN:
+        return Directive.RETURN
+    if s.mission_paused:
+        return Directive.HOLD
+    if s.gcs_link_lost and s.gcs_loss_action != GCS_LOSS_CONTINUE:
+        return Directive.HOLD if s.gcs_loss_action == GCS_LOSS_HOLD else Directive.RETURN
+    return Directive.RUN
