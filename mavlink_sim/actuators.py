@@ -62,7 +62,9 @@ class Actuators:
         self._target_left_n = 0.0
         self._target_right_n = 0.0
         self._target_rudder_rad = 0.0
-        self.state = ActuatorState(0.0, 0.0, 0.0)
+        self._left = 0.0
+        self._right = 0.0
+        self._rudder = 0.0
 
     def command(self, left: float, right: float, rudder: float) -> None:
         """Set the normalised commands (clipped to [-1, 1], NaN -> 0)."""
@@ -82,12 +84,12 @@ class Actuators:
         self._target_right_n = _clip(right_n, -p.thrust_reverse_max_n, p.thrust_forward_max_n)
         self._target_rudder_rad = _clip(rudder_rad, -p.rudder_max_rad, p.rudder_max_rad)
 
-    def step(self) -> ActuatorState:
-        """Advance one physics step and return the delivered state."""
-        left, right, rudder = self.state
+    def step(self) -> tuple[float, float, float]:
+        """Advance one physics step and return the delivered ``(thrust_left_n, thrust_right_n, rudder_rad)``."""
         a = self._alpha
-        left += a * (self._target_left_n - left)
-        right += a * (self._target_right_n - right)
+        left = self._left + a * (self._target_left_n - self._left)
+        right = self._right + a * (self._target_right_n - self._right)
+        rudder = self._rudder
         error = self._target_rudder_rad - rudder
         limit = self._rudder_step
         if error > limit:
@@ -96,8 +98,15 @@ class Actuators:
             rudder -= limit
         else:
             rudder = self._target_rudder_rad
-        self.state = ActuatorState(left, right, rudder)
-        return self.state
+        self._left = left
+        self._right = right
+        self._rudder = rudder
+        return left, right, rudder
+
+    @property
+    def state(self) -> ActuatorState:
+        """The delivered thrusts and rudder angle now."""
+        return ActuatorState(self._left, self._right, self._rudder)
 
 
 def _clip(value: float, low: float, high: float) -> float:

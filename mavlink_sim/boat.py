@@ -8,6 +8,7 @@ what was hit, ``"shore"`` for grounding), stops the boat (velocities zero) and k
 still advances and the actuators still follow their commands. The exact footprint check runs only when the
 boat may have closed the gap measured at the previous check, so open water costs almost nothing.
 
+The wind (gusts, direction wander) is updated every ``ENVIRONMENT_DT_S`` (0.1 s) and held in between.
 Random processes (gusts, wind direction) come from ``numpy.random.default_rng(seed)``: the same world, seed
 and sequence of inputs and ``advance`` calls give the same truth.
 """
@@ -20,7 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from mavlink_sim.actuators import Actuators
-from mavlink_sim.dynamics import State, model_params, step_rk4
+from mavlink_sim.dynamics import State, make_stepper, model_params
 from mavlink_sim.environment import Environment
 from mavlink_sim.world import World, clearance_m, hull_gap
 from params.vessels import VesselProfile
@@ -28,6 +29,8 @@ from params.vessels import VesselProfile
 __all__ = ["DEFAULT_PHYSICS_DT_S", "Boat", "Truth", "wrap_to_pi"]
 
 DEFAULT_PHYSICS_DT_S = 0.01
+ENVIRONMENT_DT_S = 0.1
+"""Step of the wind's random processes (gusts have a 5 s time constant; the wind is held in between)."""
 
 
 def wrap_to_pi(angle_rad: float) -> float:
@@ -89,9 +92,12 @@ class Boat:
         self.world = world
         self.profile = profile
         self.physics_dt_s = physics_dt_s
-        self._params = model_params(profile)
+        self._stepper = make_stepper(model_params(profile), physics_dt_s)
         self._actuators = Actuators(profile, physics_dt_s)
-        self._environment = Environment(world.wind, world.current, physics_dt_s, np.random.default_rng(seed))
+        self._env_every = max(1, round(ENVIRONMENT_DT_S / physics_dt_s))
+        self._environment = Environment(
+            world.wind, world.current, self._env_every * physics_dt_s, np.random.default_rng(seed)
+        )
         self._x: State = (world.start_north_m, world.start_east_m, world.start_heading_rad, 0.0, 0.0, 0.0)
         self._steps = 0
         self._target_steps = 0.0
@@ -133,30 +139,27 @@ class Boat:
             self._truth = None
 
     def _run(self, n: int) -> None:
-        dt = self.physics_dt_s
-        params = self._params
+        step = self._stepper
         actuators = self._actuators
         env = self._environment
+        env_every = self._env_every
         x = self._x
         has_shapes = self._has_shapes
         hull_radius = 0.5 * math.hypot(self.profile.length_m, self.profile.beam_m)
+        wind_n = env.wind_north_m_s
+        wind_e = env.wind_east_m_s
+        cur_n = env.current_north_m_s
+        cur_e = env.current_east_m_s
         for _ in range(n):
             thrust_l, thrust_r, rudder = actuators.step()
-            env.step()
-            if self._contact is not None:
-                self._steps += 1
-                continue
-            u = (
-                thrust_l,
-                thrust_r,
-                rudder,
-                env.wind_north_m_s,
-                env.wind_east_m_s,
-                env.current_north_m_s,
-                env.current_east_m_s,
-            )
-            x_new = step_rk4(self._steps * dt, x, u, dt, params)
             self._steps += 1
+            if self._steps % env_every == 0:
+                env.step()
+                wind_n = env.wind_north_m_s
+                wind_e = env.wind_east_m_s
+            if self._contact is not None:
+                continue
+            x_new = step(x, thrust_l, thrust_r, rudder, wind_n, wind_e, cur_n, cur_e)
             if has_shapes:
                 # An upper bound of how far any point of the hull moved in this step.
                 self._gap_budget_m -= abs(x_new[0] - x[0]) + abs(x_new[1] - x[1]) + hull_radius * abs(x_new[2] - x[2])

@@ -39,12 +39,13 @@ current_east_m_s)``: wind is the velocity of the air (towards where it blows), c
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from math import cos, sin, sqrt
 from typing import NamedTuple
 
 from params.vessels import VesselProfile
 
-__all__ = ["ModelParams", "State", "derivatives", "model_params", "step_rk4"]
+__all__ = ["ModelParams", "State", "Stepper", "derivatives", "make_stepper", "model_params", "step_rk4"]
 
 State = tuple[float, float, float, float, float, float]
 """``(north_m, east_m, psi_rad, u_m_s, v_m_s, r_rad_s)``; ``u`` and ``v`` relative to the water."""
@@ -180,6 +181,112 @@ def derivatives(t: float, x: State, u: Inputs, params: ModelParams) -> State:
     v_dot = (fy - c_ur * ur * r + (y_v + y_vu * abs_u + y_vv * abs(vr)) * vr) / m22
     r_dot = (fn - munk * ur * vr + (n_r + n_ru * abs_u + n_rr * abs(r)) * r) / m33
     return (c * ur - s * vr + cur_n, s * ur + c * vr + cur_e, r, u_dot, v_dot, r_dot)
+
+
+Stepper = Callable[[State, float, float, float, float, float, float, float], State]
+"""``step(x, thrust_left_n, thrust_right_n, rudder_rad, wind_north, wind_east, current_north, current_east)``."""
+
+
+def make_stepper(params: ModelParams, dt: float) -> Stepper:
+    """A fast fixed-step RK4 integrator of :func:`derivatives` for one hull and one step ``dt``.
+
+    The same model as ``step_rk4`` with the constants bound once in a closure, the rudder's trigonometry
+    evaluated once per step (the rudder angle is held over the step) and the wind load evaluated once per
+    step from the state at its start (held over the step like the inputs; it changes on the time scale of
+    the gusts, not of 0.01 s). Without wind it gives the same numbers as ``step_rk4``; it is about twice as
+    cheap, and it is the simulator's hot path.
+    """
+    (
+        m11,
+        m22,
+        m33,
+        c_vr,
+        c_ur,
+        munk,
+        x_u,
+        x_uu,
+        y_v,
+        y_vu,
+        y_vv,
+        n_r,
+        n_ru,
+        n_rr,
+        half_b,
+        x_rud,
+        k_rud,
+        k_wx,
+        k_wy,
+        k_wn,
+    ) = params
+    i11 = 1.0 / m11
+    i22 = 1.0 / m22
+    i33 = 1.0 / m33
+    neg_k_rud = -k_rud
+    h = 0.5 * dt
+    w6 = dt / 6.0
+
+    def rates(  # noqa: PLR0917 -- hot path: positional floats are the cheapest call in CPython
+        psi: float, ur: float, vr: float, r: float, fx0: float, fy0: float, fn0: float, sd: float, cd: float
+    ) -> tuple[float, float, float, float, float]:
+        c = cos(psi)
+        s = sin(psi)
+        v_rud = vr + x_rud * r
+        normal = neg_k_rud * sqrt(ur * ur + v_rud * v_rud) * (ur * sd + v_rud * cd)
+        fy = normal * cd
+        abs_u = abs(ur)
+        return (
+            c * ur - s * vr,
+            s * ur + c * vr,
+            (fx0 + normal * sd + c_vr * vr * r + (x_u + x_uu * abs_u) * ur) * i11,
+            (fy0 + fy - c_ur * ur * r + (y_v + y_vu * abs_u + y_vv * abs(vr)) * vr) * i22,
+            (fn0 + x_rud * fy - munk * ur * vr + (n_r + n_ru * abs_u + n_rr * abs(r)) * r) * i33,
+        )
+
+    def step(  # noqa: PLR0917 -- hot path, see rates
+        x: State,
+        thrust_l: float,
+        thrust_r: float,
+        delta: float,
+        wind_n: float,
+        wind_e: float,
+        cur_n: float,
+        cur_e: float,
+    ) -> State:
+        north, east, psi, ur, vr, r = x
+        fx0 = thrust_l + thrust_r
+        fy0 = 0.0
+        fn0 = half_b * (thrust_l - thrust_r)
+        if wind_n != 0.0 or wind_e != 0.0:
+            # Wind load from the state at the start of the step, held over the step like the inputs.
+            c = cos(psi)
+            s = sin(psi)
+            air_n = wind_n - cur_n
+            air_e = wind_e - cur_e
+            air_x = c * air_n + s * air_e - ur
+            air_y = c * air_e - s * air_n - vr
+            air = sqrt(air_x * air_x + air_y * air_y)
+            fx0 += k_wx * air * air_x
+            fy0 = k_wy * air * air_y
+            fn0 -= k_wn * air_x * air_y
+        sd = sin(delta)
+        cd = cos(delta)
+        n1, e1, u1, v1, r1 = rates(psi, ur, vr, r, fx0, fy0, fn0, sd, cd)
+        q2 = r + h * r1
+        n2, e2, u2, v2, r2 = rates(psi + h * r, ur + h * u1, vr + h * v1, q2, fx0, fy0, fn0, sd, cd)
+        q3 = r + h * r2
+        n3, e3, u3, v3, r3 = rates(psi + h * q2, ur + h * u2, vr + h * v2, q3, fx0, fy0, fn0, sd, cd)
+        q4 = r + dt * r3
+        n4, e4, u4, v4, r4 = rates(psi + dt * q3, ur + dt * u3, vr + dt * v3, q4, fx0, fy0, fn0, sd, cd)
+        return (
+            north + w6 * (n1 + 2.0 * (n2 + n3) + n4) + dt * cur_n,
+            east + w6 * (e1 + 2.0 * (e2 + e3) + e4) + dt * cur_e,
+            psi + w6 * (r + 2.0 * (q2 + q3) + q4),
+            ur + w6 * (u1 + 2.0 * (u2 + u3) + u4),
+            vr + w6 * (v1 + 2.0 * (v2 + v3) + v4),
+            r + w6 * (r1 + 2.0 * (r2 + r3) + r4),
+        )
+
+    return step
 
 
 def step_rk4(t: float, x: State, u: Inputs, dt: float, params: ModelParams) -> State:

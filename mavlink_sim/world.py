@@ -158,7 +158,22 @@ def _segment_distance(p: Point, a: Point, b: Point) -> float:
 
 
 def _boundary_distance(p: Point, points: Sequence[Point]) -> float:
-    return min(_segment_distance(p, points[i - 1], points[i]) for i in range(len(points)))
+    """Distance from ``p`` to the closed polygon boundary (inlined segment distances: a hot path)."""
+    pn, pe = p
+    best2 = math.inf
+    an, ae = points[-1]
+    for bn, be in points:
+        dn = bn - an
+        de = be - ae
+        length2 = dn * dn + de * de
+        t = ((pn - an) * dn + (pe - ae) * de) / length2 if length2 > 0.0 else 0.0
+        t = 0.0 if t < 0.0 else min(t, 1.0)
+        qn = pn - an - t * dn
+        qe = pe - ae - t * de
+        d2 = qn * qn + qe * qe
+        best2 = min(d2, best2)
+        an, ae = bn, be
+    return math.sqrt(best2)
 
 
 def _orient(a: Point, b: Point, c: Point) -> float:

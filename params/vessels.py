@@ -31,20 +31,24 @@ Measured open-loop numbers
 From rest, RK4 at 0.01 s, no wind or current; ``scripts/bench_physics.py --responses`` reprints them and
 ``tests/sim_physics/test_known_answers.py`` asserts them.
 
-======================================  ===========  ==========  ===========================
-quantity                                qboat_i      otter       VESSEL.md (qboat_i)
-======================================  ===========  ==========  ===========================
-top speed, both thrusters full          1.81 m/s     3.09 m/s    about 1.8 m/s
-time to 63 % of top speed               4.0 s        1.3 s       about 4 s
-thrust per thruster for 1 m/s           3.47 N       25.1 N      about 35 % of full
-spin rate, +T_rev / -T_rev              11.6 deg/s   16.0 deg/s  about 11 deg/s
-turning radius at 1 m/s, 10 deg rudder  10.3 m       (no rudder) about 10 m
-turning radius at 1 m/s, 20 deg rudder  5.5 m                    about 5.4 m
-turning radius at 1 m/s, 35 deg rudder  3.5 m                    about 3.3 m
-======================================  ===========  ==========  ===========================
+===========================================  ===========  ==========  ====================
+quantity                                     qboat_i      otter       VESSEL.md (qboat_i)
+===========================================  ===========  ==========  ====================
+top speed, both thrusters full forward       1.81 m/s     3.09 m/s    about 1.8 m/s
+time to 63 % of top speed                    4.0 s        1.2 s       about 4 s
+thrust per thruster for 1 m/s                3.5 N (35 %) 38.8 N      about 35 % of full
+spin rate, +T_rev / -T_rev                   11.4 deg/s   16.7 deg/s  about 11 deg/s
+turning radius at 1 m/s, 10 deg rudder       9.97 m       no rudder   about 10 m
+turning radius at 1 m/s, 20 deg rudder       5.37 m       no rudder   about 5.4 m
+turning radius at 1 m/s, 35 deg rudder       3.31 m       no rudder   about 3.3 m
+turning radius at 1 m/s, thrust +-10 N       --           8.0 m
+turning radius at 1 m/s, thrust +-20 N       --           5.6 m
+===========================================  ===========  ==========  ====================
 
 The turning radii are steady radii (speed over ground / yaw rate) with the thrust that gives 1 m/s on a
-straight course held constant, so the boat slows a little in the turn.
+straight course held constant, so the boat slows in the turn (QBoat-I: 0.94, 0.84, 0.68 m/s). The Otter's
+turns use a thrust difference (``+d`` left, ``-d`` right) on top of its cruise thrust. Functions:
+``mavlink_sim.response.straight_run``, ``spin_rate_rad_s``, ``cruise_thrust_n``, ``turning_radius_m``.
 """
 
 from __future__ import annotations
