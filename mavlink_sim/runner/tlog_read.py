@@ -1,9 +1,12 @@
 """Read a flight log (``.tlog``) into arrays for the report and the figures.
 
 A ``.tlog`` is the standard MAVLink telemetry log: each frame is preceded by 8 bytes of big-endian
-microseconds since the Unix epoch. It is read with pymavlink's ``mavutil.mavlink_connection`` on the file
-(the log reader pymavlink ships for exactly this; ``MAVLINK20=1`` is set before the import so MAVLink 2
-frames decode with the full dialect). The runner's live MAVLink traffic never goes through ``mavutil``.
+microseconds since the Unix epoch. Frames are located from their MAVLink 1/2 headers and only the message
+ids the runner uses are decoded, with pymavlink's generated dialect (``MAVLink.decode``, CRC checked);
+everything else (ATTITUDE at 32 Hz, routed traffic, ...) is skipped unparsed. pymavlink's
+``mavutil.mavlink_connection`` reads the same files but decodes every frame (about 65 us each here, some
+15 s for an Echo Park log), which is why it is not used; any byte that does not start a valid frame is
+skipped, so a truncated or partly corrupt log still yields what it holds.
 
 Times: every series is in flight-controller time (``time_boot_ms`` / 1000, seconds). Messages without their
 own time (STATUSTEXT, MISSION_ITEM_REACHED, COMMAND_ACK) get the latest flight-controller time seen before
@@ -13,7 +16,6 @@ them in the log, so events and series share one clock whether the log comes from
 from __future__ import annotations
 
 import math
-import os
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -24,16 +26,28 @@ from mavlink_sim.runner.track import FloatArray
 
 __all__ = ["FlightLog", "Series", "TlogError", "read_tlog"]
 
-os.environ["MAVLINK20"] = "1"
-from pymavlink import mavutil  # (MAVLINK20 must be set first)
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
 from pymavlink.dialects.v20.ardupilotmega import MAVLink_message
 
 MAV_CMD_MISSION_START = 300
 MAV_RESULT_ACCEPTED = 0
 COMPANION_COMPID = 191
-_TIMED = frozenset(
-    {"ATTITUDE", "GLOBAL_POSITION_INT", "LOCAL_POSITION_NED", "SYSTEM_TIME", "NAMED_VALUE_FLOAT", "SERVO_OUTPUT_RAW"}
+_TIMED = frozenset({"GLOBAL_POSITION_INT", "NAMED_VALUE_FLOAT", "SYSTEM_TIME"})
+_WANTED = frozenset(
+    {
+        mavlink.MAVLINK_MSG_ID_HEARTBEAT,
+        mavlink.MAVLINK_MSG_ID_SYSTEM_TIME,
+        mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT,
+        mavlink.MAVLINK_MSG_ID_MISSION_ITEM_INT,
+        mavlink.MAVLINK_MSG_ID_MISSION_ITEM_REACHED,
+        mavlink.MAVLINK_MSG_ID_COMMAND_ACK,
+        mavlink.MAVLINK_MSG_ID_HOME_POSITION,
+        mavlink.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT,
+        mavlink.MAVLINK_MSG_ID_STATUSTEXT,
+    }
 )
+_STAMP = 8
+_V2, _V1 = 0xFD, 0xFE
 
 
 class TlogError(ValueError):
@@ -139,7 +153,7 @@ def _handle(b: _Builder, msg: MAVLink_message, autopilot_sysid: int) -> None:
         if msg.command == MAV_CMD_MISSION_START and msg.result == MAV_RESULT_ACCEPTED and b.mission_start_s is None:
             b.mission_start_s = b.now_s
     elif kind == "HEARTBEAT" and src_comp == 1 and b.armed_auto_s is None:
-        armed = bool(msg.base_mode & mavutil.mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
+        armed = bool(msg.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
         if armed and msg.custom_mode == 10:
             b.armed_auto_s = b.now_s
     elif kind == "HOME_POSITION" and b.home is None:
@@ -178,31 +192,61 @@ def _fences(
     return tuple(circles), tuple(polygons)
 
 
+def _frames(data: bytes) -> tuple[list[bytes], int]:
+    """The wanted frames of a tlog's bytes, and the number of valid frames seen in all."""
+    wanted: list[bytes] = []
+    seen = 0
+    i, n = 0, len(data)
+    while i + _STAMP + 8 <= n:
+        start = i + _STAMP
+        magic = data[start]
+        if magic == _V2:
+            length = data[start + 1]
+            size = 12 + length + (13 if data[start + 2] & 0x01 else 0)
+            msgid = data[start + 7] | (data[start + 8] << 8) | (data[start + 9] << 16)
+        elif magic == _V1:
+            length = data[start + 1]
+            size = 8 + length
+            msgid = data[start + 5]
+        else:
+            i += 1  # not a frame here: resynchronise byte by byte
+            continue
+        if start + size > n:
+            break  # truncated last frame
+        seen += 1
+        if msgid in _WANTED:
+            wanted.append(data[start : start + size])
+        i = start + size
+    return wanted, seen
+
+
 def read_tlog(path: str | Path, autopilot_sysid: int = 1) -> FlightLog:
     """Read a ``.tlog``.
 
     Raises
     ------
     TlogError
-        Missing file, or a file in which no MAVLink message could be decoded.
+        Missing or unreadable file, or a file in which no MAVLink message could be decoded.
     """
     name = str(path)
-    if not Path(path).is_file():
-        raise TlogError(f"{name}: not found")
-    b = _Builder()
-    connection = mavutil.mavlink_connection(name, dialect="ardupilotmega", robust_parsing=True)
     try:
-        while True:
-            msg = connection.recv_msg()
-            if msg is None:
-                break
-            if msg.get_type() == "BAD_DATA":
-                continue
-            b.frames += 1
-            _handle(b, msg, autopilot_sysid)
-    finally:
-        connection.close()
-    if b.frames == 0:
+        data = Path(path).read_bytes()
+    except FileNotFoundError:
+        raise TlogError(f"{name}: not found") from None
+    except OSError as exc:
+        raise TlogError(f"{name}: cannot read: {exc}") from exc
+    frames, seen = _frames(data)
+    b = _Builder()
+    codec = mavlink.MAVLink(None)
+    codec.robust_parsing = True
+    for frame in frames:
+        try:
+            msg = codec.decode(bytearray(frame))
+        except mavlink.MAVError:
+            continue  # bad CRC or a frame boundary found by chance
+        b.frames += 1
+        _handle(b, msg, autopilot_sysid)
+    if b.frames == 0 and seen == 0:
         raise TlogError(f"{name}: no MAVLink messages in the file (is it a .tlog?)")
     position = np.array(b.position, dtype=np.float64).reshape(-1, 6)
     circles, polygons = _fences(b.fence)
@@ -224,5 +268,5 @@ def read_tlog(path: str | Path, autopilot_sysid: int = 1) -> FlightLog:
         targets=tuple((seq, lat, lon) for seq, (lat, lon) in sorted(b.targets.items())),
         fence_circles=circles,
         fence_polygons=polygons,
-        frames=b.frames,
+        frames=seen,
     )

@@ -1,0 +1,78 @@
+"""The tlog reader, the figures and nsb-plot on a synthetic flight log written with pymavlink."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from mavlink_sim.runner import plot_cli
+from mavlink_sim.runner.events import EventKind
+from mavlink_sim.runner.tlog_read import TlogError, read_tlog
+
+from .synth import write_flight
+
+DATA = Path(__file__).parent / "data" / "small"
+PNG = b"\x89PNG\r\n\x1a\n"
+
+
+@pytest.fixture(scope="module")
+def flight(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    path = tmp_path_factory.mktemp("tlog") / "flight.tlog"
+    write_flight(path, duration_s=400.0, start_s=10.0)
+    return path
+
+
+def test_tlog_reader_known_answers(flight: Path) -> None:
+    log = read_tlog(flight)
+    assert set(log.named) == {"U_NSB", "U", "CHI_NSB", "CHI", "E_CHI"}
+    assert log.named["U"].value[0] == pytest.approx(0.95)
+    assert log.named["U"].t_s[0] == pytest.approx(10.0)
+    assert len(log.lat_deg) == 4001  # 0..400 s at 10 Hz
+    assert log.mission_start_s == pytest.approx(10.0)
+    assert log.home == pytest.approx((34.0727, -118.2606))
+    assert [seq for seq, _, _ in log.targets] == [1, 2]  # home (seq 0) is not a target
+    assert len(log.fence_circles) == 1
+    assert log.fence_circles[0][2:] == (4.0, False)
+    kinds = [(e.kind, e.seq) for e in log.events]
+    assert kinds == [(EventKind.REACHED, 1), (EventKind.ITEM_REACHED, 1)]
+    assert log.events[0].sim_time_s == pytest.approx(50.0)  # stamped with the latest FC time
+
+
+def test_tlog_reader_survives_garbage_and_truncation(flight: Path, tmp_path: Path) -> None:
+    data = flight.read_bytes()
+    damaged = tmp_path / "damaged.tlog"
+    damaged.write_bytes(b"\x00garbage\xfd\x05" + data[:-7])
+    log = read_tlog(damaged)
+    assert len(log.lat_deg) >= 4000
+    junk = tmp_path / "junk.tlog"
+    junk.write_bytes(b"not a tlog at all" * 10)
+    with pytest.raises(TlogError, match=r"junk\.tlog: no MAVLink messages"):
+        read_tlog(junk)
+
+
+def test_nsb_plot_writes_non_empty_pngs(flight: Path, tmp_path: Path) -> None:
+    out = tmp_path / "plots"
+    status = plot_cli.main([str(flight), "--world", str(DATA / "world.toml"), "--out", str(out)])
+    assert status == 0
+    names = sorted(p.name for p in out.glob("*.png"))
+    expected = [
+        f"{kind}_{span}.png" for kind in ("heading", "heading_error", "path", "speed") for span in ("300s", "full")
+    ]
+    assert names == sorted(expected)
+    for png in out.glob("*.png"):
+        data = png.read_bytes()
+        assert data.startswith(PNG)
+        assert len(data) > 5000
+
+
+def test_nsb_plot_without_world_or_plan_uses_the_log(flight: Path, tmp_path: Path) -> None:
+    out = tmp_path / "plots"
+    assert plot_cli.main([str(flight), "--plan", str(DATA / "mission.plan"), "--out", str(out)]) == 0
+    assert (out / "path_full.png").stat().st_size > 5000
+
+
+def test_nsb_plot_bad_input_exit_2(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    missing = tmp_path / "nope.tlog"
+    assert plot_cli.main([str(missing)]) == 2
+    assert f"{missing}: not found" in capsys.readouterr().err
