@@ -256,6 +256,7 @@ class MqttConfig:
             except (OSError, ssl.SSLError) as exc:
                 msg = f"MQTT config: cert_file {self.cert_file!r} / key_file {self.key_file!r}: {_os_reason(exc)}"
                 raise ValueError(msg) from None
+        context.sslsocket_class = _ClosingSSLSocket
         return context
 
     @property
@@ -308,6 +309,22 @@ def _redacted(parts: SplitResult) -> str:
 
 def _os_reason(exc: OSError | ssl.SSLError) -> str:
     return exc.strerror or str(exc) if isinstance(exc, OSError) and not isinstance(exc, ssl.SSLError) else str(exc)
+
+
+class _ClosingSSLSocket(ssl.SSLSocket):
+    """An SSLSocket that closes itself when its handshake fails.
+
+    paho 2.2 drops the socket without closing it when the TLS handshake fails (e.g. the broker's
+    certificate does not verify), leaving it to the garbage collector; installed through the
+    documented ``SSLContext.sslsocket_class`` hook.
+    """
+
+    def do_handshake(self, block: bool = False) -> None:
+        try:
+            super().do_handshake(block)
+        except BaseException:
+            self.close()
+            raise
 
 
 @dataclass(frozen=True)
@@ -571,16 +588,11 @@ class MqttBridge:
             connections_before = self._connections
             try:
                 await self._session()
-            except* (aiomqtt.MqttError, OSError) as group:
-                reason = _reason(group)
-            except* Exception as group:
-                reason = _reason(group)
-                _LOG.error("MQTT bridge: unexpected error (retrying)", exc_info=group)
-            task = asyncio.current_task()
-            if task is not None and task.cancelling():
-                # A TaskGroup that saw errors while we were being cancelled raises the errors, not
-                # the cancellation: honour it here.
-                raise asyncio.CancelledError
+            except (aiomqtt.MqttError, OSError) as exc:
+                reason = _reason(exc)
+            except Exception as exc:
+                reason = _reason(exc)
+                _LOG.exception("MQTT bridge: unexpected error (retrying)")
             self._failures += 1
             if self._connections > connections_before:  # it was up, then lost
                 _LOG.warning(
@@ -619,31 +631,55 @@ class MqttBridge:
             clean_session=True,
             logger=logging.getLogger(__name__ + ".client"),
         )
-        async with client:
-            self._connected = True
-            self._connections += 1
-            if self._connections == 1 and self._failures == 0:
-                _LOG.info("MQTT connected to %s, publishing under %s/", config.address, self._topics.status[:-7])
-            else:
-                _LOG.info("MQTT connected to %s (connection %d)", config.address, self._connections)
-            try:
-                await client.publish(self._topics.status, STATUS_ONLINE, qos=1, retain=True)
-                async with asyncio.TaskGroup() as tasks:
-                    tasks.create_task(self._watch(client), name="companion.mqtt.watch")
-                    tasks.create_task(self._send_events(client), name="companion.mqtt.events")
-                    tasks.create_task(
-                        self._send_latest(client, self._state, self._topics.state), name="companion.mqtt.state"
-                    )
-                    tasks.create_task(
-                        self._send_latest(client, self._internals, self._topics.internals),
-                        name="companion.mqtt.internals",
-                    )
-            except asyncio.CancelledError:
-                self._connected = False
-                await self._goodbye(client)
-                raise
-            finally:
-                self._connected = False
+        try:
+            async with client:
+                self._connected = True
+                self._connections += 1
+                if self._connections == 1 and self._failures == 0:
+                    _LOG.info("MQTT connected to %s, publishing under %s/", config.address, self._topics.status[:-7])
+                else:
+                    _LOG.info("MQTT connected to %s (connection %d)", config.address, self._connections)
+                try:
+                    await client.publish(self._topics.status, STATUS_ONLINE, qos=1, retain=True)
+                    await self._supervise(client)
+                except asyncio.CancelledError:
+                    self._connected = False
+                    await self._goodbye(client)
+                    raise
+                finally:
+                    self._connected = False
+        finally:
+            _close_socket(client)
+
+    async def _supervise(self, client: aiomqtt.Client) -> None:
+        """Run the session's tasks until one fails; raise its error (cancelled: cancel them all).
+
+        Supervised by hand rather than with a TaskGroup: Python 3.11's TaskGroup leaves its parent
+        task marked as cancelling when a child fails while the parent already waits in
+        ``__aexit__`` (fixed in 3.12), which would make every later reconnect look like a shutdown.
+        """
+        tasks = [
+            asyncio.create_task(self._watch(client), name="companion.mqtt.watch"),
+            asyncio.create_task(self._send_events(client), name="companion.mqtt.events"),
+            asyncio.create_task(
+                self._send_latest(client, self._state, self._topics.state), name="companion.mqtt.state"
+            ),
+            asyncio.create_task(
+                self._send_latest(client, self._internals, self._topics.internals), name="companion.mqtt.internals"
+            ),
+        ]
+        try:
+            done, _ = await asyncio.wait(tasks, return_when=asyncio.FIRST_EXCEPTION)
+        finally:
+            for task in tasks:
+                task.cancel()
+            # Also retrieves every task's exception, so none is reported as "never retrieved".
+            outcomes = await asyncio.gather(*tasks, return_exceptions=True)
+        for task, outcome in zip(tasks, outcomes, strict=True):
+            if task in done and isinstance(outcome, BaseException) and not isinstance(outcome, asyncio.CancelledError):
+                raise outcome
+        msg = "session ended"  # unreachable in practice: every task loops until it fails
+        raise aiomqtt.MqttError(msg)
 
     @staticmethod
     async def _watch(client: aiomqtt.Client) -> None:
@@ -707,11 +743,26 @@ class MqttBridge:
             _LOG.exception("MQTT %s could not be encoded as JSON (dropped; further failures counted)", what)
 
 
-def _reason(group: BaseExceptionGroup[BaseException]) -> str:
-    """A one-line reason from the first leaf exception of ``group``."""
-    exc: BaseException = group
-    while isinstance(exc, BaseExceptionGroup):
-        exc = exc.exceptions[0]
+def _close_socket(client: aiomqtt.Client) -> None:
+    """Close the paho socket of a finished session, if aiomqtt left it open.
+
+    aiomqtt 2.5 leaves the socket open when the CONNACK never comes (a connect time-out, or a TLS 1.3
+    broker that rejects the client certificate after the handshake) and after a forced disconnect;
+    on a boat retrying for hours that leaks one descriptor per attempt. paho's ``_sock_close`` is
+    idempotent and also unregisters aiomqtt's reader; it is looked up defensively because it is
+    private to paho.
+    """
+    paho = getattr(client, "_client", None)
+    close = getattr(paho, "_sock_close", None)
+    if callable(close):
+        try:
+            close()
+        except OSError:
+            _LOG.debug("MQTT: closing the socket failed", exc_info=True)
+
+
+def _reason(exc: BaseException) -> str:
+    """A one-line reason for a failed connection or session."""
     text = str(exc)
     if isinstance(exc, aiomqtt.MqttError) and exc.__cause__ is not None:
         text = f"{text} ({exc.__cause__})"
