@@ -110,7 +110,8 @@ def main() -> int:
                     f"the busiest process is {busiest}"
                 )
     if factors:
-        print(f"realtime factor median {statistics.median(factors):.0f}x over {len(factors)} run(s) (target >= 100x, aim 200x)")
+        median = statistics.median(factors)
+        print(f"realtime factor median {median:.0f}x over {len(factors)} run(s) (target >= 100x, aim 200x)")
     print(f"wall time median {statistics.median(walls):.1f} s")
     return 0
 
