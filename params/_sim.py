@@ -22,6 +22,16 @@ SIM_SPECS: tuple[ParamSpec, ...] = (
     ParamSpec("SIM_OUT_RIGHT", 3, 1, 8, "", "Servo output wired to the right thruster", ParamType.INT8),
     ParamSpec("SIM_BATT_V", 16.0, 0.0, 60.0, "V", "Battery voltage reported"),
     ParamSpec("SIM_BATT_MAH", 10000.0, 100.0, 1.0e6, "mAh", "Battery capacity"),
+    ParamSpec(
+        "SIM_GPS_DISABLE",
+        0,
+        0,
+        1,
+        "enum",
+        "Fault injection: GPS without fix",
+        ParamType.INT8,
+        {0: "GPS ok", 1: "no fix"},
+    ),
 )
 
 

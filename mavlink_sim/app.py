@@ -1,0 +1,352 @@
+"""The ``nsb-sim`` command: a world, the boat, the autopilot, endpoints and the run loop.
+
+``nsb-sim --world FILE [--plan FILE] [--speedup N | --lockstep] [--track FILE] [--listen EP]...
+[--autopilot ardupilot|px4] [--seed N] [--param NAME=VALUE]... [--duration S]``
+
+``nsb-sim response ...`` is handed to :func:`mavlink_sim.response.main_response`.
+
+Bad input exits with status 2 and ``"<file>: <key>: <reason>"`` on stderr; SIGTERM / SIGINT flush the
+track and exit 0. Once every endpoint is open one line ``nsb-sim: ready <endpoint> ...`` is printed
+(flushed) with the actual endpoints (port 0 is replaced by the bound port).
+
+:class:`Simulation` is the run loop (usable in-process, e.g. by tests and the pytest plugin): it
+advances the boat to each due telemetry time, ticks the autopilot, writes the truth track at 10 Hz and
+routes messages through :class:`mavlink_sim.transport.Router`; the clock is real time x ``speedup`` or
+lockstep (see :mod:`mavlink_sim.clock`).
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import contextlib
+import importlib.resources
+import signal
+import sys
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+from mavlink_sim.autopilot import Autopilot
+from mavlink_sim.boat import Boat
+from mavlink_sim.clock import LockstepClock, ScaledClock
+from mavlink_sim.codec import Message, Packer
+from mavlink_sim.missions import FENCE, MISSION, RALLY, PlanError
+from mavlink_sim.plan import PlanFileError, read_plan
+from mavlink_sim.sensors import Sensors
+from mavlink_sim.track import TrackWriter
+from mavlink_sim.transport import Channel, EndpointError, Link, Router, open_link, parse_endpoint
+from mavlink_sim.world import World, WorldError, load_world
+from params._autopilot import AUTOPILOT_SPECS, PX4_SPECS
+from params._sim import SIM_SPECS
+from params.spec import ParamError
+from params.values import ParamValues
+from params.vessels import vessel
+
+__all__ = ["DEFAULT_LISTEN", "SimConfig", "Simulation", "build_parser", "default_world_path", "main"]
+
+DEFAULT_LISTEN = "udpin:127.0.0.1:14560"
+_TRACK_PERIOD_S = 0.1
+_EPS = 1e-6
+
+
+def default_world_path() -> str:
+    """The installed Echo Park world file."""
+    return str(importlib.resources.files("mavlink_sim") / "scenarios" / "echo_park" / "world.toml")
+
+
+@dataclass(frozen=True, slots=True)
+class SimConfig:
+    """Everything the command line chooses."""
+
+    world_path: str
+    plan_path: str | None = None
+    speedup: float = 1.0
+    lockstep: bool = False
+    track_path: str | None = None
+    listen: tuple[str, ...] = (DEFAULT_LISTEN,)
+    px4: bool = False
+    seed: int | None = None
+    params: tuple[tuple[str, float], ...] = ()
+    duration_s: float | None = None
+
+
+class Simulation:
+    """One simulated boat behind its MAVLink endpoints.
+
+    Parameters
+    ----------
+    config
+        The run's choices. Raises :class:`WorldError`, :class:`PlanFileError`, :class:`PlanError`,
+        :class:`ParamError` or :class:`EndpointError` (at :meth:`open`) on bad input.
+    """
+
+    def __init__(self, config: SimConfig) -> None:
+        self.config = config
+        self.world: World = load_world(config.world_path)
+        specs = (PX4_SPECS if config.px4 else AUTOPILOT_SPECS) + SIM_SPECS
+        overrides: dict[str, float] = {}
+        for name, value in config.params:
+            overrides[name] = value
+        values = ParamValues(specs, overrides)
+        seed = self.world.seed if config.seed is None else config.seed
+        self.boat = Boat(self.world, vessel(self.world.vessel_profile), seed, physics_dt_s=float(values["SIM_PHYS_DT"]))
+        self.sensors = Sensors(self.world.sensors, seed + 1)
+        self.autopilot = Autopilot(
+            self.world, self.boat, self.sensors, values, px4=config.px4, unix_start_s=time.time()
+        )
+        if config.plan_path is not None:
+            plan = read_plan(config.plan_path, home_at_zero=not config.px4)
+            for kind, items in ((MISSION, plan.mission), (FENCE, plan.fence), (RALLY, plan.rally)):
+                try:
+                    self.autopilot.missions.replace(kind, items)
+                except PlanError as exc:
+                    msg = f"{config.plan_path}: {exc}"
+                    raise PlanError(msg) from None
+        self.packer = Packer(self.autopilot.system_id, 1)
+        self.autopilot.on_system_id = self._on_system_id
+        self.router = Router(self.packer, self._on_local)
+        self.links: list[Link] = []
+        self.track = TrackWriter(config.track_path) if config.track_path else None
+        self._t = 0.0
+        self._next_track_s = 0.0
+        self._lockstep = (
+            LockstepClock(float(values["SIM_FRAME_DT"]), float(values["SIM_LOCK_TMO"])) if config.lockstep else None
+        )
+        self._scaled = None if config.lockstep else ScaledClock(config.speedup)
+        self._waiter: asyncio.Future[None] | None = None
+        self.frames = 0
+
+    def _on_system_id(self, system_id: int) -> None:
+        self.packer.system_id = system_id
+
+    async def open(self) -> list[str]:
+        """Open every endpoint; returns their descriptions."""
+        for text in self.config.listen:
+            self.links.append(await open_link(parse_endpoint(text), self.router))
+        return [link.description for link in self.links]
+
+    def close(self) -> None:
+        """Close endpoints and the track (idempotent)."""
+        for link in self.links:
+            link.close()
+        self.links.clear()
+        if self.track is not None:
+            self.track.close()
+
+    @property
+    def now_s(self) -> float:
+        """Simulated time reached."""
+        return self._t
+
+    # --- the loop --------------------------------------------------------------------------------
+
+    def _on_local(self, message: Message, channel: Channel) -> None:
+        replies = self.autopilot.receive(message, self._t, time.monotonic())
+        if replies:
+            self.router.send(replies)
+        waiter = self._waiter
+        if waiter is not None and not waiter.done() and self.autopilot.outputs.wired_refreshed():
+            waiter.set_result(None)
+
+    def advance_to(self, t_s: float) -> None:
+        """Advance physics and autopilot to simulated time ``t_s``, queueing every message due on the way."""
+        autopilot = self.autopilot
+        boat = self.boat
+        send = self.router.send
+        wall = time.monotonic()
+        while True:
+            due = autopilot.next_due_s()
+            if due > t_s + _EPS:
+                break
+            due = max(due, self._t)
+            if due > self._t:
+                boat.advance(due - self._t)
+                self._t = due
+            send(autopilot.tick(self._t, wall))
+        if t_s > self._t:
+            boat.advance(t_s - self._t)
+            self._t = t_s
+        if self.track is not None and self._t + _EPS >= self._next_track_s:
+            truth = boat.truth
+            lat, lon = autopilot.frame.to_geodetic(truth.north_m, truth.east_m)
+            self.track.write(truth, lat, lon)
+            self._next_track_s += _TRACK_PERIOD_S
+            if self._next_track_s <= self._t:
+                self._next_track_s = self._t + _TRACK_PERIOD_S
+
+    async def run(self, stop: asyncio.Event) -> None:
+        """Run until ``stop`` is set (or the configured duration is reached)."""
+        duration = self.config.duration_s
+        if self._lockstep is not None:
+            await self._run_lockstep(stop, self._lockstep, duration)
+        else:
+            assert self._scaled is not None
+            await self._run_scaled(stop, self._scaled, duration)
+        if self.track is not None:
+            self.track.flush()
+
+    async def _run_scaled(self, stop: asyncio.Event, clock: ScaledClock, duration: float | None) -> None:
+        clock.start()
+        stop_task = asyncio.ensure_future(stop.wait())
+        try:
+            while not stop.is_set():
+                now = clock.now_s()
+                if duration is not None and now >= duration:
+                    self.advance_to(duration)
+                    self.router.flush()
+                    return
+                self.advance_to(now)
+                self.router.flush()
+                self.frames += 1
+                nxt = min(self.autopilot.next_due_s(), self._next_track_s if self.track else float("inf"))
+                delay = min(0.05, max(0.0, clock.wall_delay_s(nxt)))
+                await asyncio.wait((stop_task,), timeout=delay)
+        finally:
+            stop_task.cancel()
+            with contextlib.suppress(asyncio.CancelledError):
+                await stop_task
+
+    async def _run_lockstep(self, stop: asyncio.Event, clock: LockstepClock, duration: float | None) -> None:
+        loop = asyncio.get_running_loop()
+        outputs = self.autopilot.outputs
+        timeout = clock.timeout_s
+        while not stop.is_set():
+            t = clock.now_s()
+            self.advance_to(t)
+            outputs.clear_refreshed()
+            self.router.flush()
+            if duration is not None and t >= duration - _EPS:
+                return
+            waiter: asyncio.Future[None] = loop.create_future()
+            self._waiter = waiter
+            handle = loop.call_later(timeout, _resolve, waiter)
+            await waiter
+            handle.cancel()
+            self._waiter = None
+            clock.advance()
+            self.frames += 1
+
+
+def _resolve(future: asyncio.Future[None]) -> None:
+    if not future.done():
+        future.set_result(None)
+
+
+# --- command line ---------------------------------------------------------------------------------
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The ``nsb-sim`` argument parser."""
+    parser = argparse.ArgumentParser(
+        prog="nsb-sim",
+        description=(
+            "A vessel simulator that speaks MAVLink like the boat's flight controller (ArduPilot Rover boat by "
+            "default). 'nsb-sim response --help' for open-loop experiments without MAVLink."
+        ),
+    )
+    parser.add_argument("--world", default=None, help="world.toml (default: the installed Echo Park world)")
+    parser.add_argument("--plan", default=None, help="QGroundControl .plan to preload as mission, fence and rally")
+    clock = parser.add_mutually_exclusive_group()
+    clock.add_argument("--speedup", type=float, default=1.0, help="simulated seconds per wall second (default 1)")
+    clock.add_argument(
+        "--lockstep",
+        action="store_true",
+        help="advance one frame (SIM_FRAME_DT) only once every wired output has been refreshed or SIM_LOCK_TMO passed",
+    )
+    parser.add_argument("--track", default=None, help="write the truth track CSV (10 Hz) to this file")
+    parser.add_argument(
+        "--listen",
+        action="append",
+        default=None,
+        metavar="EP",
+        help=f"endpoint, repeatable: udpin:H:P, udpout:H:P, tcpin:H:P, tcp:H:P, DEVICE:BAUD (default {DEFAULT_LISTEN})",
+    )
+    parser.add_argument(
+        "--autopilot",
+        choices=("ardupilot", "px4"),
+        default="ardupilot",
+        help="identity and conventions (default ardupilot)",
+    )
+    parser.add_argument("--seed", type=int, default=None, help="random seed (default: the world's)")
+    parser.add_argument(
+        "--param", action="append", default=[], metavar="NAME=VALUE", help="set a parameter at start, repeatable"
+    )
+    parser.add_argument("--duration", type=float, default=None, help="stop after this many simulated seconds")
+    return parser
+
+
+def _parse_param(text: str) -> tuple[str, float]:
+    name, sep, value = text.partition("=")
+    if not sep or not name.strip():
+        msg = f"--param: {text!r}: expected NAME=VALUE"
+        raise ParamError(msg)
+    try:
+        return name.strip().upper(), float(value)
+    except ValueError:
+        msg = f"--param: {name.strip()}: {value!r} is not a number"
+        raise ParamError(msg) from None
+
+
+def config_from_args(args: argparse.Namespace) -> SimConfig:
+    """Turn parsed arguments into a :class:`SimConfig`; :class:`ParamError` on a bad ``--param``."""
+    if not args.speedup > 0.0:
+        msg = f"--speedup: {args.speedup!r} must be > 0"
+        raise ParamError(msg)
+    return SimConfig(
+        world_path=args.world or default_world_path(),
+        plan_path=args.plan,
+        speedup=args.speedup,
+        lockstep=args.lockstep,
+        track_path=args.track,
+        listen=tuple(args.listen) if args.listen else (DEFAULT_LISTEN,),
+        px4=args.autopilot == "px4",
+        seed=args.seed,
+        params=tuple(_parse_param(p) for p in args.param),
+        duration_s=args.duration,
+    )
+
+
+async def _serve(sim: Simulation) -> int:
+    stop = asyncio.Event()
+    loop = asyncio.get_running_loop()
+    for sig in (signal.SIGTERM, signal.SIGINT):
+        with contextlib.suppress(NotImplementedError, RuntimeError):
+            loop.add_signal_handler(sig, stop.set)
+    try:
+        endpoints = await sim.open()
+    except EndpointError as exc:
+        print(f"nsb-sim: --listen: {exc}", file=sys.stderr)
+        return 2
+    print("nsb-sim: ready " + " ".join(endpoints), flush=True)
+    try:
+        await sim.run(stop)
+    finally:
+        sim.close()
+    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of ``nsb-sim``; returns the exit status."""
+    args_list = list(sys.argv[1:] if argv is None else argv)
+    if args_list and args_list[0] == "response":
+        from mavlink_sim.response import main_response  # noqa: PLC0415 - only for this sub-command
+
+        return main_response(args_list[1:])
+    parser = build_parser()
+    args = parser.parse_args(args_list)
+    try:
+        config = config_from_args(args)
+        if config.plan_path is not None and not Path(config.plan_path).exists():
+            msg = f"{config.plan_path}: file: not found"
+            raise PlanFileError(msg)
+        sim = Simulation(config)
+    except (WorldError, PlanFileError, PlanError, ParamError, EndpointError, OSError) as exc:
+        print(f"nsb-sim: {exc}", file=sys.stderr)
+        return 2
+    try:
+        return asyncio.run(_serve(sim))
+    except KeyboardInterrupt:
+        sim.close()
+        return 0

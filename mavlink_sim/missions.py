@@ -1,0 +1,498 @@
+"""The mission protocol server (mission, fence, rally) and the mission's progress, without I/O.
+
+:class:`MissionServer` answers the MAVLink mission service as the simulated autopilot:
+
+* **Upload** (the ground station sends ``MISSION_COUNT``): the server drives the transfer with
+  ``MISSION_REQUEST_INT`` (never legacy ``MISSION_REQUEST``), re-requests the expected item after
+  ``retry_s`` (up to ``max_retries`` times, then ``MISSION_ACK(OPERATION_CANCELLED)`` + STATUSTEXT),
+  ignores duplicate or out-of-order items (re-requesting the expected one, never ``INVALID_SEQUENCE``),
+  validates each item (an error ACK names the problem and a STATUSTEXT explains it), and swaps the new
+  list in atomically on the final ``MISSION_ACK(ACCEPTED)``: a failed upload leaves the old plan intact.
+  A repeated last item after the final ACK (the ACK was lost) is re-ACKed. A second peer starting an
+  upload of the same type while one runs gets ``DENIED``. ``count == 0`` clears at once.
+* **Download**: ``MISSION_REQUEST_LIST`` -> ``MISSION_COUNT``; any ``MISSION_REQUEST_INT`` /
+  ``MISSION_REQUEST`` for seq < count, any order, any number of times -> ``MISSION_ITEM_INT``; seq >=
+  count -> ``INVALID_SEQUENCE``. The final ACK is accepted but not required.
+* **Clear**: ``MISSION_CLEAR_ALL`` (255 = all types) -> ``ACCEPTED``; allowed in every mode (the
+  mission then reports NO_MISSION).
+* ArduPilot flavour (``home_at_zero``): the mission store holds home at seq 0 (an uploaded seq 0 is
+  stored and downloaded as sent, so a plan round-trips identically; an empty store downloads one home
+  item built from the current home). Fence and rally stores have no home.
+
+Protocol time-outs run on the time given to :meth:`MissionServer.handle` / :meth:`MissionServer.tick`
+(the autopilot passes wall-clock time there, so a lockstep run does not starve slow peers).
+
+Progress (mission type 0): current seq, started / paused / complete, items reported reached
+(``MISSION_ITEM_REACHED`` from a peer, e.g. the companion). The simulator does not steer: the mission
+is COMPLETE once the last item or every positional NAV item has been reported reached.
+"""
+
+from __future__ import annotations
+
+import math
+import struct
+import zlib
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass
+
+from mavlink_sim import codec
+from mavlink_sim.codec import Message, MissionItem, mavlink
+
+__all__ = [
+    "FENCE",
+    "MISSION",
+    "RALLY",
+    "MissionConfig",
+    "MissionServer",
+    "PlanError",
+    "plan_id",
+    "validate_item",
+    "validate_items",
+]
+
+MISSION, FENCE, RALLY = 0, 1, 2
+_ALL_TYPES = 255
+_TYPE_NAMES = {MISSION: "mission", FENCE: "fence", RALLY: "rally"}
+
+_ACCEPTED: int = mavlink.MAV_MISSION_ACCEPTED
+_ERROR: int = mavlink.MAV_MISSION_ERROR
+_UNSUPPORTED_FRAME: int = mavlink.MAV_MISSION_UNSUPPORTED_FRAME
+_UNSUPPORTED: int = mavlink.MAV_MISSION_UNSUPPORTED
+_NO_SPACE: int = mavlink.MAV_MISSION_NO_SPACE
+_INVALID_PARAM1: int = mavlink.MAV_MISSION_INVALID_PARAM1
+_INVALID_PARAM2: int = mavlink.MAV_MISSION_INVALID_PARAM2
+_INVALID_PARAM3: int = mavlink.MAV_MISSION_INVALID_PARAM3
+_INVALID_X: int = mavlink.MAV_MISSION_INVALID_PARAM5_X
+_INVALID_Y: int = mavlink.MAV_MISSION_INVALID_PARAM6_Y
+_INVALID_PARAM7: int = mavlink.MAV_MISSION_INVALID_PARAM7
+_INVALID_SEQUENCE: int = mavlink.MAV_MISSION_INVALID_SEQUENCE
+_DENIED: int = mavlink.MAV_MISSION_DENIED
+_CANCELLED: int = mavlink.MAV_MISSION_OPERATION_CANCELLED
+
+_GLOBAL_FRAMES = frozenset({0, 3, 5, 6})
+_NON_POSITIONAL_FRAMES = frozenset({0, 2, 3, 5, 6})
+_POSITIONAL_NAV = frozenset({16, 17, 18, 19})
+_MISSION_COMMANDS = frozenset(
+    {16, 17, 18, 19, 20, 92, 93, 112, 114, 115, 177, 178, 179, 181, 182, 183, 184, 189, 194, 207}
+)
+_FENCE_VERTEX = frozenset({5001, 5002})
+_FENCE_CIRCLE = frozenset({5003, 5004})
+_FENCE_RETURN = 5000
+_RALLY_POINT = 5100
+
+_SEVERITY_WARNING: int = mavlink.MAV_SEVERITY_WARNING
+
+
+class PlanError(ValueError):
+    """A list of items that cannot be stored; the message names the item and the reason."""
+
+
+@dataclass(frozen=True, slots=True)
+class MissionConfig:
+    """Fixed behaviour of the server."""
+
+    home_at_zero: bool = True
+    max_items: int = 1000
+    retry_s: float = 0.4
+    max_retries: int = 5
+    final_ack_memory_s: float = 5.0
+
+
+def validate_item(item: MissionItem, mission_type: int) -> tuple[int, str | None]:  # noqa: PLR0911, PLR0912 - one rule per line
+    """Check one item on its own: (MAV_MISSION_RESULT, reason or ``None``)."""
+    command, frame = item.command, item.frame
+    if mission_type == MISSION:
+        if command not in _MISSION_COMMANDS:
+            return _UNSUPPORTED, f"command {command} not supported"
+        if command in _POSITIONAL_NAV:
+            if frame not in _GLOBAL_FRAMES:
+                return _UNSUPPORTED_FRAME, f"frame {frame} not supported"
+            result = _check_position(item)
+            if result[0] != _ACCEPTED:
+                return result
+            if command == 16:
+                if not (math.isfinite(item.param1) and item.param1 >= 0.0):
+                    return _INVALID_PARAM1, "hold time must be >= 0"
+                if not (math.isfinite(item.param2) and item.param2 >= 0.0):
+                    return _INVALID_PARAM2, "acceptance radius must be >= 0"
+        elif frame not in _NON_POSITIONAL_FRAMES:
+            return _UNSUPPORTED_FRAME, f"frame {frame} not supported"
+        if command == 178:
+            if item.param1 not in (0.0, 1.0):
+                return _INVALID_PARAM1, "speed type must be 0 or 1"
+            if not math.isfinite(item.param2):
+                return _INVALID_PARAM2, "speed must be a number"
+        if command == 177 and not (math.isfinite(item.param1) and item.param1 >= 0.0):
+            return _INVALID_PARAM1, "jump target must be >= 0"
+        return _ACCEPTED, None
+    if mission_type == FENCE:
+        if command not in _FENCE_VERTEX | _FENCE_CIRCLE | {_FENCE_RETURN}:
+            return _UNSUPPORTED, f"command {command} is not a fence item"
+        if frame not in _GLOBAL_FRAMES:
+            return _UNSUPPORTED_FRAME, f"frame {frame} not supported"
+        result = _check_position(item, check_z=command == _FENCE_RETURN)
+        if result[0] != _ACCEPTED:
+            return result
+        if command in _FENCE_CIRCLE and not (math.isfinite(item.param1) and item.param1 > 0.0):
+            return _INVALID_PARAM1, "circle radius must be > 0"
+        if command in _FENCE_VERTEX and not (item.param1 >= 3.0 and float(item.param1).is_integer()):
+            return _INVALID_PARAM1, "polygon needs >= 3 vertices"
+        return _ACCEPTED, None
+    if mission_type == RALLY:
+        if command != _RALLY_POINT:
+            return _UNSUPPORTED, f"command {command} is not a rally point"
+        if frame not in _GLOBAL_FRAMES:
+            return _UNSUPPORTED_FRAME, f"frame {frame} not supported"
+        result = _check_position(item)
+        if result[0] != _ACCEPTED:
+            return result
+        if not -32768.0 <= item.z <= 32767.0:
+            return _INVALID_PARAM7, "altitude out of range"
+        return _ACCEPTED, None
+    return _UNSUPPORTED, f"mission type {mission_type} not supported"
+
+
+def _check_position(item: MissionItem, check_z: bool = True) -> tuple[int, str | None]:
+    if not -900_000_000 <= item.x <= 900_000_000:
+        return _INVALID_X, "latitude out of range"
+    if not -1_800_000_000 <= item.y <= 1_800_000_000:
+        return _INVALID_Y, "longitude out of range"
+    if check_z and not math.isfinite(item.z):
+        return _INVALID_PARAM7, "altitude must be a number"
+    return _ACCEPTED, None
+
+
+def validate_items(items: Iterable[MissionItem], mission_type: int, complete: bool) -> tuple[int, int, str | None]:
+    """Check a list: (result, offending seq, reason); a ``complete`` list must close its polygons."""
+    open_command, open_count, remaining, returns = 0, 0.0, 0, 0
+    last_seq = -1
+    for item in items:
+        last_seq = item.seq
+        result, reason = validate_item(item, mission_type)
+        if result != _ACCEPTED:
+            return result, item.seq, reason
+        if mission_type != FENCE:
+            continue
+        if remaining > 0:
+            if item.command != open_command or item.param1 != open_count:
+                return _INVALID_PARAM1, item.seq, "polygon vertex count changes mid-polygon"
+            remaining -= 1
+        elif item.command in _FENCE_VERTEX:
+            open_command, open_count, remaining = item.command, item.param1, int(item.param1) - 1
+        elif item.command == _FENCE_RETURN:
+            returns += 1
+            if returns > 1:
+                return _ERROR, item.seq, "more than one fence return point"
+    if complete and remaining > 0:
+        return _INVALID_PARAM1, last_seq, "polygon has too few vertices"
+    return _ACCEPTED, -1, None
+
+
+def plan_id(items: Iterable[MissionItem]) -> int:
+    """An opaque id that changes whenever the list changes (CRC32, never 0 for a non-empty list)."""
+    crc = 0
+    count = 0
+    for it in items:
+        count += 1
+        packed = struct.pack(
+            "<HBHBBffffiif",
+            it.seq,
+            it.frame,
+            it.command,
+            it.current,
+            it.autocontinue,
+            it.param1,
+            it.param2,
+            it.param3,
+            it.param4,
+            it.x,
+            it.y,
+            it.z,
+        )
+        crc = zlib.crc32(packed, crc)
+    if count == 0:
+        return 0
+    return crc or 1
+
+
+@dataclass(slots=True)
+class _Upload:
+    peer: tuple[int, int]
+    mission_type: int
+    count: int
+    items: list[MissionItem]
+    deadline_s: float
+    retries: int = 0
+
+
+class MissionServer:
+    """Mission, fence and rally stores with their transfer state machines and the mission's progress.
+
+    Parameters
+    ----------
+    config
+        Fixed behaviour (home at seq 0, limits, retry timing).
+    home_item
+        Builds the home item (seq 0) for an empty ArduPilot mission from the current home.
+    """
+
+    def __init__(self, config: MissionConfig, home_item: Callable[[], MissionItem]) -> None:
+        self._config = config
+        self._home_item = home_item
+        self._stores: dict[int, tuple[MissionItem, ...]] = {MISSION: (), FENCE: (), RALLY: ()}
+        self._ids: dict[int, int] = {MISSION: 0, FENCE: 0, RALLY: 0}
+        self._uploads: dict[int, _Upload] = {}
+        self._finished: dict[tuple[tuple[int, int], int], tuple[int, float]] = {}
+        self.texts: list[tuple[int, str]] = []  # STATUSTEXTs to send (severity, text), drained by the owner
+        # progress of mission type 0
+        self.current_seq = self._first_seq()
+        self._started = False
+        self._paused = False
+        self._complete = False
+        self._reached: set[int] = set()
+        self.current_dirty = True  # MISSION_CURRENT must be sent now
+
+    # --- stores --------------------------------------------------------------------------------
+
+    def items(self, mission_type: int) -> tuple[MissionItem, ...]:
+        """The stored items of one type."""
+        return self._stores[mission_type]
+
+    def plan_id(self, mission_type: int) -> int:
+        """The opaque id of the stored list of one type (0 when empty)."""
+        return self._ids[mission_type]
+
+    def replace(self, mission_type: int, items: Iterable[MissionItem]) -> None:
+        """Store a whole list (e.g. a preloaded plan) after validating it; :class:`PlanError` if invalid."""
+        numbered = tuple(item.with_seq(i) for i, item in enumerate(items))
+        result, seq, reason = validate_items(numbered, mission_type, complete=True)
+        if result != _ACCEPTED:
+            msg = f"{_TYPE_NAMES.get(mission_type, mission_type)} item {seq}: {reason}"
+            raise PlanError(msg)
+        self._swap(mission_type, numbered)
+
+    def _swap(self, mission_type: int, items: tuple[MissionItem, ...]) -> None:
+        self._stores[mission_type] = items
+        self._ids[mission_type] = plan_id(items)
+        if mission_type == MISSION:
+            self._reset_progress()
+
+    def _download(self, mission_type: int) -> tuple[MissionItem, ...]:
+        items = self._stores[mission_type]
+        if mission_type == MISSION and self._config.home_at_zero and not items:
+            return (self._home_item().with_seq(0),)
+        return items
+
+    # --- protocol -------------------------------------------------------------------------------
+
+    def handle(self, message: Message, now_s: float) -> list[Message]:  # noqa: PLR0911 - dispatch
+        """Answer one mission-protocol message addressed to this autopilot."""
+        msg_id = message.get_msgId()
+        peer = (message.get_srcSystem(), message.get_srcComponent())
+        mission_type = int(getattr(message, "mission_type", 0))
+        if msg_id == mavlink.MAVLINK_MSG_ID_MISSION_COUNT:
+            return self._on_count(peer, mission_type, int(message.count), now_s)
+        if msg_id in (mavlink.MAVLINK_MSG_ID_MISSION_ITEM_INT, mavlink.MAVLINK_MSG_ID_MISSION_ITEM):
+            return self._on_item(peer, codec.mission_item_from_message(message), now_s)
+        if msg_id == mavlink.MAVLINK_MSG_ID_MISSION_REQUEST_LIST:
+            if mission_type not in self._stores:
+                return [codec.mission_ack(*peer, _UNSUPPORTED, mission_type)]
+            return [codec.mission_count(*peer, len(self._download(mission_type)), mission_type)]
+        if msg_id in (mavlink.MAVLINK_MSG_ID_MISSION_REQUEST_INT, mavlink.MAVLINK_MSG_ID_MISSION_REQUEST):
+            if mission_type not in self._stores:
+                return [codec.mission_ack(*peer, _UNSUPPORTED, mission_type)]
+            items = self._download(mission_type)
+            seq = int(message.seq)
+            if 0 <= seq < len(items):
+                return [codec.mission_item_int(*peer, items[seq])]
+            return [codec.mission_ack(*peer, _INVALID_SEQUENCE, mission_type)]
+        if msg_id == mavlink.MAVLINK_MSG_ID_MISSION_CLEAR_ALL:
+            return self._on_clear(peer, mission_type)
+        if msg_id == mavlink.MAVLINK_MSG_ID_MISSION_ACK:
+            upload = self._uploads.get(mission_type)
+            if upload is not None and upload.peer == peer:  # the ground station gave up
+                del self._uploads[mission_type]
+            return []
+        return []
+
+    def tick(self, now_s: float) -> list[Message]:
+        """Re-request overdue items; cancel uploads that ran out of retries."""
+        if not self._uploads:
+            return []
+        out: list[Message] = []
+        for mission_type, upload in list(self._uploads.items()):
+            if now_s < upload.deadline_s:
+                continue
+            upload.retries += 1
+            if upload.retries > self._config.max_retries:
+                del self._uploads[mission_type]
+                out.append(codec.mission_ack(*upload.peer, _CANCELLED, mission_type))
+                name = _TYPE_NAMES[mission_type]
+                self.texts.append(
+                    (_SEVERITY_WARNING, f"{name.capitalize()} upload timed out at item {len(upload.items)}")
+                )
+                continue
+            upload.deadline_s = now_s + self._config.retry_s
+            out.append(codec.mission_request_int(*upload.peer, len(upload.items), mission_type))
+        return out
+
+    def _on_count(self, peer: tuple[int, int], mission_type: int, count: int, now_s: float) -> list[Message]:
+        if mission_type not in self._stores:
+            return [codec.mission_ack(*peer, _UNSUPPORTED, mission_type)]
+        running = self._uploads.get(mission_type)
+        if running is not None and running.peer != peer:
+            self.texts.append((_SEVERITY_WARNING, f"{_TYPE_NAMES[mission_type].capitalize()} upload busy: denied"))
+            return [codec.mission_ack(*peer, _DENIED, mission_type)]
+        if count > self._config.max_items:
+            self._uploads.pop(mission_type, None)
+            self.texts.append((_SEVERITY_WARNING, f"Mission upload: {count} items, max {self._config.max_items}"))
+            return [codec.mission_ack(*peer, _NO_SPACE, mission_type)]
+        if count <= 0:
+            self._uploads.pop(mission_type, None)
+            self._swap(mission_type, ())
+            return [codec.mission_ack(*peer, _ACCEPTED, mission_type)]
+        self._finished.pop((peer, mission_type), None)
+        self._uploads[mission_type] = _Upload(peer, mission_type, count, [], now_s + self._config.retry_s)
+        return [codec.mission_request_int(*peer, 0, mission_type)]
+
+    def _on_item(self, peer: tuple[int, int], item: MissionItem, now_s: float) -> list[Message]:
+        mission_type = item.mission_type
+        upload = self._uploads.get(mission_type)
+        if upload is None or upload.peer != peer:
+            finished = self._finished.get((peer, mission_type))
+            if finished is not None and item.seq == finished[0] - 1 and now_s <= finished[1]:
+                return [codec.mission_ack(*peer, _ACCEPTED, mission_type)]  # the final ACK was lost
+            return []
+        expected = len(upload.items)
+        if item.seq != expected:  # duplicate or out of order: ask again for the one we need
+            upload.deadline_s = now_s + self._config.retry_s
+            return [codec.mission_request_int(*peer, expected, mission_type)]
+        result, reason = validate_item(item, mission_type)
+        if result == _ACCEPTED:
+            result, _, reason = validate_items(
+                [*upload.items, item], mission_type, complete=item.seq == upload.count - 1
+            )
+        if result != _ACCEPTED:
+            del self._uploads[mission_type]
+            name = _TYPE_NAMES[mission_type].capitalize()
+            self.texts.append((_SEVERITY_WARNING, f"{name} item {item.seq} rejected: {reason}"))
+            return [codec.mission_ack(*peer, result, mission_type)]
+        upload.items.append(item)
+        if len(upload.items) < upload.count:
+            upload.retries = 0
+            upload.deadline_s = now_s + self._config.retry_s
+            return [codec.mission_request_int(*peer, len(upload.items), mission_type)]
+        del self._uploads[mission_type]
+        self._swap(mission_type, tuple(upload.items))
+        self._finished[(peer, mission_type)] = (upload.count, now_s + self._config.final_ack_memory_s)
+        return [codec.mission_ack(*peer, _ACCEPTED, mission_type)]
+
+    def _on_clear(self, peer: tuple[int, int], mission_type: int) -> list[Message]:
+        if mission_type == _ALL_TYPES:
+            for kind in self._stores:
+                self._swap(kind, ())
+        elif mission_type in self._stores:
+            self._swap(mission_type, ())
+        else:
+            return [codec.mission_ack(*peer, _UNSUPPORTED, mission_type)]
+        return [codec.mission_ack(*peer, _ACCEPTED, mission_type)]
+
+    # --- progress ---------------------------------------------------------------------------------
+
+    def _first_seq(self) -> int:
+        return 1 if self._config.home_at_zero else 0
+
+    @property
+    def total(self) -> int:
+        """Number of mission items excluding a home at seq 0."""
+        count = len(self._stores[MISSION])
+        return max(0, count - 1) if self._config.home_at_zero else count
+
+    @property
+    def has_mission(self) -> bool:
+        """Whether there is at least one item to run."""
+        return self.total > 0
+
+    @property
+    def is_complete(self) -> bool:
+        """Whether the mission has been completed."""
+        return self._complete
+
+    @property
+    def is_paused(self) -> bool:
+        """Whether DO_PAUSE_CONTINUE paused the mission."""
+        return self._paused
+
+    def _reset_progress(self) -> None:
+        self.current_seq = self._first_seq()
+        self._started = self._started and self.has_mission
+        self._paused = False
+        self._complete = False
+        self._reached.clear()
+        self.current_dirty = True
+
+    def start(self) -> bool:
+        """Start (or resume) the mission; restarts a completed one. ``False`` if there is none."""
+        if not self.has_mission:
+            return False
+        if self._complete:
+            self._complete = False
+            self._reached.clear()
+            self.current_seq = self._first_seq()
+        self._started = True
+        self._paused = False
+        self.current_dirty = True
+        return True
+
+    def pause(self, paused: bool) -> None:
+        """DO_PAUSE_CONTINUE: pause (``True``) or continue."""
+        if self._paused != paused:
+            self._paused = paused
+            self.current_dirty = True
+
+    def set_current(self, seq: int, reset: bool = False) -> bool:
+        """Make ``seq`` the current item (ArduPilot: seq 0 means the first item). ``False`` if out of range."""
+        count = len(self._stores[MISSION])
+        if self._config.home_at_zero and seq == 0:
+            seq = 1
+        if not self._first_seq() <= seq < count:
+            return False
+        if reset or self._complete:
+            self._complete = False
+            self._reached.clear()
+        self.current_seq = seq
+        self.current_dirty = True
+        return True
+
+    def reached(self, seq: int) -> None:
+        """An item was reported reached (MISSION_ITEM_REACHED from a peer)."""
+        items = self._stores[MISSION]
+        if not 0 <= seq < len(items) or seq in self._reached:
+            return
+        self._reached.add(seq)
+        nav = {it.seq for it in items[self._first_seq() :] if it.command in _POSITIONAL_NAV}
+        if seq == len(items) - 1 or nav <= self._reached:
+            self._complete = True
+        elif seq >= self.current_seq:
+            self.current_seq = seq + 1
+        self.current_dirty = True
+
+    def mission_state(self, in_auto: bool) -> int:
+        """MISSION_STATE for MISSION_CURRENT."""
+        if not self.has_mission:
+            return 1  # MISSION_STATE_NO_MISSION
+        if self._complete:
+            return 5  # MISSION_STATE_COMPLETE
+        if not self._started:
+            return 2  # MISSION_STATE_NOT_STARTED
+        if self._paused or not in_auto:
+            return 4  # MISSION_STATE_PAUSED
+        return 3  # MISSION_STATE_ACTIVE
+
+    def current_message(self, in_auto: bool) -> Message:
+        """MISSION_CURRENT now."""
+        total = self.total if self.has_mission else 65535
+        mode = 1 if in_auto else 2
+        return codec.mission_current(
+            self.current_seq if self.has_mission else 0, total, self.mission_state(in_auto), mode
+        )
