@@ -113,6 +113,7 @@ def update_escape(
     progress: Progress | None,
     constraints: Sequence[Constraint],
     *,
+    escape_constraint: Constraint | None,
     active_names: Sequence[str],
     goal_velocity_ne: tuple[float, float],
     goal_ne: tuple[float, float],
@@ -130,7 +131,9 @@ def update_escape(
     progress
         Progress towards the point while avoiding (trigger (b)), or None when not avoiding.
     constraints
-        Every zone constraint at the vessel, indexed by the zone's position in the mission.
+        The zone constraints at the vessel that may be active (inside their safety region).
+    escape_constraint
+        While escaping: the followed zone's constraint at the vessel (wherever the vessel is).
     active_names
         Tasks active in the nominal composition (target velocity at the bottom), highest first.
     goal_velocity_ne
@@ -150,9 +153,11 @@ def update_escape(
     """
     distance = math.hypot(goal_ne[0] - position_ne[0], goal_ne[1] - position_ne[1])
     if state is not None:
+        if escape_constraint is None:
+            return EscapeDecision(None, None, turned_off=True, reason="zone gone")
         return _continue(
             state,
-            constraints,
+            escape_constraint,
             goal_velocity_ne=goal_velocity_ne,
             goal_ne=goal_ne,
             position_ne=position_ne,
@@ -211,7 +216,7 @@ def _trigger(
 
 def _continue(
     state: EscapeState,
-    constraints: Sequence[Constraint],
+    followed: Constraint,
     *,
     goal_velocity_ne: tuple[float, float],
     goal_ne: tuple[float, float],
@@ -223,13 +228,24 @@ def _continue(
     """An escape in progress: end it, flip its side when blocked, or keep it."""
     if (state.goal_north_m, state.goal_east_m) != goal_ne:
         return EscapeDecision(None, None, turned_off=True, reason="new goal")
-    normal_part, _ = _tangent_share(constraints[state.zone_index], *goal_velocity_ne)
+    normal_part, _ = _tangent_share(followed, *goal_velocity_ne)
     if normal_part >= 0.0 and distance_m < state.start_distance_m:
         return EscapeDecision(None, None, turned_off=True, reason=f"clear of {state.zone_name}")
     north_m, east_m = position_ne
     moved = math.hypot(north_m - state.anchor_north_m, east_m - state.anchor_east_m)
     if moved >= params.escape_progress_m:
-        state = replace(state, anchor_north_m=north_m, anchor_east_m=east_m, anchor_time_s=time_s)
+        state = EscapeState(
+            state.zone_index,
+            state.zone_name,
+            state.side,
+            state.start_distance_m,
+            state.goal_north_m,
+            state.goal_east_m,
+            north_m,
+            east_m,
+            time_s,
+            state.flips,
+        )
     elif time_s - state.anchor_time_s > params.escape_time_s:
         state = replace(
             state,

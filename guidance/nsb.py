@@ -292,6 +292,18 @@ def compose_planar(
     -------
     NsbOutput
     """
+    if not constraints:
+        s = saturation_scale(0.0, 0.0, lowest_n_m_s, lowest_e_m_s, max_speed_m_s)
+        moving = lowest_n_m_s != 0.0 or lowest_e_m_s != 0.0
+        return NsbOutput(
+            s * lowest_n_m_s,
+            s * lowest_e_m_s,
+            (lowest_name,) if moving else (),
+            (lowest_error_m,) if moving else (),
+            s < 1.0,
+            lowest_n_m_s,
+            lowest_e_m_s,
+        )
     vn, ve = lowest_n_m_s, lowest_e_m_s
     active: list[Constraint] = []
     for c in reversed(constraints):

@@ -26,7 +26,6 @@ from __future__ import annotations
 import math
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field, replace
-from functools import lru_cache
 
 from guidance.escape import EscapeState, follow_velocity, update_escape
 from guidance.heading import HeadingSurgeState
@@ -41,7 +40,7 @@ from guidance.supervisor import (
     station_keep,
     supervise,
 )
-from guidance.tasks import ZoneTask, tasks_for_zones
+from guidance.tasks import Constraint, ZoneTask, tasks_for_zones
 from guidance.types import (
     NEUTRAL,
     ActuatorCommand,
@@ -52,7 +51,6 @@ from guidance.types import (
     Mission,
     Phase,
     VesselState,
-    Zone,
 )
 from params import NsbParams
 
@@ -112,6 +110,9 @@ class GuidanceMemory:
         The directive of the last step.
     pending
         Events queued by :func:`skip_target`, sent at the next step.
+    zone_cache
+        The zone tasks built from the last (zones, NSB parameters) seen, reused while both are the
+        very same objects (a cache of a pure function, not state).
     """
 
     supervisor: SupervisorMemory = field(default_factory=SupervisorMemory)
@@ -126,6 +127,7 @@ class GuidanceMemory:
     invalid: bool = False
     last_directive: Directive = Directive.RUN
     pending: tuple[tuple[EventKind, int | None, str], ...] = ()
+    zone_cache: tuple[object, object, tuple[ZoneTask, ...]] | None = field(default=None, repr=False, compare=False)
 
     @property
     def visited(self) -> frozenset[int]:
@@ -238,11 +240,6 @@ class StepOutput:
     internals: Internals
 
 
-@lru_cache(maxsize=16)
-def _zone_tasks(zones: tuple[Zone, ...], nsb: NsbParams) -> tuple[ZoneTask, ...]:
-    return tasks_for_zones(zones, nsb)
-
-
 def _idle_internals(phase: Phase, memory: GuidanceMemory) -> Internals:
     return Internals(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, (), phase, memory.supervisor.target_seq, 0.0, False)
 
@@ -250,17 +247,15 @@ def _idle_internals(phase: Phase, memory: GuidanceMemory) -> Internals:
 def _state_is_valid(state: VesselState | None) -> bool:
     if state is None:
         return False
-    return all(
-        math.isfinite(x)
-        for x in (
-            state.time_s,
-            state.north_m,
-            state.east_m,
-            state.velocity_north_m_s,
-            state.velocity_east_m_s,
-            state.heading_rad,
-            state.yaw_rate_rad_s,
-        )
+    isfinite = math.isfinite
+    return (
+        isfinite(state.time_s)
+        and isfinite(state.north_m)
+        and isfinite(state.east_m)
+        and isfinite(state.velocity_north_m_s)
+        and isfinite(state.velocity_east_m_s)
+        and isfinite(state.heading_rad)
+        and isfinite(state.yaw_rate_rad_s)
     )
 
 
@@ -320,137 +315,24 @@ def control_step(
     time_s = state.time_s
     if memory.mission_id is not None and memory.mission_id != mission.mission_id:
         memory = GuidanceMemory()
-    if memory.mission_id is None:
-        memory = replace(memory, mission_id=mission.mission_id)
     last = memory.last_time_s
     dt = time_s - last if last is not None and time_s > last else 0.0
     events = [Event(kind, time_s, seq, detail) for kind, seq, detail in memory.pending]
-    memory = replace(memory, invalid=False, pending=())
     if directive is Directive.STOP:
+        memory = replace(memory, invalid=False, pending=(), mission_id=mission.mission_id)
         return _stopped(memory, events, Phase.IDLE, time_s, directive)
 
-    zone_tasks = _zone_tasks(mission.zones, params.nsb)
-    memory, goal, phase = _plan(
+    cache = memory.zone_cache
+    if cache is not None and cache[0] is mission.zones and cache[1] is params.nsb:
+        zone_tasks = cache[2]
+    else:
+        zone_tasks = tasks_for_zones(mission.zones, params.nsb)
+        cache = (mission.zones, params.nsb, zone_tasks)
+    sup, hold_station, goal, phase = _plan(
         state, mission, params, memory=memory, directive=directive, zone_tasks=zone_tasks, dt=dt, events=events
     )
-    memory, out = _guide(state, params.nsb, memory=memory, goal=goal, zone_tasks=zone_tasks, events=events)
-    return _maneuver(state, params, memory=memory, goal=goal, phase=phase, out=out, dt=dt, events=events)
-
-
-def _plan(
-    state: VesselState,
-    mission: Mission,
-    params: GuidanceParams,
-    *,
-    memory: GuidanceMemory,
-    directive: Directive,
-    zone_tasks: tuple[ZoneTask, ...],
-    dt: float,
-    events: list[Event],
-) -> tuple[GuidanceMemory, Goal, Phase]:
-    """Supervisor (RUN / RETURN) or the HOLD station: where to go this period."""
-    north, east = state.north_m, state.east_m
-    sup = memory.supervisor
-    if directive is Directive.RUN and memory.last_directive is not Directive.RUN:
-        sup = replace(sup, progress=None)  # the stall clock restarts after a pause
-    hold_station = memory.hold_station
-    if directive is Directive.HOLD:
-        if hold_station is None:
-            hold_station = StationState(north, east)
-        hold_station, goal = station_keep(
-            hold_station,
-            north_m=north,
-            east_m=east,
-            velocity_n_m_s=state.velocity_north_m_s,
-            velocity_e_m_s=state.velocity_east_m_s,
-            time_s=state.time_s,
-            dt_s=dt,
-            params=params.supervisor,
-        )
-        phase = Phase.HOLDING
-    else:
-        hold_station = None
-        sup, goal, phase, sup_events = supervise(
-            sup,
-            mission,
-            zone_tasks,
-            north_m=north,
-            east_m=east,
-            velocity_n_m_s=state.velocity_north_m_s,
-            velocity_e_m_s=state.velocity_east_m_s,
-            time_s=state.time_s,
-            dt_s=dt,
-            params=params.supervisor,
-            go_home=directive is Directive.RETURN,
-        )
-        events.extend(sup_events)
-    return replace(memory, supervisor=sup, hold_station=hold_station, last_directive=directive), goal, phase
-
-
-def _guide(
-    state: VesselState,
-    nsb: NsbParams,
-    *,
-    memory: GuidanceMemory,
-    goal: Goal,
-    zone_tasks: tuple[ZoneTask, ...],
-    events: list[Event],
-) -> tuple[GuidanceMemory, NsbOutput]:
-    """NSB composition with the escape rule, and the avoidance events."""
-    north, east = state.north_m, state.east_m
-    time_s = state.time_s
-    seq = memory.supervisor.target_seq
-    constraints = [task.constraint(north, east) for task in zone_tasks]
-    ordered = sorted((c for c in constraints if c.error_m > 0.0), key=lambda c: -c.error_m)
-    lowest_name = "target" if goal.mode is GoalMode.TARGET else "hold"
-    goal_n, goal_e = _goal_velocity(goal, north, east, nsb)
-    vmax = nsb.max_speed_m_s
-    out = compose_planar(
-        ordered, goal_n, goal_e, max_speed_m_s=vmax, lowest_name=lowest_name, lowest_error_m=goal.distance_m
-    )
-    escape, escape_progress = memory.escape, memory.escape_progress
-    if goal.mode in (GoalMode.TARGET, GoalMode.STATION):
-        decision = update_escape(
-            escape,
-            escape_progress,
-            constraints,
-            active_names=out.active,
-            goal_velocity_ne=(goal_n, goal_e),
-            goal_ne=(goal.north_m, goal.east_m),
-            position_ne=(north, east),
-            velocity_ne=(state.velocity_north_m_s, state.velocity_east_m_s),
-            time_s=time_s,
-            params=nsb,
-        )
-        escape, escape_progress = decision.state, decision.progress
-        if decision.turned_on:
-            events.append(Event(EventKind.ESCAPE_ON, time_s, seq, decision.reason))
-        if decision.turned_off:
-            events.append(Event(EventKind.ESCAPE_OFF, time_s, seq, decision.reason))
-    elif escape is not None:
-        events.append(Event(EventKind.ESCAPE_OFF, time_s, seq, "station keeping"))
-        escape, escape_progress = None, None
-    if escape is not None:
-        fol_n, fol_e = follow_velocity(constraints[escape.zone_index], escape.side, vmax)
-        out = compose_planar(
-            ordered, fol_n, fol_e, max_speed_m_s=vmax, lowest_name="escape", lowest_error_m=goal.distance_m
-        )
-    memory = replace(memory, escape=escape, escape_progress=escape_progress)
-    return _avoidance_events(memory, out, time_s, events), out
-
-
-def _maneuver(
-    state: VesselState,
-    params: GuidanceParams,
-    *,
-    memory: GuidanceMemory,
-    goal: Goal,
-    phase: Phase,
-    out: NsbOutput,
-    dt: float,
-    events: list[Event],
-) -> StepOutput:
-    """Heading autopilot and surge PI on (U_NSB, chi_NSB), and the internals."""
+    guided = _guide(state, params.nsb, memory=memory, goal=goal, zone_tasks=zone_tasks, events=events)
+    out = guided.output
     active = out.active
     hold_heading = goal.mode is GoalMode.DRIFT
     speed_d = out.speed_m_s
@@ -474,7 +356,21 @@ def _maneuver(
         dt_s=dt,
         hold_heading=hold_heading,
     )
-    memory = replace(memory, maneuver=man.state, last_time_s=state.time_s)
+    new_memory = GuidanceMemory(
+        sup,
+        mission.mission_id,
+        time_s,
+        man.state,
+        guided.escape,
+        guided.escape_progress,
+        guided.avoidance_on,
+        guided.avoidance_last_s,
+        hold_station,
+        False,
+        directive,
+        (),
+        cache,
+    )
     internals = Internals(
         speed_d,
         course_d,
@@ -484,14 +380,142 @@ def _maneuver(
         man.speed_error_m_s,
         active,
         phase,
-        memory.supervisor.target_seq,
+        sup.target_seq,
         goal.distance_m,
-        memory.escape is not None,
+        guided.escape is not None,
         out.velocity_n_m_s,
         out.velocity_e_m_s,
         out.saturated,
     )
-    return StepOutput(man.command, memory, tuple(events), internals)
+    return StepOutput(man.command, new_memory, tuple(events), internals)
+
+
+def _plan(
+    state: VesselState,
+    mission: Mission,
+    params: GuidanceParams,
+    *,
+    memory: GuidanceMemory,
+    directive: Directive,
+    zone_tasks: tuple[ZoneTask, ...],
+    dt: float,
+    events: list[Event],
+) -> tuple[SupervisorMemory, StationState | None, Goal, Phase]:
+    """Supervisor (RUN / RETURN) or the HOLD station: where to go this period."""
+    north, east = state.north_m, state.east_m
+    sup = memory.supervisor
+    if directive is Directive.RUN and memory.last_directive is not Directive.RUN:
+        sup = replace(sup, progress=None)  # the stall clock restarts after a pause
+    if directive is Directive.HOLD:
+        hold_station = memory.hold_station or StationState(north, east)
+        hold_station, goal = station_keep(
+            hold_station,
+            north_m=north,
+            east_m=east,
+            velocity_n_m_s=state.velocity_north_m_s,
+            velocity_e_m_s=state.velocity_east_m_s,
+            time_s=state.time_s,
+            dt_s=dt,
+            params=params.supervisor,
+        )
+        return sup, hold_station, goal, Phase.HOLDING
+    sup, goal, phase, sup_events = supervise(
+        sup,
+        mission,
+        zone_tasks,
+        north_m=north,
+        east_m=east,
+        velocity_n_m_s=state.velocity_north_m_s,
+        velocity_e_m_s=state.velocity_east_m_s,
+        time_s=state.time_s,
+        dt_s=dt,
+        params=params.supervisor,
+        go_home=directive is Directive.RETURN,
+    )
+    events.extend(sup_events)
+    return sup, None, goal, phase
+
+
+@dataclass(frozen=True, slots=True)
+class _Guided:
+    output: NsbOutput
+    escape: EscapeState | None
+    escape_progress: Progress | None
+    avoidance_on: bool
+    avoidance_last_s: float
+
+
+def _guide(
+    state: VesselState,
+    nsb: NsbParams,
+    *,
+    memory: GuidanceMemory,
+    goal: Goal,
+    zone_tasks: tuple[ZoneTask, ...],
+    events: list[Event],
+) -> _Guided:
+    """NSB composition with the escape rule, and the avoidance events."""
+    north, east = state.north_m, state.east_m
+    time_s = state.time_s
+    seq = memory.supervisor.target_seq
+    near = [c for c in (task.constraint_if_inside(north, east) for task in zone_tasks) if c is not None]
+    if len(near) > 1:
+        near.sort(key=_depth_key)
+    lowest_name = "target" if goal.mode is GoalMode.TARGET else "hold"
+    goal_n, goal_e = _goal_velocity(goal, north, east, nsb)
+    vmax = nsb.max_speed_m_s
+    out = compose_planar(
+        near, goal_n, goal_e, max_speed_m_s=vmax, lowest_name=lowest_name, lowest_error_m=goal.distance_m
+    )
+    escape, escape_progress = memory.escape, memory.escape_progress
+    escape_constraint = None
+    if escape is None and not near:
+        escape_progress = None  # nothing to avoid: no escape, and the avoiding-progress clock stops
+    elif goal.mode in (GoalMode.TARGET, GoalMode.STATION):
+        if escape is not None:
+            escape_constraint = zone_tasks[escape.zone_index].constraint(north, east)
+        decision = update_escape(
+            escape,
+            escape_progress,
+            near,
+            escape_constraint=escape_constraint,
+            active_names=out.active,
+            goal_velocity_ne=(goal_n, goal_e),
+            goal_ne=(goal.north_m, goal.east_m),
+            position_ne=(north, east),
+            velocity_ne=(state.velocity_north_m_s, state.velocity_east_m_s),
+            time_s=time_s,
+            params=nsb,
+        )
+        if decision.state is not None and (escape is None or decision.state.zone_index != escape.zone_index):
+            escape_constraint = zone_tasks[decision.state.zone_index].constraint(north, east)
+        escape, escape_progress = decision.state, decision.progress
+        if decision.turned_on:
+            events.append(Event(EventKind.ESCAPE_ON, time_s, seq, decision.reason))
+        if decision.turned_off:
+            events.append(Event(EventKind.ESCAPE_OFF, time_s, seq, decision.reason))
+    elif escape is not None:
+        events.append(Event(EventKind.ESCAPE_OFF, time_s, seq, "station keeping"))
+        escape, escape_progress = None, None
+    if escape is not None and escape_constraint is not None:
+        fol_n, fol_e = follow_velocity(escape_constraint, escape.side, vmax)
+        out = compose_planar(
+            near, fol_n, fol_e, max_speed_m_s=vmax, lowest_name="escape", lowest_error_m=goal.distance_m
+        )
+    avoidance_on, avoidance_last_s = memory.avoidance_on, memory.avoidance_last_s
+    zones = _zone_names(out.active) if len(out.active) > 1 else ()
+    if zones:
+        if not avoidance_on:
+            events.append(Event(EventKind.AVOIDANCE_ON, time_s, seq, ", ".join(zones)))
+        avoidance_on, avoidance_last_s = True, time_s
+    elif avoidance_on and time_s - avoidance_last_s >= AVOIDANCE_OFF_DELAY_S:
+        events.append(Event(EventKind.AVOIDANCE_OFF, time_s, seq, ""))
+        avoidance_on = False
+    return _Guided(out, escape, escape_progress, avoidance_on, avoidance_last_s)
+
+
+def _depth_key(c: Constraint) -> float:
+    return -c.error_m
 
 
 def _goal_velocity(goal: Goal, north_m: float, east_m: float, nsb: NsbParams) -> tuple[float, float]:
@@ -507,17 +531,5 @@ def _goal_velocity(goal: Goal, north_m: float, east_m: float, nsb: NsbParams) ->
     return vn, ve
 
 
-def _avoidance_events(memory: GuidanceMemory, out: NsbOutput, time_s: float, events: list[Event]) -> GuidanceMemory:
-    zones = _zone_names(out.active)
-    if zones:
-        if not memory.avoidance_on:
-            events.append(Event(EventKind.AVOIDANCE_ON, time_s, memory.supervisor.target_seq, ", ".join(zones)))
-        return replace(memory, avoidance_on=True, avoidance_last_s=time_s)
-    if memory.avoidance_on and time_s - memory.avoidance_last_s >= AVOIDANCE_OFF_DELAY_S:
-        events.append(Event(EventKind.AVOIDANCE_OFF, time_s, memory.supervisor.target_seq, ""))
-        return replace(memory, avoidance_on=False)
-    return memory
-
-
-def _zone_names(active: Sequence[str]) -> list[str]:
-    return [name.split(":", 1)[1] for name in active if name.startswith(("obstacle:", "keep_inside:"))]
+def _zone_names(active: Sequence[str]) -> tuple[str, ...]:
+    return tuple(name.split(":", 1)[1] for name in active if name.startswith(("obstacle:", "keep_inside:")))

@@ -154,6 +154,9 @@ class SupervisorMemory:
         ALL_TARGETS_DONE has been sent.
     station
         Station keeping state (restore point, or the HOLD point), or None.
+    target
+        The current target item itself (saves a search by seq; trusted only while its seq is
+        ``target_seq``, and the control step drops the memory when the mission changes).
     """
 
     visited: frozenset[int] = frozenset()
@@ -163,6 +166,7 @@ class SupervisorMemory:
     progress: Progress | None = None
     all_done: bool = False
     station: StationState | None = None
+    target: Target | None = None
 
 
 def accept_radius_m(target: Target, params: SupervisorParams) -> float:
@@ -250,7 +254,9 @@ def station_keep(
         alpha = min(dt_s / DRIFT_FILTER_TIME_S, 1.0)
         drift_n += alpha * (velocity_n_m_s - drift_n)
         drift_e += alpha * (velocity_e_m_s - drift_e)
-    new = replace(station, drifting=drifting, inside_since_s=inside_since, drift_n_m_s=drift_n, drift_e_m_s=drift_e)
+    new = StationState(
+        station.north_m, station.east_m, drifting, inside_since, station.reached_reported, drift_n, drift_e
+    )
     if drifting:
         heading = math.atan2(-drift_e, -drift_n) if math.hypot(drift_n, drift_e) > 0.02 else None
         return new, Goal(GoalMode.DRIFT, station.north_m, station.east_m, distance, heading_rad=heading)
@@ -332,7 +338,17 @@ def supervise(
         station = replace(station, reached_reported=True)
         events.append(Event(EventKind.RESTORE_REACHED, time_s, None, "restore point held"))
     phase = Phase.HOLDING if station.inside_since_s is not None or station.reached_reported else Phase.RESTORE
-    return replace(memory, station=station), goal, phase, tuple(events)
+    new = SupervisorMemory(
+        memory.visited,
+        memory.skipped,
+        memory.target_seq,
+        memory.announced_seq,
+        memory.progress,
+        memory.all_done,
+        station,
+        memory.target,
+    )
+    return new, goal, phase, tuple(events)
 
 
 def _run_targets(
@@ -347,7 +363,9 @@ def _run_targets(
 ) -> tuple[SupervisorMemory, Goal | None, list[Event]]:
     events: list[Event] = []
     visited, skipped = memory.visited, memory.skipped
-    target = _target_by_seq(mission, memory.target_seq)
+    target = memory.target
+    if target is None or target.seq != memory.target_seq:
+        target = _target_by_seq(mission, memory.target_seq)
     progress = memory.progress
     if target is not None and (target.seq in visited or target.seq in skipped):
         target = None
@@ -391,20 +409,14 @@ def _run_targets(
         if announced != target.seq:
             events.append(Event(EventKind.TARGET_SELECTED, time_s, target.seq, f"{distance:.1f} m away"))
             announced = target.seq
-        new = replace(
-            memory,
-            visited=visited,
-            skipped=skipped,
-            target_seq=target.seq,
-            announced_seq=announced,
-            progress=progress,
-            all_done=False,
-        )
+        new = SupervisorMemory(visited, skipped, target.seq, announced, progress, False, memory.station, target)
         return new, Goal(GoalMode.TARGET, target.north_m, target.east_m, distance, target=target), events
     all_done = memory.all_done
     if not all_done:
         all_done = True
         detail = f"{len(visited)} reached, {len(skipped)} skipped"
         events.append(Event(EventKind.ALL_TARGETS_DONE, time_s, None, detail))
-    new = replace(memory, visited=visited, skipped=skipped, target_seq=None, progress=None, all_done=all_done)
+    new = replace(
+        memory, visited=visited, skipped=skipped, target_seq=None, progress=None, all_done=all_done, target=None
+    )
     return new, None, events

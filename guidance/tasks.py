@@ -38,7 +38,7 @@ from __future__ import annotations
 import enum
 import math
 from collections.abc import Iterable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Protocol, runtime_checkable
 
 import numpy as np
@@ -147,6 +147,15 @@ class _RowTask:
     def constraint(self, north_m: float, east_m: float) -> Constraint:  # pragma: no cover - abstract
         raise NotImplementedError
 
+    def constraint_if_inside(self, north_m: float, east_m: float) -> Constraint | None:
+        """:meth:`constraint` if the vessel is inside the safety region (error > 0), else None.
+
+        The hot path: zones the vessel is clearly outside of are rejected before any closest-point
+        search (bounding box for exclusion polygons, edge lines for convex inclusion polygons).
+        """
+        c = self.constraint(north_m, east_m)
+        return c if c.error_m > 0.0 else None
+
     def _sigma(self, north_m: float, east_m: float) -> float:  # pragma: no cover - abstract
         raise NotImplementedError
 
@@ -197,6 +206,13 @@ class ExclusionCircleTask(_RowTask):
     def _sigma(self, north_m: float, east_m: float) -> float:
         return self.nearest(north_m, east_m).distance_m + self.radius_m
 
+    def constraint_if_inside(self, north_m: float, east_m: float) -> Constraint | None:
+        """The constraint inside the circle, else None (no closest-point object built)."""
+        dn, de = north_m - self.center_n_m, east_m - self.center_e_m
+        if dn * dn + de * de >= self.radius_m * self.radius_m:
+            return None
+        return self.constraint(north_m, east_m)
+
     def constraint(self, north_m: float, east_m: float) -> Constraint:
         """J = r^T, error = R - |p - c|."""
         near = self.nearest(north_m, east_m)
@@ -220,11 +236,25 @@ class ExclusionPolygonTask(_RowTask):
     gain: float
     zone_name: str = ""
     zone_index: int = 0
+    _bbox: tuple[float, float, float, float] = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        norths = [v[0] for v in self.vertices_ne_m] or [0.0]
+        easts = [v[1] for v in self.vertices_ne_m] or [0.0]
+        object.__setattr__(self, "_bbox", (min(norths), max(norths), min(easts), max(easts)))
 
     @property
     def name(self) -> str:
         """``obstacle:<zone name>``."""
         return f"obstacle:{self.zone_name}"
+
+    def constraint_if_inside(self, north_m: float, east_m: float) -> Constraint | None:
+        """The constraint inside the polygon, else None (bounding box first)."""
+        n0, n1, e0, e1 = self._bbox
+        if not (n0 < north_m < n1 and e0 < east_m < e1):
+            return None
+        c = self.constraint(north_m, east_m)
+        return c if c.error_m > 0.0 else None
 
     def nearest(self, north_m: float, east_m: float) -> Nearest:
         """Closest boundary point and outward normal of the polygon."""
@@ -257,11 +287,32 @@ class KeepInsidePolygonTask(_RowTask):
     gain: float
     zone_name: str = ""
     zone_index: int = 0
+    _lines: tuple[tuple[float, float, float, float], ...] = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "_lines", _inward_lines(self.vertices_ne_m))
 
     @property
     def name(self) -> str:
         """``keep_inside:<zone name>``."""
         return f"keep_inside:{self.zone_name}"
+
+    def constraint_if_inside(self, north_m: float, east_m: float) -> Constraint | None:
+        """The constraint within the margin (or outside), else None.
+
+        For a convex polygon the distance inside is the least distance to the edge lines, so a point
+        at least the margin inside every edge line is rejected without a closest-point search.
+        """
+        lines = self._lines
+        if lines:
+            margin = self.margin_m
+            for an, ae, inn, ine in lines:
+                if (north_m - an) * inn + (east_m - ae) * ine < margin:
+                    break
+            else:
+                return None
+        c = self.constraint(north_m, east_m)
+        return c if c.error_m > 0.0 else None
 
     def nearest(self, north_m: float, east_m: float) -> Nearest:
         """Closest boundary point and outward normal of the polygon."""
@@ -309,6 +360,15 @@ class KeepInsideCircleTask(_RowTask):
     def _sigma(self, north_m: float, east_m: float) -> float:
         return -self.nearest(north_m, east_m).distance_m
 
+    def constraint_if_inside(self, north_m: float, east_m: float) -> Constraint | None:
+        """The constraint within the margin (or outside), else None."""
+        inner = self.radius_m - self.margin_m
+        dn, de = north_m - self.center_n_m, east_m - self.center_e_m
+        if inner > 0.0 and dn * dn + de * de <= inner * inner:
+            return None
+        c = self.constraint(north_m, east_m)
+        return c if c.error_m > 0.0 else None
+
     def constraint(self, north_m: float, east_m: float) -> Constraint:
         """J = -r^T, error = margin - (R - |p - c|)."""
         near = self.nearest(north_m, east_m)
@@ -322,6 +382,37 @@ class KeepInsideCircleTask(_RowTask):
             error,
             self.gain * error,
         )
+
+
+def _inward_lines(vertices: tuple[tuple[float, float], ...]) -> tuple[tuple[float, float, float, float], ...]:
+    """(a_n, a_e, inward unit normal) of each edge of a convex polygon; () if it is not convex."""
+    count = len(vertices)
+    if count < 3:
+        return ()
+    signs = set()
+    for i in range(count):
+        an, ae = vertices[i - 1]
+        bn, be = vertices[i]
+        cn, ce = vertices[(i + 1) % count]
+        cross = (bn - an) * (ce - be) - (be - ae) * (cn - bn)
+        if cross != 0.0:
+            signs.add(cross > 0.0)
+    if len(signs) != 1:
+        return ()
+    centre_n = sum(v[0] for v in vertices) / count
+    centre_e = sum(v[1] for v in vertices) / count
+    lines = []
+    for i in range(count):
+        an, ae = vertices[i - 1]
+        bn, be = vertices[i]
+        length = math.hypot(bn - an, be - ae)
+        if length == 0.0:
+            continue
+        inn, ine = -(be - ae) / length, (bn - an) / length
+        if (centre_n - an) * inn + (centre_e - ae) * ine < 0.0:
+            inn, ine = -inn, -ine
+        lines.append((an, ae, inn, ine))
+    return tuple(lines)
 
 
 ZoneTask = ExclusionCircleTask | ExclusionPolygonTask | KeepInsidePolygonTask | KeepInsideCircleTask

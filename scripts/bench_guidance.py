@@ -1,0 +1,63 @@
+"""Benchmark: one full control period (supervisor + NSB with the Echo Park fences + maneuvering).
+
+Replays states recorded from a kinematic Echo Park run (so the supervisor, avoidance, escape and
+station keeping all take their turn) through ``guidance.control_step`` and prints the median and
+percentiles of the time per call. Target: <= 20 us median in CPython.
+
+    .venv/bin/python scripts/bench_guidance.py [--periods N] [--repeat R]
+"""
+
+from __future__ import annotations
+
+import argparse
+import gc
+import json
+import statistics
+import time
+from importlib.resources import files
+
+from guidance import GuidanceParams, VesselState, control_step, initial_memory
+from guidance.kinematic import KinematicBoat, mission_from_layout, run_closed_loop
+from params import ParamValues
+from params.definitions import PARAMS
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--periods", type=int, default=3000, help="control periods replayed per repeat")
+    parser.add_argument("--repeat", type=int, default=5, help="repeats (the median of all calls is reported)")
+    args = parser.parse_args()
+    layout = json.loads((files("mavlink_sim") / "scenarios" / "echo_park" / "layout.json").read_text())
+    mission = mission_from_layout(layout)
+    params = GuidanceParams.from_values(ParamValues(PARAMS))
+    start = layout["start"]
+    run = run_closed_loop(mission, params, KinematicBoat(0.0, start[0], start[1], start[2]), max_time_s=1400.0)
+    stride = max(1, len(run.track) // args.periods)
+    states = []
+    for a, b in zip(run.track[::stride], run.track[stride::stride], strict=False):
+        dt = b.time_s - a.time_s
+        vn, ve = (b.north_m - a.north_m) / dt, (b.east_m - a.east_m) / dt
+        states.append(VesselState(a.time_s, a.north_m, a.east_m, vn, ve, a.heading_rad, 0.01))
+    samples: list[float] = []
+    gc.disable()  # as timeit does: collector pauses are not the control step's cost
+    clock = time.perf_counter_ns
+    for _ in range(args.repeat):
+        memory = initial_memory()
+        for state in states:
+            t0 = clock()
+            out = control_step(state, mission, params, memory)
+            t1 = clock()
+            memory = out.memory
+            samples.append((t1 - t0) / 1000.0)
+    samples.sort()
+    n = len(samples)
+    print(f"control_step (Echo Park: {len(mission.targets)} targets, {len(mission.zones)} zones), {n} calls")
+    print(
+        f"  median {statistics.median(samples):.1f} us   p10 {samples[n // 10]:.1f} us   "
+        f"p90 {samples[9 * n // 10]:.1f} us   p99 {samples[99 * n // 100]:.1f} us"
+    )
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
