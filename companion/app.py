@@ -528,9 +528,9 @@ class Companion:
     def _check_fc(self, now: float) -> None:
         if self.fc_ok and self.fc_seen_s is not None and now - self.fc_seen_s > self.failsafe.fc_timeout_s:
             self.fc_ok = False
-            self.say(codec.MAV_SEVERITY_CRITICAL, "FC link lost: outputs neutral")
             if self.driving:
                 self._go_idle()
+            self.say(codec.MAV_SEVERITY_CRITICAL, "FC link lost: outputs neutral")
 
     def _check_gcs(self, now: float) -> None:
         if self.gcs_seen_s is None or self.gcs_lost:

@@ -1,0 +1,72 @@
+"""Run the companion in-process (its real links over loopback UDP) against the scripted peers."""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+from collections.abc import AsyncIterator, Mapping
+from dataclasses import dataclass
+from pathlib import Path
+
+from companion.app import Companion, CompanionConfig, run
+from companion.paramserver import COMPONENT_SPECS
+from companion.state import LocalFrame
+from params import ParamValues
+from tests.companion.peers import GroundStation, ScriptedAutopilot
+
+HOME = (47.0, 8.0)
+FRAME = LocalFrame(*HOME)
+
+
+def geo(north_m: float, east_m: float) -> tuple[float, float]:
+    return FRAME.to_geodetic(north_m, east_m)
+
+
+@dataclass
+class Rig:
+    fc: ScriptedAutopilot
+    gcs: GroundStation
+    app: Companion
+    stop: asyncio.Event
+    task: asyncio.Task[None]
+
+
+@contextlib.asynccontextmanager
+async def companion_rig(
+    state_dir: Path,
+    params: Mapping[str, float] | None = None,
+    fc: ScriptedAutopilot | None = None,
+    params_path: Path | None = None,
+    tlog: Path | None = None,
+) -> AsyncIterator[Rig]:
+    fc = fc or ScriptedAutopilot()
+    gcs = GroundStation()
+    fc_port = await fc.start()
+    gcs_port = await gcs.open()
+    values = ParamValues(COMPONENT_SPECS, dict(params or {}))
+    config = CompanionConfig(
+        fc=f"udpout:127.0.0.1:{fc_port}",
+        gcs=(f"udpout:127.0.0.1:{gcs_port}",),
+        values=values,
+        state_dir=state_dir,
+        params_path=params_path,
+        tlog=tlog,
+    )
+    stop = asyncio.Event()
+    ready: asyncio.Future[Companion] = asyncio.get_running_loop().create_future()
+    task = asyncio.create_task(run(config, ready=ready.set_result, stop=stop))
+    app = await asyncio.wait_for(ready, 5)
+    rig = Rig(fc, gcs, app, stop, task)
+    try:
+        yield rig
+    finally:
+        stop.set()
+        try:
+            await asyncio.wait_for(task, 5)
+        finally:
+            await fc.stop()
+            gcs.close()
+
+
+async def wait_synced(rig: Rig, timeout: float = 5.0) -> None:  # noqa: ASYNC109
+    await rig.gcs.wait_for(lambda: any(t.startswith("Mission:") for t in rig.gcs.texts()), timeout)

@@ -1,0 +1,255 @@
+"""Outside peers for the companion's tests: a scripted pymavlink autopilot and a pymavlink ground station.
+
+Both speak real UDP on loopback with their own pymavlink ``MAVLink`` objects (not the companion's
+codec), so a codec bug cannot hide on both sides. The autopilot is scripted, not simulated: the test
+says where the boat is and when time advances (``send_state``), so every run is deterministic.
+Fault switches model lossy links: items answered late or twice, heartbeats stopped, commands refused.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+Msg = Any
+
+
+class _Proto(asyncio.DatagramProtocol):
+    def __init__(self, peer: UdpPeer) -> None:
+        self.peer = peer
+
+    def datagram_received(self, data: bytes, addr: tuple[str, int]) -> None:
+        self.peer._datagram(data, addr)
+
+
+class UdpPeer:
+    """A pymavlink endpoint on 127.0.0.1 (bound to a free port), recording everything it receives."""
+
+    def __init__(self, system: int, component: int) -> None:
+        self.mav = mavlink.MAVLink(None, srcSystem=system, srcComponent=component)
+        self.parser = mavlink.MAVLink(None)
+        self.parser.robust_parsing = True
+        self.transport: asyncio.DatagramTransport | None = None
+        self.remote: tuple[str, int] | None = None
+        self.received: list[Msg] = []
+        self.raw: list[bytes] = []
+        self._changed = asyncio.Event()
+
+    async def open(self, remote: tuple[str, int] | None = None) -> int:
+        loop = asyncio.get_running_loop()
+        transport, _ = await loop.create_datagram_endpoint(lambda: _Proto(self), local_addr=("127.0.0.1", 0))
+        self.transport = transport
+        self.remote = remote
+        return int(transport.get_extra_info("sockname")[1])
+
+    def close(self) -> None:
+        if self.transport is not None:
+            self.transport.close()
+            self.transport = None
+
+    def _datagram(self, data: bytes, addr: tuple[str, int]) -> None:
+        if self.remote is None or self.learn_remote:
+            self.remote = addr
+        for msg in self.parser.parse_buffer(data) or []:
+            if msg.get_msgId() < 0:
+                continue
+            self.received.append(msg)
+            self.raw.append(bytes(msg.get_msgbuf()))
+            self.on_message(msg)
+        self._changed.set()
+
+    learn_remote = True
+
+    def on_message(self, msg: Msg) -> None:
+        """Hook for subclasses."""
+
+    def send(self, msg: Msg) -> bytes:
+        data = bytes(msg.pack(self.mav))
+        if self.transport is not None and self.remote is not None:
+            self.transport.sendto(data, self.remote)
+        return data
+
+    def send_raw(self, data: bytes) -> None:
+        if self.transport is not None and self.remote is not None:
+            self.transport.sendto(data, self.remote)
+
+    def of_type(self, name: str, since: int = 0) -> list[Msg]:
+        return [m for m in self.received[since:] if m.get_type() == name]
+
+    async def wait_for(self, predicate: Callable[[], Any], timeout: float = 5.0) -> Any:  # noqa: ASYNC109
+        """Wait until ``predicate()`` is truthy (re-checked on every datagram); return its value."""
+        async with asyncio.timeout(timeout):
+            while True:
+                value = predicate()
+                if value:
+                    return value
+                self._changed.clear()
+                await self._changed.wait()
+
+    async def wait_message(
+        self,
+        name: str,
+        cond: Callable[[Msg], bool] = lambda m: True,
+        since: int = 0,
+        timeout: float = 5.0,  # noqa: ASYNC109
+    ) -> Msg:
+        def find() -> Msg | None:
+            for m in self.received[since:]:
+                if m.get_type() == name and cond(m):
+                    return m
+            return None
+
+        return await self.wait_for(find, timeout)
+
+    def texts(self, since: int = 0) -> list[str]:
+        return [m.text for m in self.of_type("STATUSTEXT", since)]
+
+
+@dataclass
+class Faults:
+    """Switches for lossy-link and refusal cases."""
+
+    drop_item_once: set[int] = field(default_factory=set)  # first request for these seqs is not answered
+    duplicate_items: bool = False  # every item is sent twice
+    drop_count_once: bool = False  # the first MISSION_REQUEST_LIST is not answered
+    command_results: dict[int, int] = field(default_factory=dict)  # command id -> MAV_RESULT (default ACCEPTED)
+    heartbeat: bool = True
+
+
+def item(  # noqa: PLR0917
+    seq: int,
+    command: int,
+    lat: float,
+    lon: float,
+    p1: float = 0.0,
+    p2: float = 0.0,
+    mission_type: int = 0,
+    frame: int = 3,
+) -> Msg:
+    return mavlink.MAVLink_mission_item_int_message(
+        0, 0, seq, frame, command, 0, 1, p1, p2, 0.0, 0.0, round(lat * 1e7), round(lon * 1e7), 0.0, mission_type
+    )
+
+
+class ScriptedAutopilot(UdpPeer):
+    """Sysid 1 / compid 1, ArduPilot Rover flavour, mission/fence/rally stores, scripted state."""
+
+    def __init__(self) -> None:
+        super().__init__(1, 1)
+        self.stores: dict[int, list[Msg]] = {0: [], 1: [], 2: []}
+        self.faults = Faults()
+        self.armed = False
+        self.mode = 0
+        self.mission_state = 2
+        self.requests: list[tuple[int, int]] = []  # (mission_type, seq) of every MISSION_REQUEST_INT
+        self.commands: list[Msg] = []
+        self._dropped: set[int] = set()
+        self._task: asyncio.Task[None] | None = None
+
+    async def start(self) -> int:
+        port = await self.open()
+        self._task = asyncio.create_task(self._heartbeats())
+        return port
+
+    async def stop(self) -> None:
+        if self._task is not None:
+            self._task.cancel()
+            with contextlib.suppress(asyncio.CancelledError):
+                await self._task
+        self.close()
+
+    async def _heartbeats(self) -> None:
+        while True:
+            if self.faults.heartbeat:
+                self.heartbeat()
+            await asyncio.sleep(0.2)
+
+    def heartbeat(self) -> None:
+        base = 1 | (128 if self.armed else 0)
+        self.send(mavlink.MAVLink_heartbeat_message(11, 3, base, self.mode, 4 if self.armed else 3, 3))
+
+    def set_mission(
+        self,
+        home: tuple[float, float],
+        waypoints: list[tuple[float, float]],
+        circles: Sequence[tuple[float, float, float]] = (),
+        rally: Sequence[tuple[float, float]] = (),
+    ) -> None:
+        self.stores[0] = [item(0, 16, *home, frame=0)] + [
+            item(i + 1, 16, lat, lon) for i, (lat, lon) in enumerate(waypoints)
+        ]
+        self.stores[1] = [
+            item(i, 5004, lat, lon, p1=r, mission_type=1, frame=0) for i, (lat, lon, r) in enumerate(circles)
+        ]
+        self.stores[2] = [item(i, 5100, lat, lon, mission_type=2) for i, (lat, lon) in enumerate(rally)]
+
+    def send_state(  # noqa: PLR0917
+        self,
+        time_s: float,
+        lat: float,
+        lon: float,
+        yaw: float = 0.0,
+        vn: float = 0.0,
+        ve: float = 0.0,
+        yaw_rate: float = 0.0,
+    ) -> None:
+        ms = round(time_s * 1000)
+        self.send(mavlink.MAVLink_attitude_message(ms, 0.0, 0.0, yaw, 0.0, 0.0, yaw_rate))
+        hdg = round(math.degrees(yaw) * 100) % 36000 if math.isfinite(yaw) else 65535
+        self.send(
+            mavlink.MAVLink_global_position_int_message(
+                ms, round(lat * 1e7), round(lon * 1e7), 0, 0, round(vn * 100), round(ve * 100), 0, hdg
+            )
+        )
+
+    def mission_current(self, seq: int = 1) -> None:
+        self.send(mavlink.MAVLink_mission_current_message(seq, len(self.stores[0]) - 1, self.mission_state, 1))
+
+    def on_message(self, msg: Msg) -> None:
+        kind = msg.get_type()
+        target = (getattr(msg, "target_system", 1), getattr(msg, "target_component", 1))
+        if target[0] not in (0, 1) or target[1] not in (0, 1):
+            return
+        sender = (msg.get_srcSystem(), msg.get_srcComponent())
+        if kind == "MISSION_REQUEST_LIST":
+            if self.faults.drop_count_once:
+                self.faults.drop_count_once = False
+                return
+            store = self.stores[msg.mission_type]
+            self.send(mavlink.MAVLink_mission_count_message(*sender, len(store), msg.mission_type))
+        elif kind == "MISSION_REQUEST_INT":
+            self.requests.append((msg.mission_type, msg.seq))
+            if msg.mission_type == 0 and msg.seq in self.faults.drop_item_once and msg.seq not in self._dropped:
+                self._dropped.add(msg.seq)
+                return
+            store = self.stores[msg.mission_type]
+            if msg.seq >= len(store):
+                self.send(mavlink.MAVLink_mission_ack_message(*sender, 13, msg.mission_type))
+                return
+            it = store[msg.seq]
+            it.target_system, it.target_component = sender
+            for _ in range(2 if self.faults.duplicate_items else 1):
+                self.send(it)
+        elif kind == "COMMAND_LONG":
+            self.commands.append(msg)
+            result = self.faults.command_results.get(msg.command, 0)
+            self.send(mavlink.MAVLink_command_ack_message(msg.command, result, 0, 0, *sender))
+
+    def servo_commands(self, since: int = 0) -> list[Msg]:
+        return [m for m in self.received[since:] if m.get_type() == "COMMAND_LONG" and m.command == 183]
+
+
+class GroundStation(UdpPeer):
+    """A pymavlink ground station (255/190 unless told otherwise) the companion sends to (udpout)."""
+
+    def __init__(self, system: int = 255, component: int = 190) -> None:
+        super().__init__(system, component)
+
+    def heartbeat(self) -> None:
+        self.send(mavlink.MAVLink_heartbeat_message(6, 8, 0, 0, 4, 3))
