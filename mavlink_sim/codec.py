@@ -121,6 +121,18 @@ class Parser:
         self.bad_frames = 0
         self.unknown_frames = 0
 
+    def feed_datagram(self, data: bytes) -> list[Message]:
+        """Like :meth:`feed` for one UDP datagram: frames never span datagrams, so leftovers are dropped.
+
+        A garbage header claiming a long payload therefore cannot swallow the next datagram's frames.
+        """
+        mav = self._mav
+        if mav.buf_len():
+            mav.buf = bytearray()
+            mav.buf_index = 0
+            self.bad_frames += 1
+        return self.feed(data)
+
     def feed(self, data: bytes) -> list[Message]:
         """The complete, valid messages in ``data`` (and earlier partial input)."""
         try:

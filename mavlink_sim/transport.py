@@ -28,7 +28,7 @@ import re
 import termios
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
-from typing import Any, cast
+from typing import cast
 
 from mavlink_sim.codec import Message, Packer, Parser
 
@@ -102,10 +102,11 @@ def parse_endpoint(text: str) -> EndpointSpec:
 class Channel:
     """One peer stream: a UDP remote address, a TCP connection or a serial line."""
 
-    __slots__ = ("_write", "closed", "name", "out", "out_size", "parser")
+    __slots__ = ("_write", "closed", "is_datagram", "name", "out", "out_size", "parser")
 
-    def __init__(self, name: str, write: Callable[[bytes], None]) -> None:
+    def __init__(self, name: str, write: Callable[[bytes], None], is_datagram: bool = False) -> None:
         self.name = name
+        self.is_datagram = is_datagram
         self._write = write
         self.parser = Parser()
         self.out: list[bytes] = []
@@ -169,7 +170,8 @@ class Router:
 
     def on_data(self, channel: Channel, data: bytes) -> None:
         """Bytes from ``channel``: parse, learn, forward, deliver."""
-        messages = channel.parser.feed(data)
+        parser = channel.parser
+        messages = parser.feed_datagram(data) if channel.is_datagram else parser.feed(data)
         if not messages:
             return
         own_system = self.packer.system_id
@@ -272,7 +274,7 @@ class _UdpProtocol(asyncio.DatagramProtocol):
                 def write(data: bytes, _addr: _Address = addr) -> None:
                     transport.sendto(data, _addr)
 
-            channel = Channel(f"{self.link.description} <-> {addr[0]}:{addr[1]}", write)
+            channel = Channel(f"{self.link.description} <-> {addr[0]}:{addr[1]}", write, is_datagram=True)
             self.by_addr[addr] = channel
             self.router.add(channel)
         return channel
