@@ -24,7 +24,8 @@ Protocol time-outs run on the time given to :meth:`MissionServer.handle` / :meth
 
 Progress (mission type 0): current seq, started / paused / complete, items reported reached
 (``MISSION_ITEM_REACHED`` from a peer, e.g. the companion). The simulator does not steer: the mission
-is COMPLETE once the last item or every positional NAV item has been reported reached.
+is COMPLETE once every positional NAV item has been reported reached (in any order: the companion
+visits the nearest unvisited target first).
 """
 
 from __future__ import annotations
@@ -471,7 +472,7 @@ class MissionServer:
             return
         self._reached.add(seq)
         nav = {it.seq for it in items[self._first_seq() :] if it.command in _POSITIONAL_NAV}
-        if seq == len(items) - 1 or nav <= self._reached:
+        if (nav and nav <= self._reached) or (not nav and seq == len(items) - 1):
             self._complete = True
         elif seq >= self.current_seq:
             self.current_seq = seq + 1
