@@ -13,7 +13,9 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
+from mavlink_sim.runner.campaign import run_campaign
 from mavlink_sim.runner.progress import ProgressBar
+from mavlink_sim.runner.run import RunConfig, run_scenario
 from mavlink_sim.runner.scenario import Scenario, ScenarioError, default_plan, default_world, load_scenario
 
 __all__ = ["build_parser", "main"]
@@ -99,8 +101,6 @@ def main(argv: Sequence[str] | None = None) -> int:
         return _fail(str(exc))
     out: Path = args.out
     if args.campaign is not None:
-        from mavlink_sim.runner.campaign import run_campaign  # noqa: PLC0415  (only campaigns need it)
-
         seed0 = args.seed if args.seed is not None else scenario.world.seed
         return run_campaign(
             world_path=world_path,
@@ -116,8 +116,6 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 def _fly_one(args: argparse.Namespace, world_path: Path, plan_path: Path, scenario: Scenario) -> int:
-    from mavlink_sim.runner.run import RunConfig, run_scenario  # noqa: PLC0415  (keeps --help and exit 2 fast)
-
     out: Path = args.out
 
     config = RunConfig(

@@ -19,7 +19,7 @@ from pathlib import Path
 from types import TracebackType
 
 from mavsdk import LogLevel, log_subscribe
-from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
+from mavsdk.asyncio import Autopilot, ComponentType, Configuration, Mavsdk
 from mavsdk.asyncio.plugins.action import ActionAsync
 from mavsdk.asyncio.plugins.mavlink_direct import MavlinkDirectAsync
 from mavsdk.asyncio.plugins.mission_raw import MissionRawAsync
@@ -31,6 +31,8 @@ __all__ = ["GroundStation", "GroundStationError"]
 _log = logging.getLogger(__name__)
 _mavsdk_log = logging.getLogger(__name__ + ".mavsdk")
 COMPANION_COMPID = 191
+AUTOPILOT_TYPE_WAIT_S = 3.0
+"""How long to wait for MAVSDK to settle on ARDUPILOT or PX4 (autopilot heartbeats come at 1 Hz)."""
 _LEVELS = {LogLevel.DEBUG: logging.DEBUG, LogLevel.INFO: logging.INFO, LogLevel.WARN: logging.WARNING}
 
 
@@ -60,6 +62,7 @@ class GroundStation:
         self._action: ActionAsync | None = None
         self._direct: MavlinkDirectAsync | None = None
         self._events: asyncio.Queue[RunEvent] = asyncio.Queue()
+        self.autopilot = Autopilot.UNKNOWN
         self._listeners: list[asyncio.Task[None]] = []
 
     async def __aenter__(self) -> GroundStation:
@@ -92,6 +95,17 @@ class GroundStation:
         if system is None:
             raise GroundStationError(f"{self.url}: no autopilot heartbeat within {timeout_s:.0f} s")
         self._system = system
+        # MAVSDK's plan import prepends home only once it knows the system is ArduPilot. Through the
+        # companion, MAVSDK first reports GENERIC (it has seen the companion's heartbeat, autopilot INVALID)
+        # and switches to ARDUPILOT at the autopilot's next heartbeat (1 Hz): wait for a definite answer.
+        loop = asyncio.get_running_loop()
+        deadline = loop.time() + min(timeout_s, AUTOPILOT_TYPE_WAIT_S)
+        kind = await system.autopilot_type()
+        while kind not in (Autopilot.ARDUPILOT, Autopilot.PX4) and loop.time() < deadline:
+            await asyncio.sleep(0.05)
+            kind = await system.autopilot_type()
+        self.autopilot = kind
+        _log.info("autopilot found: %s", kind.name)
         self._mission = MissionRawAsync(system)
         self._action = ActionAsync(system)
         self._direct = MavlinkDirectAsync(system)
@@ -125,8 +139,13 @@ class GroundStation:
             out.append(self._events.get_nowait())
         return out
 
-    async def upload_plan(self, plan_path: str | Path) -> tuple[int, int, int]:
+    async def upload_plan(
+        self, plan_path: str | Path, expected_mission_items: int | None = None
+    ) -> tuple[int, int, int]:
         """Import the plan with MAVSDK and upload mission, geofence and rally points.
+
+        ``expected_mission_items`` (home included) guards against an import that did not prepend home for
+        an ArduPilot vehicle, which would shift every sequence number by one.
 
         Returns
         -------
@@ -137,6 +156,11 @@ class GroundStation:
             data = await self._mission.import_qgroundcontrol_mission(str(plan_path))
         except Exception as exc:
             raise GroundStationError(f"{plan_path}: MAVSDK could not import the plan: {exc}") from exc
+        if expected_mission_items is not None and len(data.mission_items) != expected_mission_items:
+            raise GroundStationError(
+                f"{plan_path}: MAVSDK imported {len(data.mission_items)} mission items, expected "
+                f"{expected_mission_items} (home + plan items) for a {self.autopilot.name} vehicle"
+            )
         steps = (
             ("mission", self._mission.upload_mission, data.mission_items),
             ("geofence", self._mission.upload_geofence, data.geofence_items),

@@ -25,7 +25,6 @@ the simulator counts from its own start, the same clock as the track's ``t_s``.
 from __future__ import annotations
 
 import asyncio
-import contextlib
 import functools
 import json
 import logging
@@ -36,6 +35,7 @@ import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 from mavlink_sim.runner.events import EventKind, RunEvent, reached_order, with_time
 from mavlink_sim.runner.gcs import GroundStation, GroundStationError
@@ -206,18 +206,18 @@ async def _follow(
 ) -> str:
     events = gcs.events()
     exits = {asyncio.ensure_future(child.wait_exit()): child for child in children}
+    # One pending "next event" at a time, kept across ticks: cancelling it would close the generator.
+    next_event: asyncio.Future[RunEvent] = asyncio.ensure_future(anext(events))
     try:
         while True:
-            next_event = asyncio.ensure_future(anext(events))
-            done, _ = await asyncio.wait({next_event, *exits}, timeout=tick_s, return_when=asyncio.FIRST_COMPLETED)
+            waitables: set[asyncio.Future[Any]] = {next_event, *exits}
+            done, _ = await asyncio.wait(waitables, timeout=tick_s, return_when=asyncio.FIRST_COMPLETED)
             if next_event in done:
-                reason = follower.on_event(next_event.result())
+                event = next_event.result()
+                next_event = asyncio.ensure_future(anext(events))
+                reason = follower.on_event(event)
                 if reason is not None:
                     return reason
-            else:
-                next_event.cancel()
-                with contextlib.suppress(asyncio.CancelledError, StopAsyncIteration):
-                    await next_event
             for future, child in exits.items():
                 if future in done:
                     follower.outcome.detail = f"{child.name} exited with status {future.result()}:\n{child.tail()}"
@@ -226,9 +226,10 @@ async def _follow(
             if reason is not None:
                 return reason
     finally:
+        next_event.cancel()
         for future in exits:
             future.cancel()
-        await asyncio.gather(*exits, return_exceptions=True)
+        await asyncio.gather(next_event, *exits, return_exceptions=True)
         await events.aclose()
 
 
@@ -254,7 +255,7 @@ async def fly(config: RunConfig, scenario: Scenario, progress: ProgressBar) -> R
                 await companion.start(COMPANION_READY, config.startup_timeout_s)
                 progress.message(f"nsb-run: companion up, ground station (MAVSDK) on udp 127.0.0.1:{gcs_port}")
                 await gcs.connect(config.startup_timeout_s)
-                outcome.uploaded = await gcs.upload_plan(config.plan_path)
+                outcome.uploaded = await gcs.upload_plan(config.plan_path, scenario.plan.mission_count)
                 m, f, r = outcome.uploaded
                 progress.message(f"nsb-run: uploaded {m} mission items, {f} fence items, {r} rally points")
                 await gcs.arm_and_start()
