@@ -242,7 +242,7 @@ def make_stepper(params: ModelParams, dt: float) -> Stepper:
             (fn0 + x_rud * fy - munk * ur * vr + (n_r + n_ru * abs_u + n_rr * abs(r)) * r) * i33,
         )
 
-    def step(  # noqa: PLR0917 -- hot path, see rates
+    def step(  # noqa: PLR0917 -- hot path, as rates
         x: State,
         thrust_l: float,
         thrust_r: float,

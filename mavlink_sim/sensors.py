@@ -2,10 +2,10 @@
 
 Figures from VESSEL.md:
 
-* GPS (default 1 Hz): a slowly varying position error per axis (first-order Gauss-Markov, sigma 1.6 m,
-  time constant 90 s) plus 0.4 m white noise per axis (about 2 m CEP); velocity noise 0.07 m/s per axis
-  (about 0.1 m/s on the speed over ground); course over ground from the noisy velocity (meaningless below
-  about 0.3 m/s, as on a real receiver).
+* GPS (default 1 Hz): a slowly varying position error per axis (Gauss-Markov, sigma 1.6 m, time constant
+  90 s, passed through a 10 s smoother so it has no step-to-step roughness) plus 0.4 m white noise per
+  axis (about 2 m CEP); velocity noise 0.07 m/s per axis (about 0.1 m/s on the speed over ground);
+  course over ground from the noisy velocity (meaningless below about 0.3 m/s, as on a real receiver).
 * Compass (default 32 Hz): 0.5 deg white noise, a constant bias of 1 deg (sign from the seed) and a
   heading-dependent deviation of 1.5 deg amplitude (one cycle per turn, phase from the seed). The sensor
   measures magnetic heading (true minus the declination, 12 deg east at Echo Park Lake); the published value
@@ -50,6 +50,7 @@ class NoiseFigures:
 
     gps_slow_sigma_m: float = 1.6
     gps_slow_tau_s: float = 90.0
+    gps_slow_smoothing_s: float = 10.0
     gps_white_sigma_m: float = 0.4
     gps_velocity_sigma_m_s: float = 0.07
     compass_white_sigma_rad: float = 0.5 * _DEG
@@ -112,6 +113,28 @@ class _Markov:
         return self.value
 
 
+class _SmoothMarkov:
+    """A Gauss-Markov process passed through a first-order smoother (stationary deviation ``sigma``).
+
+    A slowly varying error without the step-to-step roughness of a first-order process.
+    """
+
+    def __init__(self, sigma: float, tau_s: float, smoothing_s: float, rng: np.random.Generator) -> None:
+        self._driver = _Markov(sigma * math.sqrt((tau_s + smoothing_s) / tau_s), tau_s, rng)
+        self._smoothing_s = smoothing_s
+        self.value = self._driver.value
+        self.t_s: float | None = None
+
+    def at(self, t_s: float) -> float:
+        if self.t_s is None or t_s > self.t_s:
+            previous = self.t_s
+            drive = self._driver.at(t_s)
+            if previous is not None:
+                self.value += (1.0 - math.exp(-(t_s - previous) / self._smoothing_s)) * (drive - self.value)
+            self.t_s = t_s
+        return self.value
+
+
 class Sensors:
     """Noisy readings of the truth.
 
@@ -143,8 +166,8 @@ class Sensors:
         self._gps_rng = gps_rng
         self._compass_rng = compass_rng
         self._gyro_rng = gyro_rng
-        self._slow_north = _Markov(n.gps_slow_sigma_m, n.gps_slow_tau_s, slow_rng)
-        self._slow_east = _Markov(n.gps_slow_sigma_m, n.gps_slow_tau_s, slow_rng)
+        self._slow_north = _SmoothMarkov(n.gps_slow_sigma_m, n.gps_slow_tau_s, n.gps_slow_smoothing_s, slow_rng)
+        self._slow_east = _SmoothMarkov(n.gps_slow_sigma_m, n.gps_slow_tau_s, n.gps_slow_smoothing_s, slow_rng)
         self._fused_vn = _Markov(n.fused_velocity_sigma_m_s, n.fused_velocity_tau_s, fused_rng)
         self._fused_ve = _Markov(n.fused_velocity_sigma_m_s, n.fused_velocity_tau_s, fused_rng)
         self._fused_heading = _Markov(n.fused_heading_sigma_rad, n.fused_heading_tau_s, fused_rng)

@@ -403,13 +403,6 @@ def _check_polygon(points: list[Point], error: Callable[[str], WorldError]) -> N
         points.pop()  # a closed ring is fine
     if len(points) < 3:
         raise error(f"a polygon needs at least 3 distinct points, got {len(points)}")
-    area = 0.0
-    for i in range(len(points)):
-        an, ae = points[i - 1]
-        bn, be = points[i]
-        area += an * be - bn * ae
-    if abs(area) < 1e-9:
-        raise error("degenerate polygon (zero area)")
     n = len(points)
     for i in range(n):
         for j in range(i + 1, n):
@@ -417,6 +410,13 @@ def _check_polygon(points: list[Point], error: Callable[[str], WorldError]) -> N
                 continue  # adjacent edges share a vertex
             if _segments_cross(points[i - 1], points[i], points[j - 1], points[j]):
                 raise error(f"self-intersecting polygon (edges {i} and {j} cross)")
+    area = 0.0
+    for i in range(len(points)):
+        an, ae = points[i - 1]
+        bn, be = points[i]
+        area += an * be - bn * ae
+    if abs(area) < 1e-9:
+        raise error("degenerate polygon (zero area)")
 
 
 def load_world(path: str | Path) -> World:
@@ -444,6 +444,8 @@ def load_world(path: str | Path) -> World:
 
     origin = top.sub("origin")
     origin.only({"lat", "lon"})
+    lat = origin.number("lat", -90.0, 90.0)
+    lon = origin.number("lon", -180.0, 180.0)
     vessel_table = top.sub("vessel")
     vessel_table.only({"profile", "start"})
     profile = vessel_table.string("profile")
@@ -459,8 +461,8 @@ def load_world(path: str | Path) -> World:
 
     world = World(
         path=name,
-        origin_lat_deg=origin.number("lat", -90.0, 90.0),
-        origin_lon_deg=origin.number("lon", -180.0, 180.0),
+        origin_lat_deg=lat,
+        origin_lon_deg=lon,
         vessel_profile=profile,
         start_north_m=start.number("north"),
         start_east_m=start.number("east"),
