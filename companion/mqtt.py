@@ -395,8 +395,21 @@ def _key(key: object) -> str:
 
 
 def to_json(value: object) -> bytes:
-    """Strict, compact UTF-8 JSON of ``value`` (non-finite floats as ``null``; see the module docstring)."""
-    return json.dumps(_plain(value), allow_nan=False, separators=(",", ":"), ensure_ascii=False).encode()
+    """Strict, compact UTF-8 JSON of ``value`` (non-finite floats as ``null``; see the module docstring).
+
+    Plain values take the C encoder directly; only values it refuses (a NaN, an enum, a
+    dataclass ...) go through the slower conversion.
+
+    Raises
+    ------
+    Exception
+        Only what a value's own ``__str__`` raises, for values of no known kind.
+    """
+    try:
+        text = json.dumps(value, allow_nan=False, separators=(",", ":"), ensure_ascii=False)
+    except (ValueError, TypeError):
+        text = json.dumps(_plain(value), allow_nan=False, separators=(",", ":"), ensure_ascii=False)
+    return text.encode()
 
 
 # -------------------------------------------------------------------------------------------------
@@ -447,7 +460,7 @@ class MqttBridge:
         self._topics = Topics.of(config)
         self._state = _Latest()
         self._internals = _Latest()
-        self._events: deque[tuple[int, bytes]] = deque()
+        self._events: deque[tuple[int, dict[Any, Any]]] = deque()
         self._events_wake = asyncio.Event()
         self._next_seq = 1
         self._events_published = 0
@@ -484,12 +497,13 @@ class MqttBridge:
         """Queue an event for ``.../events`` (QoS 1, in order, kept while the broker is away).
 
         The JSON gets ``bridge_seq`` and ``bridge_unix_s`` added. When ``event_buffer`` events are
-        waiting, the oldest is dropped and counted. Never blocks, never raises.
+        waiting, the oldest is dropped and counted. The event is copied (shallow) now and encoded
+        by the bridge task. Never blocks, never raises.
         """
         try:
             seq = self._next_seq
-            payload = to_json({**event, "bridge_seq": seq, "bridge_unix_s": round(time.time(), 6)})
-        except Exception:
+            queued = {**event, "bridge_seq": seq, "bridge_unix_s": time.time()}
+        except Exception:  # a side channel must not raise into the control loop
             self._encode_failed("event")
             return
         self._next_seq += 1
@@ -503,7 +517,7 @@ class MqttBridge:
                     self._config.event_buffer,
                     self._config.address,
                 )
-        self._events.append((seq, payload))
+        self._events.append((seq, queued))
         self._events_wake.set()
 
     # -- what an operator or a test may look at --------------------------------------------------
@@ -704,7 +718,11 @@ class MqttBridge:
                 await client.publish(topic, to_json(report), qos=1)
                 self._drops_unreported -= dropped
                 continue
-            seq, payload = self._events[0]
+            seq, event = self._events[0]
+            payload = self._encode(event, "event")
+            if payload is None:  # never retry an event that cannot be encoded
+                self._events.popleft()
+                continue
             await client.publish(topic, payload, qos=1)
             # While we waited for PUBACK the buffer may have overflowed and dropped this very event.
             if self._events and self._events[0][0] == seq:
@@ -725,8 +743,10 @@ class MqttBridge:
                 continue  # take whatever is latest after the wait
             value, slot.value = slot.value, None
             slot.last_sent_s = loop.time()
-            await client.publish(topic, to_json(value), qos=0)
-            slot.sent += 1
+            payload = self._encode(value, topic.rpartition("/")[2])
+            if payload is not None:
+                await client.publish(topic, payload, qos=0)
+                slot.sent += 1
 
     async def _goodbye(self, client: aiomqtt.Client) -> None:
         """Best effort on shutdown: deliver the buffered events, then ``offline`` (a clean disconnect sends no will)."""
@@ -736,6 +756,13 @@ class MqttBridge:
                 await client.publish(self._topics.status, STATUS_OFFLINE, qos=1, retain=True)
         except (aiomqtt.MqttError, OSError, TimeoutError) as exc:
             _LOG.warning("MQTT shutdown: %s; %d events undelivered", str(exc) or type(exc).__name__, len(self._events))
+
+    def _encode(self, value: dict[Any, Any], what: str) -> bytes | None:
+        try:
+            return to_json(value)
+        except Exception:  # a value whose __str__ raises: drop it, do not kill the session
+            self._encode_failed(what)
+            return None
 
     def _encode_failed(self, what: str) -> None:
         self._encode_failures += 1

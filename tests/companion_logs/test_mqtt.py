@@ -72,6 +72,8 @@ async def test_status_is_retained_for_late_subscribers(mosquitto_broker: Mosquit
     host, port = mosquitto_broker.host, mosquitto_broker.port
     bridge = _bridge(mosquitto_broker)
     async with running(bridge):
+        async with Subscriber(host, port, bridge.topics.status) as first:  # live or retained: online is out
+            await first.wait_until(lambda: any(m.payload == b"online" for m in first.received))
         async with Subscriber(host, port, bridge.topics.status) as late:
             await late.wait_until(lambda: bool(late.received))
         assert late.received[0].retain
@@ -138,6 +140,29 @@ async def test_full_buffer_drops_oldest_and_reports_the_count(mosquitto_broker: 
     assert payloads[0] == {"kind": "events_dropped", "dropped": 7, "dropped_total": 7}
     assert [p["n"] for p in payloads[1:]] == [7, 8, 9, 10, 11]
     assert [p["bridge_seq"] for p in payloads[1:]] == [8, 9, 10, 11, 12]
+
+
+@pytest.mark.timeout(20)
+async def test_unencodable_values_are_skipped_not_fatal(mosquitto_broker: Mosquitto) -> None:
+    class Hostile:
+        def __str__(self) -> str:
+            raise RuntimeError("no")
+
+    bridge = _bridge(mosquitto_broker, state_rate_hz=100.0)
+    bridge.publish_event({"kind": "poison", "value": Hostile()})
+    bridge.publish_event({"kind": "fine"})
+    bridge.publish_state({"value": Hostile()})
+    async with (
+        Subscriber(mosquitto_broker.host, mosquitto_broker.port, "nsb/#") as sub,
+        running(bridge),
+    ):
+        await sub.wait_until(lambda: bool(sub.on(bridge.topics.events)))
+        bridge.publish_state({"value": 1})
+        await sub.wait_until(lambda: bool(sub.on(bridge.topics.state)))
+    assert [m.json()["kind"] for m in sub.on(bridge.topics.events)] == ["fine"]
+    assert [m.json() for m in sub.on(bridge.topics.state)] == [{"value": 1}]
+    assert bridge.encode_failures == 2
+    assert bridge.connections == 1  # the session survived
 
 
 @pytest.mark.timeout(20)

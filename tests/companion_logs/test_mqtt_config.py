@@ -172,13 +172,14 @@ def test_publish_on_a_never_connected_bridge_neither_blocks_nor_raises() -> None
     assert bridge.encode_failures == 0
 
 
-def test_unencodable_event_is_counted_not_raised() -> None:
+def test_unencodable_event_is_not_raised_into_the_caller() -> None:
     class Hostile:
         def __str__(self) -> str:
             raise RuntimeError("no")
 
     bridge = MqttBridge(MqttConfig(host="127.0.0.1"))
-    bridge.publish_event({"bad": Hostile()})
+    bridge.publish_event({"bad": Hostile()})  # encoded later by the bridge task (see test_mqtt.py)
     bridge.publish_event({"fine": 1})
-    assert bridge.encode_failures == 1
-    assert bridge.events_pending == 1
+    assert bridge.events_pending == 2
+    with pytest.raises(RuntimeError, match="no"):
+        to_json({"bad": Hostile()})
