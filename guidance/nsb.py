@@ -73,7 +73,7 @@ def damped_pinv(jacobian: FloatArray, damping: float = 0.0) -> FloatArray:
     Returns
     -------
     (2, 1) or (2, 2) array
-        J^T (J J^T + mu^2 I)^-1; a zero matrix for a zero Jacobian.
+        J^T (J J^T + mu^2 I)^-1; a zero matrix for a zero Jacobian (squared norm below 1e-12).
 
     Raises
     ------

@@ -1,0 +1,125 @@
+"""Zone and target tasks: Jacobians against finite differences, CLIK velocities, activation rules."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from guidance.geometry import GuidanceDimensionError
+from guidance.tasks import (
+    ConstraintKind,
+    ExclusionCircleTask,
+    ExclusionPolygonTask,
+    KeepInsideCircleTask,
+    KeepInsidePolygonTask,
+    MoveToTargetTask,
+    Task,
+    tasks_for_zones,
+)
+from guidance.types import CircleZone, PolygonZone
+from params import NsbParams
+
+SQUARE = ((0.0, 0.0), (0.0, 10.0), (10.0, 10.0), (10.0, 0.0))
+U_SHAPE = ((10.0, 0.0), (10.0, 10.0), (0.0, 10.0), (0.0, 6.0), (8.0, 6.0), (8.0, 4.0), (0.0, 4.0), (0.0, 0.0))
+TASKS = [
+    ExclusionCircleTask(1.0, 2.0, 4.0, 1.0, "rock"),
+    ExclusionPolygonTask(SQUARE, 1.0, "dock"),
+    ExclusionPolygonTask(U_SHAPE, 1.0, "pier"),
+    KeepInsidePolygonTask(SQUARE, 3.0, 1.0, "shore"),
+    KeepInsidePolygonTask(U_SHAPE, 1.0, 1.0, "u_lake"),
+    KeepInsideCircleTask(0.0, 0.0, 20.0, 3.0, 1.0, "pond"),
+]
+
+
+def test_every_task_satisfies_the_protocol():
+    for task in [*TASKS, MoveToTargetTask(1.0, 1.0, 0.1)]:
+        assert isinstance(task, Task)
+
+
+@settings(derandomize=True, max_examples=150)
+@given(st.floats(-12.0, 22.0), st.floats(-12.0, 22.0))
+def test_jacobian_matches_finite_differences(north, east):
+    h = 1e-6
+    for task in TASKS:
+        p = np.array([north, east])
+        sigma = task.value(p)[0]
+        near = task.nearest(north, east)
+        if abs(near.distance_m) < 1e-3 or (isinstance(task, ExclusionCircleTask) and near.distance_m < -3.9):
+            continue
+        grad = np.array(
+            [(task.value(p + [h, 0.0])[0] - sigma) / h, (task.value(p + [0.0, h])[0] - sigma) / h]
+        )
+        # away from the medial axis the gradient of the distance is the Jacobian row
+        if np.linalg.norm(grad) < 0.999 or np.linalg.norm(grad) > 1.001:
+            continue  # on a ridge of the distance function (equidistant from two edges)
+        np.testing.assert_allclose(task.jacobian(p)[0], grad, atol=1e-4)
+        # CLIK velocity: J^+ lambda (sigma_d - sigma) with J^+ = J^T for a unit row
+        np.testing.assert_allclose(task.velocity(p), task.jacobian(p)[0] * task.error(p)[0], atol=1e-12)
+
+
+def test_circle_obstacle_known_answer_and_activation():
+    task = ExclusionCircleTask(0.0, 0.0, 5.0, 2.0, "rock")
+    c = task.constraint(3.0, 0.0)
+    assert (c.jac_n, c.jac_e, c.error_m, c.speed_m_s) == pytest.approx((1.0, 0.0, 2.0, 4.0))
+    assert c.kind is ConstraintKind.OBSTACLE
+    assert c.is_active(-1.0, 0.0)  # inside and heading deeper
+    assert not c.is_active(1.0, 0.0)  # inside but leaving
+    assert not c.is_active(0.0, 1.0)  # tangent
+    assert not task.constraint(6.0, 0.0).is_active(-1.0, 0.0)  # outside the safety region
+    assert task.constraint_if_inside(6.0, 0.0) is None
+    assert task.constraint_if_inside(3.0, 0.0) == c
+
+
+def test_keep_inside_known_answer():
+    task = KeepInsidePolygonTask(SQUARE, 3.0, 1.0, "shore")
+    c = task.constraint(1.0, 5.0)  # 1 m from the west edge (north 0): 2 m into the margin
+    assert (c.jac_n, c.jac_e, c.error_m) == pytest.approx((1.0, 0.0, 2.0))
+    assert c.kind is ConstraintKind.KEEP_INSIDE
+    assert c.is_active(-0.5, 0.0) and not c.is_active(0.5, 0.0)
+    assert task.constraint_if_inside(5.0, 5.0) is None  # 5 m inside every edge
+    outside = task.constraint(-2.0, 5.0)
+    assert outside.error_m == pytest.approx(5.0)
+    assert (outside.jac_n, outside.jac_e) == pytest.approx((1.0, 0.0))
+    circle = KeepInsideCircleTask(0.0, 0.0, 20.0, 3.0, 1.0, "pond").constraint(0.0, 19.0)
+    assert (circle.jac_n, circle.jac_e, circle.error_m) == pytest.approx((0.0, -1.0, 2.0))
+
+
+@settings(derandomize=True, max_examples=200)
+@given(st.floats(-12.0, 22.0), st.floats(-12.0, 22.0))
+def test_fast_rejection_agrees_with_full_constraint(north, east):
+    for task in TASKS:
+        full = task.constraint(north, east)
+        fast = task.constraint_if_inside(north, east)
+        if full.error_m > 1e-9:
+            assert fast == full
+        elif full.error_m < -1e-9:
+            assert fast is None
+
+
+def test_move_to_target():
+    task = MoveToTargetTask(10.0, -4.0, 0.1)
+    p = np.array([0.0, 0.0])
+    np.testing.assert_allclose(task.velocity(p), [1.0, -0.4])
+    np.testing.assert_allclose(task.jacobian(p), np.eye(2))
+    assert task.is_active(p, np.zeros(2))
+    with pytest.raises(GuidanceDimensionError, match=r"p: expected shape \(2,\)"):
+        task.velocity(np.zeros(3))
+
+
+def test_tasks_for_zones_maps_fences_and_rejects_bad_ones():
+    nsb = NsbParams(1.0, 0.1, 1.0, 3.0, 0.17, 12.0, 1.0)
+    zones = (
+        CircleZone(0.0, 0.0, 5.0, name="rock"),
+        PolygonZone(SQUARE, inclusion=True),
+        PolygonZone(U_SHAPE, name="pier"),
+        CircleZone(0.0, 0.0, 50.0, inclusion=True, name="pond"),
+    )
+    tasks = tasks_for_zones(zones, nsb)
+    assert [t.name for t in tasks] == ["obstacle:rock", "keep_inside:zone1", "obstacle:pier", "keep_inside:pond"]
+    assert [t.zone_index for t in tasks] == [0, 1, 2, 3]
+    with pytest.raises(GuidanceDimensionError, match=r"zone 0 \(bad\): a polygon needs at least 3"):
+        tasks_for_zones((PolygonZone(((0.0, 0.0), (1.0, 1.0)), name="bad"),), nsb)
+    with pytest.raises(GuidanceDimensionError, match="radius_m"):
+        tasks_for_zones((CircleZone(0.0, 0.0, float("nan")),), nsb)
