@@ -187,7 +187,7 @@ Stepper = Callable[[State, float, float, float, float, float, float, float], Sta
 """``step(x, thrust_left_n, thrust_right_n, rudder_rad, wind_north, wind_east, current_north, current_east)``."""
 
 
-def make_stepper(params: ModelParams, dt: float) -> Stepper:
+def make_stepper(params: ModelParams, dt: float) -> Stepper:  # noqa: PLR0915 -- the written-out RK4 stages
     """A fast fixed-step RK4 integrator of :func:`derivatives` for one hull and one step ``dt``.
 
     The same model as ``step_rk4`` with the constants bound once in a closure, the rudder's trigonometry
@@ -225,24 +225,7 @@ def make_stepper(params: ModelParams, dt: float) -> Stepper:
     h = 0.5 * dt
     w6 = dt / 6.0
 
-    def rates(  # noqa: PLR0917 -- hot path: positional floats are the cheapest call in CPython
-        psi: float, ur: float, vr: float, r: float, fx0: float, fy0: float, fn0: float, sd: float, cd: float
-    ) -> tuple[float, float, float, float, float]:
-        c = cos(psi)
-        s = sin(psi)
-        v_rud = vr + x_rud * r
-        normal = neg_k_rud * sqrt(ur * ur + v_rud * v_rud) * (ur * sd + v_rud * cd)
-        fy = normal * cd
-        abs_u = abs(ur)
-        return (
-            c * ur - s * vr,
-            s * ur + c * vr,
-            (fx0 + normal * sd + c_vr * vr * r + (x_u + x_uu * abs_u) * ur) * i11,
-            (fy0 + fy - c_ur * ur * r + (y_v + y_vu * abs_u + y_vv * abs(vr)) * vr) * i22,
-            (fn0 + x_rud * fy - munk * ur * vr + (n_r + n_ru * abs_u + n_rr * abs(r)) * r) * i33,
-        )
-
-    def step(  # noqa: PLR0917 -- hot path, as rates
+    def step(  # noqa: PLR0917, PLR0915 -- hot path: positional floats, stages written out
         x: State,
         thrust_l: float,
         thrust_r: float,
@@ -252,6 +235,7 @@ def make_stepper(params: ModelParams, dt: float) -> Stepper:
         cur_n: float,
         cur_e: float,
     ) -> State:
+        # The four RK4 stages are written out in full: a Python call per stage would cost a third more.
         north, east, psi, ur, vr, r = x
         fx0 = thrust_l + thrust_r
         fy0 = 0.0
@@ -270,13 +254,69 @@ def make_stepper(params: ModelParams, dt: float) -> Stepper:
             fn0 -= k_wn * air_x * air_y
         sd = sin(delta)
         cd = cos(delta)
-        n1, e1, u1, v1, r1 = rates(psi, ur, vr, r, fx0, fy0, fn0, sd, cd)
+        # stage 1
+        c = cos(psi)
+        s = sin(psi)
+        ur_ = ur
+        vr_ = vr
+        r_ = r
+        v_rud = vr_ + x_rud * r_
+        normal = neg_k_rud * sqrt(ur_ * ur_ + v_rud * v_rud) * (ur_ * sd + v_rud * cd)
+        fy = normal * cd
+        abs_u = abs(ur_)
+        n1 = c * ur_ - s * vr_
+        e1 = s * ur_ + c * vr_
+        u1 = (fx0 + normal * sd + c_vr * vr_ * r_ + (x_u + x_uu * abs_u) * ur_) * i11
+        v1 = (fy0 + fy - c_ur * ur_ * r_ + (y_v + y_vu * abs_u + y_vv * abs(vr_)) * vr_) * i22
+        r1 = (fn0 + x_rud * fy - munk * ur_ * vr_ + (n_r + n_ru * abs_u + n_rr * abs(r_)) * r_) * i33
         q2 = r + h * r1
-        n2, e2, u2, v2, r2 = rates(psi + h * r, ur + h * u1, vr + h * v1, q2, fx0, fy0, fn0, sd, cd)
+        # stage 2
+        c = cos(psi + h * r)
+        s = sin(psi + h * r)
+        ur_ = ur + h * u1
+        vr_ = vr + h * v1
+        r_ = q2
+        v_rud = vr_ + x_rud * r_
+        normal = neg_k_rud * sqrt(ur_ * ur_ + v_rud * v_rud) * (ur_ * sd + v_rud * cd)
+        fy = normal * cd
+        abs_u = abs(ur_)
+        n2 = c * ur_ - s * vr_
+        e2 = s * ur_ + c * vr_
+        u2 = (fx0 + normal * sd + c_vr * vr_ * r_ + (x_u + x_uu * abs_u) * ur_) * i11
+        v2 = (fy0 + fy - c_ur * ur_ * r_ + (y_v + y_vu * abs_u + y_vv * abs(vr_)) * vr_) * i22
+        r2 = (fn0 + x_rud * fy - munk * ur_ * vr_ + (n_r + n_ru * abs_u + n_rr * abs(r_)) * r_) * i33
         q3 = r + h * r2
-        n3, e3, u3, v3, r3 = rates(psi + h * q2, ur + h * u2, vr + h * v2, q3, fx0, fy0, fn0, sd, cd)
+        # stage 3
+        c = cos(psi + h * q2)
+        s = sin(psi + h * q2)
+        ur_ = ur + h * u2
+        vr_ = vr + h * v2
+        r_ = q3
+        v_rud = vr_ + x_rud * r_
+        normal = neg_k_rud * sqrt(ur_ * ur_ + v_rud * v_rud) * (ur_ * sd + v_rud * cd)
+        fy = normal * cd
+        abs_u = abs(ur_)
+        n3 = c * ur_ - s * vr_
+        e3 = s * ur_ + c * vr_
+        u3 = (fx0 + normal * sd + c_vr * vr_ * r_ + (x_u + x_uu * abs_u) * ur_) * i11
+        v3 = (fy0 + fy - c_ur * ur_ * r_ + (y_v + y_vu * abs_u + y_vv * abs(vr_)) * vr_) * i22
+        r3 = (fn0 + x_rud * fy - munk * ur_ * vr_ + (n_r + n_ru * abs_u + n_rr * abs(r_)) * r_) * i33
         q4 = r + dt * r3
-        n4, e4, u4, v4, r4 = rates(psi + dt * q3, ur + dt * u3, vr + dt * v3, q4, fx0, fy0, fn0, sd, cd)
+        # stage 4
+        c = cos(psi + dt * q3)
+        s = sin(psi + dt * q3)
+        ur_ = ur + dt * u3
+        vr_ = vr + dt * v3
+        r_ = q4
+        v_rud = vr_ + x_rud * r_
+        normal = neg_k_rud * sqrt(ur_ * ur_ + v_rud * v_rud) * (ur_ * sd + v_rud * cd)
+        fy = normal * cd
+        abs_u = abs(ur_)
+        n4 = c * ur_ - s * vr_
+        e4 = s * ur_ + c * vr_
+        u4 = (fx0 + normal * sd + c_vr * vr_ * r_ + (x_u + x_uu * abs_u) * ur_) * i11
+        v4 = (fy0 + fy - c_ur * ur_ * r_ + (y_v + y_vu * abs_u + y_vv * abs(vr_)) * vr_) * i22
+        r4 = (fn0 + x_rud * fy - munk * ur_ * vr_ + (n_r + n_ru * abs_u + n_rr * abs(r_)) * r_) * i33
         return (
             north + w6 * (n1 + 2.0 * (n2 + n3) + n4) + dt * cur_n,
             east + w6 * (e1 + 2.0 * (e2 + e3) + e4) + dt * cur_e,
