@@ -462,6 +462,8 @@ class MqttBridge:
         self._internals = _Latest()
         self._events: deque[tuple[int, dict[Any, Any]]] = deque()
         self._events_wake = asyncio.Event()
+        self._events_idle = asyncio.Event()
+        self._shutdown_deadline_s = -math.inf
         self._next_seq = 1
         self._events_published = 0
         self._events_dropped = 0
@@ -684,6 +686,10 @@ class MqttBridge:
         ]
         try:
             done, _ = await asyncio.wait(tasks, return_when=asyncio.FIRST_EXCEPTION)
+        except asyncio.CancelledError:
+            self._start_shutdown_clock()
+            await self._let_events_finish(tasks[1])
+            raise
         finally:
             for task in tasks:
                 task.cancel()
@@ -706,8 +712,31 @@ class MqttBridge:
     async def _send_events(self, client: aiomqtt.Client) -> None:
         while True:
             self._events_wake.clear()
+            self._events_idle.clear()
             await self._drain_events(client)
+            self._events_idle.set()
             await self._events_wake.wait()
+
+    def _start_shutdown_clock(self) -> None:
+        now_s = asyncio.get_running_loop().time()
+        if self._shutdown_deadline_s < now_s:
+            self._shutdown_deadline_s = now_s + self._config.shutdown_timeout_s
+
+    async def _let_events_finish(self, events_task: asyncio.Task[None]) -> None:
+        """On shutdown, let an events task that is mid-publish finish draining, within the deadline.
+
+        Cancelling it while it waits for a PUBACK would make the goodbye drain send that event twice.
+        If it is idle it has nothing on the wire and is cancelled straight away.
+        """
+        if self._events_idle.is_set() or events_task.done():
+            return
+        idle = asyncio.create_task(self._events_idle.wait())
+        try:
+            timeout_s = max(0.0, self._shutdown_deadline_s - asyncio.get_running_loop().time())
+            await asyncio.wait((events_task, idle), timeout=timeout_s, return_when=asyncio.FIRST_COMPLETED)
+        finally:
+            idle.cancel()
+            await asyncio.gather(idle, return_exceptions=True)
 
     async def _drain_events(self, client: aiomqtt.Client) -> None:
         topic = self._topics.events
@@ -750,8 +779,9 @@ class MqttBridge:
 
     async def _goodbye(self, client: aiomqtt.Client) -> None:
         """Best effort on shutdown: deliver the buffered events, then ``offline`` (a clean disconnect sends no will)."""
+        self._start_shutdown_clock()
         try:
-            async with asyncio.timeout(self._config.shutdown_timeout_s):
+            async with asyncio.timeout_at(self._shutdown_deadline_s):
                 await self._drain_events(client)
                 await client.publish(self._topics.status, STATUS_OFFLINE, qos=1, retain=True)
         except (aiomqtt.MqttError, OSError, TimeoutError) as exc:

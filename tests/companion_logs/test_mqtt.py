@@ -85,6 +85,19 @@ async def test_status_is_retained_for_late_subscribers(mosquitto_broker: Mosquit
 
 
 @pytest.mark.timeout(20)
+async def test_shutdown_delivers_buffered_events_before_offline(mosquitto_broker: Mosquitto) -> None:
+    bridge = _bridge(mosquitto_broker)
+    async with Subscriber(mosquitto_broker.host, mosquitto_broker.port, "nsb/#") as sub:
+        async with running(bridge):
+            await sub.wait_until(lambda: bool(sub.on(bridge.topics.status)))
+            for n in range(50):  # no await until the cancel: only the shutdown path can send these
+                bridge.publish_event({"kind": "last_words", "n": n})
+        await sub.wait_until(lambda: sub.received[-1].payload == b"offline")
+    assert [m.json()["n"] for m in sub.on(bridge.topics.events)] == list(range(50))
+    assert bridge.events_pending == 0
+
+
+@pytest.mark.timeout(20)
 async def test_events_published_while_broker_is_down_arrive_in_order_after_restart(
     mosquitto_broker: Mosquitto,
 ) -> None:
