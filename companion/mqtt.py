@@ -30,13 +30,29 @@ Topics (``P`` = ``{topic_prefix}/{vessel_id}``, e.g. ``nsb/boat``)
 
 JSON is strict (RFC 8259): non-finite floats become ``null``; enums become their value; dataclasses,
 tuples, sets and numpy scalars/arrays become objects, arrays and numbers; anything else its ``str``.
+The ``publish_*`` methods only take a shallow copy; the bridge task encodes (state and internals
+only for what it actually sends). A value that cannot be encoded (its ``__str__`` raises) is
+dropped, counted (:attr:`MqttBridge.encode_failures`) and logged once; the session goes on.
+
+Connection. A new aiomqtt client per attempt (MQTT 3.1.1, clean session: the bridge's own buffer,
+not the broker's session, holds what is undelivered). Back-off from ``reconnect_min_s``, doubling
+to ``reconnect_max_s``, reset after each successful connection. A closed connection is noticed at
+once; a silent one (cable cut) after the keep-alive, 1.5 x ``keepalive_s``.
+
+Shutdown. Cancelling :meth:`MqttBridge.run` delivers the buffered events, then the retained
+``offline``, within ``shutdown_timeout_s``, disconnects cleanly and re-raises the cancellation.
 
 Errors. A bad URL or configuration raises :class:`ValueError` naming the bad part (scheme, host,
 port, a query key, a TLS file) when the config or bridge is built, i.e. at start-up. After that
-nothing raises out of :meth:`MqttBridge.run` but cancellation: broker errors are logged on each
-change of state (lost, still failing, back) and counted, and an unexpected error is logged with its
-traceback and retried like a broker error, so the MQTT side channel can never take the control loop
-down with it.
+nothing raises out of :meth:`MqttBridge.run` but cancellation: broker errors are logged as WARNING
+on each change of state (first failure, connection lost) and at DEBUG while still failing, INFO
+when connected, and counted; an unexpected error is logged with its traceback and retried like a
+broker error, so the MQTT side channel can never take the control loop down with it. paho's own
+messages go to the ``companion.mqtt.client`` logger.
+
+Library workarounds (Python 3.11.7, aiomqtt 2.5.1, paho-mqtt 2.2): the session's tasks are
+supervised by hand, not by a TaskGroup (see :meth:`MqttBridge._supervise`); sockets that aiomqtt or
+paho leave open after a failed connect are closed (:func:`_close_socket`, :class:`_ClosingSSLSocket`).
 
 Single thread. The ``publish_*`` methods must be called from the event loop's thread.
 """

@@ -13,6 +13,8 @@ import pytest
 from companion.mqtt import MqttBridge, MqttConfig, Topics, to_json
 from guidance.types import Event, EventKind
 
+pytestmark = pytest.mark.timeout(30)
+
 
 def _strict(data: bytes) -> object:
     def refuse(token: str) -> None:

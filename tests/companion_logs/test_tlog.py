@@ -20,6 +20,8 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from companion.tlog import TlogWriter
 
+pytestmark = pytest.mark.timeout(30)
+
 T0_US = 1_760_000_000_123_456  # an arbitrary instant in 2025, to the microsecond
 
 
