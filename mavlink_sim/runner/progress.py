@@ -42,26 +42,33 @@ class ProgressBar:
     Parameters
     ----------
     stream
-        Where to draw (stderr); nothing is written when ``enabled`` is false (``--quiet``).
+        Where to draw (stderr); nothing is written when ``enabled`` is false (``--quiet``). The bar itself is
+        only drawn on a terminal (``isatty``); into a file or pipe only the :meth:`message` lines go.
     enabled
         Draw at all.
     interval_s
         Minimum wall time between redraws; a change of ``done`` always redraws.
+    force_bar
+        Draw the bar even when ``stream`` is not a terminal.
     """
 
-    def __init__(self, stream: TextIO, enabled: bool = True, interval_s: float = 0.25) -> None:
+    def __init__(
+        self, stream: TextIO, enabled: bool = True, interval_s: float = 0.25, *, force_bar: bool = False
+    ) -> None:
         self._stream = stream
         self._enabled = enabled
         self._interval_s = interval_s
         self._last_draw = -float("inf")
         self._last_done = -1
         self._width = 0
+        isatty = getattr(stream, "isatty", None)
+        self._bar = enabled and (force_bar or (callable(isatty) and bool(isatty())))
 
     def update(
         self, done: int, total: int, sim_time_s: float | None, speedup: float | None, *, label: str = "targets"
     ) -> None:
         """Redraw if due."""
-        if not self._enabled:
+        if not self._bar:
             return
         now = time.monotonic()
         if done == self._last_done and now - self._last_draw < self._interval_s:

@@ -89,7 +89,10 @@ def test_progress_bar_renders_and_quiet_is_silent() -> None:
     assert render_progress(11, 22, 300.0, 150.0) == "[############------------] 11/22 targets  t=300.0 s  x150"
     assert render_progress(0, 0, None, None) == "[------------------------] 0/0 targets"
     loud, quiet = io.StringIO(), io.StringIO()
-    ProgressBar(loud).update(1, 3, 1.0, 2.0)
+    ProgressBar(loud, force_bar=True).update(1, 3, 1.0, 2.0)
+    piped = io.StringIO()
+    ProgressBar(piped).update(1, 3, 1.0, 2.0)  # not a terminal: no bar
+    assert piped.getvalue() == ""
     bar = ProgressBar(quiet, enabled=False)
     bar.update(1, 3, 1.0, 2.0)
     bar.message("x")

@@ -29,9 +29,7 @@ def test_small_scenario_completes(tmp_path: Path) -> None:
     argv += ["--timeout-s", "400", "--wall-timeout-s", "100"]
     result = subprocess.run(argv, capture_output=True, text=True, timeout=140, check=False)
     report_path = tmp_path / "report.json"
-    logs = "\n".join(
-        f"--- {p.name}\n{p.read_text(errors='replace')[-3000:]}" for p in sorted(tmp_path.glob("*.log"))
-    )
+    logs = "\n".join(f"--- {p.name}\n{p.read_text(errors='replace')[-3000:]}" for p in sorted(tmp_path.glob("*.log")))
     assert report_path.exists(), f"no report; status {result.returncode}\n{result.stderr}\n{logs}"
     report = json.loads(report_path.read_text())
     assert list(report)[: len(REPORT_KEYS)] == list(REPORT_KEYS)
