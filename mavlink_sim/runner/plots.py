@@ -89,12 +89,14 @@ def _draw_map(fig: Figure, layers: MapLayers, path: PathData, *, t0_s: float, sp
         ax.plot(east, north, color="saddlebrown", linewidth=2.0, label="shore")
     for i, (name, n, e, r) in enumerate(layers.obstacle_circles):
         ax.fill(e + r * np.sin(theta), n + r * np.cos(theta), color="dimgray", label="obstacle" if i == 0 else None)
-        ax.annotate(name, (e, n), fontsize=6, ha="center", va="center", color="white")
+        ax.annotate(name, (e, n - r), textcoords="offset points", xytext=(0, -7), fontsize=6, ha="center",
+                    color="dimgray")  # fmt: skip
     for i, (name, vertices) in enumerate(layers.obstacle_polygons):
         east, north = _closed(vertices)
         label = "obstacle" if i == 0 and not layers.obstacle_circles else None
         ax.fill(east, north, color="dimgray", label=label)
-        ax.annotate(name, (float(np.mean(east[:-1])), float(np.mean(north[:-1]))), fontsize=6, ha="center")
+        ax.annotate(name, (float(np.mean(east[:-1])), float(min(north))), textcoords="offset points",
+                    xytext=(0, -7), fontsize=6, ha="center", color="dimgray")  # fmt: skip
     first_zone = True
     for n, e, r, inclusion in layers.zone_circles:
         style = "-" if inclusion else "--"
