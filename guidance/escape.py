@@ -129,7 +129,9 @@ def update_escape(
     state
         The escape in progress, or None.
     progress
-        Progress towards the point while avoiding (trigger (b)), or None when not avoiding.
+        Progress towards the point since avoidance first began (trigger (b)), or None. It resets
+        only on progress (``NSB_ESC_DIST`` closer) or a new point: set-based tasks chatter on and
+        off at an edge, and the clock must survive that.
     constraints
         The zone constraints at the vessel that may be active (inside their safety region).
     escape_constraint
@@ -166,7 +168,9 @@ def update_escape(
             params=params,
         )
     if not any(name.startswith(("obstacle:", "keep_inside:")) for name in active_names):
-        return EscapeDecision(None, None)
+        # chattering at the edge leaves the zone every other period: keep the clock (the caller
+        # drops it once avoidance has been off for a while)
+        return EscapeDecision(None, progress)
     progress = (
         Progress(distance, time_s) if progress is None else progress.update(distance, time_s, params.escape_progress_m)
     )

@@ -178,7 +178,8 @@ def step(
     wanted = (gains.kp_surge * speed_error + integral) * scale
     left, right, total = allocate(wanted, moment, gains)
     if (total < wanted and speed_error > 0.0) or (total > wanted and speed_error < 0.0):
-        integral = state.surge_integral_n  # saturated in the direction e_U pushes: do not wind up
+        # saturated in the direction e_U pushes: do not wind up (but respect a lowered MAN_I_MAX)
+        integral = min(max(state.surge_integral_n, -limit), limit)
     return ManeuverOutput(
         ActuatorCommand(left, right, rudder),
         HeadingSurgeState(integral),

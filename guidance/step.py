@@ -469,8 +469,11 @@ def _guide(
     )
     escape, escape_progress = memory.escape, memory.escape_progress
     escape_constraint = None
+    if (goal.target.seq if goal.target is not None else None) != seq:
+        escape_progress = None  # a new point: the avoiding-progress clock starts again
+    # (with nothing near, the clock is kept: it survives edge chattering and resets on progress)
     if escape is None and not near:
-        escape_progress = None  # nothing to avoid: no escape, and the avoiding-progress clock stops
+        pass
     elif goal.mode in (GoalMode.TARGET, GoalMode.STATION):
         if escape is not None:
             escape_constraint = zone_tasks[escape.zone_index].constraint(north, east)

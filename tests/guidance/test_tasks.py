@@ -48,9 +48,7 @@ def test_jacobian_matches_finite_differences(north, east):
         near = task.nearest(north, east)
         if abs(near.distance_m) < 1e-3 or (isinstance(task, ExclusionCircleTask) and near.distance_m < -3.9):
             continue
-        grad = np.array(
-            [(task.value(p + [h, 0.0])[0] - sigma) / h, (task.value(p + [0.0, h])[0] - sigma) / h]
-        )
+        grad = np.array([(task.value(p + [h, 0.0])[0] - sigma) / h, (task.value(p + [0.0, h])[0] - sigma) / h])
         # away from the medial axis the gradient of the distance is the Jacobian row
         if np.linalg.norm(grad) < 0.999 or np.linalg.norm(grad) > 1.001:
             continue  # on a ridge of the distance function (equidistant from two edges)

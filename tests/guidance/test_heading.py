@@ -1,0 +1,139 @@
+"""Maneuvering: eqs. 10-12 known answers, allocation limits, anti-windup, course fallback, no NaN."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from guidance.heading import HeadingSurgeState, allocate, course_over_ground, step
+from params import ManeuveringParams
+
+GAINS = ManeuveringParams(
+    kp_diff=1.2,
+    kd_diff=0.6,
+    kp_rudder=1.0,
+    kd_rudder=0.4,
+    kp_surge=20.0,
+    ki_surge=4.0,
+    integrator_limit_n=15.0,
+    course_min_speed_m_s=0.3,
+    rudder_max_rad=math.radians(35.0),
+    thrust_forward_max_n=10.0,
+    thrust_reverse_max_n=5.0,
+    thruster_spacing_m=0.4,
+)
+
+
+def _step(state=HeadingSurgeState(), *, vn=1.0, ve=0.0, psi=0.0, r=0.0, u_d=1.0, chi_d=0.0, dt=0.1, **kw):
+    return step(
+        state,
+        velocity_n_m_s=vn,
+        velocity_e_m_s=ve,
+        heading_rad=psi,
+        yaw_rate_rad_s=r,
+        speed_desired_m_s=u_d,
+        course_desired_rad=chi_d,
+        gains=GAINS,
+        dt_s=dt,
+        **kw,
+    )
+
+
+def test_known_answer_small_course_error():
+    # e = 0.1 rad, r = 0.05: N = 1.2*0.1 - 0.6*0.05 = 0.09 N m -> t_l - t_r = 2*0.09/0.4 = 0.45 N
+    # rudder = 0.1 - 0.4*0.05 = 0.08 rad; e_U = 0.2: I = 4*0.2*0.1 = 0.08; S = (20*0.2 + 0.08) cos(0.05)^4
+    out = _step(vn=0.8, r=0.05, u_d=1.0, chi_d=0.1)
+    total = (4.0 + 0.08) * math.cos(0.05) ** 4
+    assert out.heading_error_rad == pytest.approx(0.1)
+    assert out.command.rudder_rad == pytest.approx(0.08)
+    assert out.command.thrust_left_n - out.command.thrust_right_n == pytest.approx(0.45)
+    assert out.command.thrust_left_n + out.command.thrust_right_n == pytest.approx(total)
+    assert out.state.surge_integral_n == pytest.approx(0.08)
+    assert out.speed_error_m_s == pytest.approx(0.2)
+
+
+def test_turning_to_starboard_puts_more_thrust_on_the_left():
+    out = _step(chi_d=0.5)
+    assert out.command.thrust_left_n > out.command.thrust_right_n
+    assert out.command.rudder_rad > 0.0
+
+
+def test_cos4_scaling_cuts_surge_when_pointing_away():
+    aligned = _step(u_d=1.0, vn=0.5, chi_d=0.0)
+    off = _step(u_d=1.0, vn=0.5, chi_d=1.0)  # D = 6 N leaves S free in [-4, 14]
+    assert aligned.surge_n == pytest.approx(20.0 * 0.5 + 4.0 * 0.5 * 0.1)
+    assert off.surge_n / aligned.surge_n == pytest.approx(math.cos(0.5) ** 4)
+    # pointing backwards the surge demand vanishes; what is left is what the full turn forces
+    # (t_l = T_fwd, t_r = -T_rev -> S = T_fwd - T_rev)
+    back = _step(u_d=1.0, vn=0.5, chi_d=math.pi - 1e-6)
+    assert (back.command.thrust_left_n, back.command.thrust_right_n) == pytest.approx((10.0, -5.0))
+
+
+def test_course_falls_back_to_heading_below_min_speed():
+    assert course_over_ground(0.0, 0.1, 1.0, 0.3) == pytest.approx(1.0)
+    assert course_over_ground(0.0, 1.0, 0.0, 0.3) == pytest.approx(math.pi / 2)
+    slow = _step(vn=0.0, ve=0.1, psi=1.0, chi_d=1.0)
+    assert slow.course_rad == pytest.approx(1.0)
+    assert slow.heading_error_rad == pytest.approx(0.0)
+
+
+def test_anti_windup_freezes_integrator_while_saturated_and_clamps_it():
+    state = HeadingSurgeState()
+    for _ in range(500):  # far too slow for ever: S saturates at 2*T_fwd = 20 N
+        state = _step(state, vn=0.0, psi=0.0, u_d=5.0, dt=0.1).state
+    assert state.surge_integral_n == pytest.approx(0.0)  # P alone saturates: never integrated
+    state = HeadingSurgeState()
+    for _ in range(1000):  # small error (I grows 0.02 N a step), not saturated: integrates up to the clamp
+        state = _step(state, vn=0.95, u_d=1.0, dt=0.1).state
+    assert state.surge_integral_n == pytest.approx(GAINS.integrator_limit_n)
+
+
+def test_hold_heading_turns_in_place_without_surge():
+    out = _step(vn=0.05, psi=0.0, chi_d=1.0, u_d=0.0, hold_heading=True, state=HeadingSurgeState(7.0))
+    assert out.command.thrust_left_n + out.command.thrust_right_n == pytest.approx(0.0)
+    assert out.command.thrust_left_n > 0.0
+    assert out.state.surge_integral_n == 0.0
+
+
+def test_allocation_turning_first_known_answer():
+    # a huge moment demand takes the whole differential range: t_l = T_fwd, t_r = -T_rev
+    left, right, total = allocate(20.0, 100.0, GAINS)
+    assert (left, right) == pytest.approx((10.0, -5.0))
+    assert total == pytest.approx(5.0)
+    left, right, total = allocate(20.0, 0.4, GAINS)  # D = 2 N: S limited to 2*10 - 2 = 18
+    assert (left, right, total) == pytest.approx((10.0, 8.0, 18.0))
+
+
+finite = st.floats(min_value=-1e6, max_value=1e6, allow_nan=False)
+
+
+@settings(derandomize=True, max_examples=300)
+@given(finite, finite)
+def test_allocation_never_exceeds_limits(surge, moment):
+    left, right, _ = allocate(surge, moment, GAINS)
+    for thrust in (left, right):
+        assert -GAINS.thrust_reverse_max_n <= thrust <= GAINS.thrust_forward_max_n
+
+
+@settings(derandomize=True, max_examples=300)
+@given(
+    st.floats(-5.0, 5.0),
+    st.floats(-5.0, 5.0),
+    st.floats(-20.0, 20.0),
+    st.floats(-3.0, 3.0),
+    st.floats(0.0, 3.0),
+    st.floats(-20.0, 20.0),
+    st.floats(0.0, 1.0),
+    st.floats(-50.0, 50.0),
+)
+def test_step_output_within_limits_and_finite(vn, ve, psi, r, u_d, chi_d, dt, integral):
+    out = _step(HeadingSurgeState(integral), vn=vn, ve=ve, psi=psi, r=r, u_d=u_d, chi_d=chi_d, dt=dt)
+    cmd = out.command
+    assert all(math.isfinite(x) for x in (cmd.thrust_left_n, cmd.thrust_right_n, cmd.rudder_rad))
+    assert -5.0 <= cmd.thrust_left_n <= 10.0 and -5.0 <= cmd.thrust_right_n <= 10.0
+    assert abs(cmd.rudder_rad) <= GAINS.rudder_max_rad
+    assert -math.pi <= out.heading_error_rad < math.pi
+    assert abs(out.state.surge_integral_n) <= GAINS.integrator_limit_n

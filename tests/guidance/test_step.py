@@ -1,0 +1,171 @@
+"""control_step: the contract of INTERFACES section A (invalid input, directives, memory helpers)."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from guidance import (
+    NEUTRAL,
+    CircleZone,
+    Directive,
+    EventKind,
+    Mission,
+    Phase,
+    PolygonZone,
+    Target,
+    VesselState,
+    control_step,
+    initial_memory,
+    restore_memory,
+    skip_target,
+    task_bitmask,
+)
+
+from .conftest import guidance_params
+
+PARAMS = guidance_params()
+MISSION = Mission(
+    (Target(1, 30.0, 0.0), Target(2, 0.0, 30.0)),
+    (
+        CircleZone(15.0, 0.0, 5.0, name="rock"),
+        PolygonZone(((-60.0, -60.0), (-60.0, 60.0), (60.0, 60.0), (60.0, -60.0)), True, "shore"),
+    ),
+    -10.0,
+    0.0,
+    mission_id=7,
+)
+
+
+def _state(t=0.0, n=0.0, e=0.0, vn=0.5, ve=0.0, psi=0.0, r=0.0):
+    return VesselState(t, n, e, vn, ve, psi, r)
+
+
+def test_none_and_nan_give_neutral_and_one_invalid_event():
+    out = control_step(None, MISSION, PARAMS, initial_memory())
+    assert out.command == NEUTRAL
+    assert [e.kind for e in out.events] == [EventKind.INVALID_STATE]
+    again = control_step(_state(n=math.nan), MISSION, PARAMS, out.memory)
+    assert again.command == NEUTRAL and again.events == ()  # the same episode: reported once
+    valid = control_step(_state(t=1.0), MISSION, PARAMS, again.memory)
+    assert valid.command != NEUTRAL
+    bad = control_step(_state(t=2.0, r=math.inf), MISSION, PARAMS, valid.memory)
+    assert [e.kind for e in bad.events] == [EventKind.INVALID_STATE]
+    assert bad.memory.maneuver.surge_integral_n == 0.0
+
+
+def test_first_step_selects_nearest_and_moves_towards_it():
+    out = control_step(_state(n=2.0, e=25.0), MISSION, PARAMS, initial_memory())
+    assert out.memory.target_seq == 2
+    assert [e.kind for e in out.events] == [EventKind.TARGET_SELECTED]
+    assert out.internals.phase is Phase.TRANSIT
+    assert out.internals.active_tasks == ("target",)
+    assert out.internals.tasks_mask == 2
+    assert out.internals.speed_desired_m_s == pytest.approx(math.hypot(0.2, 0.5))
+    assert out.internals.distance_to_target_m == pytest.approx(math.hypot(2.0, 5.0))
+    assert out.memory.maneuver.surge_integral_n == 0.0  # dt = 0 on the first call
+
+
+def test_dt_from_consecutive_states():
+    first = control_step(_state(t=10.0), MISSION, PARAMS, initial_memory())
+    second = control_step(_state(t=10.5), MISSION, PARAMS, first.memory)
+    error = second.internals.speed_error_m_s
+    assert second.memory.maneuver.surge_integral_n == pytest.approx(PARAMS.maneuvering.ki_surge * error * 0.5)
+
+
+def test_stop_is_neutral_and_resets_integrators():
+    memory = control_step(_state(t=0.0), MISSION, PARAMS, initial_memory()).memory
+    memory = control_step(_state(t=1.0), MISSION, PARAMS, memory).memory
+    assert memory.maneuver.surge_integral_n != 0.0
+    out = control_step(_state(t=2.0), MISSION, PARAMS, memory, Directive.STOP)
+    assert out.command == NEUTRAL and out.internals.phase is Phase.IDLE
+    assert out.memory.maneuver.surge_integral_n == 0.0
+    assert out.memory.target_seq == memory.target_seq
+
+
+def test_hold_keeps_the_point_where_it_began_and_return_goes_home():
+    memory = control_step(_state(t=0.0, n=5.0, e=5.0), MISSION, PARAMS, initial_memory()).memory
+    hold = control_step(_state(t=1.0, n=5.0, e=5.0), MISSION, PARAMS, memory, Directive.HOLD)
+    assert hold.internals.phase is Phase.HOLDING and "hold" in hold.internals.active_tasks
+    moved = control_step(_state(t=2.0, n=5.0, e=9.0), MISSION, PARAMS, hold.memory, Directive.HOLD)
+    assert moved.internals.course_desired_rad == pytest.approx(-math.pi / 2)  # back west to (5, 5)
+    home = control_step(_state(t=3.0, n=5.0, e=9.0), MISSION, PARAMS, moved.memory, Directive.RETURN)
+    assert home.internals.phase is Phase.RESTORE
+    assert home.internals.distance_to_target_m == pytest.approx(math.hypot(15.0, 9.0))
+    assert home.memory.visited == frozenset()
+
+
+def test_skip_target_and_set_current_and_restore_memory():
+    memory = control_step(_state(), MISSION, PARAMS, initial_memory()).memory
+    assert memory.target_seq == 1
+    skipped = skip_target(memory)
+    out = control_step(_state(t=1.0), MISSION, PARAMS, skipped)
+    assert [(e.kind, e.seq, e.detail) for e in out.events][0] == (EventKind.TARGET_SKIPPED, 1, "operator")
+    assert out.memory.target_seq == 2 and out.memory.skipped == {1}
+    back = control_step(_state(t=2.0), MISSION, PARAMS, skip_target(out.memory, 1))
+    assert back.memory.target_seq == 1 and 1 not in back.memory.skipped
+    restored = restore_memory([1], [])
+    out = control_step(_state(t=3.0), MISSION, PARAMS, restored)
+    assert out.memory.target_seq == 2 and out.memory.visited == {1}
+
+
+def test_new_mission_id_starts_fresh():
+    memory = control_step(_state(), MISSION, PARAMS, restore_memory([1])).memory
+    assert memory.visited == {1}
+    other = Mission(MISSION.targets, MISSION.zones, 0.0, 0.0, mission_id=8)
+    assert control_step(_state(t=1.0), other, PARAMS, memory).memory.visited == frozenset()
+
+
+def test_avoidance_events_with_hysteresis():
+    # inside the rock's safety circle heading for target 1 behind it: avoidance (and escape) on
+    memory = initial_memory()
+    kinds = []
+    for k in range(5):
+        out = control_step(_state(t=k * 0.1, n=10.5, e=0.5), MISSION, PARAMS, memory)
+        memory = out.memory
+        kinds.extend(e.kind for e in out.events)
+    assert EventKind.AVOIDANCE_ON in kinds and kinds.count(EventKind.AVOIDANCE_ON) == 1
+    assert out.internals.tasks_mask & 1
+    # out of the zone: AVOIDANCE_OFF only after the delay
+    out = control_step(_state(t=1.0, n=0.0, e=20.0), MISSION, PARAMS, memory)
+    assert EventKind.AVOIDANCE_OFF not in [e.kind for e in out.events]
+    out = control_step(_state(t=3.0, n=0.0, e=20.0), MISSION, PARAMS, out.memory)
+    assert EventKind.AVOIDANCE_OFF in [e.kind for e in out.events]
+
+
+def test_task_bitmask():
+    assert task_bitmask(["obstacle:a", "keep_inside:shore", "target", "hold", "escape"]) == 31
+    assert task_bitmask([]) == 0
+
+
+@settings(derandomize=True, max_examples=200)
+@given(
+    st.lists(
+        st.tuples(
+            st.floats(allow_nan=True, allow_infinity=True, width=32),
+            st.floats(-80.0, 80.0),
+            st.floats(-80.0, 80.0),
+            st.floats(-3.0, 3.0),
+            st.floats(-3.0, 3.0),
+            st.floats(-10.0, 10.0),
+            st.floats(allow_nan=True, allow_infinity=True, width=32),
+        ),
+        min_size=1,
+        max_size=6,
+    ),
+    st.sampled_from(list(Directive)),
+)
+def test_never_a_nan_command(states, directive):
+    memory = initial_memory()
+    for t, n, e, vn, ve, psi, r in states:
+        out = control_step(VesselState(t, n, e, vn, ve, psi, r), MISSION, PARAMS, memory, directive)
+        memory = out.memory
+        cmd = out.command
+        assert all(math.isfinite(x) for x in (cmd.thrust_left_n, cmd.thrust_right_n, cmd.rudder_rad))
+        assert -PARAMS.maneuvering.thrust_reverse_max_n <= cmd.thrust_left_n <= PARAMS.maneuvering.thrust_forward_max_n
+        assert abs(cmd.rudder_rad) <= PARAMS.maneuvering.rudder_max_rad
+        assert out.internals.speed_desired_m_s <= PARAMS.nsb.max_speed_m_s + 1e-9
+        assert math.isfinite(out.internals.distance_to_target_m)

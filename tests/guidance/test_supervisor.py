@@ -1,0 +1,179 @@
+"""Supervisor: nearest unvisited / mission order, acceptance, unreachable and stalled targets, restore."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from guidance.supervisor import (
+    GoalMode,
+    StationState,
+    SupervisorMemory,
+    accept_radius_m,
+    select_target,
+    station_keep,
+    supervise,
+    unreachable_reason,
+)
+from guidance.tasks import tasks_for_zones
+from guidance.types import CircleZone, EventKind, Mission, Phase, PolygonZone, Target
+
+from .conftest import guidance_params
+
+PARAMS = guidance_params()
+SUP = PARAMS.supervisor
+
+
+def _supervise(memory, mission, north, east, time_s, params=SUP, **kw):
+    return supervise(
+        memory,
+        mission,
+        tasks_for_zones(mission.zones, PARAMS.nsb),
+        north_m=north,
+        east_m=east,
+        velocity_n_m_s=0.0,
+        velocity_e_m_s=0.0,
+        time_s=time_s,
+        dt_s=0.1,
+        params=params,
+        **kw,
+    )
+
+
+def test_select_nearest_and_mission_order():
+    targets = (Target(3, 10.0, 0.0), Target(1, 0.0, 5.0), Target(2, -3.0, 0.0))
+    assert select_target(targets, frozenset(), 0.0, 0.0, 0).seq == 2
+    assert select_target(targets, frozenset({2}), 0.0, 0.0, 0).seq == 1
+    assert select_target(targets, frozenset(), 0.0, 0.0, 1).seq == 1
+    assert select_target(targets, frozenset({1, 2, 3}), 0.0, 0.0, 0) is None
+    tie = (Target(5, 1.0, 0.0), Target(4, -1.0, 0.0))
+    assert select_target(tie, frozenset(), 0.0, 0.0, 0).seq == 4
+
+
+def test_accept_radius_default_and_per_item():
+    assert accept_radius_m(Target(1, 0.0, 0.0, 0.0), SUP) == SUP.reach_radius_m == 1.5
+    assert accept_radius_m(Target(1, 0.0, 0.0, 4.0), SUP) == 4.0
+
+
+points = st.tuples(st.floats(-50.0, 50.0), st.floats(-50.0, 50.0))
+
+
+@settings(derandomize=True, max_examples=60)
+@given(st.lists(points, min_size=1, max_size=8, unique=True), points)
+def test_never_revisits_and_always_picks_nearest_unvisited(positions, start):
+    """Teleport the boat onto each selected target: every pick is the nearest unvisited, none twice."""
+    targets = tuple(Target(i, n, e) for i, (n, e) in enumerate(positions))
+    mission = Mission(targets, (), 0.0, 0.0)
+    memory = SupervisorMemory()
+    here = start
+    reached: list[int] = []
+    for step in range(2 * len(targets) + 2):
+        memory, goal, _, events = _supervise(memory, mission, here[0], here[1], float(step))
+        reached.extend(e.seq for e in events if e.kind is EventKind.TARGET_REACHED)
+        if goal.mode is not GoalMode.TARGET:
+            break
+        done = memory.visited | memory.skipped
+        remaining = [t for t in targets if t.seq not in done or t.seq == goal.target.seq]
+        nearest = min(math.hypot(t.north_m - here[0], t.east_m - here[1]) for t in remaining)
+        assert goal.distance_m == pytest.approx(nearest)
+        assert goal.target.seq not in memory.visited
+        here = (goal.target.north_m, goal.target.east_m)
+    assert len(reached) == len(set(reached))
+    assert set(reached) | memory.skipped == {t.seq for t in targets}
+
+
+def test_target_inside_exclusion_zone_is_skipped_with_reason():
+    mission = Mission(
+        (Target(1, 20.0, 0.0), Target(2, 0.0, 30.0), Target(3, 0.0, 99.0)),
+        (
+            CircleZone(20.0, 0.0, 5.0, name="rock"),
+            PolygonZone(((-60.0, -60.0), (-60.0, 60.0), (60.0, 60.0), (60.0, -60.0)), True, "shore"),
+        ),
+        0.0,
+        0.0,
+    )
+    memory, goal, phase, events = _supervise(SupervisorMemory(), mission, 0.0, 0.0, 0.0)
+    skipped = [e for e in events if e.kind is EventKind.TARGET_SKIPPED]
+    assert [(e.seq, e.detail) for e in skipped] == [(1, "inside exclusion zone rock")]
+    assert goal.target.seq == 2 and phase is Phase.TRANSIT
+    tasks = tasks_for_zones(mission.zones, PARAMS.nsb)
+    assert unreachable_reason(Target(3, 0.0, 99.0), tasks, 1.5) == "outside inclusion zone shore"
+    assert unreachable_reason(Target(4, 0.0, 58.0), tasks, 0.5) == "within the 3 m margin of shore"
+    assert unreachable_reason(Target(4, 0.0, 58.0), tasks, 1.5) is None
+
+
+def test_stalled_target_is_skipped_after_stall_time_and_never_chased_again():
+    mission = Mission((Target(1, 100.0, 0.0), Target(2, -10.0, 0.0)), (), 0.0, 0.0)
+    memory, goal, _, _ = _supervise(SupervisorMemory(), mission, 50.0, 0.0, 0.0)
+    assert goal.target.seq == 1
+    t = 0.0
+    events = ()
+    while t < SUP.stall_time_s + 1.0 and not events:
+        t += 1.0
+        memory, goal, _, events = _supervise(memory, mission, 50.5, 0.0, t)  # not getting closer
+        events = tuple(e for e in events if e.kind is EventKind.TARGET_SKIPPED)
+    assert [e.seq for e in events] == [1]
+    assert t == pytest.approx(SUP.stall_time_s + 1.0)
+    assert "no progress" in events[0].detail
+    assert goal.target.seq == 2
+    assert 1 in memory.skipped
+
+
+def test_progress_resets_the_stall_clock():
+    mission = Mission((Target(1, 1000.0, 0.0),), (), 0.0, 0.0)
+    memory, *_ = _supervise(SupervisorMemory(), mission, 0.0, 0.0, 0.0)
+    for k in range(1, 400):  # 3 m closer every 10 s: never stalled
+        memory, goal, _, events = _supervise(memory, mission, 0.3 * k, 0.0, float(k))
+        assert not any(e.kind is EventKind.TARGET_SKIPPED for e in events)
+
+
+def test_all_done_then_restore_and_hold_reports_once():
+    mission = Mission((Target(1, 0.0, 0.0),), (), 30.0, 0.0)
+    memory, goal, phase, events = _supervise(SupervisorMemory(), mission, 0.5, 0.0, 0.0)
+    kinds = [e.kind for e in events]
+    assert kinds == [EventKind.TARGET_REACHED, EventKind.ALL_TARGETS_DONE]
+    assert goal.mode is GoalMode.STATION and phase is Phase.RESTORE
+    assert goal.min_speed_m_s == SUP.hold_speed_m_s
+    reached = []
+    for k in range(1, 400):
+        memory, goal, phase, events = _supervise(memory, mission, 30.2, 0.0, k * 0.1)
+        reached.extend(e for e in events if e.kind is EventKind.RESTORE_REACHED)
+        assert not any(e.kind is EventKind.ALL_TARGETS_DONE for e in events)
+    assert phase is Phase.HOLDING
+    assert len(reached) == 1
+    assert reached[0].time_s == pytest.approx(0.1 + SUP.hold_time_s, abs=0.11)
+
+
+def test_return_goes_home_without_touching_targets():
+    mission = Mission((Target(1, 50.0, 0.0),), (), -20.0, 5.0)
+    memory, goal, phase, events = _supervise(SupervisorMemory(), mission, 0.0, 0.0, 0.0, go_home=True)
+    assert (goal.north_m, goal.east_m) == (-20.0, 5.0)
+    assert phase is Phase.RESTORE and not events and memory.target_seq is None
+
+
+def test_station_keeping_drifts_bow_into_the_drift_and_drives_back():
+    station = StationState(0.0, 0.0)
+    station, goal = station_keep(
+        station, north_m=0.1, east_m=0.0, velocity_n_m_s=0.0, velocity_e_m_s=0.0, time_s=0.0, dt_s=0.1, params=SUP
+    )
+    assert goal.mode is GoalMode.DRIFT and goal.heading_rad is None
+    for k in range(200):  # drifting east at 0.1 m/s, still inside 0.6 R
+        station, goal = station_keep(
+            station,
+            north_m=0.1,
+            east_m=0.0,
+            velocity_n_m_s=0.0,
+            velocity_e_m_s=0.1,
+            time_s=k * 0.1,
+            dt_s=0.1,
+            params=SUP,
+        )
+    assert goal.mode is GoalMode.DRIFT
+    assert goal.heading_rad == pytest.approx(-math.pi / 2)  # bow west, into a drift towards the east
+    station, goal = station_keep(
+        station, north_m=0.0, east_m=2.0, velocity_n_m_s=0.0, velocity_e_m_s=0.1, time_s=21.0, dt_s=0.1, params=SUP
+    )
+    assert goal.mode is GoalMode.STATION  # beyond 0.6 R: drive back
