@@ -155,6 +155,7 @@ _STREAM_GROUPS: dict[int, tuple[int, ...]] = {
 }
 
 _DEDUP_WINDOW_S = 3.0
+_OUTPUT_CHECK_S = 0.05
 _DEDUPED_COMMANDS = frozenset({400, 176, 300, 193, 20, 224, 179, 178})
 _FORCE_ARM_MAGIC = 21196
 
@@ -245,6 +246,8 @@ class Autopilot:
             _M.MAVLINK_MSG_ID_HOME_POSITION: self._home_position,
             _M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: self._extended_sys_state,
         }
+        self._next_due_s = 0.0
+        self._outputs_check_s = 0.0
         self._estimate: Estimate | None = None
         self._estimate_t = -1.0
         self._heading_rad = world.start_heading_rad
@@ -313,32 +316,43 @@ class Autopilot:
         """Advance the autopilot to ``now_s``: streams that are due, time-outs, contact reports."""
         out = self._pending
         self._pending = []
-        text = self.outputs.update(now_s, self.armed, self.mode)
-        left, right, rudder = self.outputs.actuators()
-        self.boat.set_inputs(left, right, rudder)
-        if text is not None:
-            out.append(codec.statustext(_SEV_WARNING, text))
-        truth = self.boat.truth
-        if truth.contact is not None and truth.contact != self._contact_reported:
-            self._contact_reported = truth.contact
-            out.append(codec.statustext(_SEV_CRITICAL, f"Contact: {truth.contact}"))
+        if now_s >= self._outputs_check_s:  # command time-outs, at 20 Hz
+            self._outputs_check_s = now_s + _OUTPUT_CHECK_S
+            self.apply_outputs(now_s)
+            if self._pending:
+                out.extend(self._pending)
+                self._pending = []
+        contact = self.boat.contact
+        if contact is not None and contact != self._contact_reported:
+            self._contact_reported = contact
+            out.append(codec.statustext(_SEV_CRITICAL, f"Contact: {contact}"))
         if self.missions.current_dirty:
             self.missions.current_dirty = False
             out.append(self._mission_current(now_s))
         out.extend(self.missions.tick(now_s if wall_s is None else wall_s))
         self._drain_texts(out)
-        builders = self._builders
-        for msg_id, stream in self._streams.items():
-            if stream.interval_s <= 0.0 or now_s < stream.next_s:
-                continue
-            out.append(builders[msg_id](now_s))
-            nxt = stream.next_s + stream.interval_s
-            stream.next_s = nxt if nxt > now_s else now_s + stream.interval_s
+        if now_s >= self._next_due_s:
+            builders = self._builders
+            next_due = math.inf
+            for msg_id, stream in self._streams.items():
+                interval = stream.interval_s
+                if interval <= 0.0:
+                    continue
+                if now_s >= stream.next_s:
+                    out.append(builders[msg_id](now_s))
+                    nxt = stream.next_s + interval
+                    stream.next_s = nxt if nxt > now_s else now_s + interval
+                if stream.next_s < next_due:
+                    next_due = stream.next_s
+            self._next_due_s = next_due
         return out
 
     def next_due_s(self) -> float:
         """Simulated time at which the next stream is due."""
-        return min((s.next_s for s in self._streams.values() if s.interval_s > 0.0), default=math.inf)
+        return self._next_due_s
+
+    def _reschedule(self) -> None:
+        self._next_due_s = min((s.next_s for s in self._streams.values() if s.interval_s > 0.0), default=math.inf)
 
     def apply_outputs(self, now_s: float) -> None:
         """Recompute the outputs and push them into the boat (after an actuator message)."""
@@ -603,6 +617,7 @@ class Autopilot:
         else:
             stream.interval_s = self._cap_interval(int(msg_id_value), interval_us * 1e-6)
         stream.next_s = 0.0
+        self._reschedule()
         return _ACCEPTED
 
     def _cap_interval(self, msg_id: int, interval_s: float) -> float:
@@ -620,6 +635,7 @@ class Autopilot:
                 stream = self._streams[msg_id]
                 stream.interval_s = self._cap_interval(msg_id, 1.0 / rate) if start and rate > 0 else 0.0
                 stream.next_s = 0.0
+        self._reschedule()
 
     def _request_message(self, msg_id_value: float, now_s: float) -> tuple[int, list[Message]]:
         msg_id = int(msg_id_value) if math.isfinite(msg_id_value) else -1
@@ -712,7 +728,7 @@ class Autopilot:
             base |= mavlink.MAV_MODE_FLAG_GUIDED_ENABLED
         elif self.mode in (Mode.MANUAL, Mode.ACRO, Mode.STEERING):
             base |= mavlink.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED
-        if self.boat.truth.contact is not None:
+        if self.boat.contact is not None:
             status = mavlink.MAV_STATE_CRITICAL
         else:
             status = mavlink.MAV_STATE_ACTIVE if self.armed else mavlink.MAV_STATE_STANDBY

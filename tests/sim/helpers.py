@@ -64,11 +64,11 @@ class Bench:
         self.out += got
         return got
 
-    def command(self, command: int, *params: float, system_id: int = 255, component_id: int = 190, confirmation: int = 0):
+    def command(
+        self, command: int, *params: float, system_id: int = 255, component_id: int = 190, confirmation: int = 0
+    ):
         p = list(params) + [0.0] * (7 - len(params))
-        return self.send(
-            mavlink.MAVLink_command_long_message(1, 1, command, confirmation, *p), system_id, component_id
-        )
+        return self.send(mavlink.MAVLink_command_long_message(1, 1, command, confirmation, *p), system_id, component_id)
 
 
 def of_type(messages: Iterable, name: str) -> list:

@@ -38,10 +38,23 @@ def test_identity_px4():
 def test_default_stream_rates_over_ten_seconds():
     bench = Bench()
     got = bench.advance(10.0)
-    counts = {name: len(of_type(got, name)) for name in ("HEARTBEAT", "GPS_RAW_INT", "GLOBAL_POSITION_INT",
-                                                           "LOCAL_POSITION_NED", "ATTITUDE", "SYS_STATUS", "VFR_HUD",
-                                                           "BATTERY_STATUS", "EXTENDED_SYS_STATE", "SERVO_OUTPUT_RAW",
-                                                           "MISSION_CURRENT", "HOME_POSITION")}
+    counts = {
+        name: len(of_type(got, name))
+        for name in (
+            "HEARTBEAT",
+            "GPS_RAW_INT",
+            "GLOBAL_POSITION_INT",
+            "LOCAL_POSITION_NED",
+            "ATTITUDE",
+            "SYS_STATUS",
+            "VFR_HUD",
+            "BATTERY_STATUS",
+            "EXTENDED_SYS_STATE",
+            "SERVO_OUTPUT_RAW",
+            "MISSION_CURRENT",
+            "HOME_POSITION",
+        )
+    }
     assert counts["HEARTBEAT"] == 10
     assert counts["GPS_RAW_INT"] == 10  # the world's 1 Hz receiver
     assert counts["GLOBAL_POSITION_INT"] == counts["LOCAL_POSITION_NED"] == 100
@@ -67,7 +80,9 @@ def test_request_message_and_intervals():
     assert ack_result(got, M.MAV_CMD_REQUEST_MESSAGE) == M.MAV_RESULT_ACCEPTED
     (version,) = of_type(got, "AUTOPILOT_VERSION")
     assert version.capabilities == 188428
-    assert ack_result(bench.command(M.MAV_CMD_REQUEST_MESSAGE, 397), M.MAV_CMD_REQUEST_MESSAGE) == M.MAV_RESULT_UNSUPPORTED
+    assert (
+        ack_result(bench.command(M.MAV_CMD_REQUEST_MESSAGE, 397), M.MAV_CMD_REQUEST_MESSAGE) == M.MAV_RESULT_UNSUPPORTED
+    )
     got = bench.command(M.MAV_CMD_REQUEST_MESSAGE, M.MAVLINK_MSG_ID_HOME_POSITION)
     assert of_type(got, "HOME_POSITION")
     got = bench.command(M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES, 1)
@@ -224,8 +239,13 @@ def test_px4_do_set_actuator():
     assert (left, rudder, right) == pytest.approx((0.5, 0.25, -1.0), abs=0.003)
     got = bench.command(M.MAV_CMD_DO_SET_ACTUATOR, math.nan, math.nan, 0.0, math.nan, math.nan, math.nan, 0)
     assert bench.ap.outputs.actuators()[0] == pytest.approx(0.5, abs=0.003)  # NaN = leave
-    assert ack_result(bench.command(M.MAV_CMD_DO_SET_ACTUATOR, 0, 0, 0, 0, 0, 0, 1), M.MAV_CMD_DO_SET_ACTUATOR) == M.MAV_RESULT_DENIED
-    assert ack_result(bench.command(M.MAV_CMD_DO_SET_SERVO, 1, 1900), M.MAV_CMD_DO_SET_SERVO) == M.MAV_RESULT_UNSUPPORTED
+    assert (
+        ack_result(bench.command(M.MAV_CMD_DO_SET_ACTUATOR, 0, 0, 0, 0, 0, 0, 1), M.MAV_CMD_DO_SET_ACTUATOR)
+        == M.MAV_RESULT_DENIED
+    )
+    assert (
+        ack_result(bench.command(M.MAV_CMD_DO_SET_SERVO, 1, 1900), M.MAV_CMD_DO_SET_SERVO) == M.MAV_RESULT_UNSUPPORTED
+    )
     # PX4 params travel byte-wise
     got = bench.send(M.MAVLink_param_request_read_message(1, 1, b"PWM_MAIN_FUNC1", -1))
     (value,) = of_type(got, "PARAM_VALUE")

@@ -18,7 +18,20 @@ from tests.sim.helpers import PLAN, WORLD
 
 pytestmark = [pytest.mark.integration]
 
-_FIELDS = ("seq", "frame", "command", "autocontinue", "param1", "param2", "param3", "param4", "x", "y", "z", "mission_type")
+_FIELDS = (
+    "seq",
+    "frame",
+    "command",
+    "autocontinue",
+    "param1",
+    "param2",
+    "param3",
+    "param4",
+    "x",
+    "y",
+    "z",
+    "mission_type",
+)
 
 
 def _free_udp_port() -> int:
@@ -68,8 +81,11 @@ async def test_mavsdk_sees_autopilot_position_mission_fence_rally_params(nsb_sim
         down_mission = await mission.download_mission()
         down_fence = await mission.download_geofence()
         down_rally = await mission.download_rallypoints()
-        for sent, got in ((imported.mission_items, down_mission), (imported.geofence_items, down_fence),
-                          (imported.rally_items, down_rally)):
+        for sent, got in (
+            (imported.mission_items, down_mission),
+            (imported.geofence_items, down_fence),
+            (imported.rally_items, down_rally),
+        ):
             assert len(sent) == len(got)
             assert all(_same(a, b) for a, b in zip(sent, got, strict=True))
 

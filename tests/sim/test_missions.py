@@ -22,16 +22,41 @@ def home() -> MissionItem:
 
 
 def wp(seq: int, lat: float = 34.0727, lon: float = -118.2606, mission_type: int = 0, **kw) -> MissionItem:
-    fields = dict(frame=3, command=16, current=0, autocontinue=1, param1=0.0, param2=1.5, param3=0.0,
-                  param4=math.nan, x=round(lat * 1e7), y=round(lon * 1e7), z=0.0)
+    fields = dict(
+        frame=3,
+        command=16,
+        current=0,
+        autocontinue=1,
+        param1=0.0,
+        param2=1.5,
+        param3=0.0,
+        param4=math.nan,
+        x=round(lat * 1e7),
+        y=round(lon * 1e7),
+        z=0.0,
+    )
     fields.update(kw)
     return MissionItem(seq=seq, mission_type=mission_type, **fields)
 
 
 def item_msg(item: MissionItem):
-    return M.MAVLink_mission_item_int_message(1, 1, item.seq, item.frame, item.command, item.current,
-                                              item.autocontinue, item.param1, item.param2, item.param3,
-                                              item.param4, item.x, item.y, item.z, item.mission_type)
+    return M.MAVLink_mission_item_int_message(
+        1,
+        1,
+        item.seq,
+        item.frame,
+        item.command,
+        item.current,
+        item.autocontinue,
+        item.param1,
+        item.param2,
+        item.param3,
+        item.param4,
+        item.x,
+        item.y,
+        item.z,
+        item.mission_type,
+    )
 
 
 class Link:
@@ -184,7 +209,9 @@ def test_invalid_item_ends_upload_with_code_and_old_plan_stays(bad, result):
 def test_fence_polygon_validation_and_rally():
     srv = server()
     link = Link(srv)
-    vertex = lambda seq, n=4, cmd=5001: wp(seq, mission_type=FENCE, frame=0, command=cmd, param1=float(n), param2=0.0, param4=0.0)  # noqa: E731
+    vertex = lambda seq, n=4, cmd=5001: wp(
+        seq, mission_type=FENCE, frame=0, command=cmd, param1=float(n), param2=0.0, param4=0.0
+    )  # noqa: E731
     circle = wp(4, mission_type=FENCE, frame=0, command=5004, param1=14.0, param2=0.0, param4=0.0)
     good = [vertex(0), vertex(1), vertex(2), vertex(3), circle]
     assert acks(upload(link, good, FENCE)) == [M.MAV_MISSION_ACCEPTED]
@@ -196,7 +223,9 @@ def test_fence_polygon_validation_and_rally():
     assert len(srv.items(FENCE)) == 5
     rally = [wp(0, mission_type=RALLY, command=5100, param2=0.0)]
     assert acks(upload(link, rally, RALLY)) == [M.MAV_MISSION_ACCEPTED]
-    assert acks(upload(link, [wp(0, mission_type=RALLY, command=5100, z=40000.0)], RALLY)) == [M.MAV_MISSION_INVALID_PARAM7]
+    assert acks(upload(link, [wp(0, mission_type=RALLY, command=5100, z=40000.0)], RALLY)) == [
+        M.MAV_MISSION_INVALID_PARAM7
+    ]
 
 
 def test_second_peer_is_denied_while_an_upload_runs_and_count_limits():

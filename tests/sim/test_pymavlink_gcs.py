@@ -137,7 +137,9 @@ def test_lossy_upload_garbage_and_bad_crc_over_udp(nsb_sim):
     items = []
     for seq in range(3):
         items.append(
-            M.MAVLink_mission_item_int_message(1, 1, seq, 3, 16, 0, 1, 0, 1.5, 0, 0, 340727000 + seq * 100, -1182606000, 0, 0)
+            M.MAVLink_mission_item_int_message(
+                1, 1, seq, 3, 16, 0, 1, 0, 1.5, 0, 0, 340727000 + seq * 100, -1182606000, 0, 0
+            )
         )
     conn.mav.mission_count_send(1, 1, 3, 0)
     dropped = False
