@@ -16,6 +16,7 @@ them in the log, so events and series share one clock whether the log comes from
 from __future__ import annotations
 
 import math
+import struct
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -48,6 +49,11 @@ _WANTED = frozenset(
 )
 _STAMP = 8
 _V2, _V1 = 0xFD, 0xFE
+# The two high-rate messages are unpacked directly (no CRC check: ~20x faster than MAVLink.decode);
+# MAVLink 2 drops trailing zero bytes of a payload, so it is padded back to the full length first.
+_NVF = struct.Struct("<If10s")
+_GPI = struct.Struct("<IiiiihhhH")
+_FAST = {mavlink.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT: _NVF, mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: _GPI}
 
 
 class TlogError(ValueError):
@@ -220,6 +226,35 @@ def _frames(data: bytes) -> tuple[list[bytes], int]:
     return wanted, seen
 
 
+def _fast(b: _Builder, frame: bytes, autopilot_sysid: int) -> bool:
+    """Unpack NAMED_VALUE_FLOAT / GLOBAL_POSITION_INT of a MAVLink 2 frame directly; False if not one."""
+    if frame[0] != _V2:
+        return False
+    msgid = frame[7] | (frame[8] << 8) | (frame[9] << 16)
+    layout = _FAST.get(msgid)
+    if layout is None:
+        return False
+    length = frame[1]
+    payload = frame[10 : 10 + length].ljust(layout.size, b"\0")[: layout.size]
+    if msgid == mavlink.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT:
+        time_ms, value, raw_name = _NVF.unpack(payload)
+        name = raw_name.split(b"\0", 1)[0].decode("ascii", "replace")
+        b.named_t.setdefault(name, []).append(time_ms / 1000.0)
+        b.named_v.setdefault(name, []).append(float(value))
+        if frame[5] == autopilot_sysid:
+            b.now_s = time_ms / 1000.0
+        return True
+    if frame[6] != 1:  # GLOBAL_POSITION_INT of another component: not the autopilot's estimate
+        return True
+    time_ms, lat, lon, _alt, _rel, vx, vy, _vz, hdg = _GPI.unpack(payload)
+    if frame[5] == autopilot_sysid:
+        b.now_s = time_ms / 1000.0
+    b.position.append(
+        (time_ms / 1000.0, lat / 1e7, lon / 1e7, math.nan if hdg == 65535 else hdg / 100.0, vx / 100.0, vy / 100.0)
+    )
+    return True
+
+
 def read_tlog(path: str | Path, autopilot_sysid: int = 1) -> FlightLog:
     """Read a ``.tlog``.
 
@@ -240,6 +275,9 @@ def read_tlog(path: str | Path, autopilot_sysid: int = 1) -> FlightLog:
     codec = mavlink.MAVLink(None)
     codec.robust_parsing = True
     for frame in frames:
+        if _fast(b, frame, autopilot_sysid):
+            b.frames += 1
+            continue
         try:
             msg = codec.decode(bytearray(frame))
         except mavlink.MAVError:
