@@ -342,8 +342,7 @@ class Autopilot:
                     out.append(builders[msg_id](now_s))
                     nxt = stream.next_s + interval
                     stream.next_s = nxt if nxt > now_s else now_s + interval
-                if stream.next_s < next_due:
-                    next_due = stream.next_s
+                next_due = min(next_due, stream.next_s)
             self._next_due_s = next_due
         return out
 

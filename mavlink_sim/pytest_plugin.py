@@ -106,7 +106,7 @@ class _suppress_os_error:  # noqa: N801 - used like contextlib.suppress
         return exc[0] is not None and issubclass(exc[0], OSError)  # type: ignore[arg-type]
 
 
-def start_simulator(
+def start_simulator(  # noqa: PLR0912 - one branch per option
     *,
     world: str | os.PathLike[str] | None = None,
     plan: str | os.PathLike[str] | None = None,

@@ -44,7 +44,7 @@ def bench_in_process(seconds: float) -> tuple[float, float]:
     return frames / wall, frames * frame_s / wall
 
 
-def bench_lockstep(seconds: float, profile: str) -> tuple[float, float]:
+def bench_lockstep(seconds: float, profile: str) -> tuple[float, float]:  # noqa: PLR0912 - one loop, three profiles
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
         sock.bind(("127.0.0.1", 0))
         port = sock.getsockname()[1]

@@ -5,6 +5,7 @@ from __future__ import annotations
 import importlib.resources
 from collections.abc import Iterable
 from pathlib import Path
+from typing import Any
 
 from mavlink_sim.autopilot import Autopilot
 from mavlink_sim.boat import Boat
@@ -42,15 +43,15 @@ class Bench:
         self._steps = 0
         self._packer = Packer(1, 1)
         self._parser = Parser()
-        self.out: list = self._wire(self.ap.tick(0.0))
+        self.out: list[Any] = self._wire(self.ap.tick(0.0))
 
-    def _wire(self, messages) -> list:
+    def _wire(self, messages) -> list[Any]:
         """Frame and parse back, so tests see exactly what goes on the wire."""
         data = b"".join(self._packer.pack(m) for m in messages)
         return self._parser.feed(data) if data else []
 
-    def advance(self, dt: float, step: float = 0.01) -> list:
-        got: list = []
+    def advance(self, dt: float, step: float = 0.01) -> list[Any]:
+        got: list[Any] = []
         for _ in range(round(dt / step)):
             self._steps += 1
             self.t = round(self._steps * step, 9)
@@ -59,7 +60,7 @@ class Bench:
         self.out += got
         return got
 
-    def send(self, message, system_id: int = 255, component_id: int = 190) -> list:
+    def send(self, message, system_id: int = 255, component_id: int = 190) -> list[Any]:
         got = self._wire(self.ap.receive(from_peer(message, system_id, component_id), self.t))
         self.out += got
         return got
@@ -71,14 +72,14 @@ class Bench:
         return self.send(mavlink.MAVLink_command_long_message(1, 1, command, confirmation, *p), system_id, component_id)
 
 
-def of_type(messages: Iterable, name: str) -> list:
+def of_type(messages: Iterable[Any], name: str) -> list[Any]:
     return [m for m in messages if m.get_type() == name]
 
 
-def ack_result(messages: Iterable, command: int) -> int:
+def ack_result(messages: Iterable[Any], command: int) -> int:
     (ack,) = [m for m in messages if m.get_type() == "COMMAND_ACK" and m.command == command]
     return int(ack.result)
 
 
-def texts(messages: Iterable) -> list[str]:
+def texts(messages: Iterable[Any]) -> list[str]:
     return [m.text for m in messages if m.get_type() == "STATUSTEXT"]

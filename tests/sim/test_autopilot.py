@@ -8,7 +8,8 @@ import struct
 import pytest
 
 from mavlink_sim.codec import Parser, mavlink
-from tests.sim.helpers import Bench, ack_result, from_peer, of_type, texts
+from mavlink_sim.plan import read_plan
+from tests.sim.helpers import PLAN, Bench, ack_result, from_peer, of_type, texts
 
 M = mavlink
 
@@ -20,7 +21,8 @@ def test_identity_ardupilot_boat():
     assert hb.base_mode & M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
     assert not hb.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED
     assert hb.system_status == M.MAV_STATE_STANDBY
-    assert hb.get_srcSystem() == 1 and hb.get_srcComponent() == 1
+    assert hb.get_srcSystem() == 1
+    assert hb.get_srcComponent() == 1
 
 
 def test_identity_px4():
@@ -111,7 +113,8 @@ def test_prearm_failure_and_force_arm():
     got = bench.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1)
     assert ack_result(got, M.MAV_CMD_COMPONENT_ARM_DISARM) == M.MAV_RESULT_FAILED
     (text,) = [m for m in got if m.get_type() == "STATUSTEXT"]
-    assert text.text.startswith("PreArm: ") and text.severity == M.MAV_SEVERITY_CRITICAL
+    assert text.text.startswith("PreArm: ")
+    assert text.severity == M.MAV_SEVERITY_CRITICAL
     got = bench.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1, 21196)
     assert ack_result(got, M.MAV_CMD_COMPONENT_ARM_DISARM) == M.MAV_RESULT_ACCEPTED
     assert bench.ap.armed
@@ -124,9 +127,6 @@ def test_modes_mission_start_pause_and_retry_dedup():
     assert ack_result(bench.command(M.MAV_CMD_MISSION_START, 0, 0), M.MAV_CMD_MISSION_START) == M.MAV_RESULT_FAILED
     assert ack_result(bench.command(M.MAV_CMD_DO_SET_MODE, 1, 99), M.MAV_CMD_DO_SET_MODE) == M.MAV_RESULT_DENIED
     assert ack_result(bench.command(M.MAV_CMD_DO_SET_MODE, 1, 4), M.MAV_CMD_DO_SET_MODE) == M.MAV_RESULT_ACCEPTED
-    from mavlink_sim.plan import read_plan
-    from tests.sim.helpers import PLAN
-
     bench.ap.missions.replace(0, read_plan(PLAN).mission)
     assert ack_result(bench.command(M.MAV_CMD_MISSION_START, 1, 3), M.MAV_CMD_MISSION_START) == M.MAV_RESULT_DENIED
     got = bench.command(M.MAV_CMD_MISSION_START, 0, 0)
@@ -147,7 +147,8 @@ def test_modes_mission_start_pause_and_retry_dedup():
     # a retried arm (confirmation 1, same params) is acknowledged, not executed twice
     first = bench.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1)
     again = bench.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1, confirmation=1)
-    assert texts(first) == ["Arming motors"] and texts(again) == []
+    assert texts(first) == ["Arming motors"]
+    assert texts(again) == []
     assert ack_result(again, M.MAV_CMD_COMPONENT_ARM_DISARM) == M.MAV_RESULT_ACCEPTED
 
 
@@ -192,7 +193,9 @@ def test_rc_override_rules_and_timeouts():
     bench.send(M.MAVLink_rc_channels_override_message(1, 1, *chans))
     assert bench.ap.outputs.pwm_us[:3] == [1700, 1500, 1300]
     left, right, rudder = bench.ap.outputs.actuators()
-    assert left == pytest.approx(0.5) and right == pytest.approx(-0.5) and rudder == 0.0
+    assert left == pytest.approx(0.5)
+    assert right == pytest.approx(-0.5)
+    assert rudder == 0.0
     # 65535 neither changes nor refreshes: the override expires after RC_OVERRIDE_TIME
     bench.advance(0.3)
     bench.send(M.MAVLink_rc_channels_override_message(1, 1, *([65535] * 18)))
@@ -211,7 +214,8 @@ def test_command_timeout_goes_neutral_with_statustext():
     bench.command(M.MAV_CMD_DO_SET_SERVO, 1, 1900)
     bench.command(M.MAV_CMD_DO_SET_SERVO, 3, 1900)
     got = bench.advance(0.9)
-    assert bench.ap.outputs.pwm_us[0] == 1900 and not texts(got)
+    assert bench.ap.outputs.pwm_us[0] == 1900
+    assert not texts(got)
     got = bench.advance(0.3)
     assert bench.ap.outputs.pwm_us[:3] == [1500, 1500, 1500]
     assert any("outputs neutral" in t for t in texts(got))
@@ -263,7 +267,8 @@ def test_param_list_and_read_cast_encoding():
     assert by_name["RC_OVERRIDE_TIME"].param_value == 3.0
     assert "SIM_CMD_TMO" in by_name
     got = bench.send(M.MAVLink_param_request_read_message(1, 1, b"NO_SUCH_PARAM", -1))
-    assert not of_type(got, "PARAM_VALUE") and texts(got)
+    assert not of_type(got, "PARAM_VALUE")
+    assert texts(got)
 
 
 def test_ftp_param_download_refused_with_file_not_found():
@@ -287,7 +292,8 @@ def test_contact_reported_once_as_critical():
     bench.boat._truth = None
     got = bench.advance(0.5)
     contact = [m for m in got if m.get_type() == "STATUSTEXT" and m.text.startswith("Contact: ")]
-    assert len(contact) == 1 and contact[0].text == "Contact: fountain"
+    assert len(contact) == 1
+    assert contact[0].text == "Contact: fountain"
     assert contact[0].severity == M.MAV_SEVERITY_CRITICAL
 
 
@@ -308,7 +314,8 @@ def test_garbage_and_bad_crc_never_crash_the_parser():
     # a stream (TCP, serial) recovers once enough bytes arrived
     got = parser.feed(noise + bytes(bad) + bytes(frame) + b"\xfd" + bytes(frame))
     got += parser.feed(bytes(frame) * 30)
-    assert len(got) >= 10 and {m.get_type() for m in got} == {"HEARTBEAT"}
+    assert len(got) >= 10
+    assert {m.get_type() for m in got} == {"HEARTBEAT"}
     assert parser.bad_frames >= 1
     # a UDP datagram never spans into the next one
     udp = Parser()

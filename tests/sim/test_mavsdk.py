@@ -14,6 +14,7 @@ from mavsdk.asyncio.plugins.param import ParamAsync
 from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
 
 from mavlink_sim.geodesy import LocalFrame
+from mavlink_sim.world import load_world
 from tests.sim.helpers import PLAN, WORLD
 
 pytestmark = [pytest.mark.integration]
@@ -60,7 +61,8 @@ async def test_mavsdk_sees_autopilot_position_mission_fence_rally_params(nsb_sim
         track = tmp_path / "track.csv"
         sim = nsb_sim_factory(listen=(f"udpout:127.0.0.1:{port}",), track=track)
         system = await mavsdk.first_autopilot(timeout_s=15.0)
-        assert system is not None and await system.has_autopilot()
+        assert system is not None
+        assert await system.has_autopilot()
 
         telemetry = TelemetryAsync(system)
         position = None
@@ -69,12 +71,14 @@ async def test_mavsdk_sees_autopilot_position_mission_fence_rally_params(nsb_sim
             if math.isfinite(position.latitude_deg) and position.latitude_deg != 0.0:
                 break
             await asyncio.sleep(0.05)
-        assert position is not None and math.isfinite(position.latitude_deg)
+        assert position is not None
+        assert math.isfinite(position.latitude_deg)
 
         mission = MissionRawAsync(system)
         imported = await mission.import_qgroundcontrol_mission(str(PLAN))
         assert len(imported.mission_items) == 23  # ArduPilot: home prepended
-        assert len(imported.rally_items) == 1 and imported.geofence_items
+        assert len(imported.rally_items) == 1
+        assert imported.geofence_items
         await mission.upload_mission(imported.mission_items)
         await mission.upload_geofence(imported.geofence_items)
         await mission.upload_rally_points(imported.rally_items)
@@ -100,12 +104,9 @@ async def test_mavsdk_sees_autopilot_position_mission_fence_rally_params(nsb_sim
     finally:
         mavsdk.destroy()
     sim.stop()
-    from mavlink_sim.world import load_world
-
     world = load_world(str(WORLD))
     frame = LocalFrame(world.origin_lat_deg, world.origin_lon_deg)
     north, east = frame.to_local(position.latitude_deg, position.longitude_deg)
-    with open(track, newline="") as f:
-        rows = list(csv.DictReader(f))
+    rows = list(csv.DictReader(track.read_text().splitlines()))
     truth_north, truth_east = float(rows[-1]["north_m"]), float(rows[-1]["east_m"])
     assert math.hypot(north - truth_north, east - truth_east) < 3.0  # the fused estimate's bounded error

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+from typing import Any
 
 import pytest
 
@@ -21,22 +22,22 @@ def home() -> MissionItem:
     return MissionItem(0, 0, 16, 0, 1, 0, 0, 0, 0, 340727000, -1182606000, 0.0, 0)
 
 
-def wp(seq: int, lat: float = 34.0727, lon: float = -118.2606, mission_type: int = 0, **kw) -> MissionItem:
-    fields = dict(
-        frame=3,
-        command=16,
-        current=0,
-        autocontinue=1,
-        param1=0.0,
-        param2=1.5,
-        param3=0.0,
-        param4=math.nan,
-        x=round(lat * 1e7),
-        y=round(lon * 1e7),
-        z=0.0,
-    )
+def wp(seq: int, lat: float = 34.0727, lon: float = -118.2606, mission_type: int = 0, **kw: float) -> MissionItem:
+    fields: dict[str, float] = {
+        "frame": 3,
+        "command": 16,
+        "current": 0,
+        "autocontinue": 1,
+        "param1": 0.0,
+        "param2": 1.5,
+        "param3": 0.0,
+        "param4": math.nan,
+        "x": round(lat * 1e7),
+        "y": round(lon * 1e7),
+        "z": 0.0,
+    }
     fields.update(kw)
-    return MissionItem(seq=seq, mission_type=mission_type, **fields)
+    return MissionItem(seq=seq, mission_type=mission_type, **fields)  # type: ignore[arg-type]
 
 
 def item_msg(item: MissionItem):
@@ -81,7 +82,7 @@ def server(**kw) -> MissionServer:
     return MissionServer(MissionConfig(**kw), home)
 
 
-def upload(link: Link, items, mission_type: int = 0) -> list:
+def upload(link: Link, items, mission_type: int = 0) -> list[Any]:
     replies = link.send(M.MAVLink_mission_count_message(1, 1, len(items), mission_type))
     out = list(replies)
     while requested(replies):
@@ -99,7 +100,8 @@ def test_upload_download_roundtrip_and_plan_id():
     assert acks(out) == [M.MAV_MISSION_ACCEPTED]
     assert all(m.target_system == 255 and m.target_component == 190 for m in out)
     assert [i.seq for i in srv.items(MISSION)] == [0, 1, 2]
-    assert srv.total == 2 and srv.plan_id(MISSION) != 0
+    assert srv.total == 2
+    assert srv.plan_id(MISSION) != 0
     (count,) = link.send(M.MAVLink_mission_request_list_message(1, 1, 0))
     assert count.count == 3
     for seq in (2, 0, 1, 1):  # any order, any number of times
@@ -118,13 +120,16 @@ def test_empty_ardupilot_mission_downloads_home_and_clear():
     (count,) = link.send(M.MAVLink_mission_request_list_message(1, 1, 0))
     assert count.count == 1
     (item,) = link.send(M.MAVLink_mission_request_int_message(1, 1, 0, 0))
-    assert item.command == 16 and item.x == home().x
+    assert item.command == 16
+    assert item.x == home().x
     (count,) = link.send(M.MAVLink_mission_request_list_message(1, 1, FENCE))
-    assert count.count == 0 and count.mission_type == FENCE
+    assert count.count == 0
+    assert count.mission_type == FENCE
     upload(link, [home(), wp(1)])
     assert srv.has_mission
     (ack,) = link.send(M.MAVLink_mission_clear_all_message(1, 1, 0))
-    assert ack.type == M.MAV_MISSION_ACCEPTED and not srv.has_mission
+    assert ack.type == M.MAV_MISSION_ACCEPTED
+    assert not srv.has_mission
 
 
 def test_dropped_item_is_re_requested_and_upload_completes():
@@ -150,7 +155,8 @@ def test_duplicate_item_and_duplicate_request_answered_idempotently():
     link.send(item_msg(items[0]))
     # the ground station answered a duplicated request twice: the duplicate re-requests the expected seq
     replies = link.send(item_msg(items[0]))
-    assert requested(replies) == [1] and not acks(replies)
+    assert requested(replies) == [1]
+    assert not acks(replies)
     link.send(item_msg(items[1]))
     assert acks(link.send(item_msg(items[2]))) == [M.MAV_MISSION_ACCEPTED]
     assert len(srv.items(MISSION)) == 3
@@ -180,7 +186,8 @@ def test_upload_times_out_after_retries_and_keeps_old_plan():
     assert requested(replies) == [0] * 5
     assert acks(replies) == [M.MAV_MISSION_OPERATION_CANCELLED]
     assert srv.items(MISSION) == before
-    assert srv.texts and "timed out" in srv.texts[-1][1]
+    assert srv.texts
+    assert "timed out" in srv.texts[-1][1]
 
 
 @pytest.mark.parametrize(
@@ -203,19 +210,22 @@ def test_invalid_item_ends_upload_with_code_and_old_plan_stays(bad, result):
     out = upload(link, [home(), bad, wp(2)])
     assert acks(out) == [result]
     assert srv.items(MISSION) == before
-    assert srv.texts and "rejected" in srv.texts[-1][1]
+    assert srv.texts
+    assert "rejected" in srv.texts[-1][1]
 
 
 def test_fence_polygon_validation_and_rally():
     srv = server()
     link = Link(srv)
-    vertex = lambda seq, n=4, cmd=5001: wp(
-        seq, mission_type=FENCE, frame=0, command=cmd, param1=float(n), param2=0.0, param4=0.0
-    )  # noqa: E731
+
+    def vertex(seq, n=4, cmd=5001):
+        return wp(seq, mission_type=FENCE, frame=0, command=cmd, param1=float(n), param2=0.0, param4=0.0)
+
     circle = wp(4, mission_type=FENCE, frame=0, command=5004, param1=14.0, param2=0.0, param4=0.0)
     good = [vertex(0), vertex(1), vertex(2), vertex(3), circle]
     assert acks(upload(link, good, FENCE)) == [M.MAV_MISSION_ACCEPTED]
-    assert len(srv.items(FENCE)) == 5 and srv.items(MISSION) == ()
+    assert len(srv.items(FENCE)) == 5
+    assert srv.items(MISSION) == ()
     assert acks(upload(link, [vertex(0), vertex(1), vertex(2)], FENCE)) == [M.MAV_MISSION_INVALID_PARAM1]
     assert acks(upload(link, [vertex(0, n=2), vertex(1, n=2)], FENCE)) == [M.MAV_MISSION_INVALID_PARAM1]
     assert acks(upload(link, [vertex(0), vertex(1, cmd=5002)], FENCE)) == [M.MAV_MISSION_INVALID_PARAM1]
@@ -245,7 +255,8 @@ def test_progress_set_current_and_reached():
     assert srv.start()
     assert srv.mission_state(in_auto=True) == M.MISSION_STATE_ACTIVE
     assert srv.mission_state(in_auto=False) == M.MISSION_STATE_PAUSED
-    assert srv.set_current(3) and srv.current_seq == 3
+    assert srv.set_current(3)
+    assert srv.current_seq == 3
     assert not srv.set_current(4)
     srv.reached(3)
     srv.reached(1)
@@ -258,10 +269,12 @@ def test_progress_set_current_and_reached():
 
 def test_read_echo_park_plan():
     plan = read_plan(PLAN)
-    assert len(plan.mission) == 23 and plan.mission[0].frame == 5  # home + 22 targets
+    assert len(plan.mission) == 23
+    assert plan.mission[0].frame == 5
     assert [i.seq for i in plan.mission] == list(range(23))
     assert {i.command for i in plan.fence} <= {5001, 5002, 5003, 5004}
-    assert len(plan.rally) == 1 and plan.rally[0].command == 5100
+    assert len(plan.rally) == 1
+    assert plan.rally[0].command == 5100
     srv = server()
     srv.replace(MISSION, plan.mission)
     srv.replace(FENCE, plan.fence)

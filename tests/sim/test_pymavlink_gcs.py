@@ -10,14 +10,14 @@ import time
 import pytest
 
 os.environ["MAVLINK20"] = "1"
-from pymavlink import mavutil  # noqa: E402
+from pymavlink import mavutil
 
-from tests.sim.helpers import PLAN  # noqa: E402
+M = mavutil.mavlink
 
 pytestmark = [pytest.mark.integration]
 
 
-_OPEN: list = []
+_OPEN: list[mavutil.mavfile] = []
 
 
 @pytest.fixture(autouse=True)
@@ -61,7 +61,6 @@ def test_arm_mode_servo_override_and_neutral_on_silence(nsb_sim_factory, tmp_pat
     track = tmp_path / "track.csv"
     sim = nsb_sim_factory(speedup=4, track=track, params={"SERVO2_FUNCTION": 26})
     conn = connect(sim)
-    M = mavutil.mavlink
     assert command(conn, M.MAV_CMD_DO_SET_MODE, 1, 4) == M.MAV_RESULT_ACCEPTED
     wait(conn, "HEARTBEAT", lambda m: m.custom_mode == 4 and m.get_srcComponent() == 1)
     assert command(conn, M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == M.MAV_RESULT_ACCEPTED
@@ -97,7 +96,6 @@ def test_arm_mode_servo_override_and_neutral_on_silence(nsb_sim_factory, tmp_pat
 @pytest.mark.timeout(60)
 def test_rc_override_from_companion_sysid_is_ignored_and_params_over_mavlink(nsb_sim):
     conn = connect(nsb_sim, system_id=1, component_id=191)
-    M = mavutil.mavlink
     assert command(conn, M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == M.MAV_RESULT_ACCEPTED
     for _ in range(3):
         conn.mav.rc_channels_override_send(1, 1, 1800, 65535, 1800, 65535, 65535, 65535, 65535, 65535)
@@ -121,7 +119,6 @@ def test_rc_override_from_companion_sysid_is_ignored_and_params_over_mavlink(nsb
 @pytest.mark.timeout(60)
 def test_lossy_upload_garbage_and_bad_crc_over_udp(nsb_sim):
     conn = connect(nsb_sim)
-    M = mavutil.mavlink
     # garbage, a bad-CRC frame and an unknown message id first: the simulator keeps answering
     raw = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     try:
@@ -158,7 +155,8 @@ def test_lossy_upload_garbage_and_bad_crc_over_udp(nsb_sim):
             conn.mav.send(items[msg.seq])  # duplicate
     else:
         raise AssertionError("upload never finished")
-    assert msg.type == M.MAV_MISSION_ACCEPTED and dropped
+    assert msg.type == M.MAV_MISSION_ACCEPTED
+    assert dropped
     # the final ACK "was lost": re-sending the last item gets it again
     conn.mav.send(items[2])
     assert wait(conn, "MISSION_ACK").type == M.MAV_MISSION_ACCEPTED
@@ -193,7 +191,8 @@ def test_routing_between_peers_on_udp_and_tcp(nsb_sim_factory):
         # and an addressed message from the GCS to 191 reaches the companion
         gcs.mav.command_long_send(1, 191, 512, 0, 148, 0, 0, 0, 0, 0, 0)
         msg = wait(companion, "COMMAND_LONG", timeout=5)
-        assert msg.target_component == 191 and msg.get_srcSystem() == 255
+        assert msg.target_component == 191
+        assert msg.get_srcSystem() == 255
     finally:
         companion.close()
         gcs.close()
