@@ -471,10 +471,9 @@ def _guide(
     escape_constraint = None
     if (goal.target.seq if goal.target is not None else None) != seq:
         escape_progress = None  # a new point: the avoiding-progress clock starts again
-    # (with nothing near, the clock is kept: it survives edge chattering and resets on progress)
-    if escape is None and not near:
-        pass
-    elif goal.mode in (GoalMode.TARGET, GoalMode.STATION):
+    # with nothing near and no escape there is nothing to decide; the progress clock is kept (it
+    # survives edge chattering and resets on progress)
+    if (escape is not None or near) and goal.mode in (GoalMode.TARGET, GoalMode.STATION):
         if escape is not None:
             escape_constraint = zone_tasks[escape.zone_index].constraint(north, east)
         decision = update_escape(
@@ -497,7 +496,7 @@ def _guide(
             events.append(Event(EventKind.ESCAPE_ON, time_s, seq, decision.reason))
         if decision.turned_off:
             events.append(Event(EventKind.ESCAPE_OFF, time_s, seq, decision.reason))
-    elif escape is not None:
+    elif escape is not None and goal.mode not in (GoalMode.TARGET, GoalMode.STATION):
         events.append(Event(EventKind.ESCAPE_OFF, time_s, seq, "station keeping"))
         escape, escape_progress = None, None
     if escape is not None and escape_constraint is not None:

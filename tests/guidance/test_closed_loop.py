@@ -64,7 +64,9 @@ def test_target_dead_behind_a_round_obstacle():
     )
     _assert_done(result, 1)
     on = result.kinds(EventKind.ESCAPE_ON)
-    assert on and on[0].seq == 1 and "behind rock" in on[0].detail
+    assert on
+    assert on[0].seq == 1
+    assert "behind rock" in on[0].detail
     assert result.kinds(EventKind.ESCAPE_OFF)
     assert any(p.escape for p in result.track)
 
@@ -76,7 +78,8 @@ def test_target_that_cannot_be_gained_on_is_skipped_after_the_stall_time():
     limits = KinematicLimits(drift_n_m_s=-1.2)
     result = run_closed_loop(mission, params, KinematicBoat(0.0, 0.0, 0.0, 0.0), limits=limits, max_time_s=200.0)
     skipped = result.kinds(EventKind.TARGET_SKIPPED)
-    assert [e.seq for e in skipped] == [1] and "no progress for 60 s" in skipped[0].detail
+    assert [e.seq for e in skipped] == [1]
+    assert "no progress for 60 s" in skipped[0].detail
     assert 60.0 < skipped[0].time_s < 120.0  # 60 s after the last 2 m of progress
     assert result.memory.visited == {2}
 
@@ -93,7 +96,8 @@ def test_target_walled_in_by_zones_is_skipped_after_the_stall_time():
     start = KinematicBoat(0.0, 0.0, 0.0, 0.0)
     result = run_closed_loop(mission, params, start, max_time_s=900.0)
     skipped = result.kinds(EventKind.TARGET_SKIPPED)
-    assert [e.seq for e in skipped] == [1] and "no progress" in skipped[0].detail
+    assert [e.seq for e in skipped] == [1]
+    assert "no progress" in skipped[0].detail
     assert result.memory.visited == {2}
     assert result.restore_reached
 

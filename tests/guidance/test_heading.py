@@ -27,7 +27,10 @@ GAINS = ManeuveringParams(
 )
 
 
-def _step(state=HeadingSurgeState(), *, vn=1.0, ve=0.0, psi=0.0, r=0.0, u_d=1.0, chi_d=0.0, dt=0.1, **kw):
+ZERO = HeadingSurgeState()
+
+
+def _step(state=ZERO, *, vn=1.0, ve=0.0, psi=0.0, r=0.0, u_d=1.0, chi_d=0.0, dt=0.1, **kw):
     return step(
         state,
         velocity_n_m_s=vn,
@@ -129,11 +132,12 @@ def test_allocation_never_exceeds_limits(surge, moment):
     st.floats(0.0, 1.0),
     st.floats(-50.0, 50.0),
 )
-def test_step_output_within_limits_and_finite(vn, ve, psi, r, u_d, chi_d, dt, integral):
+def test_step_output_within_limits_and_finite(vn, ve, psi, r, u_d, chi_d, dt, integral):  # noqa: PLR0917 - Hypothesis
     out = _step(HeadingSurgeState(integral), vn=vn, ve=ve, psi=psi, r=r, u_d=u_d, chi_d=chi_d, dt=dt)
     cmd = out.command
     assert all(math.isfinite(x) for x in (cmd.thrust_left_n, cmd.thrust_right_n, cmd.rudder_rad))
-    assert -5.0 <= cmd.thrust_left_n <= 10.0 and -5.0 <= cmd.thrust_right_n <= 10.0
+    assert -5.0 <= cmd.thrust_left_n <= 10.0
+    assert -5.0 <= cmd.thrust_right_n <= 10.0
     assert abs(cmd.rudder_rad) <= GAINS.rudder_max_rad
     assert -math.pi <= out.heading_error_rad < math.pi
     assert abs(out.state.surge_integral_n) <= GAINS.integrator_limit_n

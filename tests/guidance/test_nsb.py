@@ -12,7 +12,13 @@ from hypothesis import strategies as st
 
 from guidance.geometry import GuidanceDimensionError
 from guidance.nsb import compose, compose_planar, damped_pinv, null_space_projector, saturate
-from guidance.tasks import ExclusionCircleTask, ExclusionPolygonTask, KeepInsidePolygonTask, MoveToTargetTask
+from guidance.tasks import (
+    ExclusionCircleTask,
+    ExclusionPolygonTask,
+    KeepInsidePolygonTask,
+    MoveToTargetTask,
+    ZoneTask,
+)
 
 # a Jacobian of squared norm below 1e-12 counts as zero (damped_pinv returns zeros), so tiny entries are left out
 entries = st.floats(min_value=-10.0, max_value=10.0, allow_nan=False).filter(lambda x: x == 0.0 or abs(x) > 1e-3)
@@ -119,7 +125,7 @@ def test_obstacle_normal_component_is_the_obstacles_own(north, east, goal_n, goa
 @settings(derandomize=True, max_examples=300)
 @given(coords, coords, coords, coords, st.floats(min_value=0.05, max_value=3.0))
 def test_planar_fast_path_equals_general_compose(north, east, goal_n, goal_e, vmax):
-    zones = [
+    zones: list[ZoneTask] = [
         ExclusionCircleTask(0.0, 0.0, 10.0, 1.0, "rock", 0),
         ExclusionCircleTask(8.0, 8.0, 6.0, 1.0, "islet", 1),
         ExclusionPolygonTask(((5.0, -20.0), (5.0, -5.0), (20.0, -5.0), (20.0, -20.0)), 1.0, "dock", 2),

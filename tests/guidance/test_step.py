@@ -40,7 +40,7 @@ MISSION = Mission(
 )
 
 
-def _state(t=0.0, n=0.0, e=0.0, vn=0.5, ve=0.0, psi=0.0, r=0.0):
+def _state(t=0.0, n=0.0, e=0.0, *, vn=0.5, ve=0.0, psi=0.0, r=0.0):
     return VesselState(t, n, e, vn, ve, psi, r)
 
 
@@ -49,7 +49,8 @@ def test_none_and_nan_give_neutral_and_one_invalid_event():
     assert out.command == NEUTRAL
     assert [e.kind for e in out.events] == [EventKind.INVALID_STATE]
     again = control_step(_state(n=math.nan), MISSION, PARAMS, out.memory)
-    assert again.command == NEUTRAL and again.events == ()  # the same episode: reported once
+    assert again.command == NEUTRAL
+    assert again.events == ()  # the same episode: reported once
     valid = control_step(_state(t=1.0), MISSION, PARAMS, again.memory)
     assert valid.command != NEUTRAL
     bad = control_step(_state(t=2.0, r=math.inf), MISSION, PARAMS, valid.memory)
@@ -81,7 +82,8 @@ def test_stop_is_neutral_and_resets_integrators():
     memory = control_step(_state(t=1.0), MISSION, PARAMS, memory).memory
     assert memory.maneuver.surge_integral_n != 0.0
     out = control_step(_state(t=2.0), MISSION, PARAMS, memory, Directive.STOP)
-    assert out.command == NEUTRAL and out.internals.phase is Phase.IDLE
+    assert out.command == NEUTRAL
+    assert out.internals.phase is Phase.IDLE
     assert out.memory.maneuver.surge_integral_n == 0.0
     assert out.memory.target_seq == memory.target_seq
 
@@ -89,7 +91,8 @@ def test_stop_is_neutral_and_resets_integrators():
 def test_hold_keeps_the_point_where_it_began_and_return_goes_home():
     memory = control_step(_state(t=0.0, n=5.0, e=5.0), MISSION, PARAMS, initial_memory()).memory
     hold = control_step(_state(t=1.0, n=5.0, e=5.0), MISSION, PARAMS, memory, Directive.HOLD)
-    assert hold.internals.phase is Phase.HOLDING and "hold" in hold.internals.active_tasks
+    assert hold.internals.phase is Phase.HOLDING
+    assert "hold" in hold.internals.active_tasks
     moved = control_step(_state(t=2.0, n=5.0, e=9.0), MISSION, PARAMS, hold.memory, Directive.HOLD)
     assert moved.internals.course_desired_rad == pytest.approx(-math.pi / 2)  # back west to (5, 5)
     home = control_step(_state(t=3.0, n=5.0, e=9.0), MISSION, PARAMS, moved.memory, Directive.RETURN)
@@ -103,13 +106,16 @@ def test_skip_target_and_set_current_and_restore_memory():
     assert memory.target_seq == 1
     skipped = skip_target(memory)
     out = control_step(_state(t=1.0), MISSION, PARAMS, skipped)
-    assert [(e.kind, e.seq, e.detail) for e in out.events][0] == (EventKind.TARGET_SKIPPED, 1, "operator")
-    assert out.memory.target_seq == 2 and out.memory.skipped == {1}
+    assert next((e.kind, e.seq, e.detail) for e in out.events) == (EventKind.TARGET_SKIPPED, 1, "operator")
+    assert out.memory.target_seq == 2
+    assert out.memory.skipped == {1}
     back = control_step(_state(t=2.0), MISSION, PARAMS, skip_target(out.memory, 1))
-    assert back.memory.target_seq == 1 and 1 not in back.memory.skipped
+    assert back.memory.target_seq == 1
+    assert 1 not in back.memory.skipped
     restored = restore_memory([1], [])
     out = control_step(_state(t=3.0), MISSION, PARAMS, restored)
-    assert out.memory.target_seq == 2 and out.memory.visited == {1}
+    assert out.memory.target_seq == 2
+    assert out.memory.visited == {1}
 
 
 def test_new_mission_id_starts_fresh():
@@ -122,12 +128,13 @@ def test_new_mission_id_starts_fresh():
 def test_avoidance_events_with_hysteresis():
     # inside the rock's safety circle heading for target 1 behind it: avoidance (and escape) on
     memory = initial_memory()
-    kinds = []
+    kinds: list[EventKind] = []
     for k in range(5):
         out = control_step(_state(t=k * 0.1, n=10.5, e=0.5), MISSION, PARAMS, memory)
         memory = out.memory
         kinds.extend(e.kind for e in out.events)
-    assert EventKind.AVOIDANCE_ON in kinds and kinds.count(EventKind.AVOIDANCE_ON) == 1
+    assert EventKind.AVOIDANCE_ON in kinds
+    assert kinds.count(EventKind.AVOIDANCE_ON) == 1
     assert out.internals.tasks_mask & 1
     # out of the zone: AVOIDANCE_OFF only after the delay
     out = control_step(_state(t=1.0, n=0.0, e=20.0), MISSION, PARAMS, memory)

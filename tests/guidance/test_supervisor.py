@@ -19,7 +19,7 @@ from guidance.supervisor import (
     unreachable_reason,
 )
 from guidance.tasks import tasks_for_zones
-from guidance.types import CircleZone, EventKind, Mission, Phase, PolygonZone, Target
+from guidance.types import CircleZone, Event, EventKind, Mission, Phase, PolygonZone, Target
 
 from .conftest import guidance_params
 
@@ -27,7 +27,7 @@ PARAMS = guidance_params()
 SUP = PARAMS.supervisor
 
 
-def _supervise(memory, mission, north, east, time_s, params=SUP, **kw):
+def _supervise(memory, mission, north, east, time_s, *, params=SUP, **kw):
     return supervise(
         memory,
         mission,
@@ -43,14 +43,18 @@ def _supervise(memory, mission, north, east, time_s, params=SUP, **kw):
     )
 
 
+def _seq(target: Target | None) -> int | None:
+    return None if target is None else target.seq
+
+
 def test_select_nearest_and_mission_order():
     targets = (Target(3, 10.0, 0.0), Target(1, 0.0, 5.0), Target(2, -3.0, 0.0))
-    assert select_target(targets, frozenset(), 0.0, 0.0, 0).seq == 2
-    assert select_target(targets, frozenset({2}), 0.0, 0.0, 0).seq == 1
-    assert select_target(targets, frozenset(), 0.0, 0.0, 1).seq == 1
+    assert _seq(select_target(targets, frozenset(), 0.0, 0.0, 0)) == 2
+    assert _seq(select_target(targets, frozenset({2}), 0.0, 0.0, 0)) == 1
+    assert _seq(select_target(targets, frozenset(), 0.0, 0.0, 1)) == 1
     assert select_target(targets, frozenset({1, 2, 3}), 0.0, 0.0, 0) is None
     tie = (Target(5, 1.0, 0.0), Target(4, -1.0, 0.0))
-    assert select_target(tie, frozenset(), 0.0, 0.0, 0).seq == 4
+    assert _seq(select_target(tie, frozenset(), 0.0, 0.0, 0)) == 4
 
 
 def test_accept_radius_default_and_per_item():
@@ -95,10 +99,11 @@ def test_target_inside_exclusion_zone_is_skipped_with_reason():
         0.0,
         0.0,
     )
-    memory, goal, phase, events = _supervise(SupervisorMemory(), mission, 0.0, 0.0, 0.0)
+    _, goal, phase, events = _supervise(SupervisorMemory(), mission, 0.0, 0.0, 0.0)
     skipped = [e for e in events if e.kind is EventKind.TARGET_SKIPPED]
     assert [(e.seq, e.detail) for e in skipped] == [(1, "inside exclusion zone rock")]
-    assert goal.target.seq == 2 and phase is Phase.TRANSIT
+    assert goal.target.seq == 2
+    assert phase is Phase.TRANSIT
     tasks = tasks_for_zones(mission.zones, PARAMS.nsb)
     assert unreachable_reason(Target(3, 0.0, 99.0), tasks, 1.5) == "outside inclusion zone shore"
     assert unreachable_reason(Target(4, 0.0, 58.0), tasks, 0.5) == "within the 3 m margin of shore"
@@ -110,7 +115,7 @@ def test_stalled_target_is_skipped_after_stall_time_and_never_chased_again():
     memory, goal, _, _ = _supervise(SupervisorMemory(), mission, 50.0, 0.0, 0.0)
     assert goal.target.seq == 1
     t = 0.0
-    events = ()
+    events: tuple[Event, ...] = ()
     while t < SUP.stall_time_s + 1.0 and not events:
         t += 1.0
         memory, goal, _, events = _supervise(memory, mission, 50.5, 0.0, t)  # not getting closer
@@ -126,7 +131,7 @@ def test_progress_resets_the_stall_clock():
     mission = Mission((Target(1, 1000.0, 0.0),), (), 0.0, 0.0)
     memory, *_ = _supervise(SupervisorMemory(), mission, 0.0, 0.0, 0.0)
     for k in range(1, 400):  # 3 m closer every 10 s: never stalled
-        memory, goal, _, events = _supervise(memory, mission, 0.3 * k, 0.0, float(k))
+        memory, _, _, events = _supervise(memory, mission, 0.3 * k, 0.0, float(k))
         assert not any(e.kind is EventKind.TARGET_SKIPPED for e in events)
 
 
@@ -135,9 +140,10 @@ def test_all_done_then_restore_and_hold_reports_once():
     memory, goal, phase, events = _supervise(SupervisorMemory(), mission, 0.5, 0.0, 0.0)
     kinds = [e.kind for e in events]
     assert kinds == [EventKind.TARGET_REACHED, EventKind.ALL_TARGETS_DONE]
-    assert goal.mode is GoalMode.STATION and phase is Phase.RESTORE
+    assert goal.mode is GoalMode.STATION
+    assert phase is Phase.RESTORE
     assert goal.min_speed_m_s == SUP.hold_speed_m_s
-    reached = []
+    reached: list[Event] = []
     for k in range(1, 400):
         memory, goal, phase, events = _supervise(memory, mission, 30.2, 0.0, k * 0.1)
         reached.extend(e for e in events if e.kind is EventKind.RESTORE_REACHED)
@@ -151,7 +157,9 @@ def test_return_goes_home_without_touching_targets():
     mission = Mission((Target(1, 50.0, 0.0),), (), -20.0, 5.0)
     memory, goal, phase, events = _supervise(SupervisorMemory(), mission, 0.0, 0.0, 0.0, go_home=True)
     assert (goal.north_m, goal.east_m) == (-20.0, 5.0)
-    assert phase is Phase.RESTORE and not events and memory.target_seq is None
+    assert phase is Phase.RESTORE
+    assert not events
+    assert memory.target_seq is None
 
 
 def test_station_keeping_drifts_bow_into_the_drift_and_drives_back():
@@ -159,7 +167,8 @@ def test_station_keeping_drifts_bow_into_the_drift_and_drives_back():
     station, goal = station_keep(
         station, north_m=0.1, east_m=0.0, velocity_n_m_s=0.0, velocity_e_m_s=0.0, time_s=0.0, dt_s=0.1, params=SUP
     )
-    assert goal.mode is GoalMode.DRIFT and goal.heading_rad is None
+    assert goal.mode is GoalMode.DRIFT
+    assert goal.heading_rad is None
     for k in range(200):  # drifting east at 0.1 m/s, still inside 0.6 R
         station, goal = station_keep(
             station,

@@ -16,6 +16,7 @@ from guidance.tasks import (
     KeepInsidePolygonTask,
     MoveToTargetTask,
     Task,
+    ZoneTask,
     tasks_for_zones,
 )
 from guidance.types import CircleZone, PolygonZone
@@ -23,7 +24,7 @@ from params import NsbParams
 
 SQUARE = ((0.0, 0.0), (0.0, 10.0), (10.0, 10.0), (10.0, 0.0))
 U_SHAPE = ((10.0, 0.0), (10.0, 10.0), (0.0, 10.0), (0.0, 6.0), (8.0, 6.0), (8.0, 4.0), (0.0, 4.0), (0.0, 0.0))
-TASKS = [
+TASKS: list[ZoneTask] = [
     ExclusionCircleTask(1.0, 2.0, 4.0, 1.0, "rock"),
     ExclusionPolygonTask(SQUARE, 1.0, "dock"),
     ExclusionPolygonTask(U_SHAPE, 1.0, "pier"),
@@ -46,12 +47,15 @@ def test_jacobian_matches_finite_differences(north, east):
         p = np.array([north, east])
         sigma = task.value(p)[0]
         near = task.nearest(north, east)
-        if abs(near.distance_m) < 1e-3 or (isinstance(task, ExclusionCircleTask) and near.distance_m < -3.9):
-            continue
-        grad = np.array([(task.value(p + [h, 0.0])[0] - sigma) / h, (task.value(p + [0.0, h])[0] - sigma) / h])
-        # away from the medial axis the gradient of the distance is the Jacobian row
-        if np.linalg.norm(grad) < 0.999 or np.linalg.norm(grad) > 1.001:
-            continue  # on a ridge of the distance function (equidistant from two edges)
+        if abs(near.distance_m) < 1e-2:
+            continue  # on the boundary the distance has a kink
+        if isinstance(task, ExclusionCircleTask | KeepInsideCircleTask) and near.distance_m < 0.1 - task.radius_m:
+            continue  # at the centre the radial direction is undefined
+        dn, de = np.array([h, 0.0]), np.array([0.0, h])
+        grad = np.array([(task.value(p + dn)[0] - sigma) / h, (task.value(p + de)[0] - sigma) / h])
+        back = np.array([(sigma - task.value(p - dn)[0]) / h, (sigma - task.value(p - de)[0]) / h])
+        if not np.allclose(grad, back, atol=1e-3):
+            continue  # on a ridge of the distance function (equidistant from two edges): no gradient
         np.testing.assert_allclose(task.jacobian(p)[0], grad, atol=1e-4)
         # CLIK velocity: J^+ lambda (sigma_d - sigma) with J^+ = J^T for a unit row
         np.testing.assert_allclose(task.velocity(p), task.jacobian(p)[0] * task.error(p)[0], atol=1e-12)
@@ -75,7 +79,8 @@ def test_keep_inside_known_answer():
     c = task.constraint(1.0, 5.0)  # 1 m from the west edge (north 0): 2 m into the margin
     assert (c.jac_n, c.jac_e, c.error_m) == pytest.approx((1.0, 0.0, 2.0))
     assert c.kind is ConstraintKind.KEEP_INSIDE
-    assert c.is_active(-0.5, 0.0) and not c.is_active(0.5, 0.0)
+    assert c.is_active(-0.5, 0.0)
+    assert not c.is_active(0.5, 0.0)
     assert task.constraint_if_inside(5.0, 5.0) is None  # 5 m inside every edge
     outside = task.constraint(-2.0, 5.0)
     assert outside.error_m == pytest.approx(5.0)
