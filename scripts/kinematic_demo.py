@@ -13,8 +13,10 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from collections.abc import Sequence
 from importlib.resources import files
 from pathlib import Path
+from typing import Any
 
 import matplotlib as mpl
 
@@ -22,10 +24,12 @@ mpl.use("Agg")
 import matplotlib.pyplot as plt
 from matplotlib.patches import Circle, Polygon
 
-from guidance import CircleZone, EventKind, GuidanceParams, PolygonZone
+from guidance import CircleZone, EventKind, GuidanceParams, Mission, PolygonZone
 from guidance.kinematic import (
     KinematicBoat,
     KinematicLimits,
+    RunResult,
+    TrueObstacles,
     mission_from_layout,
     obstacles_from_layout,
     run_closed_loop,
@@ -34,9 +38,9 @@ from params import ParamValues
 from params.definitions import PARAMS
 
 
-def _en(points):
+def _en(points: Sequence[Sequence[float]]) -> list[tuple[float, float]]:
     """(north, east) pairs -> (east, north) for plotting with east to the right."""
-    return [(e, n) for n, e in points]
+    return [(float(p[1]), float(p[0])) for p in points]
 
 
 def main() -> int:
@@ -82,7 +86,15 @@ def main() -> int:
     return 0 if ok else 1
 
 
-def _plot(figure, layout, mission, walls, result, *, drift):
+def _plot(
+    figure: Path,
+    layout: dict[str, Any],
+    mission: Mission,
+    walls: TrueObstacles,
+    result: RunResult,
+    *,
+    drift: tuple[float, float],
+) -> None:
     start = layout["start"]
     reached, total = len(result.memory.visited), len(mission.targets)
     fig, ax = plt.subplots(figsize=(7, 12))
