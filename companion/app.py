@@ -198,17 +198,18 @@ class Companion:
         self.router.learn(source, frame.src_system, frame.src_component)
         own = self.encoder.system_id
         for_us = frame.target_system == own and frame.target_component == COMPONENT_ID
+        message = frame.message
+        # Act first, then forward: the actuator commands a position report causes leave before the
+        # report is copied to the ground stations (latency), and forwarded frames keep their order.
+        if message is not None:
+            if source == _FC:
+                self._from_fc(frame, message, for_us)
+            else:
+                self._from_gcs(frame, message, for_us)
         if not for_us:
             for name in self.router.destinations(source, frame.target_system, frame.target_component):
                 if name != _LOCAL:
                     self.links[name].send(frame.raw)
-        message = frame.message
-        if message is None:
-            return
-        if source == _FC:
-            self._from_fc(frame, message, for_us)
-        else:
-            self._from_gcs(frame, message, for_us)
 
     def _from_fc(self, frame: codec.Frame, message: codec.Message, for_us: bool) -> None:  # noqa: PLR0912
         match message:
@@ -436,8 +437,8 @@ class Companion:
             return
         self.last_internals_s = state.time_s
         values = internals_values(out.internals)
-        for name, value in values:
-            self.broadcast(self.encoder.named_value_float(state.time_s, name, value))
+        for name, value in values:  # to the ground stations (and the tlog), not to the FC
+            self.send_gcs(self.encoder.named_value_float(state.time_s, name, value))
         for bridge in self.bridges:
             bridge.publish_internals(
                 dict(values) | {"phase": out.internals.phase.value, "target_seq": out.internals.target_seq}

@@ -22,6 +22,7 @@ import asyncio
 import contextlib
 import logging
 import os
+import socket
 import termios
 from collections import deque
 from dataclasses import dataclass
@@ -37,6 +38,7 @@ _log = logging.getLogger(__name__)
 _KINDS = ("udpin", "udpout", "tcp", "tcpin", "serial")
 _MAX_UDP_PEERS = 8
 _RECONNECT_S = 1.0
+_UDP_BUFFER_BYTES = 1 << 20
 
 
 @dataclass(frozen=True, slots=True)
@@ -186,6 +188,11 @@ class UdpLink(Link):
             transport, _ = await loop.create_datagram_endpoint(lambda: _UdpProtocol(self), local_addr=address)
         else:
             transport, _ = await loop.create_datagram_endpoint(lambda: _UdpProtocol(self), remote_addr=address)
+        sock = transport.get_extra_info("socket")
+        if sock is not None:
+            # Bursts (a sped-up simulator, a parameter list) must not overflow the kernel's default buffer.
+            with contextlib.suppress(OSError):
+                sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, _UDP_BUFFER_BYTES)
         self._transport = transport
 
     async def _close(self) -> None:

@@ -39,7 +39,7 @@ def plan_items(path: Path) -> dict[int, list[Any]]:
     mission = [_int({"params": [0, 0, 0, 0, home[0], home[1], home[2]], "frame": 0, "command": 16}, 0, 0)]
     for it in plan["mission"]["items"]:
         mission.append(_int(it, len(mission), 0))
-    fence = []
+    fence: list[Any] = []
     for poly in plan["geoFence"]["polygons"]:
         command = 5001 if poly.get("inclusion", True) else 5002
         for lat, lon in poly["polygon"]:
