@@ -15,7 +15,7 @@ from pathlib import Path
 
 from mavlink_sim.runner.campaign import run_campaign
 from mavlink_sim.runner.progress import ProgressBar
-from mavlink_sim.runner.run import RunConfig, run_scenario
+from mavlink_sim.runner.run import LOCK_TIMEOUT_S, RunConfig, run_scenario
 from mavlink_sim.runner.scenario import Scenario, ScenarioError, default_plan, default_world, load_scenario
 
 __all__ = ["build_parser", "main"]
@@ -53,6 +53,12 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--wall-timeout-s", type=float, metavar="S", help="wall-clock limit, s (default derived)")
     parser.add_argument("--seed", type=int, help="simulator seed (default: the world's)")
+    parser.add_argument(
+        "--lock-timeout-s",
+        type=float,
+        metavar="S",
+        help="lockstep: the simulator's SIM_LOCK_TMO (its default 0.02; campaigns use 0.25 for repeatable runs)",
+    )
     parser.add_argument("--quiet", action="store_true", help="no progress bar, no report summary")
     parser.add_argument(
         "--campaign", type=int, metavar="N", help="fly N seeds (seed, seed+1, ...) in parallel processes instead"
@@ -93,6 +99,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         return _fail(f"--speedup: {args.speedup} is not a positive number")
     if not (math.isfinite(args.timeout_s) and args.timeout_s > 0):
         return _fail(f"--timeout-s: {args.timeout_s} is not a positive number")
+    if args.lock_timeout_s is not None and not 0.001 <= args.lock_timeout_s <= 5.0:
+        return _fail(f"--lock-timeout-s: {args.lock_timeout_s} outside [0.001, 5] (SIM_LOCK_TMO range)")
     if args.campaign is not None and args.campaign < 1:
         return _fail(f"--campaign: {args.campaign} < 1")
     try:
@@ -111,6 +119,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             timeout_s=args.timeout_s,
             speedup=args.speedup,
             quiet=args.quiet,
+            lock_timeout_s=args.lock_timeout_s if args.lock_timeout_s is not None else LOCK_TIMEOUT_S,
         )
     return _fly_one(args, world_path, plan_path, scenario)
 
@@ -132,6 +141,7 @@ def _fly_one(args: argparse.Namespace, world_path: Path, plan_path: Path, scenar
         wall_timeout_s=args.wall_timeout_s,
         seed=args.seed,
         quiet=args.quiet,
+        lock_timeout_s=args.lock_timeout_s,
     )
     out.mkdir(parents=True, exist_ok=True)
     logging.basicConfig(

@@ -123,6 +123,7 @@ def run_campaign(
     timeout_s: float,
     speedup: float | None,
     quiet: bool,
+    lock_timeout_s: float | None = None,
 ) -> int:
     """Fly every seed, write ``OUT/campaign/campaign.json``, print the table; 0 if every run completed."""
     base = out_dir / "campaign"
@@ -134,6 +135,8 @@ def run_campaign(
         argv += ["--seed", str(seed), "--quiet", "--no-plots", "--out", str(run_dir), "--timeout-s", repr(timeout_s)]
         if speedup is not None:
             argv += ["--speedup", repr(speedup)]
+        elif lock_timeout_s is not None:
+            argv += ["--lock-timeout-s", repr(lock_timeout_s)]
         commands.append((seed, argv, run_dir))
     workers = max(1, jobs if jobs is not None else (os.cpu_count() or 1))
     progress = ProgressBar(sys.stderr, enabled=not quiet)

@@ -55,8 +55,14 @@ _log = logging.getLogger(__name__)
 
 SIM_READY = "nsb-sim: ready"
 COMPANION_READY = "nsb-companion: ready"
-LOCKSTEP_MIN_SPEEDUP = 4.0
-"""Lockstep never runs slower than this (the simulator's 20 ms wall time-out per 0.1 s frame gives 5x)."""
+LOCK_TIMEOUT_S = 0.25
+"""SIM_LOCK_TMO for campaigns (``--lock-timeout-s``; single runs keep the simulator's 20 ms default). The
+default lets a frame advance without the companion's command whenever the machine is busy: two campaign runs
+on two cores did, and the boat then drifted into the shore on 4 of 10 seeds that complete when run alone.
+0.25 s keeps runs repeatable under load, at a cost: frames in which the companion does not refresh every
+output then wait the full time-out (Echo Park alone: 34x instead of 55x)."""
+LOCKSTEP_MIN_SPEEDUP = 2.0
+"""For the default wall-clock limit: a healthy lockstep run goes 20-60x here; slower than 2x means stuck."""
 
 
 @dataclass(frozen=True)
@@ -103,6 +109,7 @@ class RunConfig:
     seed: int | None = None
     quiet: bool = False
     startup_timeout_s: float = 30.0
+    lock_timeout_s: float | None = None
     extra_sim_args: tuple[str, ...] = ()
     extra_companion_args: tuple[str, ...] = ()
 
@@ -136,6 +143,8 @@ def sim_command(config: RunConfig, sim_port: int) -> list[str]:
     argv += ["--track", str(config.track_path), "--listen", f"udpin:127.0.0.1:{sim_port}"]
     if config.seed is not None:
         argv += ["--seed", str(config.seed)]
+    if config.lockstep and config.lock_timeout_s is not None:
+        argv += ["--param", f"SIM_LOCK_TMO={config.lock_timeout_s!r}"]
     return argv + list(config.extra_sim_args)
 
 
