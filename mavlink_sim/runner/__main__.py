@@ -90,19 +90,26 @@ def _summary(report: dict[str, object]) -> str:
     return "\n".join(f"  {key:<16} {report.get(key)}" for key in keys)
 
 
+def _check_numbers(args: argparse.Namespace) -> str | None:
+    if args.speedup is not None and not (math.isfinite(args.speedup) and args.speedup > 0):
+        return f"--speedup: {args.speedup} is not a positive number"
+    if not (math.isfinite(args.timeout_s) and args.timeout_s > 0):
+        return f"--timeout-s: {args.timeout_s} is not a positive number"
+    if args.lock_timeout_s is not None and not 0.001 <= args.lock_timeout_s <= 5.0:
+        return f"--lock-timeout-s: {args.lock_timeout_s} outside [0.001, 5] (SIM_LOCK_TMO range)"
+    if args.campaign is not None and args.campaign < 1:
+        return f"--campaign: {args.campaign} < 1"
+    return None
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``nsb-run``; returns the exit status."""
     args = build_parser().parse_args(argv)
     world_path = args.world if args.world is not None else default_world()
     plan_path = args.plan if args.plan is not None else default_plan()
-    if args.speedup is not None and not (math.isfinite(args.speedup) and args.speedup > 0):
-        return _fail(f"--speedup: {args.speedup} is not a positive number")
-    if not (math.isfinite(args.timeout_s) and args.timeout_s > 0):
-        return _fail(f"--timeout-s: {args.timeout_s} is not a positive number")
-    if args.lock_timeout_s is not None and not 0.001 <= args.lock_timeout_s <= 5.0:
-        return _fail(f"--lock-timeout-s: {args.lock_timeout_s} outside [0.001, 5] (SIM_LOCK_TMO range)")
-    if args.campaign is not None and args.campaign < 1:
-        return _fail(f"--campaign: {args.campaign} < 1")
+    problem = _check_numbers(args)
+    if problem is not None:
+        return _fail(problem)
     try:
         scenario = load_scenario(world_path, plan_path)
     except ScenarioError as exc:
