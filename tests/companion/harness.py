@@ -9,6 +9,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from companion.app import Companion, CompanionConfig, run
+from companion.mqtt import MqttConfig
 from companion.paramserver import COMPONENT_SPECS
 from companion.state import LocalFrame
 from params import ParamValues
@@ -35,9 +36,11 @@ class Rig:
 async def companion_rig(
     state_dir: Path,
     params: Mapping[str, float] | None = None,
+    *,
     fc: ScriptedAutopilot | None = None,
     params_path: Path | None = None,
     tlog: Path | None = None,
+    mqtt: tuple[MqttConfig, ...] = (),
 ) -> AsyncIterator[Rig]:
     fc = fc or ScriptedAutopilot()
     gcs = GroundStation()
@@ -51,6 +54,7 @@ async def companion_rig(
         state_dir=state_dir,
         params_path=params_path,
         tlog=tlog,
+        mqtt=mqtt,
     )
     stop = asyncio.Event()
     ready: asyncio.Future[Companion] = asyncio.get_running_loop().create_future()
