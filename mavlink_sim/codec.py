@@ -280,9 +280,13 @@ def attitude(time_boot_ms: int, yaw_rad: float, yaw_rate_rad_s: float) -> Messag
 
 
 def vfr_hud(groundspeed_m_s: float, heading_rad: float, throttle_pct: float) -> Message:
-    """VFR_HUD (airspeed = groundspeed, altitude and climb 0)."""
+    """VFR_HUD (airspeed = groundspeed, altitude and climb 0).
+
+    ``throttle`` is a uint16 percentage on the wire, so reverse thrust is reported by its magnitude
+    (as ArduPilot Rover does); a negative value used to make ``pack`` raise and stop the simulator.
+    """
     heading_deg = round(math.degrees(heading_rad)) % 360
-    throttle = max(-100, min(100, round(throttle_pct)))
+    throttle = min(100, round(abs(throttle_pct))) if math.isfinite(throttle_pct) else 0
     return mavlink.MAVLink_vfr_hud_message(groundspeed_m_s, groundspeed_m_s, heading_deg, throttle, 0.0, 0.0)
 
 

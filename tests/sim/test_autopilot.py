@@ -321,3 +321,13 @@ def test_garbage_and_bad_crc_never_crash_the_parser():
     udp = Parser()
     assert udp.feed_datagram(noise + bytes(bad)) == []
     assert [m.get_type() for m in udp.feed_datagram(bytes(frame) * 2)] == ["HEARTBEAT", "HEARTBEAT"]
+
+
+def test_reverse_thrust_is_reported_in_vfr_hud_without_crashing():
+    """Regression: net reverse thrust made VFR_HUD.throttle negative, pack() raised and the sim died."""
+    bench = _armed_bench()
+    bench.command(M.MAV_CMD_DO_SET_SERVO, 1, 1100)
+    bench.command(M.MAV_CMD_DO_SET_SERVO, 3, 1100)
+    got = of_type(bench.advance(1.0), "VFR_HUD")
+    assert got
+    assert all(0 < m.throttle <= 100 for m in got[-3:])
