@@ -60,9 +60,6 @@ async def test_echo_park_uploaded_through_companion_visits_targets(nsb_sim_facto
         # the FC's heartbeat reaches the ground station through the companion
         hb = await gcs.wait_message("HEARTBEAT", lambda m: m.get_srcComponent() == 1, timeout=10)
         assert hb.autopilot == 3
-        # Work-around for a simulator bug (reported): VFR_HUD.throttle is packed from a negative
-        # percentage when a thruster reverses, which crashes nsb-sim. Switch that stream off.
-        await _command(gcs, 511, 74.0, -1.0)
         items = plan_items(SCENARIO / "mission.plan")
         for mission_type in (0, 1, 2):
             assert await upload(gcs, items[mission_type], mission_type) == 0
