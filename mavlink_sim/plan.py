@@ -18,7 +18,9 @@ from typing import Any
 
 from mavlink_sim.codec import MissionItem
 
-__all__ = ["Plan", "PlanFileError", "read_plan"]
+__all__ = ["Plan", "PlanFileError", "parse_plan", "read_plan"]
+
+_NAV_WAYPOINT = 16
 
 
 class PlanFileError(ValueError):
@@ -66,23 +68,47 @@ def _e7(angle_deg: float) -> int:
 
 def _section(path: str, data: dict[str, Any], name: str) -> dict[str, Any]:
     section = data.get(name)
+    if section is None:
+        raise _fail(path, name, "missing (MAVSDK and QGroundControl need it; empty lists are fine)")
     if not isinstance(section, dict):
-        raise _fail(path, name, "missing or not an object")
+        raise _fail(path, name, "not an object")
     return section
 
 
-def read_plan(path: str | Path, home_at_zero: bool = True) -> Plan:  # noqa: PLR0912, PLR0915 - one check per field
+def read_plan(path: str | Path, home_at_zero: bool = True) -> Plan:
     """Read ``path``; :class:`PlanFileError` naming the file and field on bad input."""
     name = str(path)
     try:
-        data = json.loads(Path(path).read_text(encoding="utf-8"))
-    except OSError as exc:
-        raise _fail(name, "file", exc.strerror or str(exc)) from None
+        text = Path(path).read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise _fail(name, "file", "not found") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise _fail(name, "file", f"cannot read: {getattr(exc, 'strerror', None) or exc}") from None
+    return parse_plan(text, name, home_at_zero)
+
+
+def _expect_version(path: str, data: dict[str, Any], field: str, wanted: int) -> None:
+    value = data.get("version")
+    if value != wanted:
+        raise _fail(path, field, f"expected {wanted}, got {value!r}")
+
+
+def parse_plan(text: str, name: str = "<plan>", home_at_zero: bool = True) -> Plan:  # noqa: PLR0912, PLR0915 - one check per field
+    """Parse the text of a ``.plan`` file (see :func:`read_plan`).
+
+    The acceptance rules are MAVSDK 4.1's importer's (which ``nsb-run`` uploads with): top ``version`` 1,
+    ``mission.version`` 2, ``geoFence`` and ``rallyPoints`` present with version 2, every SimpleItem with
+    ``command``, ``autoContinue``, ``frame`` and seven ``params``. QGroundControl writes all of these.
+    """
+    try:
+        data = json.loads(text)
     except json.JSONDecodeError as exc:
         raise _fail(name, "json", f"line {exc.lineno}: {exc.msg}") from None
     if not isinstance(data, dict) or data.get("fileType", "Plan") != "Plan":
         raise _fail(name, "fileType", "not a QGroundControl plan")
+    _expect_version(name, data, "version", 1)
     mission = _section(name, data, "mission")
+    _expect_version(name, mission, "mission.version", 2)
     items_json = mission.get("items", [])
     if not isinstance(items_json, list):
         raise _fail(name, "mission.items", "not a list")
@@ -104,7 +130,7 @@ def read_plan(path: str | Path, home_at_zero: bool = True) -> Plan:  # noqa: PLR
             raise _fail(name, field, "not an object")
         if raw.get("type", "SimpleItem") != "SimpleItem":
             raise _fail(name, f"{field}.type", f"{raw.get('type')!r} items are not supported (only SimpleItem)")
-        for key in ("command", "frame", "params"):
+        for key in ("command", "autoContinue", "frame", "params"):
             if key not in raw:
                 raise _fail(name, f"{field}.{key}", "missing")
         params = raw["params"]
@@ -115,7 +141,13 @@ def read_plan(path: str | Path, home_at_zero: bool = True) -> Plan:  # noqa: PLR
         command = int(_number(name, f"{field}.command", raw["command"]))
         if frame == 2:
             x, y = int(p[4]) if math.isfinite(p[4]) else 0, int(p[5]) if math.isfinite(p[5]) else 0
+        elif command == _NAV_WAYPOINT and not (math.isfinite(p[4]) and math.isfinite(p[5])):
+            raise _fail(name, f"{field}.params", "a waypoint needs a latitude and a longitude")
         else:
+            if math.isfinite(p[4]) and not -90.0 <= p[4] <= 90.0:
+                raise _fail(name, f"{field}.params[4]", f"latitude {p[4]} out of range")
+            if math.isfinite(p[5]) and not -180.0 <= p[5] <= 180.0:
+                raise _fail(name, f"{field}.params[5]", f"longitude {p[5]} out of range")
             x = _e7(p[4]) if math.isfinite(p[4]) else 0
             y = _e7(p[5]) if math.isfinite(p[5]) else 0
         z = p[6] if math.isfinite(p[6]) else 0.0
@@ -125,6 +157,7 @@ def read_plan(path: str | Path, home_at_zero: bool = True) -> Plan:  # noqa: PLR
         )
 
     fence = _section(name, data, "geoFence")
+    _expect_version(name, fence, "geoFence.version", 2)
     fence_items: list[MissionItem] = []
     for i, poly in enumerate(fence.get("polygons", [])):
         field = f"geoFence.polygons[{i}]"
@@ -147,7 +180,7 @@ def read_plan(path: str | Path, home_at_zero: bool = True) -> Plan:  # noqa: PLR
         lat, lon = _lat_lon(name, f"{field}.circle.center", body.get("center"))
         radius = _number(name, f"{field}.circle.radius", body.get("radius"))
         if radius <= 0.0:
-            raise _fail(name, f"{field}.circle.radius", "must be > 0")
+            raise _fail(name, f"{field}.circle.radius", f"{radius} must be > 0")
         command = 5003 if circle.get("inclusion", False) else 5004
         fence_items.append(
             MissionItem(len(fence_items), 0, command, 0, 1, radius, 0.0, 0.0, 0.0, _e7(lat), _e7(lon), 0.0, 1)
@@ -159,6 +192,7 @@ def read_plan(path: str | Path, home_at_zero: bool = True) -> Plan:  # noqa: PLR
         fence_items.append(MissionItem(len(fence_items), 3, 5000, 0, 1, 0.0, 0.0, 0.0, 0.0, _e7(lat), _e7(lon), alt, 1))
 
     rally = _section(name, data, "rallyPoints")
+    _expect_version(name, rally, "rallyPoints.version", 2)
     rally_items: list[MissionItem] = []
     for i, point in enumerate(rally.get("points", [])):
         field = f"rallyPoints.points[{i}]"

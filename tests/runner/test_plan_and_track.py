@@ -42,8 +42,11 @@ def _small() -> Any:
         (lambda d: d["mission"].update(version=1), "mission.version: expected 2"),
         (lambda d: d["mission"]["items"][1].pop("frame"), "mission.items[1].frame: missing"),
         (lambda d: d["mission"]["items"][0]["params"].pop(), "mission.items[0].params: expected 7 values"),
-        (lambda d: d["mission"]["items"][2]["params"].__setitem__(4, 91.0), "mission.items[2]: latitude 91.0"),
-        (lambda d: d["geoFence"]["circles"][0]["circle"].update(radius=-1), "circle.radius: -1.0 <= 0"),
+        (
+            lambda d: d["mission"]["items"][2]["params"].__setitem__(4, 91.0),
+            "mission.items[2].params[4]: latitude 91.0",
+        ),
+        (lambda d: d["geoFence"]["circles"][0]["circle"].update(radius=-1), "circle.radius: -1.0 must be > 0"),
     ],
 )
 def test_bad_plan_names_file_key_and_reason(edit, expected: str) -> None:

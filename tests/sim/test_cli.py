@@ -32,7 +32,7 @@ def test_bad_param_and_plan_and_endpoint_exit_2(tmp_path, capsys):
     bad_plan = tmp_path / "x.plan"
     bad_plan.write_text("{}")
     assert main(["--plan", str(bad_plan), "--duration", "0.1"]) == 2
-    assert "x.plan: mission" in capsys.readouterr().err
+    assert "x.plan: version: expected 1" in capsys.readouterr().err
     assert main(["--listen", "udpin:localhost", "--duration", "0.1"]) == 2
     assert "udpin:localhost" in capsys.readouterr().err
 
