@@ -8,16 +8,29 @@ twice anywhere is an error at import time.
 
 from __future__ import annotations
 
-from params._autopilot import AUTOPILOT_SPECS
+from params._autopilot import AUTOPILOT_SPECS, PX4_SPECS
 from params._companion import COMPANION_SPECS
 from params._guidance import GUIDANCE_SPECS
 from params._sim import SIM_SPECS
 from params.spec import ParamError, ParamSpec
 
-__all__ = ["AUTOPILOT_SPECS", "COMPANION_SPECS", "GUIDANCE_SPECS", "PARAMS", "SIM_SPECS", "by_name"]
+__all__ = [
+    "AUTOPILOT_SPECS",
+    "COMPANION_SPECS",
+    "FOREIGN_NAMED_SPECS",
+    "GUIDANCE_SPECS",
+    "PARAMS",
+    "PX4_SPECS",
+    "SIM_SPECS",
+    "by_name",
+]
 
-#: Every parameter of the project (the autopilot emulation's ArduPilot names included).
-PARAMS: tuple[ParamSpec, ...] = GUIDANCE_SPECS + COMPANION_SPECS + SIM_SPECS + AUTOPILOT_SPECS
+#: Every parameter of the project, the simulated autopilot's included: its ArduPilot Rover table
+#: (default flavour) and its PX4 table (``nsb-sim --autopilot px4``) keep the real firmware's names.
+PARAMS: tuple[ParamSpec, ...] = GUIDANCE_SPECS + COMPANION_SPECS + SIM_SPECS + AUTOPILOT_SPECS + PX4_SPECS
+
+#: The tables that keep a flight controller's own names instead of the project's group prefixes.
+FOREIGN_NAMED_SPECS: tuple[ParamSpec, ...] = AUTOPILOT_SPECS + PX4_SPECS
 
 
 def _index(specs: tuple[ParamSpec, ...]) -> dict[str, ParamSpec]:

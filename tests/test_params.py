@@ -23,7 +23,7 @@ from params import (
     read_parm,
     write_parm,
 )
-from params._autopilot import AUTOPILOT_SPECS
+from params.definitions import FOREIGN_NAMED_SPECS
 from params.files import ParamFileError
 
 
@@ -40,7 +40,7 @@ def test_every_spec_is_documented_and_in_range(spec: ParamSpec) -> None:
     assert spec.description.strip(), spec.name
     assert spec.minimum <= spec.default <= spec.maximum
     assert len(spec.name) <= 16
-    if spec not in AUTOPILOT_SPECS:
+    if spec not in FOREIGN_NAMED_SPECS:
         assert spec.name.startswith(GROUP_PREFIXES), f"{spec.name} lacks a group prefix"
         assert spec.units or spec.type.is_integer or spec.description, spec.name
 
