@@ -16,10 +16,15 @@ so the thrusters' yaw moment is N = (t_l - t_r) b / 2. The paper writes eq. 10 a
 
 * eq. 10: N_d = Kp1 e_chi - Kd1 r, i.e. t_l - t_r = 2 N_d / b (the D term damps the turn);
 * eq. 11: delta = Kp2 e_chi - Kd2 r, clipped to +-``MAN_RUD_MAX``;
-* eq. 12: t_l + t_r = (Kp3 e_U + I) cos(e_chi / 2)^4 with I = integral of Ki3 e_U dt, clamped to
-  +-``MAN_I_MAX`` and frozen while the allocation saturates in the direction e_U pushes
+* eq. 12: t_l + t_r = (Kp3 e_U + I) cos(e_chi / 2)^4 with I = integral of Ki3 e_U cos(e_chi / 2)^4 dt,
+  clamped to +-``MAN_I_MAX`` and frozen while the allocation saturates in the direction e_U pushes
   (conditional integration: anti-windup). The cos^4 factor gives full surge only when the course error
-  is small.
+  is small; applying it to the integrand as well keeps the integrator from winding up during a turn
+  (the speed error is large then, but the demand is cut), which on the QBoat-I dynamics made the
+  speed overshoot U_NSB by 20 % after every target.
+* station keeping (``hold_heading``): the heading is steered with differential thrust and the surge
+  brakes the velocity along the bow, t_l + t_r = -Kp3 (v . bow): without it the hull, whose surge
+  damping is only about 2 N s/m at low speed, glides several metres past the point.
 
 Allocation keeps turning authority first: the differential D = t_l - t_r is clipped to what the pair
 can give (|D| <= T_fwd + T_rev), then the sum S = t_l + t_r to the interval that leaves both thrusters
@@ -38,7 +43,14 @@ from guidance.geometry import wrap_to_pi
 from guidance.types import ActuatorCommand
 from params import ManeuveringParams
 
-__all__ = ["HeadingSurgeState", "ManeuverOutput", "allocate", "course_over_ground", "step"]
+__all__ = [
+    "HeadingSurgeState",
+    "ManeuverOutput",
+    "allocate",
+    "allocate_surge_first",
+    "course_over_ground",
+    "step",
+]
 
 
 @dataclass(frozen=True, slots=True)
@@ -118,6 +130,29 @@ def allocate(surge_n: float, moment_n_m: float, gains: ManeuveringParams) -> tup
     return left, right, total
 
 
+def allocate_surge_first(surge_n: float, moment_n_m: float, gains: ManeuveringParams) -> tuple[float, float, float]:
+    """Split a total thrust and a yaw moment over the two thrusters, the total first (station keeping).
+
+    The total S is clipped to [-2 T_rev, 2 T_fwd], then the differential D to what keeps both thrusters
+    within their limits for that S, ``|D| <= min(2 T_fwd - S, 2 T_rev + S)``. Turning first would let a
+    full spin (t_l = T_fwd, t_r = -T_rev) push the hull forward with T_fwd - T_rev, since reverse thrust
+    is weaker; this keeps a braking or zero total whatever the turn asks.
+
+    Returns
+    -------
+    tuple
+        (t_l, t_r, S), as :func:`allocate`.
+    """
+    fwd = gains.thrust_forward_max_n
+    rev = gains.thrust_reverse_max_n
+    total = min(max(surge_n, -2.0 * rev), 2.0 * fwd)
+    room = max(min(2.0 * fwd - total, 2.0 * rev + total), 0.0)
+    diff = min(max(2.0 * moment_n_m / gains.thruster_spacing_m, -room), room)
+    left = min(max(0.5 * (total + diff), -rev), fwd)
+    right = min(max(0.5 * (total - diff), -rev), fwd)
+    return left, right, total
+
+
 def step(
     state: HeadingSurgeState,
     *,
@@ -166,15 +201,19 @@ def step(
     rudder = min(max(rudder, -gains.rudder_max_rad), gains.rudder_max_rad)
     speed_error = speed_desired_m_s - speed
     if hold_heading:
-        left, right, total = allocate(0.0, moment, gains)
+        # brake: the surge P term on the velocity along the bow (a coasting 48 kg hull would
+        # otherwise glide metres past the point; against the drift it holds the boat)
+        along = velocity_n_m_s * math.cos(heading_rad) + velocity_e_m_s * math.sin(heading_rad)
+        left, right, total = allocate_surge_first(-gains.kp_surge * along, moment, gains)
         return ManeuverOutput(
             ActuatorCommand(left, right, rudder), HeadingSurgeState(0.0), chi, error, speed, speed_error, moment, total
         )
     dt = dt_s if dt_s > 0.0 else 0.0
     limit = gains.integrator_limit_n
-    integral = state.surge_integral_n + gains.ki_surge * speed_error * dt
-    integral = min(max(integral, -limit), limit)
     scale = math.cos(0.5 * error) ** 4
+    # the integrator sees the same cos^4 shaping as the demand: no wind-up while turning
+    integral = state.surge_integral_n + gains.ki_surge * speed_error * scale * dt
+    integral = min(max(integral, -limit), limit)
     wanted = (gains.kp_surge * speed_error + integral) * scale
     left, right, total = allocate(wanted, moment, gains)
     if (total < wanted and speed_error > 0.0) or (total > wanted and speed_error < 0.0):

@@ -16,6 +16,10 @@ Behaviour at the edges:
   directive comes). Directive.RETURN -> station keeping at the restore point, the targets untouched.
   Going back to RUN restarts the stall clock of the current target.
 * A memory from another ``mission_id`` (once it has seen one) is replaced by a fresh one.
+* Station keeping drive-back (GoalMode.STATION) with chi_NSB more than :data:`STATION_TURN_FIRST_RAD`
+  from the bow turns the bow in place first (the maneuvering controller's ``hold_heading``: differential
+  thrust, surge braking): at the 0.3 m/s drive-back speed the rudder cannot turn the hull inside the
+  hold radius, and the boat would orbit the point.
 * Avoidance events: AVOIDANCE_ON (detail: the active zone tasks) when a zone task becomes active,
   AVOIDANCE_OFF after :data:`AVOIDANCE_OFF_DELAY_S` without any, so that the boundary chattering that
   set-based tasks show does not flood the operator.
@@ -28,6 +32,7 @@ from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field, replace
 
 from guidance.escape import EscapeState, follow_velocity, update_escape
+from guidance.geometry import wrap_to_pi
 from guidance.heading import HeadingSurgeState
 from guidance.heading import step as maneuver_step
 from guidance.nsb import NsbOutput, compose_planar
@@ -56,6 +61,7 @@ from params import NsbParams
 
 __all__ = [
     "AVOIDANCE_OFF_DELAY_S",
+    "STATION_TURN_FIRST_RAD",
     "TASK_BITS",
     "GuidanceMemory",
     "Internals",
@@ -69,6 +75,9 @@ __all__ = [
 
 #: AVOIDANCE_OFF is reported once no zone task has been active for this long.
 AVOIDANCE_OFF_DELAY_S = 2.0
+
+#: Station keeping: while chi_NSB is further than this from the bow, turn in place before driving back.
+STATION_TURN_FIRST_RAD = math.radians(60.0)
 
 #: The companion's TASKS bitmask: task-name prefix -> bit.
 TASK_BITS: dict[str, int] = {"obstacle": 1, "target": 2, "keep_inside": 4, "hold": 8, "escape": 16}
@@ -342,6 +351,11 @@ def control_step(
         speed_d = 0.0
     elif speed_d > 0.0:
         course_d = out.course_rad
+        # station keeping drives back slowly, where the rudder has little authority: turn the bow
+        # first (differential thrust, surge braking), else the boat orbits the point
+        hold_heading = (
+            goal.mode is GoalMode.STATION and abs(wrap_to_pi(course_d - state.heading_rad)) > STATION_TURN_FIRST_RAD
+        )
     else:
         course_d = state.heading_rad
     man = maneuver_step(

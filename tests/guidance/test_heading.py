@@ -8,7 +8,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from guidance.heading import HeadingSurgeState, allocate, course_over_ground, step
+from guidance.heading import HeadingSurgeState, allocate, allocate_surge_first, course_over_ground, step
 from params import ManeuveringParams
 
 GAINS = ManeuveringParams(
@@ -28,6 +28,7 @@ GAINS = ManeuveringParams(
 
 
 ZERO = HeadingSurgeState()
+finite = st.floats(min_value=-1e6, max_value=1e6, allow_nan=False)
 
 
 def _step(state=ZERO, *, vn=1.0, ve=0.0, psi=0.0, r=0.0, u_d=1.0, chi_d=0.0, dt=0.1, **kw):
@@ -47,14 +48,16 @@ def _step(state=ZERO, *, vn=1.0, ve=0.0, psi=0.0, r=0.0, u_d=1.0, chi_d=0.0, dt=
 
 def test_known_answer_small_course_error():
     # e = 0.1 rad, r = 0.05: N = 1.2*0.1 - 0.6*0.05 = 0.09 N m -> t_l - t_r = 2*0.09/0.4 = 0.45 N
-    # rudder = 0.1 - 0.4*0.05 = 0.08 rad; e_U = 0.2: I = 4*0.2*0.1 = 0.08; S = (20*0.2 + 0.08) cos(0.05)^4
+    # rudder = 0.1 - 0.4*0.05 = 0.08 rad; e_U = 0.2, c = cos(0.05)^4: I = 4*0.2*c*0.1 = 0.08 c;
+    # S = (20*0.2 + 0.08 c) c
     out = _step(vn=0.8, r=0.05, u_d=1.0, chi_d=0.1)
-    total = (4.0 + 0.08) * math.cos(0.05) ** 4
+    c = math.cos(0.05) ** 4
+    total = (4.0 + 0.08 * c) * c
     assert out.heading_error_rad == pytest.approx(0.1)
     assert out.command.rudder_rad == pytest.approx(0.08)
     assert out.command.thrust_left_n - out.command.thrust_right_n == pytest.approx(0.45)
     assert out.command.thrust_left_n + out.command.thrust_right_n == pytest.approx(total)
-    assert out.state.surge_integral_n == pytest.approx(0.08)
+    assert out.state.surge_integral_n == pytest.approx(0.08 * c)
     assert out.speed_error_m_s == pytest.approx(0.2)
 
 
@@ -68,7 +71,10 @@ def test_cos4_scaling_cuts_surge_when_pointing_away():
     aligned = _step(u_d=1.0, vn=0.5, chi_d=0.0)
     off = _step(u_d=1.0, vn=0.5, chi_d=1.0)  # D = 6 N leaves S free in [-4, 14]
     assert aligned.surge_n == pytest.approx(20.0 * 0.5 + 4.0 * 0.5 * 0.1)
-    assert off.surge_n / aligned.surge_n == pytest.approx(math.cos(0.5) ** 4)
+    # the integrand is shaped too (no wind-up while turning): S = (Kp e_U + Ki e_U c dt) c
+    c = math.cos(0.5) ** 4
+    assert off.surge_n == pytest.approx((20.0 * 0.5 + 4.0 * 0.5 * c * 0.1) * c)
+    assert off.state.surge_integral_n == pytest.approx(4.0 * 0.5 * c * 0.1)
     # pointing backwards the surge demand vanishes; what is left is what the full turn forces
     # (t_l = T_fwd, t_r = -T_rev -> S = T_fwd - T_rev)
     back = _step(u_d=1.0, vn=0.5, chi_d=math.pi - 1e-6)
@@ -94,11 +100,33 @@ def test_anti_windup_freezes_integrator_while_saturated_and_clamps_it():
     assert state.surge_integral_n == pytest.approx(GAINS.integrator_limit_n)
 
 
-def test_hold_heading_turns_in_place_without_surge():
+def test_hold_heading_turns_in_place_and_brakes():
+    # coasting ahead at 0.05 m/s: S = -Kp3 * 0.05 = -1 N brakes, D = 2 * 1.2 / 0.4 = 6 N turns to starboard
     out = _step(vn=0.05, psi=0.0, chi_d=1.0, u_d=0.0, hold_heading=True, state=HeadingSurgeState(7.0))
-    assert out.command.thrust_left_n + out.command.thrust_right_n == pytest.approx(0.0)
-    assert out.command.thrust_left_n > 0.0
+    assert out.command.thrust_left_n + out.command.thrust_right_n == pytest.approx(-1.0)
+    assert out.command.thrust_left_n - out.command.thrust_right_n == pytest.approx(6.0)
     assert out.state.surge_integral_n == 0.0
+    # still, sideways velocity does not brake
+    side = _step(vn=0.0, ve=0.05, psi=0.0, chi_d=1.0, u_d=0.0, hold_heading=True)
+    assert side.command.thrust_left_n + side.command.thrust_right_n == pytest.approx(0.0)
+
+
+def test_hold_heading_full_spin_does_not_push_forward():
+    # turning first would give t_l = T_fwd, t_r = -T_rev: 5 N forward. Surge first keeps S = 0:
+    # |D| <= 2 T_rev = 10 N
+    out = _step(vn=0.0, psi=0.0, chi_d=3.0, u_d=0.0, hold_heading=True)
+    assert out.command.thrust_left_n + out.command.thrust_right_n == pytest.approx(0.0)
+    assert (out.command.thrust_left_n, out.command.thrust_right_n) == pytest.approx((5.0, -5.0))
+
+
+@settings(derandomize=True, max_examples=300)
+@given(finite, finite)
+def test_surge_first_allocation_never_exceeds_limits_and_keeps_the_total(surge, moment):
+    left, right, total = allocate_surge_first(surge, moment, GAINS)
+    for thrust in (left, right):
+        assert -GAINS.thrust_reverse_max_n <= thrust <= GAINS.thrust_forward_max_n
+    assert left + right == pytest.approx(min(max(surge, -10.0), 20.0), abs=1e-9)
+    assert total == pytest.approx(left + right, abs=1e-9)
 
 
 def test_allocation_turning_first_known_answer():
@@ -108,9 +136,6 @@ def test_allocation_turning_first_known_answer():
     assert total == pytest.approx(5.0)
     left, right, total = allocate(20.0, 0.4, GAINS)  # D = 2 N: S limited to 2*10 - 2 = 18
     assert (left, right, total) == pytest.approx((10.0, 8.0, 18.0))
-
-
-finite = st.floats(min_value=-1e6, max_value=1e6, allow_nan=False)
 
 
 @settings(derandomize=True, max_examples=300)
