@@ -394,6 +394,7 @@ class Companion:
         frames = self.profile.frames(demand)
         for frame in frames:
             self.send_fc(frame)
+        self.fc.flush()  # the commands leave before anything else is handled (latency)
         self.last_output = frames
         self.last_output_s = asyncio.get_running_loop().time()
 
@@ -449,10 +450,13 @@ class Companion:
         """Read, decode, route and act on everything a link receives."""
         decoder = codec.Decoder()
         name = link.name
+        links = tuple(self.links.values())
         while True:
             data = await link.receive()
             for frame in decoder.feed(data):
                 self.on_frame(name, frame)
+            for out in links:  # what this chunk caused leaves now, one batch per link
+                out.flush()
 
     async def heartbeat(self) -> None:
         """1 Hz HEARTBEAT of component 191 (ONBOARD_CONTROLLER, autopilot INVALID)."""

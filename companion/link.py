@@ -14,6 +14,12 @@ Every :class:`Link` is an async context manager that can be reused but not re-en
 endpoint and starts receiving in ``__aenter__`` and closes it in ``__aexit__``. :meth:`Link.send` never
 blocks (bytes a stream cannot take yet are buffered by the transport); :meth:`Link.receive` returns the
 next chunk of bytes received, in order, none dropped (datagrams are whole frames, streams any split).
+
+Sending is batched: :meth:`Link.send` queues whole frames and :meth:`Link.flush` writes them as one
+datagram (at most ``_BATCH_BYTES``; a UDP datagram may carry several MAVLink frames, as every MAVLink
+parser expects) or one stream write. The service flushes after each chunk it has handled; anything not
+flushed explicitly leaves on the next turn of the event loop. One system call (and one wake-up of the
+peer) per batch instead of one per frame is most of what a lockstep frame costs.
 """
 
 from __future__ import annotations
@@ -39,6 +45,7 @@ _KINDS = ("udpin", "udpout", "tcp", "tcpin", "serial")
 _MAX_UDP_PEERS = 8
 _RECONNECT_S = 1.0
 _UDP_BUFFER_BYTES = 1 << 20
+_BATCH_BYTES = 1400  # below a typical path MTU, so a batch is never fragmented
 
 
 @dataclass(frozen=True, slots=True)
@@ -101,6 +108,9 @@ class Link:
         self.sent_bytes = 0
         self.received_bytes = 0
         self.dropped_sends = 0
+        self._out: list[bytes] = []
+        self._out_size = 0
+        self._flush_scheduled = False
 
     async def __aenter__(self) -> Self:
         if self._entered:
@@ -119,6 +129,7 @@ class Link:
         self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
     ) -> None:
         try:
+            self.flush()  # what was queued last (neutral outputs at shutdown) still leaves
             await self._close()
         finally:
             self._entered = False
@@ -140,7 +151,31 @@ class Link:
         return None
 
     def send(self, data: bytes) -> None:
-        """Queue ``data`` for the peer(s); never blocks. Bytes sent with no peer are counted as dropped."""
+        """Queue one frame for the peer(s); it leaves at the next :meth:`flush` or event-loop turn."""
+        if self._out_size + len(data) > _BATCH_BYTES and self._out:
+            self.flush()
+        self._out.append(data)
+        self._out_size += len(data)
+        if not self._flush_scheduled:
+            self._flush_scheduled = True
+            asyncio.get_running_loop().call_soon(self._scheduled_flush)
+
+    def _scheduled_flush(self) -> None:
+        self._flush_scheduled = False
+        self.flush()
+
+    def flush(self) -> None:
+        """Write the queued frames now (one datagram / write); never blocks."""
+        out = self._out
+        if not out:
+            return
+        data = out[0] if len(out) == 1 else b"".join(out)
+        out.clear()
+        self._out_size = 0
+        self._write(data)
+
+    def _write(self, data: bytes) -> None:
+        """Write ``data`` to the peer(s); bytes with no peer are counted as dropped."""
         raise NotImplementedError
 
     async def receive(self) -> bytes:
@@ -220,7 +255,7 @@ class UdpLink(Link):
             self._peers.appendleft(addr)
         self._deliver(data)
 
-    def send(self, data: bytes) -> None:
+    def _write(self, data: bytes) -> None:
         """Send one datagram to the peer (udpout) or to every peer heard (udpin)."""
         transport = self._transport
         if transport is None:
@@ -283,7 +318,7 @@ class TcpClientLink(Link):
         """Whether the TCP connection is up."""
         return self._writer is not None
 
-    def send(self, data: bytes) -> None:
+    def _write(self, data: bytes) -> None:
         """Write to the connection (dropped and counted while disconnected)."""
         if self._writer is None:
             self.dropped_sends += 1
@@ -343,7 +378,7 @@ class TcpServerLink(Link):
         host, port = self._server.sockets[0].getsockname()[:2]
         return str(host), int(port)
 
-    def send(self, data: bytes) -> None:
+    def _write(self, data: bytes) -> None:
         """Write to every connected client."""
         if not self._writers:
             self.dropped_sends += 1
@@ -411,7 +446,7 @@ class SerialLink(Link):
         if not self._pending:
             asyncio.get_running_loop().remove_writer(self._fd)
 
-    def send(self, data: bytes) -> None:
+    def _write(self, data: bytes) -> None:
         """Write to the port; what it cannot take now is written when it becomes writable."""
         if self._fd < 0:
             self.dropped_sends += 1

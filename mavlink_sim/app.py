@@ -112,7 +112,9 @@ class Simulation:
         self._t = 0.0
         self._next_track_s = 0.0
         self._lockstep = (
-            LockstepClock(float(values["SIM_FRAME_DT"]), float(values["SIM_LOCK_TMO"])) if config.lockstep else None
+            LockstepClock(float(values["SIM_FRAME_DT"]), float(values["SIM_LOCK_TMO"]), float(values["SIM_LOCK_IDLE"]))
+            if config.lockstep
+            else None
         )
         self._scaled = None if config.lockstep else ScaledClock(config.speedup)
         self._waiter: asyncio.Future[None] | None = None
@@ -136,6 +138,11 @@ class Simulation:
             self.track.close()
 
     @property
+    def lockstep(self) -> LockstepClock | None:
+        """The lockstep clock (its counters), or ``None`` when running on a scaled clock."""
+        return self._lockstep
+
+    @property
     def now_s(self) -> float:
         """Simulated time reached."""
         return self._t
@@ -149,6 +156,7 @@ class Simulation:
         waiter = self._waiter
         if waiter is not None and not waiter.done() and self.autopilot.outputs.wired_refreshed():
             waiter.set_result(None)
+            self.router.hold_flush = True  # replies leave with the next frame's telemetry
 
     def advance_to(self, t_s: float) -> None:
         """Advance physics and autopilot to simulated time ``t_s``, queueing every message due on the way."""
@@ -211,22 +219,41 @@ class Simulation:
     async def _run_lockstep(self, stop: asyncio.Event, clock: LockstepClock, duration: float | None) -> None:
         loop = asyncio.get_running_loop()
         outputs = self.autopilot.outputs
-        timeout = clock.timeout_s
-        while not stop.is_set():
-            t = clock.now_s()
-            self.advance_to(t)
-            outputs.clear_refreshed()
-            self.router.flush()
-            if duration is not None and t >= duration - _EPS:
-                return
-            waiter: asyncio.Future[None] = loop.create_future()
-            self._waiter = waiter
-            handle = loop.call_later(timeout, _resolve, waiter)
-            await waiter
-            handle.cancel()
-            self._waiter = None
-            clock.advance()
-            self.frames += 1
+        autopilot = self.autopilot
+        router = self.router
+
+        def wake(_task: object) -> None:  # a stop ends the current wait at once
+            if self._waiter is not None:
+                _resolve(self._waiter)
+
+        stop_task = asyncio.ensure_future(stop.wait())
+        stop_task.add_done_callback(wake)
+        try:
+            while not stop.is_set():
+                t = clock.now_s()
+                self.advance_to(t)
+                outputs.clear_refreshed()
+                router.hold_flush = False
+                router.flush()
+                if duration is not None and t >= duration - _EPS:
+                    return
+                waiter: asyncio.Future[None] = loop.create_future()
+                self._waiter = waiter
+                handle = loop.call_later(clock.wait_s(autopilot.companion_announced()), _resolve, waiter)
+                await waiter
+                handle.cancel()
+                self._waiter = None
+                if stop.is_set():
+                    break
+                clock.end_frame(outputs.wired_refreshed())
+                clock.advance()
+                self.frames += 1
+        finally:
+            stop_task.cancel()
+            with contextlib.suppress(asyncio.CancelledError):
+                await stop_task
+            router.hold_flush = False
+            router.flush()
 
 
 def _resolve(future: asyncio.Future[None]) -> None:
@@ -253,7 +280,10 @@ def build_parser() -> argparse.ArgumentParser:
     clock.add_argument(
         "--lockstep",
         action="store_true",
-        help="advance one frame (SIM_FRAME_DT) only once every wired output has been refreshed or SIM_LOCK_TMO passed",
+        help=(
+            "advance one frame (SIM_FRAME_DT) only once every wired output has been refreshed or the wall-clock "
+            "time-out passed (SIM_LOCK_TMO while a peer drives, SIM_LOCK_IDLE otherwise)"
+        ),
     )
     parser.add_argument("--track", default=None, help="write the truth track CSV (10 Hz) to this file")
     parser.add_argument(
@@ -324,6 +354,14 @@ async def _serve(sim: Simulation) -> int:
         await sim.run(stop)
     finally:
         sim.close()
+    clock = sim.lockstep
+    if clock is not None:
+        print(
+            f"nsb-sim: lockstep {clock.frames} frames, {clock.timed_out_frames} advanced on a time-out, "
+            f"{clock.missed_frames} of them while a peer was driving",
+            file=sys.stderr,
+            flush=True,
+        )
     return 0
 
 

@@ -50,7 +50,7 @@ from mavlink_sim.world import World
 from params.protocol import ParamServer
 from params.values import ParamValues
 
-__all__ = ["ARDUPILOT_MODES", "PX4_MODES", "Autopilot", "Mode"]
+__all__ = ["ARDUPILOT_MODES", "COMPANION_MODES", "PX4_MODES", "Autopilot", "Mode"]
 
 
 class Mode:
@@ -90,6 +90,8 @@ PX4_MODES: dict[tuple[int, int], int] = {
     (6, 0): Mode.GUIDED,
 }
 _PX4_ENCODE = {mode: pair for pair, mode in PX4_MODES.items()}
+#: Modes in which a companion computer drives the outputs (the lockstep clock then waits for its answer).
+COMPANION_MODES = frozenset({Mode.AUTO, Mode.GUIDED, Mode.HOLD, Mode.LOITER, Mode.RTL, Mode.SMART_RTL})
 
 _CAP = mavlink
 _CAPABILITIES_COMMON = (
@@ -248,6 +250,7 @@ class Autopilot:
         }
         self._next_due_s = 0.0
         self._outputs_check_s = 0.0
+        self._announced: tuple[bool, int] = (False, self.mode)
         self._estimate: Estimate | None = None
         self._estimate_t = -1.0
         self._heading_rad = world.start_heading_rad
@@ -349,6 +352,14 @@ class Autopilot:
     def next_due_s(self) -> float:
         """Simulated time at which the next stream is due."""
         return self._next_due_s
+
+    def companion_announced(self) -> tuple[bool, int] | None:
+        """``(armed, mode)`` as the last HEARTBEAT announced it, if armed in one of :data:`COMPANION_MODES`.
+
+        ``None`` otherwise. A companion learns the state from the heartbeat, so this is when it drives.
+        """
+        armed, mode = self._announced
+        return self._announced if armed and mode in COMPANION_MODES else None
 
     def _reschedule(self) -> None:
         self._next_due_s = min((s.next_s for s in self._streams.values() if s.interval_s > 0.0), default=math.inf)
@@ -718,6 +729,7 @@ class Autopilot:
         return self.mode
 
     def _heartbeat(self, now_s: float) -> Message:
+        self._announced = (self.armed, self.mode)
         base = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
         if self.armed:
             base |= mavlink.MAV_MODE_FLAG_SAFETY_ARMED

@@ -4,8 +4,22 @@
   (``speedup`` 1 is real time, for QGroundControl).
 * :class:`LockstepClock`: simulated time advances one frame (``frame_s``, SIM_FRAME_DT) at a time, only
   when the run loop calls :meth:`LockstepClock.advance`: after the frame's telemetry has been sent and
-  every wired output has been refreshed by a peer, or after ``timeout_s`` (SIM_LOCK_TMO) of wall time.
-  A run is then as fast as the peers answer, and repeatable: same seed + same answers -> same track.
+  every wired output has been refreshed by a peer, or after a wall-clock time-out. A run is then as fast
+  as the peers answer, and repeatable: same seed + same answers -> same track.
+
+The time-out adapts (:meth:`LockstepClock.wait_s`, :meth:`LockstepClock.end_frame`), so that a busy CPU
+cannot make a frame advance without the driving peer's answer, while an idle simulator (nobody driving)
+still runs fast:
+
+* an answer is *expected* when the previous frame ended on a full refresh (a peer is driving), or when
+  the flight controller has announced (HEARTBEAT) that it is armed in a mode the companion drives in
+  (AUTO, GUIDED, HOLD, LOITER, RTL, SMART_RTL), so the very first driven frame waits too;
+* while an answer is expected the frame waits up to ``timeout_s`` (SIM_LOCK_TMO, default 0.5 s);
+  otherwise up to ``idle_timeout_s`` (SIM_LOCK_IDLE, default 20 ms);
+* a frame that times out while an answer was expected is counted (:attr:`LockstepClock.missed_frames`,
+  0 in a healthy run) and the clock falls back to the idle time-out until a full refresh is seen again;
+  the announced state alone does not make it wait long again until that state changes (a peer that
+  does not drive in AUTO costs one long wait, not one per frame).
 
 The wall clock is injectable (``wall``) so tests can drive either clock without sleeping.
 """
@@ -43,15 +57,57 @@ class ScaledClock:
 
 
 class LockstepClock:
-    """Simulated time advanced frame by frame by the run loop."""
+    """Simulated time advanced frame by frame by the run loop, with the adaptive wait (module docstring)."""
 
-    def __init__(self, frame_s: float = 0.1, timeout_s: float = 0.02) -> None:
-        if not frame_s > 0.0 or not timeout_s > 0.0:
-            msg = f"lockstep frame and time-out must be > 0, got {frame_s!r}, {timeout_s!r}"
+    def __init__(self, frame_s: float = 0.1, timeout_s: float = 0.5, idle_timeout_s: float = 0.02) -> None:
+        if not frame_s > 0.0 or not timeout_s > 0.0 or not idle_timeout_s > 0.0:
+            msg = f"lockstep frame and time-outs must be > 0, got {frame_s!r}, {timeout_s!r}, {idle_timeout_s!r}"
             raise ValueError(msg)
         self.frame_s = frame_s
         self.timeout_s = timeout_s
+        self.idle_timeout_s = idle_timeout_s
         self.frames = 0
+        self.timed_out_frames = 0
+        """Frames that advanced on a time-out (any)."""
+        self.missed_frames = 0
+        """Frames that advanced on a time-out while an answer was expected (0 in a healthy run)."""
+        self._peer_driving = False
+        self._struck: object = None  # the announced state whose expectation timed out
+        self._expected = False
+        self._announced: object = None
+
+    @property
+    def expecting(self) -> bool:
+        """Whether the current frame waits for an answer (long time-out)."""
+        return self._expected
+
+    def wait_s(self, announced: object = None) -> float:
+        """The wall-clock wait for the frame about to wait.
+
+        Parameters
+        ----------
+        announced
+            A hashable token of the state the flight controller has announced when it is armed in a mode
+            the companion drives in (for example ``(armed, mode)``), or ``None`` otherwise.
+        """
+        if announced != self._struck:
+            self._struck = None
+        self._announced = announced
+        self._expected = self._peer_driving or (announced is not None and announced != self._struck)
+        return self.timeout_s if self._expected else self.idle_timeout_s
+
+    def end_frame(self, refreshed: bool) -> None:
+        """Record how the frame's wait ended: on a full refresh, or on the time-out."""
+        if refreshed:
+            self._peer_driving = True
+            self._struck = None
+            return
+        self.timed_out_frames += 1
+        if self._expected:
+            self.missed_frames += 1
+            if self._announced is not None:
+                self._struck = self._announced
+        self._peer_driving = False
 
     def now_s(self) -> float:
         """Current simulated time (start of the current frame)."""

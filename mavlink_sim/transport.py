@@ -152,6 +152,9 @@ class Router:
         self._systems: dict[int, set[Channel]] = {}
         self._dirty: set[Channel] = set()
         self.forwarded = 0
+        self.hold_flush = False
+        """While set, :meth:`on_data` leaves replies queued for the caller's next :meth:`flush` (lockstep:
+        the answers to a frame's commands leave with the next frame's telemetry, one datagram)."""
 
     def add(self, channel: Channel) -> None:
         """Start routing to and from ``channel``."""
@@ -189,7 +192,8 @@ class Router:
                 self._forward(message, channel, target_system, target_component)
             if target_system in (0, own_system) and target_component in (0, self.local_component):
                 self._on_local(message, channel)
-        self.flush()
+        if not self.hold_flush:
+            self.flush()
 
     def _forward(self, message: Message, source: Channel, target_system: int, target_component: int) -> None:
         frame = bytes(message.get_msgbuf())

@@ -15,7 +15,22 @@ __all__ = ["SIM_SPECS", "SimParams"]
 SIM_SPECS: tuple[ParamSpec, ...] = (
     ParamSpec("SIM_PHYS_DT", 0.01, 0.001, 0.1, "s", "Physics integration step"),
     ParamSpec("SIM_FRAME_DT", 0.1, 0.01, 1.0, "s", "Lockstep frame: simulated time advanced per frame"),
-    ParamSpec("SIM_LOCK_TMO", 0.02, 0.001, 5.0, "s", "Lockstep: wall-clock wait for actuator messages per frame"),
+    ParamSpec(
+        "SIM_LOCK_TMO",
+        0.5,
+        0.001,
+        5.0,
+        "s",
+        "Lockstep: wall-clock wait for the actuator answer per frame while a peer is driving",
+    ),
+    ParamSpec(
+        "SIM_LOCK_IDLE",
+        0.02,
+        0.001,
+        5.0,
+        "s",
+        "Lockstep: wall-clock wait per frame while no peer is driving (after a frame that timed out)",
+    ),
     ParamSpec("SIM_CMD_TMO", 1.0, 0.1, 60.0, "s", "Actuator command time-out: outputs go neutral"),
     ParamSpec("SIM_OUT_LEFT", 1, 1, 8, "", "Servo output wired to the left thruster", ParamType.INT8),
     ParamSpec("SIM_OUT_RUDDER", 2, 1, 8, "", "Servo output wired to the rudder", ParamType.INT8),
@@ -42,6 +57,7 @@ class SimParams:
     physics_step_s: float = param("SIM_PHYS_DT")
     frame_s: float = param("SIM_FRAME_DT")
     lockstep_timeout_s: float = param("SIM_LOCK_TMO")
+    lockstep_idle_timeout_s: float = param("SIM_LOCK_IDLE")
     command_timeout_s: float = param("SIM_CMD_TMO")
     output_left: int = param("SIM_OUT_LEFT")
     output_rudder: int = param("SIM_OUT_RUDDER")

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import math
 import socket
+import subprocess
+import sys
 import time
 
 import pytest
@@ -67,4 +69,90 @@ def test_same_seed_lockstep_gives_identical_tracks(nsb_sim_factory, tmp_path):
     assert len(rows) >= 150
     last = rows[-1].split(",")
     assert float(last[4]) > -40.0 + 3.0  # it went east under the peer's commands
+    assert tracks[0] == tracks[1]
+
+
+_GUIDED = 15  # ArduPilot Rover mode number
+
+
+def _drive_like_a_companion(sim_factory, track, seconds: float, bound: socket.socket) -> tuple[int, str]:
+    """Arm and switch to GUIDED, then answer every telemetry datagram once the heartbeat says so.
+
+    A companion learns the mode from the heartbeat, so it starts driving in the frame that announces it;
+    the simulator's lockstep clock waits for its answer from that frame on (default time-outs). Returns the
+    number of answers and the simulator's stderr.
+    """
+    port = bound.getsockname()[1]
+    sim = sim_factory(
+        lockstep=True,
+        listen=(f"udpout:127.0.0.1:{port}",),
+        track=track,
+        extra_args=("--duration", str(seconds)),
+    )
+    packer, parser = Packer(255, 190), Parser()
+    setup = packer.pack(mavlink.MAVLink_command_long_message(1, 1, 400, 0, 1, 0, 0, 0, 0, 0, 0)) + packer.pack(
+        mavlink.MAVLink_command_long_message(1, 1, 176, 0, 1, _GUIDED, 0, 0, 0, 0, 0)
+    )
+    sent_setup = False
+    driving = False
+    answers = 0
+    bound.settimeout(0.5)
+    deadline = time.monotonic() + 90
+    while sim.process.poll() is None and time.monotonic() < deadline:
+        try:
+            data, addr = bound.recvfrom(65536)
+        except TimeoutError:
+            continue
+        if not sent_setup:
+            bound.sendto(setup, addr)
+            sent_setup = True
+        yaw = None
+        for msg in parser.feed_datagram(data):
+            if msg.get_type() == "HEARTBEAT" and msg.get_srcComponent() == 1:
+                driving = bool(msg.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED) and msg.custom_mode == _GUIDED
+            elif msg.get_type() == "ATTITUDE":
+                yaw = msg.yaw
+        if not driving or yaw is None:
+            continue
+        turn = max(-0.5, min(0.5, math.remainder(math.pi / 2 - yaw, math.tau)))
+        for channel, pwm in ((1, 1500 + 300 * (0.6 + turn)), (2, 1500.0), (3, 1500 + 300 * (0.6 - turn))):
+            bound.sendto(
+                packer.pack(mavlink.MAVLink_command_long_message(1, 1, 183, 0, channel, pwm, 0, 0, 0, 0, 0)), addr
+            )
+        answers += 1
+    sim.process.wait(30)
+    stderr = sim.stderr()
+    assert sim.stop() == 0
+    return answers, stderr
+
+
+@pytest.mark.timeout(180)
+def test_lockstep_is_repeatable_on_a_busy_cpu_with_default_timeouts(nsb_sim_factory, tmp_path):
+    """Same seed, one run on an idle CPU and one beside busy loops: identical tracks, no frame missed.
+
+    The peer answers each frame with three separate DO_SET_SERVO datagrams, the slow way, so a frame
+    that advanced before the whole answer arrived would show in the track.
+    """
+    tracks = []
+    for run in range(2):
+        hogs = []
+        if run == 1:
+            hogs = [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(2)]
+        try:
+            with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as bound:
+                bound.bind(("127.0.0.1", 0))
+                track = tmp_path / f"track{run}.csv"
+                answers, stderr = _drive_like_a_companion(nsb_sim_factory, track, 12.0, bound)
+        finally:
+            for hog in hogs:
+                hog.kill()
+                hog.wait()
+        assert answers > 80
+        summary = [line for line in stderr.splitlines() if "lockstep" in line]
+        assert summary, stderr
+        assert summary[-1].endswith(" 0 of them while a peer was driving"), summary[-1]
+        tracks.append(track.read_text())
+    rows = tracks[0].splitlines()
+    assert len(rows) >= 120
+    assert float(rows[-1].split(",")[4]) > -40.0 + 2.0  # it went east under the peer's commands
     assert tracks[0] == tracks[1]
