@@ -19,11 +19,25 @@ The rule (a bug-style boundary following, with a consistent side):
   speed, of the boat's own velocity along t, or else +1. The side is kept (hysteresis) for the
   whole escape.
 * **While on**: the lowest-priority velocity is not the target velocity but boundary following,
-  ``v_max * unit(side t - k n)`` with k = 0.3 + 0.5 * (distance outside the zone), which hugs the
-  boundary (the obstacle task on top keeps the boat out of it; concave corners are passed because the
-  closest-point normal turns with the boundary). Every other zone task still applies.
+  ``v_max * unit(side t - k n)`` with k = 0.3/m * (distance outside the zone - 1 m), which follows
+  the curve 1 m outside the boundary (the obstacle task on top keeps the boat out of the zone; concave
+  corners are passed because the closest-point normal turns with the boundary). Every other zone
+  task still applies.
 * **Blocked**: if the boat moves less than ``NSB_ESC_DIST`` in ``NSB_ESC_TIME`` (e.g. the zone meets
   the shore), the side flips.
+* **Blocked passage** (two zones pushing against each other: overlapping circles, or an exclusion
+  zone reaching into the shore margin). Plain NSB slides along the shared tangent with both zones
+  partly entered, because the higher zone's projector removes the lower one's push. The rule: two
+  zone constraints a, b at the vessel (at least one an obstacle) *block* the passage when the vessel
+  is inside at least one of them, the passage they leave through the vessel is narrower than
+  ``NSB_PINCH_DIST`` (``e_a + e_b > -NSB_PINCH_DIST``, e the depth inside each, negative outside),
+  their normals oppose (``n_a . n_b < cos 100 deg``) and the commanded velocity v goes into the
+  narrowing (``(n_a + n_b) . v < 0``, or the vessel is inside both). Then an escape starts round the
+  obstacle of the pair (the deeper one if both are), on the side whose tangent leaves the other zone
+  (``n_other . t > 0``); an escape in progress whose tangent heads into the other zone flips its side.
+  The boat thus turns back at the pinch and goes round the far side; if that side is closed too (a
+  target walled in by zones) it shuttles between the two pinches and the supervisor's stall time-out
+  skips the target.
 * **Off** (ESCAPE_OFF) when the target velocity no longer points into the zone (n . v >= 0) and the
   boat is closer to the point than where the escape began (Bug2's leave condition), or when the point
   changes. The supervisor's stall time-out stays the final guard: an escape that never ends makes the
@@ -40,9 +54,27 @@ from guidance.supervisor import Progress
 from guidance.tasks import Constraint, ConstraintKind
 from params import NsbParams
 
-__all__ = ["EscapeDecision", "EscapeState", "follow_velocity", "update_escape"]
+__all__ = [
+    "FOLLOW_GAIN_1_M",
+    "FOLLOW_STANDOFF_M",
+    "PINCH_COS",
+    "EscapeDecision",
+    "EscapeState",
+    "blocked_pair",
+    "follow_velocity",
+    "pinch_escape",
+    "update_escape",
+]
 
 _SIDE_EPS = 1e-3
+
+#: Boundary following aims at the curve this far outside the followed zone.
+FOLLOW_STANDOFF_M = 1.0
+#: Boundary following: how fast the aim turns in (or out) per metre off the standoff curve.
+FOLLOW_GAIN_1_M = 0.3
+
+#: Two zone normals oppose (a blocked passage) when their dot product is below this (cos 100 deg).
+PINCH_COS = math.cos(math.radians(100.0))
 
 
 @dataclass(frozen=True, slots=True)
@@ -98,10 +130,15 @@ def _tangent_share(c: Constraint, vn: float, ve: float) -> tuple[float, float]:
 def follow_velocity(c: Constraint, side: int, max_speed_m_s: float) -> tuple[float, float]:
     """Boundary-following velocity around the zone of ``c`` (an obstacle constraint).
 
-    ``v_max * unit(side t - k n)``, k = 0.3 + 0.5 * max(0, distance outside the zone).
+    ``v_max * unit(side t - k n)`` with ``k = FOLLOW_GAIN_1_M * (d - FOLLOW_STANDOFF_M)``, d the
+    distance outside the zone (negative inside): a vector field whose integral curves converge to the
+    curve ``FOLLOW_STANDOFF_M`` outside the boundary, turning in when further out and out when
+    closer. Aiming just outside the zone instead of into it keeps the set-based obstacle task
+    (which pushes out at ``NSB_LAMBDA1`` times the depth) from switching on and off every few
+    metres: on the vessel dynamics that relay made the boat zig-zag across the edge.
     """
-    outside_m = max(-c.error_m, 0.0)
-    k = 0.3 + 0.5 * outside_m
+    outside_m = -c.error_m
+    k = FOLLOW_GAIN_1_M * (outside_m - FOLLOW_STANDOFF_M)
     tn, te = -c.jac_e * side, c.jac_n * side
     vn, ve = tn - k * c.jac_n, te - k * c.jac_e
     norm = math.hypot(vn, ve)
@@ -260,3 +297,117 @@ def _continue(
             anchor_time_s=time_s,
         )
     return EscapeDecision(state, None)
+
+
+def blocked_pair(
+    constraints: Sequence[Constraint], velocity_ne: tuple[float, float], pinch_m: float
+) -> tuple[Constraint, Constraint] | None:
+    """The first pair of zone constraints that blocks the passage (see the module docstring), or None.
+
+    Parameters
+    ----------
+    constraints
+        Zone constraints at the vessel, each with ``error_m > -pinch_m`` (inside its safety region or
+        within ``pinch_m`` of it).
+    velocity_ne
+        The commanded (composed) velocity, m/s.
+    pinch_m
+        ``NSB_PINCH_DIST``: a passage narrower than this between two zones counts as closed.
+
+    Returns
+    -------
+    (a, b) or None
+        ``a`` is the zone to escape round (an obstacle), ``b`` the other one.
+    """
+    count = len(constraints)
+    if count < 2:
+        return None
+    vn, ve = velocity_ne
+    for i in range(count):
+        a = constraints[i]
+        for j in range(i + 1, count):
+            b = constraints[j]
+            if a.zone_index == b.zone_index:
+                continue
+            if a.kind is not ConstraintKind.OBSTACLE and b.kind is not ConstraintKind.OBSTACLE:
+                continue
+            if max(a.error_m, b.error_m) <= 0.0 or a.error_m + b.error_m <= -pinch_m:
+                continue
+            if a.jac_n * b.jac_n + a.jac_e * b.jac_e >= PINCH_COS:
+                continue
+            inside_both = a.error_m > 0.0 and b.error_m > 0.0
+            closing = (a.jac_n + b.jac_n) * vn + (a.jac_e + b.jac_e) * ve < 0.0
+            if not (inside_both or closing):
+                continue
+            if b.kind is ConstraintKind.OBSTACLE and (a.kind is not ConstraintKind.OBSTACLE or b.error_m > a.error_m):
+                a, b = b, a
+            return a, b
+    return None
+
+
+def _side_away(followed: Constraint, other: Constraint) -> int:
+    """+1 or -1: the side whose tangent round ``followed`` leaves ``other`` (n_other . t > 0)."""
+    tn, te = -followed.jac_e, followed.jac_n
+    return 1 if other.jac_n * tn + other.jac_e * te >= 0.0 else -1
+
+
+def pinch_escape(
+    state: EscapeState | None,
+    pair: tuple[Constraint, Constraint],
+    followed: Constraint | None,
+    *,
+    goal_ne: tuple[float, float],
+    position_ne: tuple[float, float],
+    time_s: float,
+) -> tuple[EscapeState, bool, str]:
+    """The escape after a blocked passage ``pair`` (from :func:`blocked_pair`).
+
+    Parameters
+    ----------
+    state
+        The escape in progress, or None.
+    pair
+        (zone to go round, the other zone).
+    followed
+        While escaping: the followed zone's constraint at the vessel.
+    goal_ne, position_ne, time_s
+        The point moved to, the vessel, flight-controller time.
+
+    Returns
+    -------
+    tuple
+        (escape state, whether it newly turned on, reason). An escape in progress keeps its zone and
+        flips its side if its tangent heads into the other zone of the pair (the anchor of the
+        blocked-detection clock moves with the flip); a new one follows the pair's obstacle on the
+        side away from the other zone.
+    """
+    around, other = pair
+    north_m, east_m = position_ne
+    if state is not None and followed is not None:
+        if other.zone_index == state.zone_index:
+            other = around
+        if _side_away(followed, other) == state.side:
+            return state, False, ""
+        flipped = replace(
+            state,
+            side=-state.side,
+            flips=state.flips + 1,
+            anchor_north_m=north_m,
+            anchor_east_m=east_m,
+            anchor_time_s=time_s,
+        )
+        return flipped, False, f"passage blocked by {other.name.split(':', 1)[-1]}"
+    distance = math.hypot(goal_ne[0] - north_m, goal_ne[1] - east_m)
+    zone_name = around.name.split(":", 1)[-1]
+    new = EscapeState(
+        around.zone_index,
+        zone_name,
+        _side_away(around, other),
+        distance,
+        goal_ne[0],
+        goal_ne[1],
+        north_m,
+        east_m,
+        time_s,
+    )
+    return new, True, f"passage blocked between {zone_name} and {other.name.split(':', 1)[-1]}"

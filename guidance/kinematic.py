@@ -46,6 +46,7 @@ __all__ = [
     "mission_from_layout",
     "obstacles_from_layout",
     "run_closed_loop",
+    "zone_penetration_m",
 ]
 
 
@@ -121,6 +122,24 @@ class TrueObstacles:
             if d < best:
                 best, name = d, "shore"
         return best, name
+
+
+def zone_penetration_m(mission: Mission, shore_margin_m: float, north_m: float, east_m: float) -> tuple[float, str]:
+    """How deep a point is inside any safety zone of ``mission`` (0 outside all), and which zone.
+
+    Exclusion circle or polygon: the depth inside it. Inclusion fence: the depth inside its shore
+    margin (``NSB_SHORE_MARGIN``), the band the keep-inside task guards.
+    """
+    best, name = 0.0, ""
+    for zone in mission.zones:
+        if isinstance(zone, CircleZone):
+            d = math.hypot(north_m - zone.north_m, east_m - zone.east_m) - zone.radius_m
+        else:
+            d = polygon_nearest(zone.vertices_ne_m, north_m, east_m).distance_m
+        depth = shore_margin_m + d if zone.inclusion else -d
+        if depth > best:
+            best, name = depth, zone.name
+    return best, name
 
 
 def _pairs(raw: Sequence[Sequence[float]]) -> tuple[tuple[float, float], ...]:

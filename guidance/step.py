@@ -20,7 +20,8 @@ Behaviour at the edges:
   from the bow turns the bow in place first (the maneuvering controller's ``hold_heading``: differential
   thrust, surge braking): at the 0.3 m/s drive-back speed the rudder cannot turn the hull inside the
   hold radius, and the boat would orbit the point.
-* Avoidance events: AVOIDANCE_ON (detail: the active zone tasks) when a zone task becomes active,
+* Avoidance events: AVOIDANCE_ON (detail: the active zone tasks, and the zone an escape goes round
+  while within ``NSB_PINCH_DIST`` of it) when a zone task becomes active or such an escape is on,
   AVOIDANCE_OFF after :data:`AVOIDANCE_OFF_DELAY_S` without any, so that the boundary chattering that
   set-based tasks show does not flood the operator.
 """
@@ -31,7 +32,7 @@ import math
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field, replace
 
-from guidance.escape import EscapeState, follow_velocity, update_escape
+from guidance.escape import EscapeState, blocked_pair, follow_velocity, pinch_escape, update_escape
 from guidance.geometry import wrap_to_pi
 from guidance.heading import HeadingSurgeState
 from guidance.heading import step as maneuver_step
@@ -481,6 +482,82 @@ def _guide(
     out = compose_planar(
         near, goal_n, goal_e, max_speed_m_s=vmax, lowest_name=lowest_name, lowest_error_m=goal.distance_m
     )
+    escape, escape_progress, escape_constraint = _update_escape(
+        state,
+        nsb,
+        memory=memory,
+        goal=goal,
+        zone_tasks=zone_tasks,
+        near=near,
+        out=out,
+        goal_velocity_ne=(goal_n, goal_e),
+        events=events,
+    )
+    if escape is not None and escape_constraint is not None:
+        fol_n, fol_e = follow_velocity(escape_constraint, escape.side, vmax)
+        out = compose_planar(
+            near, fol_n, fol_e, max_speed_m_s=vmax, lowest_name="escape", lowest_error_m=goal.distance_m
+        )
+    if near and goal.mode in (GoalMode.TARGET, GoalMode.STATION):
+        pinched = _pinch(
+            state,
+            nsb,
+            goal=goal,
+            zone_tasks=zone_tasks,
+            near=near,
+            out=out,
+            escape=escape,
+            escape_constraint=escape_constraint,
+            events=events,
+            seq=seq,
+        )
+        if pinched is not None:
+            if escape is None:
+                escape_progress = None  # a new escape: its own clocks take over
+            out, escape, escape_constraint = pinched
+    zones = _zone_names(out.active) if len(out.active) > 1 else ()
+    if escape is not None and escape_constraint is not None and escape_constraint.error_m > -nsb.pinch_m:
+        zones = _with(zones, escape.zone_name)  # going round a zone, near it, is avoiding it
+    avoidance_on, avoidance_last_s = _avoidance_events(memory, zones, time_s, seq, events)
+    return _Guided(out, escape, escape_progress, avoidance_on, avoidance_last_s)
+
+
+def _with(names: tuple[str, ...], name: str) -> tuple[str, ...]:
+    return names if name in names else (*names, name)
+
+
+def _avoidance_events(
+    memory: GuidanceMemory, zones: tuple[str, ...], time_s: float, seq: int | None, events: list[Event]
+) -> tuple[bool, float]:
+    """AVOIDANCE_ON when zones become active, AVOIDANCE_OFF after the delay without any."""
+    avoidance_on, avoidance_last_s = memory.avoidance_on, memory.avoidance_last_s
+    if zones:
+        if not avoidance_on:
+            events.append(Event(EventKind.AVOIDANCE_ON, time_s, seq, ", ".join(zones)))
+        return True, time_s
+    if avoidance_on and time_s - avoidance_last_s >= AVOIDANCE_OFF_DELAY_S:
+        events.append(Event(EventKind.AVOIDANCE_OFF, time_s, seq, ""))
+        return False, avoidance_last_s
+    return avoidance_on, avoidance_last_s
+
+
+def _update_escape(
+    state: VesselState,
+    nsb: NsbParams,
+    *,
+    memory: GuidanceMemory,
+    goal: Goal,
+    zone_tasks: tuple[ZoneTask, ...],
+    near: list[Constraint],
+    out: NsbOutput,
+    goal_velocity_ne: tuple[float, float],
+    events: list[Event],
+) -> tuple[EscapeState | None, Progress | None, Constraint | None]:
+    """The escape rule for one period: (escape, its progress clock, the followed zone's constraint)."""
+    north, east = state.north_m, state.east_m
+    time_s = state.time_s
+    seq = memory.supervisor.target_seq
+    goal_n, goal_e = goal_velocity_ne
     escape, escape_progress = memory.escape, memory.escape_progress
     escape_constraint = None
     if (goal.target.seq if goal.target is not None else None) != seq:
@@ -513,21 +590,52 @@ def _guide(
     elif escape is not None and goal.mode not in (GoalMode.TARGET, GoalMode.STATION):
         events.append(Event(EventKind.ESCAPE_OFF, time_s, seq, "station keeping"))
         escape, escape_progress = None, None
-    if escape is not None and escape_constraint is not None:
-        fol_n, fol_e = follow_velocity(escape_constraint, escape.side, vmax)
-        out = compose_planar(
-            near, fol_n, fol_e, max_speed_m_s=vmax, lowest_name="escape", lowest_error_m=goal.distance_m
-        )
-    avoidance_on, avoidance_last_s = memory.avoidance_on, memory.avoidance_last_s
-    zones = _zone_names(out.active) if len(out.active) > 1 else ()
-    if zones:
-        if not avoidance_on:
-            events.append(Event(EventKind.AVOIDANCE_ON, time_s, seq, ", ".join(zones)))
-        avoidance_on, avoidance_last_s = True, time_s
-    elif avoidance_on and time_s - avoidance_last_s >= AVOIDANCE_OFF_DELAY_S:
-        events.append(Event(EventKind.AVOIDANCE_OFF, time_s, seq, ""))
-        avoidance_on = False
-    return _Guided(out, escape, escape_progress, avoidance_on, avoidance_last_s)
+    return escape, escape_progress, escape_constraint
+
+
+def _pinch(
+    state: VesselState,
+    nsb: NsbParams,
+    *,
+    goal: Goal,
+    zone_tasks: tuple[ZoneTask, ...],
+    near: list[Constraint],
+    out: NsbOutput,
+    escape: EscapeState | None,
+    escape_constraint: Constraint | None,
+    events: list[Event],
+    seq: int | None,
+) -> tuple[NsbOutput, EscapeState, Constraint] | None:
+    """The blocked-passage rule (:func:`guidance.escape.blocked_pair`): a new or flipped escape, or None."""
+    north, east = state.north_m, state.east_m
+    pinch = nsb.pinch_m
+    close = list(near)
+    near_zones = {c.zone_index for c in near}
+    for task in zone_tasks:
+        if task.zone_index not in near_zones:
+            c = task.constraint(north, east)
+            if c.error_m > -pinch:
+                close.append(c)
+    pair = blocked_pair(close, (out.velocity_n_m_s, out.velocity_e_m_s), pinch)
+    if pair is None:
+        return None
+    new_escape, turned_on, reason = pinch_escape(
+        escape,
+        pair,
+        escape_constraint,
+        goal_ne=(goal.north_m, goal.east_m),
+        position_ne=(north, east),
+        time_s=state.time_s,
+    )
+    if turned_on:
+        events.append(Event(EventKind.ESCAPE_ON, state.time_s, seq, reason))
+    if new_escape is escape:
+        return None
+    followed = zone_tasks[new_escape.zone_index].constraint(north, east)
+    vmax = nsb.max_speed_m_s
+    fol_n, fol_e = follow_velocity(followed, new_escape.side, vmax)
+    out = compose_planar(near, fol_n, fol_e, max_speed_m_s=vmax, lowest_name="escape", lowest_error_m=goal.distance_m)
+    return out, new_escape, followed
 
 
 def _depth_key(c: Constraint) -> float:

@@ -41,6 +41,14 @@ GUIDANCE_SPECS: tuple[ParamSpec, ...] = (
     ),
     ParamSpec("NSB_ESC_TIME", 12.0, 1.0, 600.0, "s", "Escape when avoiding this long without getting closer"),
     ParamSpec("NSB_ESC_DIST", 1.0, 0.1, 50.0, "m", "Getting this much closer (or moving this far) counts as progress"),
+    ParamSpec(
+        "NSB_PINCH_DIST",
+        3.0,
+        0.0,
+        50.0,
+        "m",
+        "Two opposing zones leaving a passage narrower than this block it: escape round the far side",
+    ),
     # --- supervisor ------------------------------------------------------------------------------
     ParamSpec("SUP_REACH_RAD", 1.5, 0.1, 50.0, "m", "Target reached within this distance (paper: 1.5)"),
     ParamSpec(
@@ -53,7 +61,14 @@ GUIDANCE_SPECS: tuple[ParamSpec, ...] = (
         ParamType.INT8,
         {0: "nearest", 1: "mission"},
     ),
-    ParamSpec("SUP_STALL_TIME", 150.0, 1.0, 3600.0, "s", "Skip a target after this long without progress"),
+    ParamSpec(
+        "SUP_STALL_TIME",
+        300.0,
+        1.0,
+        3600.0,
+        "s",
+        "Skip a target after this long without progress; a detour round the Echo Park fountain zone takes 150 s",
+    ),
     ParamSpec("SUP_STALL_DIST", 2.0, 0.1, 100.0, "m", "Progress: getting this much closer resets the stall timer"),
     ParamSpec("SUP_HOLD_RAD", 3.0, 0.5, 100.0, "m", "Station-keeping radius around the restore point"),
     ParamSpec("SUP_HOLD_TIME", 30.0, 0.0, 3600.0, "s", "Restore counts as reached after holding this long"),
@@ -138,6 +153,7 @@ class NsbParams:
     escape_tangent_ratio: float = param("NSB_ESC_TAN")
     escape_time_s: float = param("NSB_ESC_TIME")
     escape_progress_m: float = param("NSB_ESC_DIST")
+    pinch_m: float = param("NSB_PINCH_DIST")
 
 
 @dataclass(frozen=True, slots=True)

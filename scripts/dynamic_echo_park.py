@@ -49,8 +49,8 @@ from guidance import (
     control_step,
     initial_memory,
 )
-from guidance.geometry import polygon_nearest, wrap_to_pi
-from guidance.kinematic import mission_from_layout
+from guidance.geometry import wrap_to_pi
+from guidance.kinematic import mission_from_layout, zone_penetration_m
 from mavlink_sim.boat import Boat
 from mavlink_sim.sensors import NoiseFigures, Sensors
 from mavlink_sim.world import World, load_world
@@ -67,25 +67,6 @@ def echo_park() -> tuple[World, dict[str, Any], Mission]:
     world = load_world(str(SCENARIO / "world.toml"))
     layout: dict[str, Any] = json.loads((SCENARIO / "layout.json").read_text("utf-8"))
     return world, layout, mission_from_layout(layout)
-
-
-def zone_penetration_m(mission: Mission, shore_margin_m: float, north_m: float, east_m: float) -> tuple[float, str]:
-    """How deep the point is inside any safety zone (0 outside all), and which zone.
-
-    Exclusion circle/polygon: depth inside it. Inclusion fence: depth inside its shore margin
-    (``NSB_SHORE_MARGIN``), the band the keep-inside task guards.
-    """
-    best, name = 0.0, ""
-    for zone in mission.zones:
-        if isinstance(zone, CircleZone):
-            d = math.hypot(north_m - zone.north_m, east_m - zone.east_m) - zone.radius_m
-            depth = shore_margin_m + d if zone.inclusion else -d
-        else:
-            d = polygon_nearest(zone.vertices_ne_m, north_m, east_m).distance_m
-            depth = shore_margin_m + d if zone.inclusion else -d
-        if depth > best:
-            best, name = depth, zone.name
-    return best, name
 
 
 @dataclass
@@ -120,6 +101,7 @@ class DynamicRun:
     min_clearance_m: float = math.inf
     max_penetration_m: float = 0.0
     max_penetration_zone: str = ""
+    max_penetration_t_s: float = 0.0
     max_est_penetration_m: float = 0.0
     max_est_penetration_zone: str = ""
     restore_reached: bool = False
@@ -259,6 +241,7 @@ def run_dynamic(
         depth, zone = zone_penetration_m(mission, margin, truth.north_m, truth.east_m)
         if depth > run.max_penetration_m:
             run.max_penetration_m, run.max_penetration_zone = depth, zone
+            run.max_penetration_t_s = truth.t_s
         depth, zone = zone_penetration_m(mission, margin, estimate.north_m, estimate.east_m)
         if depth > run.max_est_penetration_m:
             run.max_est_penetration_m, run.max_est_penetration_zone = depth, zone
@@ -316,7 +299,8 @@ def _summary(run: DynamicRun, n_targets: int, hold_radius_m: float) -> tuple[boo
         f"seed {run.seed}: targets reached {len(run.memory.visited)}/{n_targets}, skipped {len(run.memory.skipped)}, "
         f"contact {run.contact or 'none'}",
         f"  min clearance {run.min_clearance_m:.2f} m; max safety-zone penetration: truth "
-        f"{run.max_penetration_m:.2f} m ({run.max_penetration_zone or '-'}), estimate "
+        f"{run.max_penetration_m:.2f} m ({run.max_penetration_zone or '-'} at {run.max_penetration_t_s:.0f} s), "
+        "estimate "
         f"{run.max_est_penetration_m:.2f} m ({run.max_est_penetration_zone or '-'})",
         f"  mission time {mission_time}; restore held {held} (max {run.max_hold_distance_m:.2f} m from the point "
         f"by the estimate, {run.max_hold_truth_distance_m:.2f} m truth); escapes {len(run.kinds(EventKind.ESCAPE_ON))}",

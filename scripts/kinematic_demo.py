@@ -33,6 +33,7 @@ from guidance.kinematic import (
     mission_from_layout,
     obstacles_from_layout,
     run_closed_loop,
+    zone_penetration_m,
 )
 from params import ParamValues
 from params.definitions import PARAMS
@@ -75,6 +76,9 @@ def main() -> int:
         f"  restore reached: {result.restore_reached}, max distance while held {result.max_hold_distance_m:.2f} m "
         f"(hold radius {params.supervisor.hold_radius_m:g} m)"
     )
+    margin = params.nsb.shore_margin_m
+    depth, zone = max(zone_penetration_m(mission, margin, p.north_m, p.east_m) for p in result.track)
+    print(f"  max safety-zone penetration {depth:.2f} m ({zone or '-'})")
     print(f"  simulated time {result.time_s:.0f} s")
 
     out = Path(args.out)

@@ -84,7 +84,6 @@ def test_target_that_cannot_be_gained_on_is_skipped_after_the_stall_time():
     assert result.memory.visited == {2}
 
 
-@pytest.mark.xfail(strict=True, reason="known gap: NSB slides through the overlap of two zones (opposing normals)")
 def test_target_walled_in_by_zones_is_skipped_after_the_stall_time():
     """Not inside any zone, but four overlapping zones close it in: skipped, never chased forever."""
     params = guidance_params(SUP_STALL_TIME=60.0)
@@ -146,3 +145,30 @@ def test_constant_drift_station_keeping_bow_into_drift():
     drifting = [p for p in result.track[-300:] if p.speed_desired_m_s == 0.0]
     assert drifting
     assert all(abs(math.remainder(p.heading_rad - into, 2 * math.pi)) < 0.3 for p in drifting[-50:])
+
+
+def test_zone_reaching_into_the_shore_margin_is_passed_on_the_open_side():
+    """An exclusion zone overlapping the shore margin closes that passage: go round the other side.
+
+    Plain NSB slid along the shared tangent with both zones entered (the Echo Park fountain zone
+    against the east shore). The blocked-passage rule turns the boat back at the pinch.
+    """
+    shore = PolygonZone(((-60.0, -60.0), (-60.0, 60.0), (60.0, 60.0), (60.0, -60.0)), True, "shore")
+    rock = CircleZone(25.0, 48.0, 10.0, False, "rock")  # reaches east 58: 1 m into the 3 m margin
+    mission = Mission((Target(1, 50.0, 52.0),), (rock, shore), 0.0, 45.0)
+    result = run_closed_loop(mission, guidance_params(), KinematicBoat(0.0, 0.0, 50.0, 0.0), max_time_s=600.0)
+    assert result.memory.visited == {1}
+    assert any("passage blocked" in e.detail for e in result.kinds(EventKind.ESCAPE_ON))
+
+    def depth(p):
+        rock_depth = 10.0 - math.hypot(p.north_m - 25.0, p.east_m - 48.0)
+        margin_depth = 3.0 + polygon_nearest(shore.vertices_ne_m, p.north_m, p.east_m).distance_m
+        return rock_depth, margin_depth
+
+    # never in both at once (beyond what the edge chattering of the set-based tasks gives)
+    assert max(min(depth(p)) for p in result.track) < 0.3
+    # and it went round the west (open) side of the rock: turned back short of its widest point
+    reached_s = result.kinds(EventKind.TARGET_REACHED)[0].time_s
+    passing = [p for p in result.track if 24.0 < p.north_m < 30.0 and p.time_s < reached_s]
+    assert passing
+    assert max(p.east_m for p in passing) < 40.0

@@ -74,3 +74,6 @@ def test_whole_echo_park_mission_on_the_dynamics(echo_park, seed):
     # held within the station-keeping radius (by the flight controller's estimate) for a minute
     assert run.max_hold_distance_m <= params.supervisor.hold_radius_m
     assert math.isfinite(run.mission_time_s)
+    # the blocked-passage rule: no squeezing between the fountain zone and the east shore margin
+    # (plain NSB went 4-6 m into both there); what is left is the turning radius at a zone's edge
+    assert run.max_est_penetration_m < 3.5, (run.max_est_penetration_m, run.max_est_penetration_zone)

@@ -135,7 +135,10 @@ def test_avoidance_events_with_hysteresis():
         kinds.extend(e.kind for e in out.events)
     assert EventKind.AVOIDANCE_ON in kinds
     assert kinds.count(EventKind.AVOIDANCE_ON) == 1
-    assert out.internals.tasks_mask & 1
+    # escaping round the rock (boundary following aims 1 m outside it, so the obstacle task itself
+    # stays off while the boat leaves the zone): the escape counts as avoidance of that zone
+    assert EventKind.ESCAPE_ON in kinds
+    assert out.internals.tasks_mask & 16
     # out of the zone: AVOIDANCE_OFF only after the delay
     out = control_step(_state(t=1.0, n=0.0, e=20.0), MISSION, PARAMS, memory)
     assert EventKind.AVOIDANCE_OFF not in [e.kind for e in out.events]

@@ -112,7 +112,7 @@ def test_move_to_target():
 
 
 def test_tasks_for_zones_maps_fences_and_rejects_bad_ones():
-    nsb = NsbParams(1.0, 0.1, 1.0, 3.0, 0.17, 12.0, 1.0)
+    nsb = NsbParams(1.0, 0.1, 1.0, 3.0, 0.17, 12.0, 1.0, 3.0)
     zones = (
         CircleZone(0.0, 0.0, 5.0, name="rock"),
         PolygonZone(SQUARE, inclusion=True),
