@@ -6,14 +6,28 @@ the header ids, the target ids, and -- for the messages the service reads -- one
 message types); an :class:`Encoder` per source identity packs the messages the service sends.
 Units are converted here and only here: degE7, cdeg, cm/s and milliseconds become degrees, radians,
 metres per second and seconds.
+
+Speed (the service sits on a lockstep loop): pymavlink's parser and ``pack`` cost 10-25 us per message
+here, more than everything else the service does per message. So the :class:`Decoder` splits frames
+itself (MAVLink 1 and 2, signed or not, any split across chunks), checks each frame's CRC with the
+dialect's CRC_EXTRA, reads the target ids at their wire offsets, and decodes only the messages the
+service reads: the per-period ones (GLOBAL_POSITION_INT, ATTITUDE, HEARTBEAT, COMMAND_ACK,
+MISSION_CURRENT, GPS_RAW_INT) straight from the payload with the dialect's own ``struct`` layout, the
+rare ones through pymavlink. Everything else is forwarded as raw bytes, never decoded. The
+:class:`Encoder` frames the per-period messages (NAMED_VALUE_FLOAT, COMMAND_LONG, RC_CHANNELS_OVERRIDE)
+the same way, with the dialect's layouts; the CRC is ``fastcrc`` (a pymavlink dependency) or, if it is
+missing, ``binascii.crc_hqx`` on bit-reversed bytes (the same CRC-16/MCRF4XX). Sequence numbers count
+up per source identity.
 """
 
 from __future__ import annotations
 
+import binascii
 import math
+import struct
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, NamedTuple
 
 from pymavlink.dialects.v20 import ardupilotmega as _mav
 
@@ -304,9 +318,8 @@ Message = (
 )
 
 
-@dataclass(frozen=True, slots=True)
-class Frame:
-    """One received MAVLink frame.
+class Frame(NamedTuple):
+    """One received MAVLink frame (a named tuple: one is made per frame received, so it must be cheap).
 
     Attributes
     ----------
@@ -383,48 +396,208 @@ _CONVERTERS: dict[int, Callable[[Any], Message]] = {
 }
 
 
+class _Layout(NamedTuple):
+    """What the decoder needs to know of a message id, from the dialect."""
+
+    crc_extra: bytes
+    wire_size: int
+    target_system: int  # byte offset in the payload, -1 if none
+    target_component: int
+    unpack: Callable[[bytes], tuple[Any, ...]]
+
+
+_TYPE_SIZES = {
+    "char": 1,
+    "uint8_t": 1,
+    "int8_t": 1,
+    "uint16_t": 2,
+    "int16_t": 2,
+    "uint32_t": 4,
+    "int32_t": 4,
+    "float": 4,
+    "uint64_t": 8,
+    "int64_t": 8,
+    "double": 8,
+}
+
+
+def _layout(cls: Any) -> _Layout:  # noqa: ANN401 - a pymavlink message class
+    types = dict(zip(cls.fieldnames, cls.fieldtypes, strict=True))
+    offsets: dict[str, int] = {}
+    offset = 0
+    for name, count in zip(cls.ordered_fieldnames, cls.array_lengths, strict=True):
+        offsets[name] = offset
+        offset += _TYPE_SIZES[types[name]] * max(1, count)
+    return _Layout(
+        bytes((cls.crc_extra,)),
+        cls.unpacker.size,
+        offsets.get("target_system", -1),
+        offsets.get("target_component", -1),
+        cls.unpacker.unpack,
+    )
+
+
+_LAYOUTS: dict[int, _Layout] = {msg_id: _layout(cls) for msg_id, cls in _mav.mavlink_map.items()}
+
+
+def _field_index(cls: Any, name: str) -> int:  # noqa: ANN401
+    return int(cls.ordered_fieldnames.index(name))
+
+
+_GP = _mav.MAVLink_global_position_int_message
+_GP_T, _GP_LAT, _GP_LON, _GP_VX, _GP_VY, _GP_HDG = (
+    _field_index(_GP, n) for n in ("time_boot_ms", "lat", "lon", "vx", "vy", "hdg")
+)
+_AT = _mav.MAVLink_attitude_message
+_AT_T, _AT_YAW, _AT_YAWSPEED = (_field_index(_AT, n) for n in ("time_boot_ms", "yaw", "yawspeed"))
+_HB = _mav.MAVLink_heartbeat_message
+_HB_FIELDS = tuple(_field_index(_HB, n) for n in ("type", "autopilot", "base_mode", "custom_mode", "system_status"))
+_CA = _mav.MAVLink_command_ack_message
+_CA_COMMAND, _CA_RESULT = (_field_index(_CA, n) for n in ("command", "result"))
+_MC = _mav.MAVLink_mission_current_message
+_MC_FIELDS = tuple(_field_index(_MC, n) for n in ("seq", "total", "mission_state"))
+_GR_FIX = _field_index(_mav.MAVLink_gps_raw_int_message, "fix_type")
+
+
+def _fast_global_position(t: tuple[Any, ...]) -> GlobalPosition:
+    hdg = t[_GP_HDG]
+    return GlobalPosition(
+        t[_GP_T] * 1e-3,
+        t[_GP_LAT] * _DEG_E7,
+        t[_GP_LON] * _DEG_E7,
+        t[_GP_VX] * 0.01,
+        t[_GP_VY] * 0.01,
+        None if hdg == 65535 else hdg * _CDEG_TO_RAD,
+    )
+
+
+def _fast_heartbeat(t: tuple[Any, ...]) -> Heartbeat:
+    return Heartbeat(*(t[i] for i in _HB_FIELDS))
+
+
+#: Messages decoded straight from the payload tuple (the per-period ones).
+_FAST: dict[int, Callable[[tuple[Any, ...]], Message]] = {
+    _mav.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: _fast_global_position,
+    _mav.MAVLINK_MSG_ID_ATTITUDE: lambda t: Attitude(t[_AT_T] * 1e-3, t[_AT_YAW], t[_AT_YAWSPEED]),
+    _mav.MAVLINK_MSG_ID_HEARTBEAT: _fast_heartbeat,
+    _mav.MAVLINK_MSG_ID_COMMAND_ACK: lambda t: CommandAck(t[_CA_COMMAND], t[_CA_RESULT]),
+    _mav.MAVLINK_MSG_ID_MISSION_CURRENT: lambda t: MissionCurrent(*(t[i] for i in _MC_FIELDS)),
+    _mav.MAVLINK_MSG_ID_GPS_RAW_INT: lambda t: GpsRaw(t[_GR_FIX]),
+}
+
+try:
+    from fastcrc import crc16 as _fastcrc16
+
+    _crc16: Callable[[bytes, int], int] = _fastcrc16.mcrf4xx
+except ImportError:  # pragma: no cover - fastcrc comes with pymavlink
+    _REVERSED = bytes(int(f"{i:08b}"[::-1], 2) for i in range(256))
+
+    def _crc16(data: bytes, crc: int) -> int:
+        """CRC-16/MCRF4XX (reflected CCITT) via the unreflected ``crc_hqx`` on bit-reversed bytes."""
+        rev = binascii.crc_hqx(data.translate(_REVERSED), (_REVERSED[crc & 0xFF] << 8) | _REVERSED[crc >> 8])
+        return (_REVERSED[rev & 0xFF] << 8) | _REVERSED[rev >> 8]
+
+
+_MAGIC_V2 = 0xFD
+_MAGIC_V1 = 0xFE
+_SIGNED = 0x01
+_SIGNATURE_LEN = 13
+
+
+def _next_magic(buf: bytes, start: int) -> int:
+    """Index of the next MAVLink start byte at or after ``start`` (``len(buf)`` if none)."""
+    v2 = buf.find(b"\xfd", start)
+    v1 = buf.find(b"\xfe", start)
+    if v2 < 0:
+        return len(buf) if v1 < 0 else v1
+    return v2 if v1 < 0 or v2 < v1 else v1
+
+
 class Decoder:
     """Bytes from one link -> :class:`Frame` values (one decoder per link: parsing keeps state).
 
-    Frames with a bad CRC are dropped and counted in :attr:`bad_frames`; messages the dialect does
-    not know are still returned (``message=None``) so that they can be routed.
+    Frames with a bad CRC (or bytes that are not a frame) are dropped and counted in
+    :attr:`bad_frames`, and parsing resumes at the next start byte; messages the dialect does not know
+    are still returned (``message=None``, no CRC to check, so only when the next frame, if any, starts
+    right after) so that they can be routed.
     """
 
     def __init__(self) -> None:
         self._mav = _mav.MAVLink(None)
         self._mav.robust_parsing = True
+        self._rest = b""
         self.bad_frames = 0
 
-    def feed(self, data: bytes) -> list[Frame]:
+    def feed(self, data: bytes) -> list[Frame]:  # noqa: PLR0912, PLR0915 - one frame-splitting loop, inlined
         """Parse ``data`` (any number of whole or partial frames); return the complete frames."""
-        messages = self._mav.parse_buffer(data)
-        if not messages:
-            return []
+        buf = self._rest + data if self._rest else bytes(data)
+        n = len(buf)
+        i = 0
         frames: list[Frame] = []
-        for m in messages:
-            msg_id = m.get_msgId()
-            if msg_id < 0:  # MAVLINK_MSG_ID_BAD_DATA
+        layouts = _LAYOUTS
+        while i < n:
+            magic = buf[i]
+            if magic == _MAGIC_V2:
+                if n - i < 10:
+                    break
+                plen = buf[i + 1]
+                head = 10
+                size = head + plen + 2 + (_SIGNATURE_LEN if buf[i + 2] & _SIGNED else 0)
+                if n - i < size:
+                    break
+                msg_id = buf[i + 7] | (buf[i + 8] << 8) | (buf[i + 9] << 16)
+                src_system, src_component = buf[i + 5], buf[i + 6]
+            elif magic == _MAGIC_V1:
+                if n - i < 6:
+                    break
+                plen = buf[i + 1]
+                head = 6
+                size = head + plen + 2
+                if n - i < size:
+                    break
+                msg_id = buf[i + 5]
+                src_system, src_component = buf[i + 3], buf[i + 4]
+            else:
+                self.bad_frames += 1
+                i = _next_magic(buf, i + 1)
+                continue
+            layout = layouts.get(msg_id)
+            raw = buf[i : i + size]
+            if layout is None:
+                # No CRC to check: believe the frame only if the next one starts right after it.
+                if i + size < n and buf[i + size] not in (_MAGIC_V2, _MAGIC_V1):
+                    self.bad_frames += 1
+                    i = _next_magic(buf, i + 1)
+                    continue
+                frames.append(Frame(raw, msg_id, src_system, src_component, 0, 0, None))
+                i += size
+                continue
+            end = head + plen
+            crc = _crc16(layout.crc_extra, _crc16(raw[1:end], 0xFFFF))
+            if raw[end] | (raw[end + 1] << 8) != crc:
+                self.bad_frames += 1
+                i = _next_magic(buf, i + 1)
+                continue
+            i += size
+            payload = raw[head:end]
+            if plen < layout.wire_size:
+                payload += bytes(layout.wire_size - plen)  # MAVLink 2 trims trailing zeros
+            target_system = payload[layout.target_system] if layout.target_system >= 0 else 0
+            target_component = payload[layout.target_component] if layout.target_component >= 0 else 0
+            typed: Message | None = None
+            fast = _FAST.get(msg_id)
+            try:
+                if fast is not None:
+                    typed = fast(layout.unpack(payload[: layout.wire_size]))
+                else:
+                    converter = _CONVERTERS.get(msg_id)
+                    if converter is not None:
+                        typed = converter(self._mav.decode(bytearray(raw)))
+            except (AttributeError, TypeError, ValueError, struct.error, _mav.MAVError):
                 self.bad_frames += 1
                 continue
-            converter = _CONVERTERS.get(msg_id)
-            typed: Message | None = None
-            if converter is not None:
-                try:
-                    typed = converter(m)
-                except (AttributeError, TypeError, ValueError):
-                    self.bad_frames += 1
-                    continue
-            frames.append(
-                Frame(
-                    bytes(m.get_msgbuf()),
-                    msg_id,
-                    m.get_srcSystem(),
-                    m.get_srcComponent(),
-                    getattr(m, "target_system", 0),
-                    getattr(m, "target_component", 0),
-                    typed,
-                )
-            )
+            frames.append(Frame(raw, msg_id, src_system, src_component, target_system, target_component, typed))
+        self._rest = buf[i:] if i < n else b""
         return frames
 
 
@@ -457,7 +630,22 @@ class Encoder:
         return int(self._mav.srcComponent)
 
     def _pack(self, message: Any) -> bytes:  # noqa: ANN401
-        return bytes(message.pack(self._mav))
+        mav = self._mav
+        frame = bytes(message.pack(mav))
+        mav.seq = (mav.seq + 1) & 0xFF
+        return frame
+
+    def _frame(self, msg_id: int, crc_extra: bytes, payload: bytes) -> bytes:
+        """A MAVLink 2 frame around a payload in the dialect's wire layout (trailing zeros trimmed)."""
+        payload = payload.rstrip(b"\0") or b"\0"
+        mav = self._mav
+        seq = mav.seq
+        mav.seq = (seq + 1) & 0xFF
+        header = _HEADER_V2.pack(
+            _MAGIC_V2, len(payload), 0, 0, seq, mav.srcSystem, mav.srcComponent, msg_id & 0xFFFF, msg_id >> 16
+        )
+        body = header[1:] + payload
+        return header + payload + _CRC.pack(_crc16(crc_extra, _crc16(body, 0xFFFF)))
 
     def heartbeat(self, system_status: int) -> bytes:
         """HEARTBEAT of an onboard controller (type 18, autopilot INVALID, modes 0)."""
@@ -478,16 +666,17 @@ class Encoder:
     def named_value_float(self, time_s: float, name: str, value: float) -> bytes:
         """NAMED_VALUE_FLOAT with ``time_boot_ms`` from the FC clock."""
         time_ms = max(0, min(int(time_s * 1000.0), 0xFFFFFFFF))
-        return self._pack(_mav.MAVLink_named_value_float_message(time_ms, _text(name, 10), value))
+        # wire order: time_boot_ms, value, name
+        return self._frame(_NVF_ID, _NVF_EXTRA, _NVF_PACK(time_ms, value, _text(name, 10)))
 
     def command_long(
         self, target_system: int, target_component: int, command: int, params: Sequence[float], confirmation: int = 0
     ) -> bytes:
         """COMMAND_LONG with up to 7 params (missing ones are 0)."""
         p = [float(x) for x in params] + [0.0] * (7 - len(params))
-        return self._pack(
-            _mav.MAVLink_command_long_message(target_system, target_component, command, confirmation, *p[:7])
-        )
+        # wire order: param1..param7, command, target_system, target_component, confirmation
+        payload = _COMMAND_LONG_PACK(*p[:7], command, target_system, target_component, confirmation)
+        return self._frame(_COMMAND_LONG_ID, _COMMAND_LONG_EXTRA, payload)
 
     def command_ack(self, target_system: int, target_component: int, command: int, result: int) -> bytes:
         """COMMAND_ACK addressed to the sender of the command."""
@@ -528,4 +717,34 @@ class Encoder:
     def rc_channels_override(self, target_system: int, target_component: int, channels: Sequence[int]) -> bytes:
         """RC_CHANNELS_OVERRIDE with 18 channel values (0/65535 conventions are the caller's)."""
         values = list(channels) + [0] * (18 - len(channels))
-        return self._pack(_mav.MAVLink_rc_channels_override_message(target_system, target_component, *values[:18]))
+        # wire order: chan1..chan8, target_system, target_component, chan9..chan18
+        payload = _RC_OVERRIDE_PACK(*values[:8], target_system, target_component, *values[8:18])
+        return self._frame(_RC_OVERRIDE_ID, _RC_OVERRIDE_EXTRA, payload)
+
+
+_HEADER_V2 = struct.Struct("<BBBBBBBHB")
+_CRC = struct.Struct("<H")
+
+
+def _wire(cls: Any, order: Sequence[str]) -> tuple[int, bytes, Callable[..., bytes]]:  # noqa: ANN401
+    """(id, CRC_EXTRA, pack) of a dialect message whose wire field order the encoder relies on."""
+    if list(cls.ordered_fieldnames) != list(order):  # pragma: no cover - a different pymavlink dialect
+        msg = f"{cls.msgname}: wire field order {cls.ordered_fieldnames} is not the expected {list(order)}"
+        raise ImportError(msg)
+    return int(cls.id), bytes((cls.crc_extra,)), cls.unpacker.pack
+
+
+_NVF_ID, _NVF_EXTRA, _NVF_PACK = _wire(_mav.MAVLink_named_value_float_message, ("time_boot_ms", "value", "name"))
+_COMMAND_LONG_ID, _COMMAND_LONG_EXTRA, _COMMAND_LONG_PACK = _wire(
+    _mav.MAVLink_command_long_message,
+    (*(f"param{k}" for k in range(1, 8)), "command", "target_system", "target_component", "confirmation"),
+)
+_RC_OVERRIDE_ID, _RC_OVERRIDE_EXTRA, _RC_OVERRIDE_PACK = _wire(
+    _mav.MAVLink_rc_channels_override_message,
+    (
+        *(f"chan{k}_raw" for k in range(1, 9)),
+        "target_system",
+        "target_component",
+        *(f"chan{k}_raw" for k in range(9, 19)),
+    ),
+)
