@@ -34,6 +34,7 @@ __all__ = [
     "point_in_polygon",
     "polygon_nearest",
     "rotation_from_yaw",
+    "wrap_angle",
     "wrap_to_pi",
 ]
 
@@ -68,6 +69,11 @@ def wrap_to_pi(angle_rad: float | FloatArray) -> float | FloatArray:
     if isinstance(angle_rad, np.ndarray):
         wrapped: FloatArray = np.mod(angle_rad + math.pi, _TWO_PI) - math.pi
         return wrapped
+    return wrap_angle(angle_rad)
+
+
+def wrap_angle(angle_rad: float) -> float:
+    """:func:`wrap_to_pi` for a float only (the hot path: no type dispatch)."""
     result = math.fmod(angle_rad + math.pi, _TWO_PI)
     if result < 0.0:
         result += _TWO_PI

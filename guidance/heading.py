@@ -39,7 +39,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from guidance.geometry import wrap_to_pi
+from guidance.geometry import wrap_angle, wrap_to_pi
 from guidance.types import ActuatorCommand
 from params import ManeuveringParams
 
@@ -49,6 +49,7 @@ __all__ = [
     "allocate",
     "allocate_surge_first",
     "course_over_ground",
+    "maneuver",
     "step",
 ]
 
@@ -118,15 +119,21 @@ def allocate(surge_n: float, moment_n_m: float, gains: ManeuveringParams) -> tup
     rev = gains.thrust_reverse_max_n
     diff = 2.0 * moment_n_m / gains.thruster_spacing_m
     diff_max = fwd + rev
-    diff = min(max(diff, -diff_max), diff_max)
-    low = -2.0 * rev + abs(diff)
-    high = 2.0 * fwd - abs(diff)
-    total = min(max(surge_n, low), high)
+    diff = max(diff, -diff_max)
+    diff = min(diff, diff_max)
+    magnitude = abs(diff)
+    low = -2.0 * rev + magnitude
+    high = 2.0 * fwd - magnitude
+    total = surge_n
+    total = max(total, low)
+    total = min(total, high)
     left = 0.5 * (total + diff)
     right = 0.5 * (total - diff)
     # guard the last ulp so that the limits hold exactly
-    left = min(max(left, -rev), fwd)
-    right = min(max(right, -rev), fwd)
+    left = max(left, -rev)
+    left = min(left, fwd)
+    right = max(right, -rev)
+    right = min(right, fwd)
     return left, right, total
 
 
@@ -151,6 +158,58 @@ def allocate_surge_first(surge_n: float, moment_n_m: float, gains: ManeuveringPa
     left = min(max(0.5 * (total + diff), -rev), fwd)
     right = min(max(0.5 * (total - diff), -rev), fwd)
     return left, right, total
+
+
+def maneuver(  # noqa: PLR0917 - positional on purpose, the hot path
+    surge_integral_n: float,
+    velocity_n_m_s: float,
+    velocity_e_m_s: float,
+    heading_rad: float,
+    yaw_rate_rad_s: float,
+    speed_desired_m_s: float,
+    course_desired_rad: float,
+    gains: ManeuveringParams,
+    dt_s: float,
+    hold_heading: bool,
+) -> tuple[float, float, float, float, float, float, float, float, float, float]:
+    """:func:`step` in plain floats, for the control step (no objects built per period).
+
+    Returns
+    -------
+    tuple
+        (t_l, t_r, delta, new surge integral, chi, e_chi, U, e_U, moment, S), as :func:`step`.
+    """
+    speed = math.hypot(velocity_n_m_s, velocity_e_m_s)
+    if hold_heading or speed < gains.course_min_speed_m_s:
+        chi = wrap_angle(heading_rad)
+    else:
+        chi = math.atan2(velocity_e_m_s, velocity_n_m_s)
+    error = wrap_angle(course_desired_rad - chi)
+    moment = gains.kp_diff * error - gains.kd_diff * yaw_rate_rad_s
+    rudder = gains.kp_rudder * error - gains.kd_rudder * yaw_rate_rad_s
+    rudder_max = gains.rudder_max_rad
+    rudder = max(rudder, -rudder_max)
+    rudder = min(rudder, rudder_max)
+    speed_error = speed_desired_m_s - speed
+    if hold_heading:
+        # brake: the surge P term on the velocity along the bow (a coasting 48 kg hull would
+        # otherwise glide metres past the point; against the drift it holds the boat)
+        along = velocity_n_m_s * math.cos(heading_rad) + velocity_e_m_s * math.sin(heading_rad)
+        left, right, total = allocate_surge_first(-gains.kp_surge * along, moment, gains)
+        return left, right, rudder, 0.0, chi, error, speed, speed_error, moment, total
+    dt = dt_s if dt_s > 0.0 else 0.0
+    limit = gains.integrator_limit_n
+    scale = math.cos(0.5 * error) ** 4
+    # the integrator sees the same cos^4 shaping as the demand: no wind-up while turning
+    integral = surge_integral_n + gains.ki_surge * speed_error * scale * dt
+    integral = max(integral, -limit)
+    integral = min(integral, limit)
+    wanted = (gains.kp_surge * speed_error + integral) * scale
+    left, right, total = allocate(wanted, moment, gains)
+    if (total < wanted and speed_error > 0.0) or (total > wanted and speed_error < 0.0):
+        # saturated in the direction e_U pushes: do not wind up (but respect a lowered MAN_I_MAX)
+        integral = min(max(surge_integral_n, -limit), limit)
+    return left, right, rudder, integral, chi, error, speed, speed_error, moment, total
 
 
 def step(
@@ -190,35 +249,18 @@ def step(
     -------
     ManeuverOutput
     """
-    speed = math.hypot(velocity_n_m_s, velocity_e_m_s)
-    if hold_heading:
-        chi = wrap_to_pi(heading_rad)
-    else:
-        chi = course_over_ground(velocity_n_m_s, velocity_e_m_s, heading_rad, gains.course_min_speed_m_s)
-    error = wrap_to_pi(course_desired_rad - chi)
-    moment = gains.kp_diff * error - gains.kd_diff * yaw_rate_rad_s
-    rudder = gains.kp_rudder * error - gains.kd_rudder * yaw_rate_rad_s
-    rudder = min(max(rudder, -gains.rudder_max_rad), gains.rudder_max_rad)
-    speed_error = speed_desired_m_s - speed
-    if hold_heading:
-        # brake: the surge P term on the velocity along the bow (a coasting 48 kg hull would
-        # otherwise glide metres past the point; against the drift it holds the boat)
-        along = velocity_n_m_s * math.cos(heading_rad) + velocity_e_m_s * math.sin(heading_rad)
-        left, right, total = allocate_surge_first(-gains.kp_surge * along, moment, gains)
-        return ManeuverOutput(
-            ActuatorCommand(left, right, rudder), HeadingSurgeState(0.0), chi, error, speed, speed_error, moment, total
-        )
-    dt = dt_s if dt_s > 0.0 else 0.0
-    limit = gains.integrator_limit_n
-    scale = math.cos(0.5 * error) ** 4
-    # the integrator sees the same cos^4 shaping as the demand: no wind-up while turning
-    integral = state.surge_integral_n + gains.ki_surge * speed_error * scale * dt
-    integral = min(max(integral, -limit), limit)
-    wanted = (gains.kp_surge * speed_error + integral) * scale
-    left, right, total = allocate(wanted, moment, gains)
-    if (total < wanted and speed_error > 0.0) or (total > wanted and speed_error < 0.0):
-        # saturated in the direction e_U pushes: do not wind up (but respect a lowered MAN_I_MAX)
-        integral = min(max(state.surge_integral_n, -limit), limit)
+    left, right, rudder, integral, chi, error, speed, speed_error, moment, total = maneuver(
+        state.surge_integral_n,
+        velocity_n_m_s,
+        velocity_e_m_s,
+        heading_rad,
+        yaw_rate_rad_s,
+        speed_desired_m_s,
+        course_desired_rad,
+        gains,
+        dt_s,
+        hold_heading,
+    )
     return ManeuverOutput(
         ActuatorCommand(left, right, rudder),
         HeadingSurgeState(integral),

@@ -51,6 +51,7 @@ __all__ = [
     "NsbOutput",
     "compose",
     "compose_planar",
+    "compose_planar_parts",
     "damped_pinv",
     "null_space_projector",
     "saturate",
@@ -264,6 +265,49 @@ def compose(tasks: Sequence[Task], p: FloatArray, max_speed_m_s: float, damping:
     )
 
 
+def compose_planar_parts(
+    constraints: Sequence[Constraint], lowest_n_m_s: float, lowest_e_m_s: float, max_speed_m_s: float
+) -> tuple[float, float, list[Constraint], bool, float, float]:
+    """:func:`compose_planar` in plain values, for the control step (no output object built).
+
+    Returns
+    -------
+    tuple
+        (v_n, v_e, active constraints highest first, saturated, unsaturated v_n, unsaturated v_e).
+    """
+    if not constraints:
+        s = saturation_scale(0.0, 0.0, lowest_n_m_s, lowest_e_m_s, max_speed_m_s)
+        return s * lowest_n_m_s, s * lowest_e_m_s, [], s < 1.0, lowest_n_m_s, lowest_e_m_s
+    vn, ve = lowest_n_m_s, lowest_e_m_s
+    active: list[Constraint] = []
+    for c in reversed(constraints):
+        if c.error_m > 0.0:
+            dot = c.jac_n * vn + c.jac_e * ve
+            if dot < 0.0:
+                # v <- v_c + (I - J^T J) v
+                vn += (c.speed_m_s - dot) * c.jac_n
+                ve += (c.speed_m_s - dot) * c.jac_e
+                active.append(c)
+    active.reverse()
+    parts: list[tuple[float, float]] = []
+    # parts: c_i = N_1 ... N_{i-1} v_i; N_j is a rank-1 update, applied to each v_i in turn
+    for index, c in enumerate(active):
+        pn, pe = c.speed_m_s * c.jac_n, c.speed_m_s * c.jac_e
+        for above in reversed(active[:index]):
+            dot = above.jac_n * pn + above.jac_e * pe
+            pn -= dot * above.jac_n
+            pe -= dot * above.jac_e
+        parts.append((pn, pe))
+    pn, pe = lowest_n_m_s, lowest_e_m_s
+    for above in reversed(active):
+        dot = above.jac_n * pn + above.jac_e * pe
+        pn -= dot * above.jac_n
+        pe -= dot * above.jac_e
+    parts.append((pn, pe))
+    sn, se, cut = saturate(parts, max_speed_m_s)
+    return sn, se, active, cut, vn, ve
+
+
 def compose_planar(
     constraints: Sequence[Constraint],
     lowest_n_m_s: float,
@@ -292,45 +336,7 @@ def compose_planar(
     -------
     NsbOutput
     """
-    if not constraints:
-        s = saturation_scale(0.0, 0.0, lowest_n_m_s, lowest_e_m_s, max_speed_m_s)
-        moving = lowest_n_m_s != 0.0 or lowest_e_m_s != 0.0
-        return NsbOutput(
-            s * lowest_n_m_s,
-            s * lowest_e_m_s,
-            (lowest_name,) if moving else (),
-            (lowest_error_m,) if moving else (),
-            s < 1.0,
-            lowest_n_m_s,
-            lowest_e_m_s,
-        )
-    vn, ve = lowest_n_m_s, lowest_e_m_s
-    active: list[Constraint] = []
-    for c in reversed(constraints):
-        if c.error_m > 0.0:
-            dot = c.jac_n * vn + c.jac_e * ve
-            if dot < 0.0:
-                # v <- v_c + (I - J^T J) v
-                vn += (c.speed_m_s - dot) * c.jac_n
-                ve += (c.speed_m_s - dot) * c.jac_e
-                active.append(c)
-    active.reverse()
-    parts: list[tuple[float, float]] = []
-    # parts: c_i = N_1 ... N_{i-1} v_i; N_j is a rank-1 update, applied to each v_i in turn
-    for index, c in enumerate(active):
-        pn, pe = c.speed_m_s * c.jac_n, c.speed_m_s * c.jac_e
-        for above in reversed(active[:index]):
-            dot = above.jac_n * pn + above.jac_e * pe
-            pn -= dot * above.jac_n
-            pe -= dot * above.jac_e
-        parts.append((pn, pe))
-    pn, pe = lowest_n_m_s, lowest_e_m_s
-    for above in reversed(active):
-        dot = above.jac_n * pn + above.jac_e * pe
-        pn -= dot * above.jac_n
-        pe -= dot * above.jac_e
-    parts.append((pn, pe))
-    sn, se, cut = saturate(parts, max_speed_m_s)
+    sn, se, active, cut, vn, ve = compose_planar_parts(constraints, lowest_n_m_s, lowest_e_m_s, max_speed_m_s)
     names = [c.name for c in active]
     errors = [c.error_m for c in active]
     if lowest_n_m_s != 0.0 or lowest_e_m_s != 0.0:

@@ -31,22 +31,22 @@ from __future__ import annotations
 import math
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field, replace
+from typing import NamedTuple
 
 from guidance.escape import EscapeState, blocked_pair, follow_velocity, pinch_escape, update_escape
-from guidance.geometry import wrap_to_pi
-from guidance.heading import HeadingSurgeState
-from guidance.heading import step as maneuver_step
-from guidance.nsb import NsbOutput, compose_planar
+from guidance.geometry import wrap_angle
+from guidance.heading import HeadingSurgeState, maneuver
+from guidance.nsb import NsbOutput, compose_planar, saturation_scale
 from guidance.supervisor import (
     Goal,
     GoalMode,
     Progress,
     StationState,
     SupervisorMemory,
+    _supervise,
     station_keep,
-    supervise,
 )
-from guidance.tasks import Constraint, ZoneTask, tasks_for_zones
+from guidance.tasks import Constraint, ExclusionCircleTask, ZoneTask, tasks_for_zones
 from guidance.types import (
     NEUTRAL,
     ActuatorCommand,
@@ -57,6 +57,7 @@ from guidance.types import (
     Mission,
     Phase,
     VesselState,
+    Zone,
 )
 from params import NsbParams
 
@@ -93,51 +94,59 @@ def task_bitmask(active_tasks: Iterable[str]) -> int:
 
 
 @dataclass(frozen=True, slots=True)
+class _Avoidance:
+    """The escape and the avoidance-event state (changes only while near a zone)."""
+
+    escape: EscapeState | None = None
+    escape_progress: Progress | None = None
+    avoidance_on: bool = False
+    avoidance_last_s: float = -math.inf
+
+
+@dataclass(frozen=True, slots=True)
+class _Context:
+    """What changes only with the directive, the mission or an operator action."""
+
+    mission_id: int | None = None
+    hold_station: StationState | None = None
+    invalid: bool = False
+    last_directive: Directive = Directive.RUN
+    pending: tuple[tuple[EventKind, int | None, str], ...] = ()
+    zone_cache: _ZoneCache | None = field(default=None, repr=False, compare=False)
+
+
+_NO_AVOIDANCE = _Avoidance()
+_NO_CONTEXT = _Context()
+_NO_SUPERVISOR = SupervisorMemory()
+
+
+@dataclass(frozen=True, slots=True)
 class GuidanceMemory:
     """Everything the step remembers between periods (frozen: each step returns a new one).
+
+    The fields are grouped by how often they change, so that a period rebuilds only the small outer
+    record and reuses the unchanged parts (a frozen dataclass costs about 0.15 us per field to build;
+    see ``scripts/bench_guidance.py``). The properties give every item by name.
 
     Attributes
     ----------
     supervisor
         Visited/skipped sets, current target, station keeping.
-    mission_id
-        The mission this memory belongs to (None until the first step).
     last_time_s
         ``time_s`` of the last valid state.
-    maneuver
-        The surge integrator.
-    escape
-        The escape in progress, if any.
-    escape_progress
-        Progress while avoiding (escape trigger (b)).
-    avoidance_on, avoidance_last_s
-        Whether AVOIDANCE_ON has been reported, and when a zone task was last active.
-    hold_station
-        Station keeping for Directive.HOLD.
-    invalid
-        The last state was missing or NaN.
-    last_directive
-        The directive of the last step.
-    pending
-        Events queued by :func:`skip_target`, sent at the next step.
-    zone_cache
-        The zone tasks built from the last (zones, NSB parameters) seen, reused while both are the
-        very same objects (a cache of a pure function, not state).
+    surge_integral_n
+        The surge integrator (:class:`guidance.heading.HeadingSurgeState`).
+    avoidance
+        Escape in progress, its progress clock, avoidance-event state.
+    context
+        Mission id, HOLD station, invalid flag, last directive, queued events, zone-task cache.
     """
 
-    supervisor: SupervisorMemory = field(default_factory=SupervisorMemory)
-    mission_id: int | None = None
+    supervisor: SupervisorMemory = _NO_SUPERVISOR
     last_time_s: float | None = None
-    maneuver: HeadingSurgeState = field(default_factory=HeadingSurgeState)
-    escape: EscapeState | None = None
-    escape_progress: Progress | None = None
-    avoidance_on: bool = False
-    avoidance_last_s: float = -math.inf
-    hold_station: StationState | None = None
-    invalid: bool = False
-    last_directive: Directive = Directive.RUN
-    pending: tuple[tuple[EventKind, int | None, str], ...] = ()
-    zone_cache: tuple[object, object, tuple[ZoneTask, ...]] | None = field(default=None, repr=False, compare=False)
+    surge_integral_n: float = 0.0
+    avoidance: _Avoidance = _NO_AVOIDANCE
+    context: _Context = _NO_CONTEXT
 
     @property
     def visited(self) -> frozenset[int]:
@@ -153,6 +162,81 @@ class GuidanceMemory:
     def target_seq(self) -> int | None:
         """The current target's seq, or None."""
         return self.supervisor.target_seq
+
+    @property
+    def maneuver(self) -> HeadingSurgeState:
+        """The maneuvering controller's memory (the surge integrator)."""
+        return HeadingSurgeState(self.surge_integral_n)
+
+    @property
+    def mission_id(self) -> int | None:
+        """The mission this memory belongs to (None until the first step)."""
+        return self.context.mission_id
+
+    @property
+    def escape(self) -> EscapeState | None:
+        """The escape in progress, if any."""
+        return self.avoidance.escape
+
+    @property
+    def escape_progress(self) -> Progress | None:
+        """Progress while avoiding (escape trigger (b))."""
+        return self.avoidance.escape_progress
+
+    @property
+    def avoidance_on(self) -> bool:
+        """Whether AVOIDANCE_ON has been reported (and not yet AVOIDANCE_OFF)."""
+        return self.avoidance.avoidance_on
+
+    @property
+    def avoidance_last_s(self) -> float:
+        """When a zone task was last active."""
+        return self.avoidance.avoidance_last_s
+
+    @property
+    def hold_station(self) -> StationState | None:
+        """Station keeping for Directive.HOLD."""
+        return self.context.hold_station
+
+    @property
+    def invalid(self) -> bool:
+        """The last state was missing or NaN."""
+        return self.context.invalid
+
+    @property
+    def last_directive(self) -> Directive:
+        """The directive of the last step."""
+        return self.context.last_directive
+
+    @property
+    def pending(self) -> tuple[tuple[EventKind, int | None, str], ...]:
+        """Events queued by :func:`skip_target`, sent at the next step."""
+        return self.context.pending
+
+
+@dataclass(frozen=True, slots=True)
+class _ZoneCache:
+    """Zone tasks built from (zones, NSB parameters), reused while both are the very same objects.
+
+    A cache of a pure function, not state. ``circles`` lists the exclusion circles as
+    (north, east, radius^2, task) so the hot path rejects them without a call; ``others`` holds the
+    remaining zone tasks.
+    """
+
+    zones: object
+    nsb: object
+    tasks: tuple[ZoneTask, ...]
+    circles: tuple[tuple[float, float, float, ExclusionCircleTask], ...]
+    others: tuple[ZoneTask, ...]
+
+
+def _zone_cache(zones: tuple[Zone, ...], nsb: NsbParams) -> _ZoneCache:
+    tasks = tasks_for_zones(zones, nsb)
+    circles = tuple(
+        (t.center_n_m, t.center_e_m, t.radius_m * t.radius_m, t) for t in tasks if isinstance(t, ExclusionCircleTask)
+    )
+    others = tuple(t for t in tasks if not isinstance(t, ExclusionCircleTask))
+    return _ZoneCache(zones, nsb, tasks, circles, others)
 
 
 def initial_memory() -> GuidanceMemory:
@@ -178,7 +262,13 @@ def skip_target(memory: GuidanceMemory, seq: int | None = None) -> GuidanceMemor
             return memory
         sup = replace(sup, skipped=sup.skipped | {sup.target_seq}, target_seq=None, progress=None)
         pending = (*memory.pending, (EventKind.TARGET_SKIPPED, memory.supervisor.target_seq, "operator"))
-        return replace(memory, supervisor=sup, pending=pending, escape=None, escape_progress=None)
+        return GuidanceMemory(
+            sup,
+            memory.last_time_s,
+            memory.surge_integral_n,
+            replace(memory.avoidance, escape=None, escape_progress=None),
+            replace(memory.context, pending=pending),
+        )
     sup = replace(
         sup,
         visited=sup.visited - {seq},
@@ -187,12 +277,22 @@ def skip_target(memory: GuidanceMemory, seq: int | None = None) -> GuidanceMemor
         progress=None,
         all_done=False,
     )
-    return replace(memory, supervisor=sup, escape=None, escape_progress=None)
+    return GuidanceMemory(
+        sup,
+        memory.last_time_s,
+        memory.surge_integral_n,
+        replace(memory.avoidance, escape=None, escape_progress=None),
+        memory.context,
+    )
 
 
-@dataclass(frozen=True, slots=True)
-class Internals:
+class Internals(NamedTuple):
     """What is worth plotting and telling the operator (the paper's figures).
+
+    A NamedTuple rather than a frozen dataclass (the house default): one is built every control
+    period, and building a 14-field frozen dataclass costs about 2.3 us here against 0.4 us for the
+    tuple (``scripts/bench_guidance.py`` target: 20 us for the whole period). Immutable all the same;
+    read it by attribute name.
 
     Attributes
     ----------
@@ -240,9 +340,8 @@ class Internals:
         return task_bitmask(self.active_tasks)
 
 
-@dataclass(frozen=True, slots=True)
-class StepOutput:
-    """One control period's result."""
+class StepOutput(NamedTuple):
+    """One control period's result (a NamedTuple for the reason given at :class:`Internals`)."""
 
     command: ActuatorCommand
     memory: GuidanceMemory
@@ -257,30 +356,38 @@ def _idle_internals(phase: Phase, memory: GuidanceMemory) -> Internals:
 def _state_is_valid(state: VesselState | None) -> bool:
     if state is None:
         return False
-    isfinite = math.isfinite
-    return (
-        isfinite(state.time_s)
-        and isfinite(state.north_m)
-        and isfinite(state.east_m)
-        and isfinite(state.velocity_north_m_s)
-        and isfinite(state.velocity_east_m_s)
-        and isfinite(state.heading_rad)
-        and isfinite(state.yaw_rate_rad_s)
+    # x * 0.0 is 0 for a finite x and NaN for an infinite or NaN one: one check for all seven fields
+    return math.isfinite(
+        state.time_s * 0.0
+        + state.north_m * 0.0
+        + state.east_m * 0.0
+        + state.velocity_north_m_s * 0.0
+        + state.velocity_east_m_s * 0.0
+        + state.heading_rad * 0.0
+        + state.yaw_rate_rad_s * 0.0
     )
 
 
-def _stopped(
-    memory: GuidanceMemory, events: list[Event], phase: Phase, time_s: float | None, directive: Directive
+def _stopped(  # noqa: PLR0917 - private
+    memory: GuidanceMemory,
+    events: list[Event],
+    phase: Phase,
+    time_s: float | None,
+    directive: Directive,
+    context: _Context,
 ) -> StepOutput:
-    new = replace(
-        memory,
-        maneuver=HeadingSurgeState(),
-        escape=None,
-        escape_progress=None,
-        last_time_s=time_s if time_s is not None else memory.last_time_s,
-        last_directive=directive,
+    new = GuidanceMemory(
+        memory.supervisor,
+        time_s if time_s is not None else memory.last_time_s,
+        0.0,
+        replace(memory.avoidance, escape=None, escape_progress=None),
+        replace(context, last_directive=directive),
     )
     return StepOutput(NEUTRAL, new, tuple(events), _idle_internals(phase, new))
+
+
+_TARGET_TASKS: tuple[str, ...] = ("target",)
+_HOLD_TASKS: tuple[str, ...] = ("hold",)
 
 
 def control_step(
@@ -315,101 +422,93 @@ def control_step(
     guidance.geometry.GuidanceDimensionError
         If a zone of the mission is malformed (fewer than 3 polygon vertices, bad radius).
     """
-    if not _state_is_valid(state) or state is None:
+    if state is None or not _state_is_valid(state):
         events: list[Event] = []
-        if not memory.invalid:
+        if not memory.context.invalid:
             when = memory.last_time_s if memory.last_time_s is not None else 0.0
             detail = "no vessel state" if state is None else "vessel state has NaN or infinite fields"
             events.append(Event(EventKind.INVALID_STATE, when, None, detail))
-        return _stopped(replace(memory, invalid=True), events, Phase.IDLE, None, directive)
+        return _stopped(memory, events, Phase.IDLE, None, directive, replace(memory.context, invalid=True))
     time_s = state.time_s
-    if memory.mission_id is not None and memory.mission_id != mission.mission_id:
+    context = memory.context
+    if context.mission_id is not None and context.mission_id != mission.mission_id:
         memory = GuidanceMemory()
+        context = memory.context
     last = memory.last_time_s
     dt = time_s - last if last is not None and time_s > last else 0.0
-    events = [Event(kind, time_s, seq, detail) for kind, seq, detail in memory.pending]
+    pending = context.pending
+    events = [Event(kind, time_s, seq, detail) for kind, seq, detail in pending] if pending else []
     if directive is Directive.STOP:
-        memory = replace(memory, invalid=False, pending=(), mission_id=mission.mission_id)
-        return _stopped(memory, events, Phase.IDLE, time_s, directive)
+        context = replace(context, invalid=False, pending=(), mission_id=mission.mission_id)
+        return _stopped(memory, events, Phase.IDLE, time_s, directive, context)
 
-    cache = memory.zone_cache
-    if cache is not None and cache[0] is mission.zones and cache[1] is params.nsb:
-        zone_tasks = cache[2]
-    else:
-        zone_tasks = tasks_for_zones(mission.zones, params.nsb)
-        cache = (mission.zones, params.nsb, zone_tasks)
-    sup, hold_station, goal, phase = _plan(
-        state, mission, params, memory=memory, directive=directive, zone_tasks=zone_tasks, dt=dt, events=events
-    )
-    guided = _guide(state, params.nsb, memory=memory, goal=goal, zone_tasks=zone_tasks, events=events)
-    out = guided.output
-    active = out.active
-    hold_heading = goal.mode is GoalMode.DRIFT
-    speed_d = out.speed_m_s
+    nsb = params.nsb
+    cache = context.zone_cache
+    if cache is None or cache.zones is not mission.zones or cache.nsb is not nsb:
+        cache = _zone_cache(mission.zones, nsb)
+    sup, hold_station, goal, phase = _plan(state, mission, params, memory, directive, cache.tasks, dt, events)
+    vn, ve, active, saturated, avoidance = _guide(state, nsb, memory, goal, cache, events)
+    mode = goal.mode
+    heading = state.heading_rad
+    hold_heading = mode is GoalMode.DRIFT
+    speed_d = math.hypot(vn, ve)
     if hold_heading:
-        course_d = goal.heading_rad if goal.heading_rad is not None else state.heading_rad
+        course_d = goal.heading_rad if goal.heading_rad is not None else heading
         active = (*active, "hold")
         speed_d = 0.0
     elif speed_d > 0.0:
-        course_d = out.course_rad
+        course_d = math.atan2(ve, vn)
         # station keeping drives back slowly, where the rudder has little authority: turn the bow
         # first (differential thrust, surge braking), else the boat orbits the point
-        hold_heading = (
-            goal.mode is GoalMode.STATION and abs(wrap_to_pi(course_d - state.heading_rad)) > STATION_TURN_FIRST_RAD
-        )
+        hold_heading = mode is GoalMode.STATION and abs(wrap_angle(course_d - heading)) > STATION_TURN_FIRST_RAD
     else:
-        course_d = state.heading_rad
-    man = maneuver_step(
-        memory.maneuver,
-        velocity_n_m_s=state.velocity_north_m_s,
-        velocity_e_m_s=state.velocity_east_m_s,
-        heading_rad=state.heading_rad,
-        yaw_rate_rad_s=state.yaw_rate_rad_s,
-        speed_desired_m_s=speed_d,
-        course_desired_rad=course_d,
-        gains=params.maneuvering,
-        dt_s=dt,
-        hold_heading=hold_heading,
+        course_d = heading
+    left, right, rudder, integral, chi, error, speed, speed_error, _, _ = maneuver(
+        memory.surge_integral_n,
+        state.velocity_north_m_s,
+        state.velocity_east_m_s,
+        heading,
+        state.yaw_rate_rad_s,
+        speed_d,
+        course_d,
+        params.maneuvering,
+        dt,
+        hold_heading,
     )
-    new_memory = GuidanceMemory(
-        sup,
-        mission.mission_id,
-        time_s,
-        man.state,
-        guided.escape,
-        guided.escape_progress,
-        guided.avoidance_on,
-        guided.avoidance_last_s,
-        hold_station,
-        False,
-        directive,
-        (),
-        cache,
-    )
+    mission_id = mission.mission_id
+    if (
+        context.mission_id != mission_id
+        or context.hold_station is not hold_station
+        or context.invalid
+        or context.last_directive is not directive
+        or context.pending
+        or context.zone_cache is not cache
+    ):
+        context = _Context(mission_id, hold_station, False, directive, (), cache)
+    new_memory = GuidanceMemory(sup, time_s, integral, avoidance, context)
     internals = Internals(
         speed_d,
         course_d,
-        man.speed_m_s,
-        man.course_rad,
-        man.heading_error_rad,
-        man.speed_error_m_s,
+        speed,
+        chi,
+        error,
+        speed_error,
         active,
         phase,
         sup.target_seq,
         goal.distance_m,
-        guided.escape is not None,
-        out.velocity_n_m_s,
-        out.velocity_e_m_s,
-        out.saturated,
+        avoidance.escape is not None,
+        vn,
+        ve,
+        saturated,
     )
-    return StepOutput(man.command, new_memory, tuple(events), internals)
+    return StepOutput(ActuatorCommand(left, right, rudder), new_memory, tuple(events) if events else (), internals)
 
 
-def _plan(
+def _plan(  # noqa: PLR0917 - private, positional on the hot path
     state: VesselState,
     mission: Mission,
     params: GuidanceParams,
-    *,
     memory: GuidanceMemory,
     directive: Directive,
     zone_tasks: tuple[ZoneTask, ...],
@@ -419,10 +518,10 @@ def _plan(
     """Supervisor (RUN / RETURN) or the HOLD station: where to go this period."""
     north, east = state.north_m, state.east_m
     sup = memory.supervisor
-    if directive is Directive.RUN and memory.last_directive is not Directive.RUN:
+    if directive is Directive.RUN and memory.context.last_directive is not Directive.RUN:
         sup = replace(sup, progress=None)  # the stall clock restarts after a pause
     if directive is Directive.HOLD:
-        hold_station = memory.hold_station or StationState(north, east)
+        hold_station = memory.context.hold_station or StationState(north, east)
         hold_station, goal = station_keep(
             hold_station,
             north_m=north,
@@ -434,50 +533,97 @@ def _plan(
             params=params.supervisor,
         )
         return sup, hold_station, goal, Phase.HOLDING
-    sup, goal, phase, sup_events = supervise(
+    sup, goal, phase, sup_events = _supervise(
         sup,
         mission,
         zone_tasks,
-        north_m=north,
-        east_m=east,
-        velocity_n_m_s=state.velocity_north_m_s,
-        velocity_e_m_s=state.velocity_east_m_s,
-        time_s=state.time_s,
-        dt_s=dt,
-        params=params.supervisor,
-        go_home=directive is Directive.RETURN,
+        north,
+        east,
+        state.velocity_north_m_s,
+        state.velocity_east_m_s,
+        state.time_s,
+        dt,
+        params.supervisor,
+        directive is Directive.RETURN,
     )
-    events.extend(sup_events)
+    if sup_events:
+        events.extend(sup_events)
     return sup, None, goal, phase
 
 
-@dataclass(frozen=True, slots=True)
-class _Guided:
-    output: NsbOutput
-    escape: EscapeState | None
-    escape_progress: Progress | None
-    avoidance_on: bool
-    avoidance_last_s: float
+def _inside(cache: _ZoneCache, north_m: float, east_m: float) -> list[Constraint]:
+    """The zone constraints the vessel is inside (error > 0), deepest first."""
+    near: list[Constraint] = []
+    for cn, ce, radius2, circle in cache.circles:
+        dn = north_m - cn
+        de = east_m - ce
+        if dn * dn + de * de < radius2:
+            near.append(circle.constraint(north_m, east_m))
+    for task in cache.others:
+        c = task.constraint_if_inside(north_m, east_m)
+        if c is not None:
+            near.append(c)
+    if len(near) > 1:
+        # deepest first; ties keep the zones' order (a stable sort, as tasks_for_zones lists them)
+        order = {id(t): k for k, t in enumerate(cache.tasks)}
+        near.sort(key=lambda c: order[id(cache.tasks[c.zone_index])])
+        near.sort(key=_depth_key)
+    return near
 
 
-def _guide(
+def _guide(  # noqa: PLR0917 - private, positional on the hot path
     state: VesselState,
     nsb: NsbParams,
-    *,
+    memory: GuidanceMemory,
+    goal: Goal,
+    cache: _ZoneCache,
+    events: list[Event],
+) -> tuple[float, float, tuple[str, ...], bool, _Avoidance]:
+    """NSB composition with the escape rule, and the avoidance events.
+
+    Returns (v_n, v_e, active task names, saturated, the new avoidance memory).
+    """
+    north, east = state.north_m, state.east_m
+    near = _inside(cache, north, east)
+    avoidance = memory.avoidance
+    goal_n, goal_e = _goal_velocity(goal, north, east, nsb)
+    if not near and avoidance.escape is None:
+        # open water, no escape: nothing to decide (the escape progress clock is kept, or dropped on
+        # a new point, exactly as the full path below does)
+        vmax = nsb.max_speed_m_s
+        s = saturation_scale(0.0, 0.0, goal_n, goal_e, vmax)
+        active: tuple[str, ...] = ()
+        if goal_n != 0.0 or goal_e != 0.0:
+            active = _TARGET_TASKS if goal.mode is GoalMode.TARGET else _HOLD_TASKS
+        progress = avoidance.escape_progress
+        seq = memory.supervisor.target_seq
+        if progress is not None and (goal.target.seq if goal.target is not None else None) != seq:
+            progress = None
+        on, last_s = avoidance.avoidance_on, avoidance.avoidance_last_s
+        if on and state.time_s - last_s >= AVOIDANCE_OFF_DELAY_S:
+            events.append(Event(EventKind.AVOIDANCE_OFF, state.time_s, seq, ""))
+            on = False
+        if progress is not avoidance.escape_progress or on is not avoidance.avoidance_on:
+            avoidance = _Avoidance(None, progress, on, last_s)
+        return s * goal_n, s * goal_e, active, s < 1.0, avoidance
+    return _guide_near(state, nsb, memory, goal, cache.tasks, near, (goal_n, goal_e), events)
+
+
+def _guide_near(  # noqa: PLR0917 - private
+    state: VesselState,
+    nsb: NsbParams,
     memory: GuidanceMemory,
     goal: Goal,
     zone_tasks: tuple[ZoneTask, ...],
+    near: list[Constraint],
+    goal_velocity_ne: tuple[float, float],
     events: list[Event],
-) -> _Guided:
-    """NSB composition with the escape rule, and the avoidance events."""
-    north, east = state.north_m, state.east_m
+) -> tuple[float, float, tuple[str, ...], bool, _Avoidance]:
+    """:func:`_guide` inside or near a zone, or while escaping."""
     time_s = state.time_s
     seq = memory.supervisor.target_seq
-    near = [c for c in (task.constraint_if_inside(north, east) for task in zone_tasks) if c is not None]
-    if len(near) > 1:
-        near.sort(key=_depth_key)
     lowest_name = "target" if goal.mode is GoalMode.TARGET else "hold"
-    goal_n, goal_e = _goal_velocity(goal, north, east, nsb)
+    goal_n, goal_e = goal_velocity_ne
     vmax = nsb.max_speed_m_s
     out = compose_planar(
         near, goal_n, goal_e, max_speed_m_s=vmax, lowest_name=lowest_name, lowest_error_m=goal.distance_m
@@ -519,7 +665,8 @@ def _guide(
     if escape is not None and escape_constraint is not None and escape_constraint.error_m > -nsb.pinch_m:
         zones = _with(zones, escape.zone_name)  # going round a zone, near it, is avoiding it
     avoidance_on, avoidance_last_s = _avoidance_events(memory, zones, time_s, seq, events)
-    return _Guided(out, escape, escape_progress, avoidance_on, avoidance_last_s)
+    avoidance = _Avoidance(escape, escape_progress, avoidance_on, avoidance_last_s)
+    return out.velocity_n_m_s, out.velocity_e_m_s, out.active, out.saturated, avoidance
 
 
 def _with(names: tuple[str, ...], name: str) -> tuple[str, ...]:

@@ -28,6 +28,7 @@ import enum
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
+from typing import NamedTuple
 
 from guidance.tasks import ConstraintKind, KeepInsideCircleTask, KeepInsidePolygonTask, ZoneTask
 from guidance.types import Event, EventKind, Mission, Phase, Target
@@ -107,9 +108,12 @@ class StationState:
     drift_e_m_s: float = 0.0
 
 
-@dataclass(frozen=True, slots=True)
-class Goal:
+class Goal(NamedTuple):
     """The supervisor's decision for one period.
+
+    A NamedTuple rather than a frozen dataclass: one is built every control period, and a tuple
+    costs about a fifth (0.4 us against 1.4 us here; ``scripts/bench_guidance.py``). Immutable all
+    the same.
 
     Attributes
     ----------
@@ -310,13 +314,30 @@ def supervise(
     tuple
         (new memory, goal, phase, events).
     """
+    return _supervise(
+        memory, mission, zone_tasks, north_m, east_m, velocity_n_m_s, velocity_e_m_s, time_s, dt_s, params, go_home
+    )
+
+
+def _supervise(  # noqa: PLR0917 - private, positional on the hot path
+    memory: SupervisorMemory,
+    mission: Mission,
+    zone_tasks: Sequence[ZoneTask],
+    north_m: float,
+    east_m: float,
+    velocity_n_m_s: float,
+    velocity_e_m_s: float,
+    time_s: float,
+    dt_s: float,
+    params: SupervisorParams,
+    go_home: bool,
+) -> tuple[SupervisorMemory, Goal, Phase, tuple[Event, ...]]:
+    """:func:`supervise` with positional arguments (the control step's call)."""
     events: list[Event] = []
     if not go_home:
-        memory, goal, events = _run_targets(
-            memory, mission, zone_tasks, north_m=north_m, east_m=east_m, time_s=time_s, params=params
-        )
+        memory, goal, events = _run_targets(memory, mission, zone_tasks, north_m, east_m, time_s, params)
         if goal is not None:
-            return memory, goal, Phase.TRANSIT, tuple(events)
+            return memory, goal, Phase.TRANSIT, tuple(events) if events else ()
     station = memory.station
     if station is None or (station.north_m, station.east_m) != (mission.restore_north_m, mission.restore_east_m):
         station = StationState(mission.restore_north_m, mission.restore_east_m)
@@ -351,11 +372,10 @@ def supervise(
     return new, goal, phase, tuple(events)
 
 
-def _run_targets(
+def _run_targets(  # noqa: PLR0912, PLR0917 - private, positional on the hot path; one loop of cases
     memory: SupervisorMemory,
     mission: Mission,
     zone_tasks: Sequence[ZoneTask],
-    *,
     north_m: float,
     east_m: float,
     time_s: float,
@@ -383,17 +403,16 @@ def _run_targets(
                 target = None
                 continue
         distance = math.hypot(target.north_m - north_m, target.east_m - east_m)
-        if distance <= accept_radius_m(target, params):
+        radius = target.accept_radius_m  # accept_radius_m(), inlined
+        if distance <= (radius if radius > 0.0 and math.isfinite(radius) else params.reach_radius_m):
             visited = visited | {target.seq}
             events.append(Event(EventKind.TARGET_REACHED, time_s, target.seq, f"within {distance:.1f} m"))
             target = None
             continue
-        progress = (
-            Progress(distance, time_s)
-            if progress is None
-            else progress.update(distance, time_s, params.stall_progress_m)
-        )
-        if progress.stalled_for_s(time_s) > params.stall_time_s:
+        # Progress.update and .stalled_for_s, inlined
+        if progress is None or distance < progress.best_distance_m - params.stall_progress_m:
+            progress = Progress(distance, time_s)
+        if time_s - progress.since_s > params.stall_time_s:
             skipped = skipped | {target.seq}
             events.append(
                 Event(
@@ -409,13 +428,33 @@ def _run_targets(
         if announced != target.seq:
             events.append(Event(EventKind.TARGET_SELECTED, time_s, target.seq, f"{distance:.1f} m away"))
             announced = target.seq
-        new = SupervisorMemory(visited, skipped, target.seq, announced, progress, False, memory.station, target)
+        if (
+            visited is memory.visited
+            and skipped is memory.skipped
+            and target.seq == memory.target_seq
+            and announced == memory.announced_seq
+            and progress is memory.progress
+            and not memory.all_done
+            and target is memory.target
+        ):
+            new = memory  # nothing changed: no new record (the common case in transit)
+        else:
+            new = SupervisorMemory(visited, skipped, target.seq, announced, progress, False, memory.station, target)
         return new, Goal(GoalMode.TARGET, target.north_m, target.east_m, distance, target=target), events
     all_done = memory.all_done
     if not all_done:
         all_done = True
         detail = f"{len(visited)} reached, {len(skipped)} skipped"
         events.append(Event(EventKind.ALL_TARGETS_DONE, time_s, None, detail))
+    if (
+        visited is memory.visited
+        and skipped is memory.skipped
+        and memory.target_seq is None
+        and memory.progress is None
+        and all_done == memory.all_done
+        and memory.target is None
+    ):
+        return memory, None, events  # nothing changed (every period while keeping the restore point)
     new = replace(
         memory, visited=visited, skipped=skipped, target_seq=None, progress=None, all_done=all_done, target=None
     )

@@ -2,7 +2,8 @@
 
 Replays states recorded from a kinematic Echo Park run (so the supervisor, avoidance, escape and
 station keeping all take their turn) through ``guidance.control_step`` and prints the median and
-percentiles of the time per call. Target: <= 20 us median in CPython.
+percentiles of the time per call, and the load average (the cores are shared: compare runs at a
+similar load). Target: <= 20 us median in CPython.
 
     .venv/bin/python scripts/bench_guidance.py [--periods N] [--repeat R]
 """
@@ -38,6 +39,7 @@ def main() -> int:
         dt = b.time_s - a.time_s
         vn, ve = (b.north_m - a.north_m) / dt, (b.east_m - a.east_m) / dt
         states.append(VesselState(a.time_s, a.north_m, a.east_m, vn, ve, a.heading_rad, 0.01))
+    load = _loadavg()
     samples: list[float] = []
     gc.disable()  # as timeit does: collector pauses are not the control step's cost
     clock = time.perf_counter_ns
@@ -56,7 +58,17 @@ def main() -> int:
         f"  median {statistics.median(samples):.1f} us   p10 {samples[n // 10]:.1f} us   "
         f"p90 {samples[9 * n // 10]:.1f} us   p99 {samples[99 * n // 100]:.1f} us"
     )
+    print(f"  load average (1, 5, 15 min) before / after: {load} / {_loadavg()}  (other work shares the cores)")
     return 0
+
+
+def _loadavg() -> str:
+    """The machine's load average (Linux ``/proc/loadavg``), or "n/a"."""
+    try:
+        with open("/proc/loadavg", encoding="ascii") as f:
+            return " ".join(f.read().split()[:3])
+    except OSError:
+        return "n/a"
 
 
 if __name__ == "__main__":
