@@ -440,7 +440,7 @@ def _run_targets(  # noqa: PLR0912, PLR0917 - private, positional on the hot pat
             new = memory  # nothing changed: no new record (the common case in transit)
         else:
             new = SupervisorMemory(visited, skipped, target.seq, announced, progress, False, memory.station, target)
-        return new, Goal(GoalMode.TARGET, target.north_m, target.east_m, distance, target=target), events
+        return new, Goal(GoalMode.TARGET, target.north_m, target.east_m, distance, target), events
     all_done = memory.all_done
     if not all_done:
         all_done = True
