@@ -48,6 +48,7 @@ __all__ = ["DEFAULT_LISTEN", "SimConfig", "Simulation", "build_parser", "default
 
 DEFAULT_LISTEN = "udpin:127.0.0.1:14560"
 _TRACK_PERIOD_S = 0.1
+_MAX_SETTLE = 10
 _EPS = 1e-6
 
 
@@ -245,7 +246,8 @@ class Simulation:
                 self._waiter = None
                 if stop.is_set():
                     break
-                clock.end_frame(outputs.wired_refreshed())
+                if clock.end_frame(outputs.wired_refreshed()):
+                    await self._settle(clock, stop)
                 clock.advance()
                 self.frames += 1
         finally:
@@ -254,6 +256,22 @@ class Simulation:
                 await stop_task
             router.hold_flush = False
             router.flush()
+
+    async def _settle(self, clock: LockstepClock, stop: asyncio.Event) -> None:
+        """After a peer started driving unexpectedly: take further answers until it is quiet (see clock)."""
+        loop = asyncio.get_running_loop()
+        outputs = self.autopilot.outputs
+        for _ in range(_MAX_SETTLE):
+            outputs.clear_refreshed()
+            waiter: asyncio.Future[None] = loop.create_future()
+            self._waiter = waiter
+            handle = loop.call_later(clock.settle_s, _resolve, waiter)
+            await waiter
+            handle.cancel()
+            self._waiter = None
+            if stop.is_set() or not outputs.wired_refreshed():
+                return
+            clock.settled_answers += 1
 
 
 def _resolve(future: asyncio.Future[None]) -> None:
@@ -358,7 +376,7 @@ async def _serve(sim: Simulation) -> int:
     if clock is not None:
         print(
             f"nsb-sim: lockstep {clock.frames} frames, {clock.timed_out_frames} advanced on a time-out, "
-            f"{clock.missed_frames} of them while a peer was driving",
+            f"{clock.missed_frames} of them while a peer was driving, {clock.settled_answers} late answers settled",
             file=sys.stderr,
             flush=True,
         )

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -45,7 +46,8 @@ class Truth:
 
     ``u_m_s``/``v_m_s`` are body-frame velocities over ground; ``course_rad`` is the direction of the
     velocity over ground (equal to the heading when the boat is still); ``clearance_m`` is the signed
-    distance of the centre of gravity to the nearest true shape (``math.inf`` without shapes).
+    distance of the centre of gravity to the nearest true shape (``math.inf`` without shapes); in the
+    snapshots of :attr:`Boat.truth` it is computed only when first read.
     """
 
     t_s: float
@@ -66,6 +68,31 @@ class Truth:
     wind_from_rad: float
     contact: str | None
     clearance_m: float
+
+
+_CLEARANCE_SLOT: Any = Truth.__dict__["clearance_m"]  # the dataclass's slot descriptor
+
+
+class _LazyTruth(Truth):
+    """A :class:`Truth` whose ``clearance_m`` is computed on first read (the simulator itself never reads it).
+
+    Constructed with ``clearance_m=None``; reads compute and keep it. Everything else is a :class:`Truth`.
+    """
+
+    __slots__ = ("_world",)
+    _world: World
+
+    @property
+    def clearance_m(self) -> float:
+        value = _CLEARANCE_SLOT.__get__(self)
+        if value is None:
+            value = clearance_m(self._world, self.north_m, self.east_m)
+            _CLEARANCE_SLOT.__set__(self, value)
+        return float(value)
+
+    @clearance_m.setter
+    def clearance_m(self, value: float | None) -> None:  # used once, by the dataclass __init__
+        _CLEARANCE_SLOT.__set__(self, value)
 
 
 class Boat:
@@ -203,7 +230,7 @@ class Boat:
         heading = wrap_to_pi(psi)
         course = math.atan2(vel_e, vel_n) if speed > 1e-9 else heading
         thrust_l, thrust_r, rudder = self._actuators.state
-        return Truth(
+        truth = _LazyTruth(
             t_s=self.t_s,
             north_m=north,
             east_m=east,
@@ -221,5 +248,7 @@ class Boat:
             wind_speed_m_s=env.wind_speed_m_s,
             wind_from_rad=env.wind_from_rad,
             contact=self._contact,
-            clearance_m=clearance_m(self.world, north, east) if self._has_shapes else math.inf,
+            clearance_m=None if self._has_shapes else math.inf,  # type: ignore[arg-type]
         )
+        object.__setattr__(truth, "_world", self.world)
+        return truth

@@ -19,7 +19,13 @@ still runs fast:
 * a frame that times out while an answer was expected is counted (:attr:`LockstepClock.missed_frames`,
   0 in a healthy run) and the clock falls back to the idle time-out until a full refresh is seen again;
   the announced state alone does not make it wait long again until that state changes (a peer that
-  does not drive in AUTO costs one long wait, not one per frame).
+  does not drive in AUTO costs one long wait, not one per frame);
+* a frame that ends on a full refresh although no answer was expected (a peer starts driving while the
+  clock was idle) may have been ended by a *late* answer to an earlier frame, whose own answer is then
+  still on its way; were it taken as the next frame's answer, every later frame would run one answer
+  behind. So the run loop then *settles* (:attr:`LockstepClock.settle_s`, 3 x SIM_LOCK_IDLE, kept below a
+  companion's 10 Hz RC-override refresh): it keeps waiting while further full refreshes arrive within
+  that window, and goes on once the peer is quiet, in step again.
 
 The wall clock is injectable (``wall``) so tests can drive either clock without sleeping.
 """
@@ -66,7 +72,10 @@ class LockstepClock:
         self.frame_s = frame_s
         self.timeout_s = timeout_s
         self.idle_timeout_s = idle_timeout_s
+        self.settle_s = 3.0 * idle_timeout_s
         self.frames = 0
+        self.settled_answers = 0
+        """Extra answers taken while settling (late answers that had ended an earlier frame)."""
         self.timed_out_frames = 0
         """Frames that advanced on a time-out (any)."""
         self.missed_frames = 0
@@ -96,18 +105,20 @@ class LockstepClock:
         self._expected = self._peer_driving or (announced is not None and announced != self._struck)
         return self.timeout_s if self._expected else self.idle_timeout_s
 
-    def end_frame(self, refreshed: bool) -> None:
-        """Record how the frame's wait ended: on a full refresh, or on the time-out."""
+    def end_frame(self, refreshed: bool) -> bool:
+        """Record how the frame's wait ended (full refresh or time-out); ``True``: settle before going on."""
         if refreshed:
+            settle = not self._expected
             self._peer_driving = True
             self._struck = None
-            return
+            return settle
         self.timed_out_frames += 1
         if self._expected:
             self.missed_frames += 1
             if self._announced is not None:
                 self._struck = self._announced
         self._peer_driving = False
+        return False
 
     def now_s(self) -> float:
         """Current simulated time (start of the current frame)."""

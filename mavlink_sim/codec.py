@@ -8,13 +8,20 @@ back bit-identical.
 
 Messages are pymavlink message objects (``Message``); incoming ones are read by attribute
 (``msg.get_type()``, ``msg.target_system``...). MAVLink 2 framing always.
+
+:meth:`Packer.pack` frames a message without pymavlink's ``pack`` when the message has no array or text
+fields (all the streamed telemetry): the payload comes from the message class's own ``struct`` layout
+with the field values read in wire order, the header and CRC (CRC-16/MCRF4XX with the class's
+CRC_EXTRA, computed by ``fastcrc``, which pymavlink depends on) are written here. That is about a third of
+pymavlink's cost per message; messages with arrays still go through ``pack``. Sequence numbers count up.
 """
 
 from __future__ import annotations
 
 import math
+import operator
 import struct
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -88,6 +95,42 @@ class MissionItem:
         return self.y * 1e-7
 
 
+try:
+    from fastcrc import crc16 as _fastcrc16
+
+    _mcrf4xx: Callable[[bytes, int], int] = _fastcrc16.mcrf4xx
+except ImportError:  # pragma: no cover - fastcrc is a dependency of pymavlink
+
+    def _mcrf4xx(data: bytes, crc: int) -> int:
+        for byte in data:
+            tmp = byte ^ (crc & 0xFF)
+            tmp = (tmp ^ (tmp << 4)) & 0xFF
+            crc = ((crc >> 8) ^ (tmp << 8) ^ (tmp << 3) ^ (tmp >> 4)) & 0xFFFF
+        return crc
+
+
+_HEADER = struct.Struct("<BBBBBBBHB")
+_CHECKSUM = struct.Struct("<H")
+#: Per message class: (msg id, CRC_EXTRA byte, payload packer, wire-order field reader), or None.
+_FAST_LAYOUTS: dict[type, tuple[int, bytes, Callable[..., bytes], Callable[[Any], Any]] | None] = {}
+
+
+def _fast_layout(cls: type) -> tuple[int, bytes, Callable[..., bytes], Callable[[Any], Any]] | None:
+    layout = _FAST_LAYOUTS.get(cls, False)
+    if layout is not False:
+        return layout  # type: ignore[return-value]
+    c: Any = cls
+    types = dict(zip(c.fieldnames, c.fieldtypes, strict=True))
+    names = list(c.ordered_fieldnames)
+    # Arrays and text (pymavlink keeps the raw bytes of a char field apart) go through pymavlink's pack.
+    if any(n > 0 or types[name] == "char" for name, n in zip(names, c.array_lengths, strict=True)) or len(names) < 2:
+        _FAST_LAYOUTS[cls] = None
+        return None
+    result = (int(c.id), bytes((c.crc_extra,)), c.unpacker.pack, operator.attrgetter(*names))
+    _FAST_LAYOUTS[cls] = result
+    return result
+
+
 class Packer:
     """Frames messages from one (system id, component id) as MAVLink 2."""
 
@@ -107,11 +150,52 @@ class Packer:
 
     def pack(self, message: Message) -> bytes:
         """The frame bytes of ``message``."""
-        return bytes(message.pack(self._mav))
+        mav = self._mav
+        layout = _fast_layout(type(message))
+        seq = mav.seq
+        mav.seq = (seq + 1) & 0xFF
+        if layout is None:
+            mav.seq = seq
+            frame = bytes(message.pack(mav))
+            mav.seq = (seq + 1) & 0xFF
+            return frame
+        msg_id, crc_extra, pack_payload, fields = layout
+        payload = pack_payload(*fields(message)).rstrip(b"\0") or b"\0"
+        header = _HEADER.pack(
+            0xFD, len(payload), 0, 0, seq, mav.srcSystem, mav.srcComponent, msg_id & 0xFFFF, msg_id >> 16
+        )
+        crc = _mcrf4xx(crc_extra, _mcrf4xx(header[1:] + payload, 0xFFFF))
+        return header + payload + _CHECKSUM.pack(crc)
+
+
+#: Per message id: (class, payload unpacker, wire size, constructor order, CRC_EXTRA byte), or None.
+_FAST_DECODE: dict[int, tuple[Any, Callable[[bytes], tuple[Any, ...]], int, tuple[int, ...], bytes] | None] = {}
+
+
+def _decode_layout(msg_id: int) -> tuple[Any, Callable[[bytes], tuple[Any, ...]], int, tuple[int, ...], bytes] | None:
+    if msg_id in _FAST_DECODE:
+        return _FAST_DECODE[msg_id]
+    cls: Any = mavlink.mavlink_map.get(msg_id)
+    layout = None
+    if cls is not None:
+        types = dict(zip(cls.fieldnames, cls.fieldtypes, strict=True))
+        plain = all(
+            n == 0 and types[name] != "char" for name, n in zip(cls.ordered_fieldnames, cls.array_lengths, strict=True)
+        )
+        if plain:
+            layout = (cls, cls.unpacker.unpack, cls.unpacker.size, tuple(cls.orders), bytes((cls.crc_extra,)))
+    _FAST_DECODE[msg_id] = layout
+    return layout
 
 
 class Parser:
-    """Parses a byte stream into messages; garbage, bad CRCs and unknown ids are counted, never raised."""
+    """Parses a byte stream into messages; garbage, bad CRCs and unknown ids are counted, never raised.
+
+    :meth:`feed_datagram` reads the leading run of plain MAVLink 2 frames of a datagram itself (unsigned,
+    a known message without array or text fields, good CRC: the actuator commands of every frame) and
+    builds the same message objects pymavlink's parser would; from the first frame that is anything else
+    on, the rest of the datagram goes through pymavlink's parser as before.
+    """
 
     __slots__ = ("_mav", "bad_frames", "unknown_frames")
 
@@ -131,7 +215,38 @@ class Parser:
             mav.buf = bytearray()
             mav.buf_index = 0
             self.bad_frames += 1
-        return self.feed(data)
+        out: list[Message] = []
+        i = 0
+        n = len(data)
+        while n - i >= 12 and data[i] == 0xFD and data[i + 2] == 0:
+            plen = data[i + 1]
+            size = 12 + plen
+            if n - i < size:
+                break
+            msg_id = data[i + 7] | (data[i + 8] << 8) | (data[i + 9] << 16)
+            layout = _decode_layout(msg_id)
+            if layout is None:
+                break
+            cls, unpack, wire_size, orders, crc_extra = layout
+            raw = data[i : i + size]
+            crc = raw[-2] | (raw[-1] << 8)
+            if _mcrf4xx(crc_extra, _mcrf4xx(raw[1:-2], 0xFFFF)) != crc:
+                break
+            payload = raw[10:-2]
+            if plen < wire_size:
+                payload += bytes(wire_size - plen)  # MAVLink 2 trims trailing zeros
+            values = unpack(payload[:wire_size])
+            message = cls(*[values[k] for k in orders])
+            message._signed = False
+            message._msgbuf = bytearray(raw)
+            message._payload = raw[6:-2]
+            message._crc = crc
+            message._header = mavlink.MAVLink_header(msg_id, 0, raw[3], plen, raw[4], raw[5], raw[6])
+            out.append(message)
+            i += size
+        if i < n:
+            out.extend(self.feed(data[i:] if i else data))
+        return out
 
     def feed(self, data: bytes) -> list[Message]:
         """The complete, valid messages in ``data`` (and earlier partial input)."""

@@ -46,6 +46,7 @@ _PASS_THROUGH_FUNCTIONS = frozenset({0, 1, *range(51, 67)})
 _PX4_SET_BASE = 300
 _RC_CHANNELS = 18
 _MODE_MANUAL = 0
+_NO_OVERRIDES: list[int | None] = [None] * _RC_CHANNELS
 
 # MAV_RESULT numbers (kept here so the module stays free of pymavlink)
 _ACCEPTED = 0
@@ -277,6 +278,8 @@ class Outputs:
         return None
 
     def _active_overrides(self, now_s: float) -> list[int | None]:
+        if self._override_us == _NO_OVERRIDES:
+            return self._override_us  # the common case (no RC override at all): nothing to expire
         limit = self._config.override_timeout_s
         if limit < 0:
             return list(self._override_us)

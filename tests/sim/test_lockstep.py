@@ -150,7 +150,7 @@ def test_lockstep_is_repeatable_on_a_busy_cpu_with_default_timeouts(nsb_sim_fact
         assert answers > 80
         summary = [line for line in stderr.splitlines() if "lockstep" in line]
         assert summary, stderr
-        assert summary[-1].endswith(" 0 of them while a peer was driving"), summary[-1]
+        assert " 0 of them while a peer was driving" in summary[-1], summary[-1]
         tracks.append(track.read_text())
     rows = tracks[0].splitlines()
     assert len(rows) >= 120
