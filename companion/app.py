@@ -123,6 +123,7 @@ class Companion:
         self.last_internals_s = -math.inf
         self.frames_in = 0
         self.frames_out = 0
+        self._tlog_pending: list[bytes] | None = None
 
     # --- parameters --------------------------------------------------------------------------------
     def _apply_params(self, values: ParamValues) -> None:
@@ -144,7 +145,10 @@ class Companion:
 
     # --- sending ----------------------------------------------------------------------------------
     def _record(self, data: bytes) -> None:
-        if self.tlog is not None:
+        pending = self._tlog_pending
+        if pending is not None:
+            pending.append(data)  # written as one batch when the received chunk is handled
+        elif self.tlog is not None:
             self.tlog.write(data)
 
     def send_fc(self, data: bytes) -> None:
@@ -447,16 +451,33 @@ class Companion:
 
     # --- tasks ------------------------------------------------------------------------------------
     async def rx(self, link: Link) -> None:
-        """Read, decode, route and act on everything a link receives."""
+        """Read, decode, route and act on everything a link receives (until the link fails or is closed)."""
         decoder = codec.Decoder()
         name = link.name
         links = tuple(self.links.values())
-        while True:
-            data = await link.receive()
-            for frame in decoder.feed(data):
-                self.on_frame(name, frame)
-            for out in links:  # what this chunk caused leaves now, one batch per link
-                out.flush()
+        failed: asyncio.Future[None] = asyncio.get_running_loop().create_future()
+
+        def handle(data: bytes) -> None:
+            # Runs in the transport's callback (no task switch per datagram); errors surface in this task.
+            try:
+                self._tlog_pending = []
+                for frame in decoder.feed(data):
+                    self.on_frame(name, frame)
+                for out in links:  # what this chunk caused leaves now, one batch per link
+                    out.flush()
+            except Exception as exc:  # re-raised in this task by the await below
+                if not failed.done():
+                    failed.set_exception(exc)
+            finally:
+                pending, self._tlog_pending = self._tlog_pending, None
+                if pending and self.tlog is not None:
+                    self.tlog.write_batch(pending)
+
+        link.set_receiver(handle)
+        try:
+            await failed
+        finally:
+            link.set_receiver(None)
 
     async def heartbeat(self) -> None:
         """1 Hz HEARTBEAT of component 191 (ONBOARD_CONTROLLER, autopilot INVALID)."""

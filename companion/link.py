@@ -31,6 +31,7 @@ import os
 import socket
 import termios
 from collections import deque
+from collections.abc import Callable
 from dataclasses import dataclass
 from types import TracebackType
 from typing import Self
@@ -111,6 +112,7 @@ class Link:
         self._out: list[bytes] = []
         self._out_size = 0
         self._flush_scheduled = False
+        self._receiver: Callable[[bytes], None] | None = None
 
     async def __aenter__(self) -> Self:
         if self._entered:
@@ -189,9 +191,27 @@ class Link:
         except asyncio.QueueEmpty:
             return None
 
+    def set_receiver(self, receiver: Callable[[bytes], None] | None) -> None:
+        """Hand every received chunk to ``receiver`` at once (``None``: queue it for :meth:`receive`).
+
+        ``receiver`` runs in the transport's callback instead of a task reading :meth:`receive`;
+        chunks already queued go to it first.
+
+        It saves a task switch per datagram on the hot path; ``receiver`` must not raise (the caller
+        catches and re-raises in its own task).
+        """
+        self._receiver = receiver
+        if receiver is not None:
+            while not self._queue.empty():
+                receiver(self._queue.get_nowait())
+
     def _deliver(self, data: bytes) -> None:
         self.received_bytes += len(data)
-        self._queue.put_nowait(data)
+        receiver = self._receiver
+        if receiver is not None:
+            receiver(data)
+        else:
+            self._queue.put_nowait(data)
 
 
 # --- UDP ------------------------------------------------------------------------------------------

@@ -179,6 +179,34 @@ class TlogWriter:
         if len(self._buffer) >= self._buffer_bytes or time.monotonic() - self._last_flush_s >= self._flush_interval_s:
             self.flush()
 
+    def write_batch(self, frames: list[bytes], unix_time_us: int | None = None) -> None:
+        """Add several frames seen at the same time (one stamp, default now), in order.
+
+        The same as :meth:`write` for each frame, for a fraction of the cost per frame (the companion
+        logs every frame of a received datagram and everything it sent in answer this way).
+        """
+        if unix_time_us is None:
+            unix_time_us = time.time_ns() // 1000
+        for frame in frames:
+            given: object = frame
+            if not isinstance(given, bytes | bytearray | memoryview) or not frame:
+                self.write(frame, unix_time_us)  # raises the usual error
+        if self._closed:
+            self._records_dropped += len(frames)
+            self._report_once("write after close")
+            return
+        if not 0 <= unix_time_us <= _MAX_US:
+            msg = f"TlogWriter.write_batch: unix_time_us {unix_time_us} is outside 0 .. 2**64-1"
+            raise ValueError(msg)
+        stamp = _STAMP.pack(unix_time_us)
+        buffer = self._buffer
+        for frame in frames:
+            buffer += stamp
+            buffer += frame
+        self._buffered_records += len(frames)
+        if len(buffer) >= self._buffer_bytes or time.monotonic() - self._last_flush_s >= self._flush_interval_s:
+            self.flush()
+
     def flush(self) -> None:
         """Write the buffered records to the file (to the OS; no fsync). Never raises on a disk error."""
         self._last_flush_s = time.monotonic()
