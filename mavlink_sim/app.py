@@ -119,6 +119,8 @@ class Simulation:
         )
         self._scaled = None if config.lockstep else ScaledClock(config.speedup)
         self._waiter: asyncio.Future[None] | None = None
+        self._deadline = 0.0
+        self._timer: asyncio.TimerHandle | None = None
         self.frames = 0
 
     def _on_system_id(self, system_id: int) -> None:
@@ -213,6 +215,9 @@ class Simulation:
                 delay = min(0.05, max(0.0, clock.wall_delay_s(nxt)))
                 await asyncio.wait((stop_task,), timeout=delay)
         finally:
+            if self._timer is not None:
+                self._timer.cancel()
+                self._timer = None
             stop_task.cancel()
             with contextlib.suppress(asyncio.CancelledError):
                 await stop_task
@@ -238,12 +243,7 @@ class Simulation:
                 router.flush()
                 if duration is not None and t >= duration - _EPS:
                     return
-                waiter: asyncio.Future[None] = loop.create_future()
-                self._waiter = waiter
-                handle = loop.call_later(clock.wait_s(autopilot.companion_announced()), _resolve, waiter)
-                await waiter
-                handle.cancel()
-                self._waiter = None
+                await self._wait(loop, clock.wait_s(autopilot.companion_announced()))
                 if stop.is_set():
                     break
                 if clock.end_frame(outputs.wired_refreshed()):
@@ -251,11 +251,41 @@ class Simulation:
                 clock.advance()
                 self.frames += 1
         finally:
+            if self._timer is not None:
+                self._timer.cancel()
+                self._timer = None
             stop_task.cancel()
             with contextlib.suppress(asyncio.CancelledError):
                 await stop_task
             router.hold_flush = False
             router.flush()
+
+    async def _wait(self, loop: asyncio.AbstractEventLoop, wait_s: float) -> None:
+        """Wait until every wired output is refreshed (``_on_local`` resolves the waiter) or ``wait_s``.
+
+        One timer serves every frame: it is re-armed only when it fires before the current deadline (or
+        when a deadline is earlier than it), not created and cancelled hundreds of times a second.
+        """
+        waiter: asyncio.Future[None] = loop.create_future()
+        self._waiter = waiter
+        deadline = loop.time() + wait_s
+        self._deadline = deadline
+        if self._timer is None or self._timer.when() > deadline:
+            if self._timer is not None:
+                self._timer.cancel()
+            self._timer = loop.call_at(deadline, self._on_timer, loop)
+        try:
+            await waiter
+        finally:
+            self._waiter = None
+
+    def _on_timer(self, loop: asyncio.AbstractEventLoop) -> None:
+        self._timer = None
+        if loop.time() >= self._deadline:
+            if self._waiter is not None:
+                _resolve(self._waiter)
+        else:
+            self._timer = loop.call_at(self._deadline, self._on_timer, loop)
 
     async def _settle(self, clock: LockstepClock, stop: asyncio.Event) -> None:
         """After a peer started driving unexpectedly: take further answers until it is quiet (see clock)."""
@@ -263,12 +293,7 @@ class Simulation:
         outputs = self.autopilot.outputs
         for _ in range(_MAX_SETTLE):
             outputs.clear_refreshed()
-            waiter: asyncio.Future[None] = loop.create_future()
-            self._waiter = waiter
-            handle = loop.call_later(clock.settle_s, _resolve, waiter)
-            await waiter
-            handle.cancel()
-            self._waiter = None
+            await self._wait(loop, clock.settle_s)
             if stop.is_set() or not outputs.wired_refreshed():
                 return
             clock.settled_answers += 1

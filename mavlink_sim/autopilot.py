@@ -251,6 +251,7 @@ class Autopilot:
         self._next_due_s = 0.0
         self._outputs_check_s = 0.0
         self._announced: tuple[bool, int] = (False, self.mode)
+        self._inputs: tuple[float, float, float] | None = None
         self._estimate: Estimate | None = None
         self._estimate_t = -1.0
         self._heading_rad = world.start_heading_rad
@@ -367,8 +368,10 @@ class Autopilot:
     def apply_outputs(self, now_s: float) -> None:
         """Recompute the outputs and push them into the boat (after an actuator message)."""
         text = self.outputs.update(now_s, self.armed, self.mode)
-        left, right, rudder = self.outputs.actuators()
-        self.boat.set_inputs(left, right, rudder)
+        inputs = self.outputs.actuators()
+        if inputs != self._inputs:  # the boat keeps its inputs: only changes need passing on
+            self._inputs = inputs
+            self.boat.set_inputs(*inputs)
         if text is not None:
             self._pending.append(codec.statustext(_SEV_WARNING, text))
 

@@ -240,10 +240,10 @@ def make_stepper(params: ModelParams, dt: float) -> Stepper:  # noqa: PLR0915 --
         fx0 = thrust_l + thrust_r
         fy0 = 0.0
         fn0 = half_b * (thrust_l - thrust_r)
+        c = cos(psi)
+        s = sin(psi)
         if wind_n != 0.0 or wind_e != 0.0:
             # Wind load from the state at the start of the step, held over the step like the inputs.
-            c = cos(psi)
-            s = sin(psi)
             air_n = wind_n - cur_n
             air_e = wind_e - cur_e
             air_x = c * air_n + s * air_e - ur
@@ -254,21 +254,19 @@ def make_stepper(params: ModelParams, dt: float) -> Stepper:  # noqa: PLR0915 --
             fn0 -= k_wn * air_x * air_y
         sd = sin(delta)
         cd = cos(delta)
-        # stage 1
-        c = cos(psi)
-        s = sin(psi)
+        # stage 1 (c, s of psi from above)
         ur_ = ur
         vr_ = vr
         r_ = r
         v_rud = vr_ + x_rud * r_
         normal = neg_k_rud * sqrt(ur_ * ur_ + v_rud * v_rud) * (ur_ * sd + v_rud * cd)
         fy = normal * cd
-        abs_u = abs(ur_)
+        abs_u = ur_ if ur_ >= 0.0 else -ur_
         n1 = c * ur_ - s * vr_
         e1 = s * ur_ + c * vr_
         u1 = (fx0 + normal * sd + c_vr * vr_ * r_ + (x_u + x_uu * abs_u) * ur_) * i11
-        v1 = (fy0 + fy - c_ur * ur_ * r_ + (y_v + y_vu * abs_u + y_vv * abs(vr_)) * vr_) * i22
-        r1 = (fn0 + x_rud * fy - munk * ur_ * vr_ + (n_r + n_ru * abs_u + n_rr * abs(r_)) * r_) * i33
+        v1 = (fy0 + fy - c_ur * ur_ * r_ + (y_v + y_vu * abs_u + y_vv * (vr_ if vr_ >= 0.0 else -vr_)) * vr_) * i22
+        r1 = (fn0 + x_rud * fy - munk * ur_ * vr_ + (n_r + n_ru * abs_u + n_rr * (r_ if r_ >= 0.0 else -r_)) * r_) * i33
         q2 = r + h * r1
         # stage 2
         c = cos(psi + h * r)
@@ -279,12 +277,12 @@ def make_stepper(params: ModelParams, dt: float) -> Stepper:  # noqa: PLR0915 --
         v_rud = vr_ + x_rud * r_
         normal = neg_k_rud * sqrt(ur_ * ur_ + v_rud * v_rud) * (ur_ * sd + v_rud * cd)
         fy = normal * cd
-        abs_u = abs(ur_)
+        abs_u = ur_ if ur_ >= 0.0 else -ur_
         n2 = c * ur_ - s * vr_
         e2 = s * ur_ + c * vr_
         u2 = (fx0 + normal * sd + c_vr * vr_ * r_ + (x_u + x_uu * abs_u) * ur_) * i11
-        v2 = (fy0 + fy - c_ur * ur_ * r_ + (y_v + y_vu * abs_u + y_vv * abs(vr_)) * vr_) * i22
-        r2 = (fn0 + x_rud * fy - munk * ur_ * vr_ + (n_r + n_ru * abs_u + n_rr * abs(r_)) * r_) * i33
+        v2 = (fy0 + fy - c_ur * ur_ * r_ + (y_v + y_vu * abs_u + y_vv * (vr_ if vr_ >= 0.0 else -vr_)) * vr_) * i22
+        r2 = (fn0 + x_rud * fy - munk * ur_ * vr_ + (n_r + n_ru * abs_u + n_rr * (r_ if r_ >= 0.0 else -r_)) * r_) * i33
         q3 = r + h * r2
         # stage 3
         c = cos(psi + h * q2)
@@ -295,12 +293,12 @@ def make_stepper(params: ModelParams, dt: float) -> Stepper:  # noqa: PLR0915 --
         v_rud = vr_ + x_rud * r_
         normal = neg_k_rud * sqrt(ur_ * ur_ + v_rud * v_rud) * (ur_ * sd + v_rud * cd)
         fy = normal * cd
-        abs_u = abs(ur_)
+        abs_u = ur_ if ur_ >= 0.0 else -ur_
         n3 = c * ur_ - s * vr_
         e3 = s * ur_ + c * vr_
         u3 = (fx0 + normal * sd + c_vr * vr_ * r_ + (x_u + x_uu * abs_u) * ur_) * i11
-        v3 = (fy0 + fy - c_ur * ur_ * r_ + (y_v + y_vu * abs_u + y_vv * abs(vr_)) * vr_) * i22
-        r3 = (fn0 + x_rud * fy - munk * ur_ * vr_ + (n_r + n_ru * abs_u + n_rr * abs(r_)) * r_) * i33
+        v3 = (fy0 + fy - c_ur * ur_ * r_ + (y_v + y_vu * abs_u + y_vv * (vr_ if vr_ >= 0.0 else -vr_)) * vr_) * i22
+        r3 = (fn0 + x_rud * fy - munk * ur_ * vr_ + (n_r + n_ru * abs_u + n_rr * (r_ if r_ >= 0.0 else -r_)) * r_) * i33
         q4 = r + dt * r3
         # stage 4
         c = cos(psi + dt * q3)
@@ -311,12 +309,12 @@ def make_stepper(params: ModelParams, dt: float) -> Stepper:  # noqa: PLR0915 --
         v_rud = vr_ + x_rud * r_
         normal = neg_k_rud * sqrt(ur_ * ur_ + v_rud * v_rud) * (ur_ * sd + v_rud * cd)
         fy = normal * cd
-        abs_u = abs(ur_)
+        abs_u = ur_ if ur_ >= 0.0 else -ur_
         n4 = c * ur_ - s * vr_
         e4 = s * ur_ + c * vr_
         u4 = (fx0 + normal * sd + c_vr * vr_ * r_ + (x_u + x_uu * abs_u) * ur_) * i11
-        v4 = (fy0 + fy - c_ur * ur_ * r_ + (y_v + y_vu * abs_u + y_vv * abs(vr_)) * vr_) * i22
-        r4 = (fn0 + x_rud * fy - munk * ur_ * vr_ + (n_r + n_ru * abs_u + n_rr * abs(r_)) * r_) * i33
+        v4 = (fy0 + fy - c_ur * ur_ * r_ + (y_v + y_vu * abs_u + y_vv * (vr_ if vr_ >= 0.0 else -vr_)) * vr_) * i22
+        r4 = (fn0 + x_rud * fy - munk * ur_ * vr_ + (n_r + n_ru * abs_u + n_rr * (r_ if r_ >= 0.0 else -r_)) * r_) * i33
         return (
             north + w6 * (n1 + 2.0 * (n2 + n3) + n4) + dt * cur_n,
             east + w6 * (e1 + 2.0 * (e2 + e3) + e4) + dt * cur_e,
