@@ -33,8 +33,11 @@ from guidance import (
 
 __all__ = ["Controller", "EventReport", "event_report", "internals_values"]
 
-#: Steps come due this much early, so FC timestamps in whole milliseconds do not skip a period.
+#: Steps come due this much early (at least ``_EARLY_S``, else this fraction of the period), so FC
+#: timestamps in whole milliseconds and a little jitter never skip a period: in lockstep the simulator
+#: waits for the answer to every position report, so a skipped step would stall a frame.
 _EARLY_S = 0.002
+_EARLY_FRACTION = 0.1
 
 
 @dataclass(frozen=True, slots=True)
@@ -158,7 +161,7 @@ class Controller:
         if next_s is None or time_s < next_s - self.period_s - 1.0:  # first step, or the FC rebooted
             self._next_s = time_s + self.period_s
             return True
-        if time_s + _EARLY_S < next_s:
+        if time_s + max(_EARLY_S, _EARLY_FRACTION * self.period_s) < next_s:
             return False
         # Keep the phase while on time; after a gap in telemetry start a new schedule.
         self._next_s = next_s + self.period_s if time_s - next_s < self.period_s else time_s + self.period_s
