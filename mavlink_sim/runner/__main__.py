@@ -15,7 +15,7 @@ from pathlib import Path
 
 from mavlink_sim.runner.campaign import run_campaign
 from mavlink_sim.runner.progress import ProgressBar
-from mavlink_sim.runner.run import LOCK_TIMEOUT_S, RunConfig, run_scenario
+from mavlink_sim.runner.run import RunConfig, run_scenario
 from mavlink_sim.runner.scenario import Scenario, ScenarioError, default_plan, default_world, load_scenario
 
 __all__ = ["build_parser", "main"]
@@ -57,7 +57,8 @@ def build_parser() -> argparse.ArgumentParser:
         "--lock-timeout-s",
         type=float,
         metavar="S",
-        help="lockstep: the simulator's SIM_LOCK_TMO (its default 0.02; campaigns use 0.25 for repeatable runs)",
+        help="lockstep: the simulator's SIM_LOCK_TMO, the longest a frame waits for the driving companion "
+        "(default: the simulator's, 0.5 s)",
     )
     parser.add_argument("--quiet", action="store_true", help="no progress bar, no report summary")
     parser.add_argument(
@@ -126,7 +127,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             timeout_s=args.timeout_s,
             speedup=args.speedup,
             quiet=args.quiet,
-            lock_timeout_s=args.lock_timeout_s if args.lock_timeout_s is not None else LOCK_TIMEOUT_S,
+            lock_timeout_s=args.lock_timeout_s,
         )
     return _fly_one(args, world_path, plan_path, scenario)
 

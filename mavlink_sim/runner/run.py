@@ -55,12 +55,6 @@ _log = logging.getLogger(__name__)
 
 SIM_READY = "nsb-sim: ready"
 COMPANION_READY = "nsb-companion: ready"
-LOCK_TIMEOUT_S = 0.25
-"""SIM_LOCK_TMO for campaigns (``--lock-timeout-s``; single runs keep the simulator's 20 ms default). The
-default lets a frame advance without the companion's command whenever the machine is busy: two campaign runs
-on two cores did, and the boat then drifted into the shore on 4 of 10 seeds that complete when run alone.
-0.25 s keeps runs repeatable under load, at a cost: frames in which the companion does not refresh every
-output then wait the full time-out (Echo Park alone: 34x instead of 55x)."""
 LOCKSTEP_MIN_SPEEDUP = 2.0
 """For the default wall-clock limit: a healthy lockstep run goes 20-60x here; slower than 2x means stuck."""
 
