@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import asyncio
+import gc
 import logging
 import sys
 import tomllib
@@ -154,10 +155,26 @@ def build_config(args: argparse.Namespace) -> tuple[CompanionConfig, str]:
     return config, level
 
 
+_GC_GEN0_THRESHOLD = 20000
+
+
 def _ready(app: Companion) -> None:
     del app
+    _settle_gc()
     sys.stdout.write("nsb-companion: ready\n")
     sys.stdout.flush()
+
+
+def _settle_gc() -> None:
+    """Move everything built at start-up out of the collector's sight and collect young objects less often.
+
+    The per-period work allocates many short-lived containers; with the default gen-0 threshold (700) the
+    collector ran every few periods and re-scanned start-up objects (modules, pymavlink's classes) on each
+    older-generation pass. Frozen start-up objects are never scanned again; cycles are still collected.
+    """
+    gc.collect()
+    gc.freeze()
+    gc.set_threshold(_GC_GEN0_THRESHOLD, 20, 20)
 
 
 def main(argv: Sequence[str] | None = None) -> int:

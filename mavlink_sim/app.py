@@ -20,6 +20,7 @@ from __future__ import annotations
 import argparse
 import asyncio
 import contextlib
+import gc
 import importlib.resources
 import signal
 import sys
@@ -50,6 +51,7 @@ DEFAULT_LISTEN = "udpin:127.0.0.1:14560"
 _TRACK_PERIOD_S = 0.1
 _MAX_SETTLE = 10
 _EPS = 1e-6
+_GC_GEN0_THRESHOLD = 20000
 
 
 def default_world_path() -> str:
@@ -381,6 +383,19 @@ def config_from_args(args: argparse.Namespace) -> SimConfig:
     )
 
 
+def _settle_gc() -> None:
+    """Move everything built at start-up out of the collector's sight and collect young objects less often.
+
+    Each frame allocates many short-lived containers (messages, tuples); with the default gen-0 threshold
+    (700) the collector ran every few frames and re-scanned start-up objects (modules, pymavlink's classes,
+    the world) on each older-generation pass. Frozen objects are never scanned again; cycles are still
+    collected.
+    """
+    gc.collect()
+    gc.freeze()
+    gc.set_threshold(_GC_GEN0_THRESHOLD, 20, 20)
+
+
 async def _serve(sim: Simulation) -> int:
     stop = asyncio.Event()
     loop = asyncio.get_running_loop()
@@ -392,6 +407,7 @@ async def _serve(sim: Simulation) -> int:
     except EndpointError as exc:
         print(f"nsb-sim: --listen: {exc}", file=sys.stderr)
         return 2
+    _settle_gc()
     print("nsb-sim: ready " + " ".join(endpoints), flush=True)
     try:
         await sim.run(stop)
