@@ -183,8 +183,42 @@ class _RowTask:
         return self.constraint(*_point(p)).is_active(vn, ve)
 
 
+class _ExclusionRow(_RowTask):
+    """An exclusion zone's constraint: J = the outward normal at the closest boundary point, error = -distance.
+
+    For a circle the normal is r, the unit vector centre-to-vessel, and the error R - |p - c|; for a polygon
+    the error is minus the signed distance to the boundary. Both are > 0 inside the safety region.
+    """
+
+    __slots__ = ()
+    zone_index: int
+    gain: float
+
+    @property
+    def name(self) -> str:  # pragma: no cover - abstract
+        """The task's name (``obstacle:<zone>``)."""
+        raise NotImplementedError
+
+    def nearest(self, north_m: float, east_m: float) -> Nearest:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def constraint(self, north_m: float, east_m: float) -> Constraint:
+        """J = outward normal, error = -signed distance, CLIK speed = gain * error."""
+        near = self.nearest(north_m, east_m)
+        error = -near.distance_m
+        return Constraint(
+            self.name,
+            ConstraintKind.OBSTACLE,
+            self.zone_index,
+            near.normal_north,
+            near.normal_east,
+            error,
+            self.gain * error,
+        )
+
+
 @dataclass(frozen=True, slots=True)
-class ExclusionCircleTask(_RowTask):
+class ExclusionCircleTask(_ExclusionRow):
     """Obstacle avoidance for an exclusion circle: sigma = |p - c|, sigma_d = radius, J = r^T."""
 
     center_n_m: float
@@ -213,23 +247,9 @@ class ExclusionCircleTask(_RowTask):
             return None
         return self.constraint(north_m, east_m)
 
-    def constraint(self, north_m: float, east_m: float) -> Constraint:
-        """J = r^T, error = R - |p - c|."""
-        near = self.nearest(north_m, east_m)
-        error = -near.distance_m
-        return Constraint(
-            self.name,
-            ConstraintKind.OBSTACLE,
-            self.zone_index,
-            near.normal_north,
-            near.normal_east,
-            error,
-            self.gain * error,
-        )
-
 
 @dataclass(frozen=True, slots=True)
-class ExclusionPolygonTask(_RowTask):
+class ExclusionPolygonTask(_ExclusionRow):
     """Obstacle avoidance for an exclusion polygon: sigma = signed distance, sigma_d = 0, J = n^T."""
 
     vertices_ne_m: tuple[tuple[float, float], ...]
@@ -262,20 +282,6 @@ class ExclusionPolygonTask(_RowTask):
 
     def _sigma(self, north_m: float, east_m: float) -> float:
         return self.nearest(north_m, east_m).distance_m
-
-    def constraint(self, north_m: float, east_m: float) -> Constraint:
-        """J = outward normal, error = -signed distance."""
-        near = self.nearest(north_m, east_m)
-        error = -near.distance_m
-        return Constraint(
-            self.name,
-            ConstraintKind.OBSTACLE,
-            self.zone_index,
-            near.normal_north,
-            near.normal_east,
-            error,
-            self.gain * error,
-        )
 
 
 @dataclass(frozen=True, slots=True)
