@@ -342,11 +342,15 @@ class Autopilot:
                 interval = stream.interval_s
                 if interval <= 0.0:
                     continue
-                if now_s >= stream.next_s:
+                next_s = stream.next_s
+                if now_s >= next_s:
                     out.append(builders[msg_id](now_s))
-                    nxt = stream.next_s + interval
-                    stream.next_s = nxt if nxt > now_s else now_s + interval
-                next_due = min(next_due, stream.next_s)
+                    next_s += interval
+                    if next_s <= now_s:
+                        next_s = now_s + interval
+                    stream.next_s = next_s
+                if next_s < next_due:  # noqa: PLR1730 - hot loop: a compare is cheaper than min()
+                    next_due = next_s
             self._next_due_s = next_due
         return out
 
@@ -472,6 +476,13 @@ class Autopilot:
     def _execute(  # noqa: PLR0911, PLR0912 - one branch per MAV_CMD, as the dispatch table it is
         self, command: int, p: tuple[float, ...], is_int: bool, now_s: float
     ) -> tuple[int, list[Message]]:
+        if command == _M.MAV_CMD_DO_SET_SERVO:  # first: three of them every control period
+            outcome = self.outputs.set_servo(int(p[0]) if math.isfinite(p[0]) else -1, p[1], now_s)
+            if outcome.text:
+                self.statustext(_SEV_INFO, outcome.text)
+            if outcome.result == _ACCEPTED:
+                self.apply_outputs(now_s)
+            return outcome.result, []
         if command == _M.MAV_CMD_COMPONENT_ARM_DISARM:
             return self._arm(p[0], p[1], now_s), []
         if command == _M.MAV_CMD_DO_SET_MODE:
@@ -497,13 +508,6 @@ class Autopilot:
             return _ACCEPTED, []
         if command == _M.MAV_CMD_NAV_RETURN_TO_LAUNCH:
             return self._change_mode(Mode.RTL), []
-        if command == _M.MAV_CMD_DO_SET_SERVO:
-            outcome = self.outputs.set_servo(int(p[0]) if math.isfinite(p[0]) else -1, p[1], now_s)
-            if outcome.text:
-                self.statustext(_SEV_INFO, outcome.text)
-            if outcome.result == _ACCEPTED:
-                self.apply_outputs(now_s)
-            return outcome.result, []
         if command == _M.MAV_CMD_DO_SET_ACTUATOR:
             outcome = self.outputs.set_actuator(p[:6], p[6], now_s)
             if outcome.result == _ACCEPTED:
