@@ -124,6 +124,13 @@ class Simulation:
         self._deadline = 0.0
         self._timer: asyncio.TimerHandle | None = None
         self.frames = 0
+        # Lockstep, driven from the datagram callback (see _next_frame_now): set while a frame waits for
+        # its answer, the loop, the stop event and the duration it needs; what ended the wait.
+        self._direct: tuple[asyncio.AbstractEventLoop, asyncio.Event, float | None] | None = None
+        self._answered = False
+        self._settle_due = False
+        self._finished = False
+        self.router.after_data = self._next_frame_now
 
     def _on_system_id(self, system_id: int) -> None:
         self.packer.system_id = system_id
@@ -160,8 +167,56 @@ class Simulation:
             self.router.send(replies)
         waiter = self._waiter
         if waiter is not None and not waiter.done() and self.autopilot.outputs.wired_refreshed():
-            waiter.set_result(None)
+            if self._direct is not None:
+                self._answered = True  # the next frame starts once the whole datagram is handled
+            else:
+                waiter.set_result(None)
             self.router.hold_flush = True  # replies leave with the next frame's telemetry
+
+    def _next_frame_now(self) -> None:
+        """After a datagram that answered the frame: end it and run the next one here, in the callback.
+
+        The same steps, in the same order, as the loop in :meth:`_run_lockstep` after its wait ends with
+        a full refresh; only the hand-back to the coroutine (a future, a task step and an extra turn of the
+        event loop per frame) is skipped. A settle, a stop or the end of the duration still hand back.
+        """
+        if not self._answered:
+            return
+        self._answered = False
+        direct = self._direct
+        waiter = self._waiter
+        clock = self._lockstep
+        if direct is None or waiter is None or waiter.done() or clock is None:
+            return
+        loop, stop, duration = direct
+        if stop.is_set():
+            _resolve(waiter)
+            return
+        if clock.end_frame(True):
+            self._settle_due = True
+            _resolve(waiter)
+            return
+        clock.advance()
+        self.frames += 1
+        try:
+            if self._start_frame(clock, duration):
+                self._finished = True
+                _resolve(waiter)
+                return
+        except Exception as exc:  # raised in the run loop's task by its await, as before
+            waiter.set_exception(exc)
+            return
+        self._arm(loop, clock.wait_s(self.autopilot.companion_announced()))
+
+    def _start_frame(self, clock: LockstepClock, duration: float | None) -> bool:
+        """Advance to the current frame and send its telemetry; ``True`` once ``duration`` is reached."""
+        t = clock.now_s()
+        self.advance_to(t)
+        self.autopilot.outputs.clear_refreshed()
+        router = self.router
+        router.hold_flush = False
+        router.flush()
+        return duration is not None and t >= duration - _EPS
 
     def advance_to(self, t_s: float) -> None:
         """Advance physics and autopilot to simulated time ``t_s``, queueing every message due on the way."""
@@ -236,19 +291,21 @@ class Simulation:
 
         stop_task = asyncio.ensure_future(stop.wait())
         stop_task.add_done_callback(wake)
+        self._finished = False
         try:
             while not stop.is_set():
-                t = clock.now_s()
-                self.advance_to(t)
-                outputs.clear_refreshed()
-                router.hold_flush = False
-                router.flush()
-                if duration is not None and t >= duration - _EPS:
+                if self._start_frame(clock, duration):
                     return
-                await self._wait(loop, clock.wait_s(autopilot.companion_announced()))
-                if stop.is_set():
+                self._settle_due = False
+                self._direct = (loop, stop, duration)  # answered frames now run from the callback
+                try:
+                    await self._wait(loop, clock.wait_s(autopilot.companion_announced()))
+                finally:
+                    self._direct = None
+                    self._answered = False
+                if stop.is_set() or self._finished:
                     break
-                if clock.end_frame(outputs.wired_refreshed()):
+                if self._settle_due or clock.end_frame(outputs.wired_refreshed()):
                     await self._settle(clock, stop)
                 clock.advance()
                 self.frames += 1
@@ -270,16 +327,20 @@ class Simulation:
         """
         waiter: asyncio.Future[None] = loop.create_future()
         self._waiter = waiter
+        self._arm(loop, wait_s)
+        try:
+            await waiter
+        finally:
+            self._waiter = None
+
+    def _arm(self, loop: asyncio.AbstractEventLoop, wait_s: float) -> None:
+        """Set the deadline of the current wait to ``wait_s`` from now (re-arming the timer only if needed)."""
         deadline = loop.time() + wait_s
         self._deadline = deadline
         if self._timer is None or self._timer.when() > deadline:
             if self._timer is not None:
                 self._timer.cancel()
             self._timer = loop.call_at(deadline, self._on_timer, loop)
-        try:
-            await waiter
-        finally:
-            self._waiter = None
 
     def _on_timer(self, loop: asyncio.AbstractEventLoop) -> None:
         self._timer = None

@@ -155,6 +155,9 @@ class Router:
         self.hold_flush = False
         """While set, :meth:`on_data` leaves replies queued for the caller's next :meth:`flush` (lockstep:
         the answers to a frame's commands leave with the next frame's telemetry, one datagram)."""
+        self.after_data: Callable[[], None] | None = None
+        """Called at the end of every :meth:`on_data` (lockstep: start the next frame once a datagram that
+        answered the current one has been handled completely)."""
 
     def add(self, channel: Channel) -> None:
         """Start routing to and from ``channel``."""
@@ -175,8 +178,12 @@ class Router:
         """Bytes from ``channel``: parse, learn, forward, deliver."""
         parser = channel.parser
         messages = parser.feed_datagram(data) if channel.is_datagram else parser.feed(data)
-        if not messages:
-            return
+        if messages:
+            self._deliver(channel, messages)
+        if self.after_data is not None:
+            self.after_data()
+
+    def _deliver(self, channel: Channel, messages: list[Message]) -> None:
         own_system = self.packer.system_id
         single = len(self.channels) == 1
         for message in messages:
