@@ -131,6 +131,7 @@ class Simulation:
         self._settle_due = False
         self._finished = False
         self.router.after_data = self._next_frame_now
+        self.autopilot.defer_outputs = True  # outputs recomputed once per datagram: see _next_frame_now
 
     def _on_system_id(self, system_id: int) -> None:
         self.packer.system_id = system_id
@@ -180,6 +181,7 @@ class Simulation:
         a full refresh; only the hand-back to the coroutine (a future, a task step and an extra turn of the
         event loop per frame) is skipped. A settle, a stop or the end of the duration still hand back.
         """
+        self.autopilot.settle_outputs()
         if not self._answered:
             return
         self._answered = False
@@ -224,6 +226,7 @@ class Simulation:
         boat = self.boat
         send = self.router.send
         wall = time.monotonic()
+        autopilot.settle_outputs()
         while True:
             due = autopilot.next_due_s()
             if due > t_s + _EPS:

@@ -252,6 +252,8 @@ class Autopilot:
         self._outputs_check_s = 0.0
         self._announced: tuple[bool, int] = (False, self.mode)
         self._inputs: tuple[float, float, float] | None = None
+        self.defer_outputs = False
+        self._outputs_stale_at_s: float | None = None
         self._estimate: Estimate | None = None
         self._estimate_t = -1.0
         self._heading_rad = world.start_heading_rad
@@ -318,6 +320,8 @@ class Autopilot:
 
     def tick(self, now_s: float, wall_s: float | None = None) -> list[Message]:
         """Advance the autopilot to ``now_s``: streams that are due, time-outs, contact reports."""
+        if self._outputs_stale_at_s is not None:
+            self.settle_outputs()
         out = self._pending
         self._pending = []
         if now_s >= self._outputs_check_s:  # command time-outs, at 20 Hz
@@ -369,8 +373,24 @@ class Autopilot:
     def _reschedule(self) -> None:
         self._next_due_s = min((s.next_s for s in self._streams.values() if s.interval_s > 0.0), default=math.inf)
 
+    def settle_outputs(self) -> None:
+        """Apply actuator commands held back by :attr:`defer_outputs` (at the time they arrived)."""
+        at_s = self._outputs_stale_at_s
+        if at_s is not None:
+            self.apply_outputs(at_s)
+
+    def _outputs_changed(self, now_s: float) -> None:
+        # With defer_outputs (set by the run loop) the outputs are recomputed once per datagram (the
+        # run loop calls settle_outputs after it and before the physics advance), not once per command
+        # (three DO_SET_SERVO per control period); the boat only sees the final inputs either way.
+        if self.defer_outputs:
+            self._outputs_stale_at_s = now_s
+        else:
+            self.apply_outputs(now_s)
+
     def apply_outputs(self, now_s: float) -> None:
         """Recompute the outputs and push them into the boat (after an actuator message)."""
+        self._outputs_stale_at_s = None
         text = self.outputs.update(now_s, self.armed, self.mode)
         inputs = self.outputs.actuators()
         if inputs != self._inputs:  # the boat keeps its inputs: only changes need passing on
@@ -481,7 +501,7 @@ class Autopilot:
             if outcome.text:
                 self.statustext(_SEV_INFO, outcome.text)
             if outcome.result == _ACCEPTED:
-                self.apply_outputs(now_s)
+                self._outputs_changed(now_s)
             return outcome.result, []
         if command == _M.MAV_CMD_COMPONENT_ARM_DISARM:
             return self._arm(p[0], p[1], now_s), []
@@ -511,7 +531,7 @@ class Autopilot:
         if command == _M.MAV_CMD_DO_SET_ACTUATOR:
             outcome = self.outputs.set_actuator(p[:6], p[6], now_s)
             if outcome.result == _ACCEPTED:
-                self.apply_outputs(now_s)
+                self._outputs_changed(now_s)
             return outcome.result, []
         if command == _M.MAV_CMD_DO_SET_MISSION_CURRENT:
             seq = self.missions.current_seq if p[0] == -1.0 else int(p[0]) if math.isfinite(p[0]) else -2
@@ -677,7 +697,7 @@ class Autopilot:
     def _on_rc_override(self, message: Message, now_s: float, wall_s: float) -> None:
         channels = [getattr(message, f"chan{k}_raw", 0) for k in range(1, 19)]
         if self.outputs.rc_override(message.get_srcSystem(), channels, now_s):
-            self.apply_outputs(now_s)
+            self._outputs_changed(now_s)
 
     def _on_mission(self, message: Message, now_s: float, wall_s: float) -> None:
         self._pending.extend(self.missions.handle(message, wall_s))
@@ -791,9 +811,9 @@ class Autopilot:
         )
 
     def _attitude(self, now_s: float) -> Message:
-        truth = self.boat.truth
-        self._heading_rad = self.sensors.compass(truth)
-        self._yaw_rate_rad_s = self.sensors.gyro(truth)
+        heading_rad, yaw_rate_rad_s = self.boat.heading_and_rate()  # no Truth snapshot: ~3 of 4 ticks need only this
+        self._heading_rad = self.sensors.compass_of(heading_rad)
+        self._yaw_rate_rad_s = self.sensors.gyro_of(yaw_rate_rad_s)
         return codec.attitude(round(now_s * 1000.0), self._heading_rad, self._yaw_rate_rad_s)
 
     def _local_position(self, now_s: float) -> Message:

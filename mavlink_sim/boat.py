@@ -207,6 +207,11 @@ class Boat:
             self._contact = name
         return gap
 
+    def heading_and_rate(self) -> tuple[float, float]:
+        """``(truth.heading_rad, truth.r_rad_s)`` now, without building the :attr:`truth` snapshot."""
+        x = self._x
+        return wrap_to_pi(x[2]), x[5]
+
     @property
     def truth(self) -> Truth:
         """Snapshot of the true state now."""

@@ -209,7 +209,11 @@ class Sensors:
 
     def compass(self, truth: Truth) -> float:
         """Heading (true, (-pi, pi]) from the magnetometer: noise, bias and deviation, declination applied."""
-        magnetic = truth.heading_rad - self.declination_rad
+        return self.compass_of(truth.heading_rad)
+
+    def compass_of(self, heading_rad: float) -> float:
+        """:meth:`compass` of a true heading alone (no :class:`Truth` snapshot needed)."""
+        magnetic = heading_rad - self.declination_rad
         reading = (
             magnetic
             + self.compass_bias_rad
@@ -220,7 +224,11 @@ class Sensors:
 
     def gyro(self, truth: Truth) -> float:
         """Yaw rate (rad/s, + bow to starboard) from the rate gyro: turn-on bias plus white noise."""
-        return truth.r_rad_s + self.gyro_bias_rad_s + self._gyro_sigma * float(self._gyro_rng.standard_normal())
+        return self.gyro_of(truth.r_rad_s)
+
+    def gyro_of(self, yaw_rate_rad_s: float) -> float:
+        """:meth:`gyro` of a true yaw rate alone (no :class:`Truth` snapshot needed)."""
+        return yaw_rate_rad_s + self.gyro_bias_rad_s + self._gyro_sigma * float(self._gyro_rng.standard_normal())
 
     def fused(self, truth: Truth) -> Estimate:
         """The flight controller's fused estimate of ``truth`` (smooth, bounded slowly varying error)."""
