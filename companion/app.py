@@ -124,6 +124,7 @@ class Companion:
         self.frames_in = 0
         self.frames_out = 0
         self._tlog_pending: list[bytes] | None = None
+        self._reboots_seen = 0
 
     # --- parameters --------------------------------------------------------------------------------
     def _apply_params(self, values: ParamValues) -> None:
@@ -223,6 +224,7 @@ class Companion:
             case codec.Attitude():
                 if frame.src_component == AUTOPILOT_COMPONENT:
                     self.tracker.on_attitude(message)
+                    self._check_reboot()
             case codec.Heartbeat():
                 if frame.src_component == AUTOPILOT_COMPONENT and message.autopilot != codec.MAV_AUTOPILOT_INVALID:
                     self._on_fc_heartbeat(frame.src_system, message)
@@ -331,6 +333,7 @@ class Companion:
         self.fc_seen_s = now
         if not self.fc_ok:
             self.fc_ok = True
+            self.controller.pause()  # whatever happened while the link was down, start afresh
             self.say(codec.MAV_SEVERITY_INFO, "FC link up")
             self.sync_needed.set()
             if self._tg is not None:
@@ -369,6 +372,7 @@ class Companion:
 
     def _on_position(self, fix: codec.GlobalPosition) -> None:
         state = self.tracker.on_position(fix)
+        self._check_reboot()
         if state is None:
             return
         self.last_position_s = asyncio.get_running_loop().time()
@@ -409,8 +413,19 @@ class Companion:
             self.send_fc(frame)
         self.driving = False
         self.last_output = []
-        self.controller.reset_timing()
+        self.controller.pause()  # a later HOLD holds where it begins; no stale stall clock or integrator
         _log.info("idle: outputs neutral")
+
+    def _check_reboot(self) -> None:
+        """The FC clock went backwards (a reboot): neutral if driving, and guidance starts afresh."""
+        if self.tracker.reboots == self._reboots_seen:
+            return
+        self._reboots_seen = self.tracker.reboots
+        self.say(codec.MAV_SEVERITY_WARNING, "FC rebooted: guidance restarts")
+        if self.driving:
+            self._go_idle()
+        else:
+            self.controller.pause()
 
     def _report(self, out: StepOutput, state: VesselState | None) -> None:
         mission = self.controller.mission

@@ -26,6 +26,7 @@ from guidance import (
     VesselState,
     control_step,
     initial_memory,
+    pause_memory,
     restore_memory,
     skip_target,
     task_bitmask,
@@ -169,6 +170,14 @@ class Controller:
 
     def reset_timing(self) -> None:
         """Forget the schedule (after a pause in telemetry)."""
+        self._next_s = None
+
+    def pause(self) -> None:
+        """The companion went idle (or the FC rebooted): forget the hold point, clocks, escape, integrator.
+
+        Visited, skipped and the current target are kept (:func:`guidance.pause_memory`).
+        """
+        self.memory = pause_memory(self.memory)
         self._next_s = None
 
     def step(self, state: VesselState | None, directive: Directive) -> StepOutput | None:

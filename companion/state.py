@@ -58,6 +58,8 @@ class StateTracker:
         self.latest: VesselState | None = None
         self.last_fix: GlobalPosition | None = None
         self._heading: _Heading | None = None
+        #: How many times the FC clock went backwards (an FC reboot); the app pauses guidance on a change.
+        self.reboots = 0
 
     def set_origin(self, lat_deg: float, lon_deg: float) -> None:
         """Set the mission origin (home); positions are reported relative to it from now on."""
@@ -71,6 +73,7 @@ class StateTracker:
             self.position_time_s = None
             self.latest = None
             self._heading = None
+            self.reboots += 1
         self.fc_time_s = time_s
 
     def on_attitude(self, attitude: Attitude) -> None:

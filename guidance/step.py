@@ -70,6 +70,7 @@ __all__ = [
     "StepOutput",
     "control_step",
     "initial_memory",
+    "pause_memory",
     "restore_memory",
     "skip_target",
     "task_bitmask",
@@ -283,6 +284,35 @@ def skip_target(memory: GuidanceMemory, seq: int | None = None) -> GuidanceMemor
         memory.surge_integral_n,
         replace(memory.avoidance, escape=None, escape_progress=None),
         memory.context,
+    )
+
+
+def pause_memory(memory: GuidanceMemory) -> GuidanceMemory:
+    """The memory to resume with after an idle period (disarmed, another mode, link lost, FC reboot).
+
+    Keeps what the mission has achieved and chosen (visited, skipped, the current target, whether
+    ALL_TARGETS_DONE / RESTORE_REACHED were reported, the mission id) and forgets everything that
+    belongs to the moment the pause began: the HOLD station (a new hold holds where it begins), the
+    stall and escape progress clocks, the escape itself (an ESCAPE_OFF "paused" event is queued if
+    one was on), the restore-point dwell timer and drift estimate, the surge integrator, and the
+    time of the last state (the next step has dt = 0, whatever the clock did meanwhile).
+    """
+    sup = memory.supervisor
+    station = sup.station
+    if station is not None:
+        station = replace(station, drifting=False, inside_since_s=None, drift_n_m_s=0.0, drift_e_m_s=0.0)
+    if sup.progress is not None or station is not sup.station:
+        sup = replace(sup, progress=None, station=station)
+    avoidance = memory.avoidance
+    pending = memory.context.pending
+    if avoidance.escape is not None:
+        pending = (*pending, (EventKind.ESCAPE_OFF, sup.target_seq, "paused"))
+    return GuidanceMemory(
+        sup,
+        None,
+        0.0,
+        _Avoidance(None, None, avoidance.avoidance_on, -math.inf),
+        replace(memory.context, hold_station=None, last_directive=Directive.STOP, pending=pending),
     )
 
 

@@ -20,6 +20,7 @@ from guidance import (
     VesselState,
     control_step,
     initial_memory,
+    pause_memory,
     restore_memory,
     skip_target,
     task_bitmask,
@@ -179,3 +180,56 @@ def test_never_a_nan_command(states, directive):
         assert abs(cmd.rudder_rad) <= PARAMS.maneuvering.rudder_max_rad
         assert out.internals.speed_desired_m_s <= PARAMS.nsb.max_speed_m_s + 1e-9
         assert math.isfinite(out.internals.distance_to_target_m)
+
+
+def test_pause_memory_forgets_the_hold_point_and_the_clocks_but_keeps_the_progress():
+    mission = Mission((Target(1, 50.0, 0.0), Target(2, 80.0, 0.0)), (), 0.0, 0.0, mission_id=9)
+    memory = restore_memory({5})
+    for k in range(5):  # HOLD at the origin
+        memory = control_step(_state(k * 0.1, vn=0.0), mission, PARAMS, memory, Directive.HOLD).memory
+    assert memory.hold_station is not None
+    for k in range(5):  # RUN: a target, a stall clock, an integrator
+        memory = control_step(_state(1.0 + k * 0.1), mission, PARAMS, memory, Directive.RUN).memory
+    assert memory.supervisor.progress is not None
+    assert memory.surge_integral_n != 0.0
+    paused = pause_memory(memory)
+    assert paused.hold_station is None
+    assert paused.supervisor.progress is None
+    assert paused.surge_integral_n == 0.0
+    assert paused.last_time_s is None
+    assert paused.escape is None
+    assert (paused.visited, paused.skipped, paused.target_seq) == (frozenset({5}), frozenset(), 1)
+    assert paused.mission_id == 9
+
+
+def test_hold_after_a_pause_holds_where_the_new_hold_begins():
+    mission = Mission((Target(1, 50.0, 0.0),), (), 0.0, 0.0, mission_id=7)
+    memory = initial_memory()
+    for k in range(5):
+        memory = control_step(_state(k * 0.1, vn=0.0), mission, PARAMS, memory, Directive.HOLD).memory
+    # idle (MANUAL) for two minutes while the operator drives the boat 200 m east, then HOLD again
+    out = control_step(_state(120.0, 0.0, 200.0, vn=0.0), mission, PARAMS, pause_memory(memory), Directive.HOLD)
+    assert out.memory.hold_station is not None
+    assert (out.memory.hold_station.north_m, out.memory.hold_station.east_m) == (0.0, 200.0)
+    assert out.internals.distance_to_target_m == pytest.approx(0.0)
+
+
+def test_run_after_a_long_pause_does_not_skip_the_target():
+    mission = Mission((Target(1, 50.0, 0.0), Target(2, 80.0, 0.0)), (), 0.0, 0.0, mission_id=7)
+    memory = initial_memory()
+    for k in range(5):
+        memory = control_step(_state(k * 0.1), mission, PARAMS, memory, Directive.RUN).memory
+    memory = pause_memory(memory)  # idle far longer than SUP_STALL_TIME
+    for k in range(3):
+        out = control_step(_state(400.0 + k * 0.1, 1.0), mission, PARAMS, memory, Directive.RUN)
+        memory = out.memory
+        assert EventKind.TARGET_SKIPPED not in [e.kind for e in out.events]
+    assert memory.target_seq == 1
+    assert memory.skipped == frozenset()
+
+
+def test_pause_during_an_escape_reports_escape_off():
+    memory = initial_memory()
+    memory = type(memory)(memory.supervisor, 1.0, 3.0, type(memory.avoidance)(escape=object()), memory.context)  # type: ignore[arg-type]
+    out = control_step(_state(2.0), MISSION, PARAMS, pause_memory(memory))
+    assert (EventKind.ESCAPE_OFF, "paused") in [(e.kind, e.detail) for e in out.events]
