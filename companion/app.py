@@ -516,29 +516,30 @@ class Companion:
             try:
                 await self._sync_once()
             except MissionSyncError as exc:
-                self.say(codec.MAV_SEVERITY_WARNING, f"Mission sync failed: {exc}")
+                keeping = "keeping the previous plan" if self.controller.mission is not None else "no plan: idle"
+                self.say(codec.MAV_SEVERITY_WARNING, f"Mission sync failed: {exc}; {keeping}")
                 await asyncio.sleep(_SYNC_RETRY_S)
                 self.sync_needed.set()
 
     async def _sync_once(self) -> None:
-        mission_items = await self.mission_client.download(codec.MAV_MISSION_TYPE_MISSION)
-        extra: list[list[codec.MissionItem]] = []
-        for mission_type, name in ((codec.MAV_MISSION_TYPE_FENCE, "fence"), (codec.MAV_MISSION_TYPE_RALLY, "rally")):
-            try:
-                extra.append(await self.mission_client.download(mission_type))
-            except MissionSyncError as exc:
-                self.say(codec.MAV_SEVERITY_WARNING, f"No {name}: {exc}")
-                extra.append([])
+        # All three or nothing: a plan without its fence (or with the wrong restore point) is not the
+        # operator's plan. A failed download raises; the caller keeps the previous plan and retries.
+        client = self.mission_client
+        mission_items = await client.download(codec.MAV_MISSION_TYPE_MISSION)
+        fence_items = await client.download(codec.MAV_MISSION_TYPE_FENCE)
+        rally_items = await client.download(codec.MAV_MISSION_TYPE_RALLY)
         assert self.fc_heartbeat is not None
         ardupilot = self.fc_heartbeat.autopilot == codec.MAV_AUTOPILOT_ARDUPILOTMEGA
-        synced = build_mission(mission_items, extra[0], extra[1], home_in_mission=ardupilot, home_lat_lon_deg=self.home)
+        synced = build_mission(
+            mission_items, fence_items, rally_items, home_in_mission=ardupilot, home_lat_lon_deg=self.home
+        )
         if synced is None:
             self.say(codec.MAV_SEVERITY_WARNING, "Mission: no home position yet")
             return
         for warning in synced.warnings:
             self.say(codec.MAV_SEVERITY_WARNING, warning)
         self.tracker.set_origin(synced.origin_lat_deg, synced.origin_lon_deg)
-        restored = self.controller.set_mission(synced.mission, load_progress(self.config.state_dir))
+        restored = self.controller.set_mission(synced.mission, load_progress(self.config.state_dir), synced.targets_id)
         mission = synced.mission
         text = f"Mission: {len(mission.targets)} targets, {len(mission.zones)} zones"
         self.say(codec.MAV_SEVERITY_INFO, text)

@@ -120,6 +120,7 @@ class Controller:
         self.params = params
         self.period_s = 1.0 / control_rate_hz
         self.mission: Mission | None = None
+        self.targets_id: int | None = None
         self.memory: GuidanceMemory = initial_memory()
         self._next_s: float | None = None
         self.steps = 0
@@ -134,13 +135,24 @@ class Controller:
         """Whether there is anything to do (targets or zones)."""
         return self.mission is not None and bool(self.mission.targets or self.mission.zones)
 
-    def set_mission(self, mission: Mission, progress: Progress | None) -> bool:
-        """Use ``mission``; keep or restore progress if it is the same plan. Returns whether progress was restored."""
-        same = self.mission is not None and self.mission.mission_id == mission.mission_id
+    def set_mission(self, mission: Mission, progress: Progress | None, targets_id: int | None = None) -> bool:
+        """Use ``mission``; keep or restore progress if it is the same plan. Returns whether progress was restored.
+
+        ``targets_id`` identifies the targets alone (:attr:`SyncedMission.targets_id`; the mission id if
+        not given): with the same targets and only the zones or the restore point changed, visited and
+        skipped are kept; the progress file is keyed by it.
+        """
+        targets_id = mission.mission_id if targets_id is None else targets_id
+        old = self.mission
+        same_targets = old is not None and self.targets_id == targets_id
         self.mission = mission
-        if same:
+        self.targets_id = targets_id
+        if old is not None and old.mission_id == mission.mission_id:
             return False
-        if progress is not None and progress.mission_id == mission.mission_id:
+        if same_targets:
+            self.memory = restore_memory(self.memory.visited, self.memory.skipped)
+            return False
+        if progress is not None and progress.mission_id in {targets_id, mission.mission_id}:
             self.memory = restore_memory(progress.visited, progress.skipped)
             return True
         self.memory = initial_memory()
@@ -150,7 +162,8 @@ class Controller:
         """The progress to persist."""
         if self.mission is None:
             return None
-        return Progress(self.mission.mission_id, frozenset(self.memory.visited), frozenset(self.memory.skipped))
+        key = self.mission.mission_id if self.targets_id is None else self.targets_id
+        return Progress(key, frozenset(self.memory.visited), frozenset(self.memory.skipped))
 
     def skip(self, seq: int | None) -> None:
         """The operator set the current item (or asked to skip the current target)."""

@@ -48,13 +48,18 @@ _COMMAND_NAMES = {
 
 @dataclass(frozen=True, slots=True)
 class SyncedMission:
-    """A converted plan: the guidance mission, its origin and the warnings for the operator."""
+    """A converted plan: the guidance mission, its origin and the warnings for the operator.
+
+    ``mission.mission_id`` identifies all three lists; ``targets_id`` only the mission list (home and
+    targets): progress (visited, skipped) belongs to the targets and survives a fence or rally change.
+    """
 
     mission: Mission
     origin_lat_deg: float
     origin_lon_deg: float
     warnings: tuple[str, ...]
     mission_item_count: int
+    targets_id: int = 0
 
 
 def mission_identity(lists: Sequence[Sequence[MissionItem]]) -> int:
@@ -118,7 +123,8 @@ def build_mission(
     restore = converter.restore(rally_items, default_restore)
     identity = mission_identity((mission_items, fence_items, rally_items))
     mission = Mission(targets, zones, restore[0], restore[1], identity)
-    return SyncedMission(mission, origin[0], origin[1], tuple(converter.warnings), len(mission_items))
+    targets_id = mission_identity((mission_items,))
+    return SyncedMission(mission, origin[0], origin[1], tuple(converter.warnings), len(mission_items), targets_id)
 
 
 class _Converter:

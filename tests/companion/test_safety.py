@@ -3,10 +3,14 @@
 from __future__ import annotations
 
 import asyncio
+import json
 
 import pytest
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
+from companion.persistence import PROGRESS_FILE
 from tests.companion.harness import HOME, Rig, companion_rig, geo, wait_synced
+from tests.companion.peers import ScriptedAutopilot, item
 
 pytestmark = [pytest.mark.integration, pytest.mark.timeout(30)]
 
@@ -79,3 +83,67 @@ async def test_fc_reboot_restarts_guidance(tmp_path):
         station = rig.app.controller.memory.hold_station
         assert station is not None
         assert (station.north_m, station.east_m) == pytest.approx((0.0, 30.0), abs=0.05)
+
+
+class FenceRefusingAutopilot(ScriptedAutopilot):
+    """Refuses every fence download (MISSION_ACK ERROR) while ``refuse_fence`` is set."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.refuse_fence = True
+
+    def on_message(self, msg: mavlink.MAVLink_message) -> None:
+        if self.refuse_fence and msg.get_type() == "MISSION_REQUEST_LIST" and msg.mission_type == 1:
+            self.send(mavlink.MAVLink_mission_ack_message(msg.get_srcSystem(), msg.get_srcComponent(), 1, 1))
+            return
+        super().on_message(msg)
+
+
+def _plan_changed(rig: Rig) -> None:
+    """What the FC sends at the end of a ground station's upload (the companion re-syncs)."""
+    rig.fc.send(mavlink.MAVLink_mission_ack_message(255, 190, 0, 1))
+
+
+async def test_failed_fence_download_without_a_plan_stays_idle_and_retries(tmp_path):
+    fc = FenceRefusingAutopilot()
+    async with companion_rig(tmp_path, fc=fc) as rig:
+        fc.set_mission(HOME, WAYPOINTS, circles=[(*geo(20.0, 0.0), 5.0)])
+        await _mode(rig, AUTO)
+        await rig.gcs.wait_for(lambda: any("no plan: idle" in t for t in rig.gcs.texts()))
+        assert any(t.startswith("Mission sync failed: fence download") for t in rig.gcs.texts())
+        await _states(rig, 5, start_s=1.0)
+        assert rig.app.controller.mission is None
+        assert not rig.app.driving
+        assert fc.servo_commands() == []
+        fc.refuse_fence = False  # the retry gets the whole plan
+        await wait_synced(rig, timeout=8.0)
+        assert "Mission: 2 targets, 1 zones" in rig.gcs.texts()
+
+
+async def test_failed_fence_download_keeps_the_previous_plan_and_progress(tmp_path):
+    fc = FenceRefusingAutopilot()
+    fc.refuse_fence = False
+    async with companion_rig(tmp_path, fc=fc) as rig:
+        fc.set_mission(HOME, WAYPOINTS, circles=[(*geo(20.0, 20.0), 5.0)])
+        await _mode(rig, AUTO)
+        await wait_synced(rig)
+        t = await _states(rig, 5, start_s=1.0, north=40.0)  # on target seq 1: reached
+        await rig.gcs.wait_for(lambda: any("reached (seq 1)" in text for text in rig.gcs.texts()))
+        previous = rig.app.controller.mission
+        assert previous is not None
+        assert len(previous.zones) == 1
+        fc.refuse_fence = True
+        _plan_changed(rig)
+        await rig.gcs.wait_for(lambda: any("keeping the previous plan" in text for text in rig.gcs.texts()))
+        assert rig.app.controller.mission is previous
+        assert rig.app.controller.memory.visited == frozenset({1})
+        await _states(rig, 3, start_s=t, north=40.0)
+        assert rig.app.driving
+        # the fence changes (a second circle) and now downloads: same targets, progress kept
+        fc.refuse_fence = False
+        fc.stores[1].append(item(1, 5004, *geo(50.0, 50.0), p1=4.0, mission_type=1, frame=0))
+        before = len(rig.gcs.received)
+        await rig.gcs.wait_for(lambda: "Mission: 2 targets, 2 zones" in rig.gcs.texts(before), timeout=8.0)
+        assert rig.app.controller.memory.visited == frozenset({1})
+        saved = json.loads((tmp_path / PROGRESS_FILE).read_text(encoding="utf-8"))
+        assert saved["visited"] == [1]
