@@ -96,6 +96,7 @@ class Companion:
         self.tracker = StateTracker()
         self.texts = StatusTextQueue()
         self.refusals = RefusalReporter()
+        self.heading_lost = False
         self._apply_params(values)
         self.controller = Controller(GuidanceParams.from_values(values), self.service.control_rate_hz)
         self.mission_client = MissionClient(self.send_fc, self.encoder, self._fc_target)
@@ -131,6 +132,7 @@ class Companion:
         self.output_params = values.build(OutputParams)
         self.service = values.build(ServiceParams)
         self.failsafe = values.build(FailsafeParams)
+        self.tracker.attitude_timeout_s = self.failsafe.position_timeout_s
         self.rc_encoder = codec.Encoder(self.output_params.rc_sysid, _RC_COMPONENT)
         self.profile = OutputProfile(self.output_params, self.encoder, self.rc_encoder, self.encoder.system_id)
 
@@ -374,7 +376,12 @@ class Companion:
         state = self.tracker.on_position(fix)
         self._check_reboot()
         if state is None:
+            if self.tracker.heading_lost:
+                self._on_heading_lost(fix.time_s)
             return
+        if self.heading_lost:
+            self.heading_lost = False
+            self.say(codec.MAV_SEVERITY_INFO, "Heading back: resuming")
         self.last_position_s = asyncio.get_running_loop().time()
         for bridge in self.bridges:
             bridge.publish_state(_state_record(state, fix))
@@ -389,6 +396,21 @@ class Companion:
             self.position_lost = False
             self.say(codec.MAV_SEVERITY_INFO, "Position back: resuming")
         self._drive(state, directive)
+
+    def _on_heading_lost(self, time_s: float) -> None:
+        """A position without any heading (stale ATTITUDE, ``hdg`` unknown): neutral, said once."""
+        self.last_position_s = asyncio.get_running_loop().time()  # the position itself is fresh
+        if not self.heading_lost:
+            self.heading_lost = True
+            self.say(codec.MAV_SEVERITY_CRITICAL, "Heading lost: outputs neutral")
+        if not self.controller.due(time_s):
+            return
+        if self._directive(position_fresh=True) is None:
+            if self.driving:
+                self._go_idle()
+            return
+        self._drive(None, Directive.STOP)
+        self._send_demand(NEUTRAL_DEMAND)  # whatever guidance returns for STOP
 
     def _drive(self, state: VesselState | None, directive: Directive) -> None:
         out = self.controller.step(state, directive)

@@ -49,9 +49,20 @@ class _Heading:
 
 
 class StateTracker:
-    """Builds :class:`VesselState` values; knows the FC time and how old the position is."""
+    """Builds :class:`VesselState` values; knows the FC time and how old the position is.
 
-    def __init__(self) -> None:
+    Parameters
+    ----------
+    attitude_timeout_s
+        ATTITUDE older than this (FC time, at a position report) is not used: the heading falls back
+        to GLOBAL_POSITION_INT ``hdg`` with zero yaw rate; without that either, there is no state
+        (:attr:`heading_lost`). The app sets it to ``COMP_POS_TMO``.
+    """
+
+    def __init__(self, attitude_timeout_s: float = 1.5) -> None:
+        self.attitude_timeout_s = attitude_timeout_s
+        #: The last position report had no usable heading (stale ATTITUDE and ``hdg`` unknown).
+        self.heading_lost = False
         self.frame: LocalFrame | None = None
         self.fc_time_s: float | None = None
         self.position_time_s: float | None = None
@@ -86,21 +97,27 @@ class StateTracker:
         self._clock(time_s)
 
     def on_position(self, fix: GlobalPosition) -> VesselState | None:
-        """A new state from GLOBAL_POSITION_INT, or ``None`` without an origin or a heading source."""
+        """A new state from GLOBAL_POSITION_INT, or ``None`` without an origin or a heading source.
+
+        The heading and yaw rate come from ATTITUDE while it is fresh, else from ``hdg`` (yaw rate 0).
+        """
         self._clock(fix.time_s)
         self.last_fix = fix
         if self.frame is None:
             return None
         north, east = self.frame.to_local(fix.lat_deg, fix.lon_deg)
-        if self._heading is not None:
-            heading, yaw_rate = self._heading.heading_rad, self._heading.yaw_rate_rad_s
+        self.position_time_s = fix.time_s  # the position is fresh even when the heading is not
+        attitude = self._heading
+        if attitude is not None and fix.time_s - attitude.time_s <= self.attitude_timeout_s:
+            heading, yaw_rate = attitude.heading_rad, attitude.yaw_rate_rad_s
         elif fix.heading_rad is not None:
             heading, yaw_rate = fix.heading_rad, 0.0
         else:
+            self.heading_lost = True
             return None
+        self.heading_lost = False
         heading = math.atan2(math.sin(heading), math.cos(heading))
         state = VesselState(fix.time_s, north, east, fix.velocity_north_m_s, fix.velocity_east_m_s, heading, yaw_rate)
-        self.position_time_s = fix.time_s
         self.latest = state
         return state
 

@@ -147,3 +147,41 @@ async def test_failed_fence_download_keeps_the_previous_plan_and_progress(tmp_pa
         assert rig.app.controller.memory.visited == frozenset({1})
         saved = json.loads((tmp_path / PROGRESS_FILE).read_text(encoding="utf-8"))
         assert saved["visited"] == [1]
+
+
+def _position_only(rig: Rig, time_s: float, north: float, east: float, hdg_cdeg: int) -> None:
+    lat, lon = geo(north, east)
+    ms = round(time_s * 1000)
+    rig.fc.send(
+        mavlink.MAVLink_global_position_int_message(ms, round(lat * 1e7), round(lon * 1e7), 0, 0, 0, 0, 0, hdg_cdeg)
+    )
+
+
+async def test_stopped_attitude_falls_back_to_hdg_then_heading_lost(tmp_path):
+    async with companion_rig(tmp_path) as rig:
+        rig.fc.set_mission(HOME, WAYPOINTS)
+        await _mode(rig, AUTO)
+        await wait_synced(rig)
+        rig.fc.send_state(1.0, *geo(0.0, 0.0), yaw=0.0, yaw_rate=0.3)
+        t = 1.1
+        for _ in range(25):  # ATTITUDE stopped: 2.5 s of positions with hdg 90 degrees
+            _position_only(rig, t, 0.0, 0.0, 9000)
+            t += 0.1
+            await asyncio.sleep(0.01)
+        await rig.fc.wait_for(lambda: rig.app.tracker.latest is not None and rig.app.tracker.latest.time_s >= t - 0.15)
+        latest = rig.app.tracker.latest
+        assert latest is not None
+        assert latest.heading_rad == pytest.approx(1.5708, abs=1e-3)
+        assert latest.yaw_rate_rad_s == 0.0
+        mark = len(rig.fc.received)
+        for _ in range(5):  # hdg unknown too
+            _position_only(rig, t, 0.0, 0.0, 65535)
+            t += 0.1
+            await asyncio.sleep(0.01)
+        await rig.gcs.wait_for(lambda: "Heading lost: outputs neutral" in rig.gcs.texts())
+        await rig.fc.wait_for(lambda: [m.param2 for m in rig.fc.servo_commands(mark)[-3:]] == [1500, 1500, 1500])
+        assert rig.gcs.texts().count("Heading lost: outputs neutral") == 1
+        assert "Position lost: outputs neutral" not in rig.gcs.texts()
+        await _states(rig, 3, start_s=t)  # ATTITUDE is back
+        await rig.gcs.wait_for(lambda: "Heading back: resuming" in rig.gcs.texts())
+        await rig.fc.wait_for(lambda: rig.fc.servo_commands()[-1].param2 != 1500)
