@@ -567,6 +567,10 @@ class Companion:
         self.say(codec.MAV_SEVERITY_INFO, text)
         if restored:
             self.say(codec.MAV_SEVERITY_INFO, f"Resumed: {len(self.controller.memory.visited)} visited")
+        if not mission.targets:
+            self.say(codec.MAV_SEVERITY_WARNING, "Mission empty: idle")
+            if self.driving:
+                self._go_idle()
 
     async def watchdog(self) -> None:
         """Failsafes in loop time, RC override refresh, STATUSTEXT pacing."""

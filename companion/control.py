@@ -132,8 +132,8 @@ class Controller:
 
     @property
     def has_mission(self) -> bool:
-        """Whether there is anything to do (targets or zones)."""
-        return self.mission is not None and bool(self.mission.targets or self.mission.zones)
+        """Whether there is anything to do: at least one target (zones alone are no plan to drive)."""
+        return self.mission is not None and bool(self.mission.targets)
 
     def set_mission(self, mission: Mission, progress: Progress | None, targets_id: int | None = None) -> bool:
         """Use ``mission``; keep or restore progress if it is the same plan. Returns whether progress was restored.

@@ -185,3 +185,22 @@ async def test_stopped_attitude_falls_back_to_hdg_then_heading_lost(tmp_path):
         await _states(rig, 3, start_s=t)  # ATTITUDE is back
         await rig.gcs.wait_for(lambda: "Heading back: resuming" in rig.gcs.texts())
         await rig.fc.wait_for(lambda: rig.fc.servo_commands()[-1].param2 != 1500)
+
+
+async def test_mission_cleared_but_fence_kept_goes_idle(tmp_path):
+    async with companion_rig(tmp_path) as rig:
+        rig.fc.set_mission(HOME, WAYPOINTS, circles=[(*geo(20.0, 20.0), 5.0)], rally=[geo(-30.0, 0.0)])
+        await _mode(rig, AUTO)
+        await wait_synced(rig)
+        t = await _states(rig, 5, start_s=1.0)
+        assert rig.app.driving
+        rig.fc.stores[0] = rig.fc.stores[0][:1]  # the operator clears the mission (home stays), fence kept
+        _plan_changed(rig)
+        await rig.gcs.wait_for(lambda: "Mission empty: idle" in rig.gcs.texts())
+        await rig.fc.wait_for(lambda: not rig.app.driving)
+        assert rig.fc.servo_commands()[-1].param2 == 1500
+        mark = len(rig.fc.received)
+        await _states(rig, 10, start_s=t)  # armed in AUTO: still nothing to drive to
+        assert rig.fc.servo_commands(mark) == []
+        assert not rig.app.driving
+        assert rig.gcs.texts().count("Mission empty: idle") == 1
