@@ -27,13 +27,15 @@ import zlib
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
+from pyproj.exceptions import ProjError
+
 from companion import codec
 from companion.codec import MissionAck, MissionCount, MissionItem
 from companion.errors import MissionSyncError
 from companion.state import LocalFrame
 from guidance import CircleZone, Mission, PolygonZone, Target, Zone
 
-__all__ = ["MissionClient", "SyncedMission", "build_mission", "mission_identity"]
+__all__ = ["MAX_RANGE_M", "MissionClient", "SyncedMission", "build_mission", "mission_identity"]
 
 _COMMAND_NAMES = {
     codec.MAV_CMD_DO_CHANGE_SPEED: "DO_CHANGE_SPEED",
@@ -77,6 +79,22 @@ def mission_identity(lists: Sequence[Sequence[MissionItem]]) -> int:
     return crc
 
 
+#: Items farther than this from the origin are ignored (a typo, not a place a small boat goes).
+MAX_RANGE_M = 50_000.0
+_LABELS = {0: "Item", 1: "Fence item", 2: "Rally item"}
+
+
+def _plausible(lat_deg: float, lon_deg: float) -> bool:
+    """Finite, within range, and not the 0/0 of an unset position."""
+    return (
+        math.isfinite(lat_deg)
+        and math.isfinite(lon_deg)
+        and abs(lat_deg) <= 90.0
+        and abs(lon_deg) <= 180.0
+        and (lat_deg, lon_deg) != (0.0, 0.0)
+    )
+
+
 def _name(command: int) -> str:
     return _COMMAND_NAMES.get(command, f"cmd {command}")
 
@@ -104,6 +122,11 @@ def build_mission(
     -------
     SyncedMission or None
         ``None`` when there is no origin yet (nothing to anchor the local frame to).
+
+    Raises
+    ------
+    MissionSyncError
+        If the origin (home) is not a usable position (0/0, out of range, refused by pyproj).
     """
     first = 0
     origin: tuple[float, float] | None = home_lat_lon_deg
@@ -114,7 +137,13 @@ def build_mission(
         first = 1
     if origin is None:
         return None
-    converter = _Converter(LocalFrame(*origin))
+    if not _plausible(*origin):
+        raise MissionSyncError(f"home {origin[0]:.7g},{origin[1]:.7g} is not a position")
+    try:
+        frame = LocalFrame(*origin)
+    except ProjError as exc:
+        raise MissionSyncError(f"home {origin[0]:.7g},{origin[1]:.7g}: {exc}") from exc
+    converter = _Converter(frame)
     targets = converter.targets(mission_items[first:])
     zones = converter.zones(fence_items)
     default_restore = (
@@ -135,10 +164,23 @@ class _Converter:
         self.warnings: list[str] = []
 
     def local(self, item: MissionItem) -> tuple[float, float] | None:
+        label = _LABELS.get(item.mission_type, "Item")
         if item.frame not in codec.GLOBAL_FRAMES:
-            self.warnings.append(f"Item {item.seq}: frame {item.frame} unsupported")
+            self.warnings.append(f"{label} {item.seq}: frame {item.frame} unsupported")
             return None
-        return self.frame.to_local(item.lat_deg, item.lon_deg)
+        if not _plausible(item.lat_deg, item.lon_deg):
+            self.warnings.append(f"{label} {item.seq}: bad position, ignored")
+            return None
+        try:
+            north, east = self.frame.to_local(item.lat_deg, item.lon_deg)
+        except ProjError:
+            north = east = math.inf
+        distance = math.hypot(north, east)
+        if not distance <= MAX_RANGE_M:  # also NaN/inf
+            far = f"{distance / 1000:.0f} km away" if math.isfinite(distance) else "bad position"
+            self.warnings.append(f"{label} {item.seq}: {far}, ignored")
+            return None
+        return north, east
 
     def targets(self, items: Sequence[MissionItem]) -> tuple[Target, ...]:
         targets: list[Target] = []

@@ -8,6 +8,9 @@ import json
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
+from companion.codec import MissionItem
+from companion.errors import MissionSyncError
+from companion.mission_sync import build_mission
 from companion.persistence import PROGRESS_FILE
 from tests.companion.harness import HOME, Rig, companion_rig, geo, wait_synced
 from tests.companion.peers import ScriptedAutopilot, item
@@ -204,3 +207,57 @@ async def test_mission_cleared_but_fence_kept_goes_idle(tmp_path):
         assert rig.fc.servo_commands(mark) == []
         assert not rig.app.driving
         assert rig.gcs.texts().count("Mission empty: idle") == 1
+
+
+def _mi(seq: int, lat: float, lon: float, *, command: int = 16, p1: float = 0.0, mission_type: int = 0) -> MissionItem:
+    frame = 0 if seq == 0 and mission_type == 0 else 6
+    return MissionItem(seq, frame, command, p1, 0.0, 0.0, 0.0, round(lat * 1e7), round(lon * 1e7), 0.0, mission_type)
+
+
+def test_absurd_item_positions_are_ignored_with_a_warning_naming_the_item():
+    home = _mi(0, *HOME)
+    good = _mi(5, *geo(30.0, 0.0))
+    mission = [home, _mi(1, 0.0, 0.0), _mi(2, 95.0, 8.0), _mi(3, 47.0, 200.0), _mi(4, 47.5, 8.0), good]
+    fence = [
+        _mi(0, 0.0, 0.0, command=5004, p1=5.0, mission_type=1),
+        _mi(1, *geo(10.0, 10.0), command=5004, p1=5.0, mission_type=1),
+    ]
+    rally = [_mi(0, -91.0, 8.0, command=5100, mission_type=2)]
+    synced = build_mission(mission, fence, rally)
+    assert synced is not None
+    assert [t.seq for t in synced.mission.targets] == [5]
+    assert len(synced.mission.zones) == 1
+    assert (synced.mission.restore_north_m, synced.mission.restore_east_m) == (0.0, 0.0)
+    warnings = synced.warnings
+    assert "Item 1: bad position, ignored" in warnings
+    assert "Item 2: bad position, ignored" in warnings
+    assert "Item 3: bad position, ignored" in warnings
+    assert "Item 4: 56 km away, ignored" in warnings
+    assert "Fence item 0: bad position, ignored" in warnings
+    assert "Rally item 0: bad position, ignored" in warnings
+    assert all(len(w) <= 50 for w in warnings)
+
+
+@pytest.mark.parametrize("home", [(95.0, 8.0), (0.0, 0.0), (47.0, 181.0)])
+def test_bad_home_is_a_sync_error_naming_home(home):
+    with pytest.raises(MissionSyncError, match="home"):
+        build_mission([], [], [], home_in_mission=False, home_lat_lon_deg=home)
+    if home != (0.0, 0.0):  # an ArduPilot home item at 0/0 means "not set": the plan waits for HOME_POSITION
+        with pytest.raises(MissionSyncError, match="home"):
+            build_mission([_mi(0, *home), _mi(1, 47.0001, 8.0)], [], [])
+
+
+async def test_bad_home_keeps_the_previous_plan_and_the_service_running(tmp_path):
+    async with companion_rig(tmp_path) as rig:
+        rig.fc.set_mission(HOME, WAYPOINTS)
+        await _mode(rig, AUTO)
+        await wait_synced(rig)
+        previous = rig.app.controller.mission
+        rig.fc.set_mission((95.0, 8.0), WAYPOINTS)
+        _plan_changed(rig)
+        wanted = "Mission sync failed: home 95,8 is not a position; keeping the previous plan"
+        await rig.gcs.wait_for(lambda: wanted in "".join(rig.gcs.texts()))  # long texts come in 50-char chunks
+        assert rig.app.controller.mission is previous
+        await _states(rig, 3, start_s=1.0)
+        assert rig.app.driving
+        assert not rig.task.done()
