@@ -205,8 +205,12 @@ async def test_mission_cleared_but_fence_kept_goes_idle(tmp_path):
         mark = len(rig.fc.received)
         await _states(rig, 10, start_s=t)  # armed in AUTO: still nothing to drive to
         assert rig.fc.servo_commands(mark) == []
-        assert not rig.app.driving
+        assert not _is_driving(rig)  # read again after the awaits (mypy keeps the narrowing above)
         assert rig.gcs.texts().count("Mission empty: idle") == 1
+
+
+def _is_driving(rig) -> bool:
+    return bool(rig.app.driving)
 
 
 def _mi(seq: int, lat: float, lon: float, *, command: int = 16, p1: float = 0.0, mission_type: int = 0) -> MissionItem:
