@@ -97,6 +97,7 @@ class Companion:
         self.texts = StatusTextQueue()
         self.refusals = RefusalReporter()
         self.heading_lost = False
+        self.control_error: str | None = None  # the last control step's exception, until a step succeeds
         self._apply_params(values)
         self.controller = Controller(GuidanceParams.from_values(values), self.service.control_rate_hz)
         self.mission_client = MissionClient(self.send_fc, self.encoder, self._fc_target)
@@ -413,12 +414,33 @@ class Companion:
         self._send_demand(NEUTRAL_DEMAND)  # whatever guidance returns for STOP
 
     def _drive(self, state: VesselState | None, directive: Directive) -> None:
-        out = self.controller.step(state, directive)
+        try:
+            out = self.controller.step(state, directive)
+        except Exception as exc:  # a fault in one period must neither kill the service nor leave the outputs driving
+            self._on_control_error(exc)
+            return
+        if self.control_error is not None:
+            self.control_error = None
+            self.say(codec.MAV_SEVERITY_INFO, "Control back: resuming")
         if out is None:
             return
         self._send_demand(demand_from_command(out.command, self.output_params))
         self.driving = True
         self._report(out, state)
+
+    def _on_control_error(self, exc: Exception) -> None:
+        """The control step raised: neutral outputs this period, the operator told once per episode.
+
+        The service keeps running (a deterministic fault would otherwise become a crash-restart loop that
+        forgets the mission state); the next period tries again and ``Control back`` reports recovery.
+        """
+        self._send_demand(NEUTRAL_DEMAND)
+        self.driving = True  # outputs are held neutral by us; idle transitions still release them
+        text = f"{type(exc).__name__}: {exc}"
+        if self.control_error is None:
+            _log.error("control step failed, outputs neutral", exc_info=exc)
+            self.say(codec.MAV_SEVERITY_CRITICAL, f"Control error: {type(exc).__name__}; neutral")
+        self.control_error = text
 
     def _send_demand(self, demand: ActuatorDemand) -> None:
         frames = self.profile.frames(demand)

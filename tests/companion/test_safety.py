@@ -265,3 +265,30 @@ async def test_bad_home_keeps_the_previous_plan_and_the_service_running(tmp_path
         await _states(rig, 3, start_s=1.0)
         assert rig.app.driving
         assert not rig.task.done()
+
+
+async def test_a_failing_control_step_goes_neutral_reports_once_and_recovers(tmp_path):
+    """Fault injection: whatever raises inside one control period must not kill the service or keep driving."""
+    async with companion_rig(tmp_path) as rig:
+        rig.fc.set_mission(HOME, WAYPOINTS)
+        await _mode(rig, AUTO)
+        await wait_synced(rig)
+        t = await _states(rig, 5, start_s=1.0)
+        assert rig.app.driving
+        real_step = rig.app.controller.step
+
+        def broken_step(*_args, **_kwargs):
+            raise ZeroDivisionError("injected")
+
+        rig.app.controller.step = broken_step  # type: ignore[method-assign]
+        mark = len(rig.fc.received)
+        t = await _states(rig, 5, start_s=t)
+        commands = rig.fc.servo_commands(mark)
+        assert commands
+        assert {c.param2 for c in commands} == {1500}  # neutral on every output, every period
+        assert rig.gcs.texts().count("Control error: ZeroDivisionError; neutral") == 1
+        rig.app.controller.step = real_step  # type: ignore[method-assign]
+        mark = len(rig.fc.received)
+        await _states(rig, 5, start_s=t)
+        await rig.gcs.wait_for(lambda: "Control back: resuming" in rig.gcs.texts())
+        assert any(c.param2 != 1500 for c in rig.fc.servo_commands(mark))  # driving again
