@@ -9,7 +9,15 @@ from params._guidance import ManeuveringParams, NsbParams, SupervisorParams
 from params.definitions import PARAMS, by_name
 from params.files import ParamFileError, format_parm, read_parm, write_parm
 from params.protocol import ParamReport, ParamServer, SetOutcome
-from params.spec import GROUP_PREFIXES, MAX_NAME_LENGTH, ParamError, ParamSpec, ParamType, UnknownParamError
+from params.spec import (
+    GROUP_PREFIXES,
+    MAX_NAME_LENGTH,
+    ParamError,
+    ParamRule,
+    ParamSpec,
+    ParamType,
+    UnknownParamError,
+)
 from params.values import ParamValues, param, param_names
 from params.vessels import DEFAULT_VESSEL, VESSELS, VesselProfile, vessel
 
@@ -26,6 +34,7 @@ __all__ = [
     "ParamError",
     "ParamFileError",
     "ParamReport",
+    "ParamRule",
     "ParamServer",
     "ParamSpec",
     "ParamType",

@@ -10,10 +10,10 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from params.spec import ParamSpec, ParamType
+from params.spec import ParamRule, ParamSpec, ParamType
 from params.values import param
 
-__all__ = ["COMPANION_SPECS", "FailsafeParams", "OutputParams", "ServiceParams"]
+__all__ = ["COMPANION_RULES", "COMPANION_SPECS", "FailsafeParams", "OutputParams", "ServiceParams"]
 
 _DEG = math.pi / 180.0
 
@@ -75,6 +75,22 @@ COMPANION_SPECS: tuple[ParamSpec, ...] = (
         {GCS_LOSS_CONTINUE: "continue", GCS_LOSS_HOLD: "hold", GCS_LOSS_RETURN: "return"},
     ),
     ParamSpec("COMP_NVF_HZ", 10.0, 0.0, 50.0, "Hz", "Rate of NAMED_VALUE_FLOAT guidance internals (0 = off)"),
+)
+
+
+#: Conditions between the output parameters: an inverted PWM range would reverse a thruster, two
+#: actuators on one output would drive one with the other's command.
+COMPANION_RULES: tuple[ParamRule, ...] = (
+    ParamRule(
+        ("OUT_PWM_MIN", "OUT_PWM_TRIM", "OUT_PWM_MAX"),
+        lambda low, trim, high: low < trim < high,
+        "OUT_PWM_MIN < OUT_PWM_TRIM < OUT_PWM_MAX",
+    ),
+    ParamRule(
+        ("OUT_CH_LEFT", "OUT_CH_RUDDER", "OUT_CH_RIGHT"),
+        lambda left, rudder, right: len({left, rudder, right}) == 3,
+        "OUT_CH_LEFT, OUT_CH_RUDDER and OUT_CH_RIGHT must be three different outputs",
+    ),
 )
 
 

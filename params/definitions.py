@@ -9,10 +9,10 @@ twice anywhere is an error at import time.
 from __future__ import annotations
 
 from params._autopilot import AUTOPILOT_SPECS, PX4_SPECS
-from params._companion import COMPANION_SPECS
+from params._companion import COMPANION_RULES, COMPANION_SPECS
 from params._guidance import GUIDANCE_SPECS
 from params._sim import SIM_SPECS
-from params.spec import ParamError, ParamSpec
+from params.spec import ParamError, ParamRule, ParamSpec
 
 __all__ = [
     "AUTOPILOT_SPECS",
@@ -21,6 +21,7 @@ __all__ = [
     "GUIDANCE_SPECS",
     "PARAMS",
     "PX4_SPECS",
+    "RULES",
     "SIM_SPECS",
     "by_name",
 ]
@@ -28,6 +29,9 @@ __all__ = [
 #: Every parameter of the project, the simulated autopilot's included: its ArduPilot Rover table
 #: (default flavour) and its PX4 table (``nsb-sim --autopilot px4``) keep the real firmware's names.
 PARAMS: tuple[ParamSpec, ...] = GUIDANCE_SPECS + COMPANION_SPECS + SIM_SPECS + AUTOPILOT_SPECS + PX4_SPECS
+
+#: Conditions between parameters, checked by every :class:`params.ParamValues` that holds their names.
+RULES: tuple[ParamRule, ...] = COMPANION_RULES
 
 #: The tables that keep a flight controller's own names instead of the project's group prefixes.
 FOREIGN_NAMED_SPECS: tuple[ParamSpec, ...] = AUTOPILOT_SPECS + PX4_SPECS

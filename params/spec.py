@@ -11,12 +11,14 @@ from __future__ import annotations
 import enum
 import math
 import re
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 __all__ = [
     "GROUP_PREFIXES",
     "MAX_NAME_LENGTH",
     "ParamError",
+    "ParamRule",
     "ParamSpec",
     "ParamType",
     "UnknownParamError",
@@ -139,3 +141,33 @@ class ParamSpec:
 
 def _fmt(number: float) -> str:
     return f"{number:g}"
+
+
+@dataclass(frozen=True, slots=True)
+class ParamRule:
+    """A condition between parameters that no single range can express (e.g. MIN < TRIM < MAX).
+
+    Checked whenever a :class:`params.ParamValues` holding all of ``names`` is built or changed; a set of
+    values that breaks it is refused with :class:`ParamError`, so a PARAM_SET that would invert the PWM
+    range or put two actuators on one output never takes effect.
+
+    Parameters
+    ----------
+    names
+        The parameters involved, in the order ``holds`` takes them.
+    holds
+        ``holds(*values) -> bool``.
+    description
+        What must be true, for the error message.
+    """
+
+    names: tuple[str, ...]
+    holds: Callable[..., bool]
+    description: str
+
+    def check(self, values: dict[str, float]) -> None:
+        """Raise :class:`ParamError` naming the parameters and their values if the rule is broken."""
+        if all(name in values for name in self.names) and not self.holds(*(values[n] for n in self.names)):
+            got = ", ".join(f"{n}={values[n]:g}" for n in self.names)
+            msg = f"{self.description} (got {got})"
+            raise ParamError(msg)

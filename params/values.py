@@ -19,7 +19,7 @@ import dataclasses
 from collections.abc import Iterable, Iterator, Mapping
 from typing import Any, TypeVar
 
-from params.spec import ParamError, ParamSpec, UnknownParamError
+from params.spec import ParamError, ParamRule, ParamSpec, UnknownParamError
 
 __all__ = ["ParamValues", "param", "param_names"]
 
@@ -40,6 +40,13 @@ def param_names(group: type) -> tuple[str, ...]:
     return tuple(f.metadata[_METADATA_KEY] for f in dataclasses.fields(group) if _METADATA_KEY in f.metadata)
 
 
+def _rules() -> tuple[ParamRule, ...]:
+    # Imported here: the table's group modules import this module for :func:`param`.
+    from params.definitions import RULES  # noqa: PLC0415
+
+    return RULES
+
+
 class ParamValues(Mapping[str, float]):
     """An immutable, validated set of values for a table of parameters.
 
@@ -55,7 +62,8 @@ class ParamValues(Mapping[str, float]):
     UnknownParamError
         For a name the table does not declare.
     ParamError
-        For a value outside its range or of the wrong type.
+        For a value outside its range or of the wrong type, or values that break a
+        :class:`params.ParamRule` (e.g. OUT_PWM_MIN < OUT_PWM_TRIM < OUT_PWM_MAX).
     """
 
     __slots__ = ("_specs", "_values")
@@ -70,6 +78,11 @@ class ParamValues(Mapping[str, float]):
         self._values = {name: spec.default for name, spec in self._specs.items()}
         for name, value in (overrides or {}).items():
             self._values[name] = self.spec(name).validate(value)
+        self._check_rules()
+
+    def _check_rules(self) -> None:
+        for rule in _rules():
+            rule.check(self._values)
 
     def spec(self, name: str) -> ParamSpec:
         """The declaration of ``name``; :class:`UnknownParamError` if there is none."""
@@ -91,6 +104,7 @@ class ParamValues(Mapping[str, float]):
         new._values = dict(self._values)
         for name, value in changes.items():
             new._values[name] = self.spec(name).validate(value)
+        new._check_rules()
         return new
 
     def build(self, group: type[_T]) -> _T:

@@ -193,3 +193,31 @@ def test_python_m_params_prints_a_loadable_parm(tmp_path: Path) -> None:
     path = tmp_path / "defaults.parm"
     path.write_text(out)
     assert ParamValues(PARAMS, read_parm(path, PARAMS)) == ParamValues(PARAMS)
+
+
+@pytest.mark.parametrize(
+    ("changes", "fragment"),
+    [
+        ({"OUT_PWM_TRIM": 1000, "OUT_PWM_MIN": 1100}, "OUT_PWM_MIN < OUT_PWM_TRIM < OUT_PWM_MAX"),
+        ({"OUT_PWM_TRIM": 1950}, "(got OUT_PWM_MIN=1100, OUT_PWM_TRIM=1950, OUT_PWM_MAX=1900)"),
+        ({"OUT_CH_RIGHT": 1}, "three different outputs"),
+    ],
+)
+def test_values_breaking_a_rule_between_parameters_are_refused(changes: dict[str, float], fragment: str) -> None:
+    """An inverted PWM range reverses a thruster; two actuators on one output drive one with the other's command."""
+    with pytest.raises(ParamError) as info:
+        ParamValues(PARAMS, changes)
+    assert fragment in str(info.value)
+    with pytest.raises(ParamError):
+        ParamValues(PARAMS).replace(changes)
+
+
+def test_param_set_breaking_a_rule_is_refused_and_the_value_kept() -> None:
+    server = ParamServer(ParamValues(PARAMS))
+    outcome = server.set("OUT_PWM_TRIM", 1950)
+    assert not outcome.accepted
+    assert outcome.report is not None
+    assert outcome.report.value == 1500
+    assert outcome.error is not None
+    assert "OUT_PWM_MIN < OUT_PWM_TRIM < OUT_PWM_MAX" in outcome.error
+    assert server.values["OUT_PWM_TRIM"] == 1500

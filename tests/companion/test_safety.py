@@ -177,6 +177,7 @@ async def test_stopped_attitude_falls_back_to_hdg_then_heading_lost(tmp_path):
         assert latest.heading_rad == pytest.approx(1.5708, abs=1e-3)
         assert latest.yaw_rate_rad_s == 0.0
         mark = len(rig.fc.received)
+        said = len(rig.gcs.texts())  # before: a "Position lost" while armed and waiting for the first fix is right
         for _ in range(5):  # hdg unknown too
             _position_only(rig, t, 0.0, 0.0, 65535)
             t += 0.1
@@ -184,7 +185,7 @@ async def test_stopped_attitude_falls_back_to_hdg_then_heading_lost(tmp_path):
         await rig.gcs.wait_for(lambda: "Heading lost: outputs neutral" in rig.gcs.texts())
         await rig.fc.wait_for(lambda: [m.param2 for m in rig.fc.servo_commands(mark)[-3:]] == [1500, 1500, 1500])
         assert rig.gcs.texts().count("Heading lost: outputs neutral") == 1
-        assert "Position lost: outputs neutral" not in rig.gcs.texts()
+        assert "Position lost: outputs neutral" not in rig.gcs.texts()[said:]  # the position itself is fresh
         await _states(rig, 3, start_s=t)  # ATTITUDE is back
         await rig.gcs.wait_for(lambda: "Heading back: resuming" in rig.gcs.texts())
         await rig.fc.wait_for(lambda: rig.fc.servo_commands()[-1].param2 != 1500)
