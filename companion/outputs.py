@@ -41,6 +41,7 @@ __all__ = [
 _RESULT_NAMES = {1: "TEMPORARILY_REJECTED", 2: "DENIED", 3: "UNSUPPORTED", 4: "FAILED", 6: "CANCELLED"}
 _COMMAND_NAMES = {codec.MAV_CMD_DO_SET_SERVO: "DO_SET_SERVO", codec.MAV_CMD_DO_SET_ACTUATOR: "DO_SET_ACTUATOR"}
 _RC_IGNORE = 65535
+_RC_RELEASE_HIGH = 65534  # UINT16_MAX - 1: release a channel 9-18 back to the radio
 
 
 @dataclass(frozen=True, slots=True)
@@ -151,12 +152,16 @@ class OutputProfile:
         raise ValueError(msg)
 
     def release_frames(self) -> list[bytes]:
-        """Frames that hand the outputs back when the companion stops driving (RC override: 0)."""
+        """Frames that hand the outputs back when the companion stops driving (RC override release).
+
+        RC_CHANNELS_OVERRIDE releases channels 1-8 with 0 but channels 9-18 with UINT16_MAX - 1 (65534):
+        there 0 means "ignore this field", which would leave the last override in force.
+        """
         if self.params.profile != PROFILE_RC_OVERRIDE:
             return []
         channels = [_RC_IGNORE] * 8 + [0] * 10
         for channel, _ in self._mapping(NEUTRAL_DEMAND):
-            channels[channel - 1] = 0
+            channels[channel - 1] = 0 if channel <= 8 else _RC_RELEASE_HIGH
         return [self._rc_encoder.rc_channels_override(self.target_system, 1, channels)]
 
     @property

@@ -9,6 +9,7 @@ from typing import Any
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from companion import codec
 from companion.control import Controller
@@ -29,6 +30,7 @@ from companion.router import Router
 from companion.statustext import StatusTextQueue, chunk_text
 from guidance import ActuatorCommand, Directive, GuidanceParams
 from params import OutputParams, ParamValues, read_parm
+from params.definitions import PARAMS
 
 VALUES = ParamValues(COMPONENT_SPECS)
 OUT = VALUES.build(OutputParams)
@@ -240,3 +242,16 @@ def test_param_set_range_checked_and_persisted(tmp_path):
     assert read_parm(path, COMPONENT_SPECS)["COMP_CTRL_HZ"] == 20.0
     assert p.set("NOPE", 1.0).error == "Param NOPE unknown"
     assert len(p.request_list().reports) == len(COMPONENT_SPECS)
+
+
+def test_rc_override_release_uses_65534_above_channel_8():
+    """Channels 9-18 are released with UINT16_MAX - 1; 0 there means 'ignore' and would keep the override."""
+    out = ParamValues(PARAMS, {"OUT_PROFILE": 1, "OUT_CH_LEFT": 1, "OUT_CH_RUDDER": 9, "OUT_CH_RIGHT": 10})
+    enc, rc = codec.Encoder(1, 191), codec.Encoder(255, 190)
+    (frame,) = OutputProfile(out.build(OutputParams), enc, rc, 1).release_frames()
+    (msg,) = mavlink.MAVLink(None).parse_buffer(frame)
+    assert msg.get_type() == "RC_CHANNELS_OVERRIDE"
+    assert msg.chan1_raw == 0  # released
+    assert [getattr(msg, f"chan{i}_raw") for i in range(2, 9)] == [65535] * 7  # ignored
+    assert (msg.chan9_raw, msg.chan10_raw) == (65534, 65534)  # released
+    assert [getattr(msg, f"chan{i}_raw") for i in range(11, 19)] == [0] * 8  # ignored
