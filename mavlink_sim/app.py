@@ -258,9 +258,18 @@ class Simulation:
         if self.track is not None:
             self.track.flush()
 
+    async def _end_run(self, stop_task: asyncio.Task[object]) -> None:
+        """What both run loops do on the way out: no timer left armed, the stop watcher cancelled."""
+        if self._timer is not None:
+            self._timer.cancel()
+            self._timer = None
+        stop_task.cancel()
+        with contextlib.suppress(asyncio.CancelledError):
+            await stop_task
+
     async def _run_scaled(self, stop: asyncio.Event, clock: ScaledClock, duration: float | None) -> None:
         clock.start()
-        stop_task = asyncio.ensure_future(stop.wait())
+        stop_task = asyncio.get_running_loop().create_task(stop.wait(), name="nsb-sim.stop")
         try:
             while not stop.is_set():
                 now = clock.now_s()
@@ -275,12 +284,7 @@ class Simulation:
                 delay = min(0.05, max(0.0, clock.wall_delay_s(nxt)))
                 await asyncio.wait((stop_task,), timeout=delay)
         finally:
-            if self._timer is not None:
-                self._timer.cancel()
-                self._timer = None
-            stop_task.cancel()
-            with contextlib.suppress(asyncio.CancelledError):
-                await stop_task
+            await self._end_run(stop_task)
 
     async def _run_lockstep(self, stop: asyncio.Event, clock: LockstepClock, duration: float | None) -> None:
         loop = asyncio.get_running_loop()
@@ -292,7 +296,7 @@ class Simulation:
             if self._waiter is not None:
                 _resolve(self._waiter)
 
-        stop_task = asyncio.ensure_future(stop.wait())
+        stop_task = loop.create_task(stop.wait(), name="nsb-sim.stop")
         stop_task.add_done_callback(wake)
         self._finished = False
         try:
@@ -313,12 +317,7 @@ class Simulation:
                 clock.advance()
                 self.frames += 1
         finally:
-            if self._timer is not None:
-                self._timer.cancel()
-                self._timer = None
-            stop_task.cancel()
-            with contextlib.suppress(asyncio.CancelledError):
-                await stop_task
+            await self._end_run(stop_task)
             router.hold_flush = False
             router.flush()
 

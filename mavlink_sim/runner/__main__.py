@@ -15,6 +15,7 @@ from pathlib import Path
 
 from mavlink_sim.runner.campaign import run_campaign
 from mavlink_sim.runner.progress import ProgressBar
+from mavlink_sim.runner.report import REPORT_KEYS
 from mavlink_sim.runner.run import RunConfig, run_scenario
 from mavlink_sim.runner.scenario import Scenario, ScenarioError, default_plan, default_world, load_scenario
 
@@ -74,20 +75,8 @@ def _fail(message: str) -> int:
 
 
 def _summary(report: dict[str, object]) -> str:
-    keys = (
-        "completed",
-        "exit_reason",
-        "targets_reached",
-        "targets_total",
-        "targets_skipped",
-        "collisions",
-        "min_clearance_m",
-        "mission_time_s",
-        "path_length_m",
-        "restore_reached",
-        "wall_time_s",
-        "realtime_factor",
-    )
+    # the report's own keys, less the two that do not fit on a line
+    keys = [key for key in REPORT_KEYS if key not in ("scenario", "visit_order")]
     return "\n".join(f"  {key:<16} {report.get(key)}" for key in keys)
 
 
