@@ -19,18 +19,64 @@ from pathlib import Path
 
 from mavlink_sim.runner.progress import ProgressBar
 
-__all__ = ["SUMMARY_FIELDS", "format_table", "run_campaign", "summarize"]
+__all__ = [
+    "SUMMARY_FIELDS",
+    "WORST",
+    "format_table",
+    "format_worst",
+    "run_campaign",
+    "run_commands",
+    "summarize",
+    "worst_of",
+]
 
 SUMMARY_FIELDS = (
     "targets_reached",
     "targets_skipped",
     "collisions",
     "min_clearance_m",
+    "max_zone_penetration_m",
+    "min_obstacle_clearance_m",
+    "path_ratio",
     "mission_time_s",
     "path_length_m",
     "wall_time_s",
     "realtime_factor",
 )
+
+WORST = {"max_zone_penetration_m": "max", "min_obstacle_clearance_m": "min"}
+"""The judge's two safety numbers and which end of their range is the worst."""
+
+
+def worst_of(reports: Sequence[Mapping[str, object]], labels: Sequence[str]) -> dict[str, object]:
+    """The worst value of each :data:`WORST` field and the run it came from.
+
+    Parameters
+    ----------
+    reports
+        One report per run.
+    labels
+        One label per report (the seed, the scenario name).
+
+    Returns
+    -------
+    ``{field: {"value": v, "run": label, "zone" | "name": ...}}``; ``value`` None when no report has one.
+    """
+    out: dict[str, object] = {}
+    for name, end in WORST.items():
+        found = [
+            (float(v), label, r)
+            for r, label in zip(reports, labels, strict=True)
+            if isinstance(v := r.get(name), int | float) and not isinstance(v, bool)
+        ]
+        if not found:
+            out[name] = {"value": None, "run": None}
+            continue
+        value, label, report = max(found, key=lambda x: x[0]) if end == "max" else min(found, key=lambda x: x[0])
+        what = "zone" if name == "max_zone_penetration_m" else "name"
+        source = "max_zone_penetration_zone" if what == "zone" else "min_obstacle_clearance_name"
+        out[name] = {"value": value, "run": label, what: report.get(source)}
+    return out
 
 
 def summarize(reports: Sequence[Mapping[str, object]], fields: Sequence[str] = SUMMARY_FIELDS) -> dict[str, object]:
@@ -81,6 +127,19 @@ def format_table(summary: Mapping[str, object]) -> str:
     return "\n".join(lines)
 
 
+def format_worst(worst: object) -> str:
+    """The :func:`worst_of` result as two lines."""
+    lines = []
+    if isinstance(worst, Mapping):
+        for name, entry in worst.items():
+            if isinstance(entry, Mapping) and entry.get("value") is not None:
+                where = entry.get("zone", entry.get("name"))
+                lines.append(f"worst {name}: {_cell(entry['value'])} ({entry['run']}, {where})")
+            else:
+                lines.append(f"worst {name}: -")
+    return "\n".join(lines)
+
+
 async def _one(
     argv: list[str], run_dir: Path, gate: asyncio.Semaphore, progress: ProgressBar, state: dict[str, int]
 ) -> tuple[int, dict[str, object] | None]:
@@ -105,12 +164,34 @@ async def _one(
 
 
 async def _all(
-    commands: list[tuple[int, list[str], Path]], jobs: int, progress: ProgressBar
+    commands: Sequence[tuple[list[str], Path]], jobs: int, progress: ProgressBar
 ) -> list[tuple[int, dict[str, object] | None]]:
     gate = asyncio.Semaphore(jobs)
     state = {"done": 0, "total": len(commands)}
     progress.update(0, len(commands), None, None, label="runs")
-    return list(await asyncio.gather(*(_one(argv, d, gate, progress, state) for _, argv, d in commands)))
+    return list(await asyncio.gather(*(_one(argv, d, gate, progress, state) for argv, d in commands)))
+
+
+def run_commands(
+    commands: Sequence[tuple[list[str], Path]], jobs: int | None, progress: ProgressBar
+) -> list[tuple[int, dict[str, object] | None]]:
+    """Run ``nsb-run`` command lines, at most ``jobs`` at once (default: the core count).
+
+    Parameters
+    ----------
+    commands
+        ``(argv, run_dir)``: each run writes ``run_dir/report.json``; its output goes to ``run_dir/runner.out``.
+    jobs
+        Runs at once.
+    progress
+        Counts the finished runs.
+
+    Returns
+    -------
+    ``(exit_status, report or None)`` per command, in order.
+    """
+    workers = max(1, jobs if jobs is not None else (os.cpu_count() or 1))
+    return asyncio.run(_all(commands, workers, progress))
 
 
 def run_campaign(
@@ -141,7 +222,7 @@ def run_campaign(
     workers = max(1, jobs if jobs is not None else (os.cpu_count() or 1))
     progress = ProgressBar(sys.stderr, enabled=not quiet)
     wall0 = time.monotonic()
-    results = asyncio.run(_all(commands, workers, progress))
+    results = run_commands([(argv, run_dir) for _, argv, run_dir in commands], workers, progress)
     progress.close()
     reports = []
     runs = []
@@ -149,6 +230,7 @@ def run_campaign(
         runs.append({"seed": seed, "exit_status": status, "dir": str(run_dir), "report": report})
         reports.append(report if report is not None else {"completed": False})
     summary = summarize(reports)
+    summary["worst"] = worst_of(reports, [f"seed {seed}" for seed, _, _ in commands])
     summary["wall_time_s"] = round(time.monotonic() - wall0, 1)
     summary["jobs"] = workers
     document = {"world": str(world_path), "plan": str(plan_path), "summary": summary, "runs": runs}
@@ -159,5 +241,6 @@ def run_campaign(
             reason = report.get("exit_reason") if report else f"no report (exit status {status})"
             print(f"seed {seed}: {reason}", file=sys.stderr)
         print(format_table(summary), file=sys.stderr)
+        print(format_worst(summary["worst"]), file=sys.stderr)
         print(f"campaign: {base / 'campaign.json'}", file=sys.stderr)
     return 0 if summary["completed"] == len(seeds) else 1

@@ -59,13 +59,18 @@ class MapLayers:
 
 @dataclass(frozen=True)
 class PathData:
-    """The path to draw: time (s, same clock as ``t0_s`` in :func:`draw_figures`) and local position."""
+    """The path to draw: time (s, same clock as ``t0_s`` in :func:`draw_figures`) and local position.
+
+    ``contacts`` are marked with a red cross, ``deepest`` (if any) with a marker and its label.
+    """
 
     t_s: FloatArray
     north_m: FloatArray
     east_m: FloatArray
     label: str = "path"
     contacts: tuple[NorthEast, ...] = field(default=())
+    deepest: tuple[float, float, str] | None = None
+    """The deepest entry into a safety zone: ``(north_m, east_m, label)``, e.g. ``"2.90 m into circle 22"``."""
 
 
 def _window(t_s: FloatArray, t0_s: float, span_s: float | None) -> np.ndarray:
@@ -125,6 +130,12 @@ def _draw_map(fig: Figure, layers: MapLayers, path: PathData, *, t0_s: float, sp
         ax.scatter([path.east_m[start]], [path.north_m[start]], marker="o", color="black", zorder=6)
     for n, e in path.contacts:
         ax.scatter([e], [n], marker="X", s=90, color="red", zorder=7, label="contact")
+    if path.deepest is not None:
+        n, e, text = path.deepest
+        ax.scatter([e], [n], marker="v", s=70, color="darkorange", edgecolors="black", linewidths=0.6, zorder=8,
+                   label="deepest zone entry")  # fmt: skip
+        ax.annotate(text, (e, n), textcoords="offset points", xytext=(6, -12), fontsize=7, color="darkorange",
+                    fontweight="bold", zorder=8)  # fmt: skip
     ax.set_aspect("equal", adjustable="datalim")
     ax.set_xlabel("east [m]")
     ax.set_ylabel("north [m]")

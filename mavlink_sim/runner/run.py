@@ -43,13 +43,14 @@ from mavlink_sim.runner.plots import PathData, draw_figures
 from mavlink_sim.runner.ports import free_udp_ports
 from mavlink_sim.runner.processes import ChildProcess, ProcessFailedError
 from mavlink_sim.runner.progress import ProgressBar
-from mavlink_sim.runner.report import ExitReason, RunFacts, build_report
+from mavlink_sim.runner.report import ExitReason, JudgeInputs, RunFacts, build_report
 from mavlink_sim.runner.scenario import Scenario
 from mavlink_sim.runner.tlog_read import FlightLog, TlogError, read_tlog
 from mavlink_sim.runner.track import Track, TrackError, TrackTail, load_track
-from mavlink_sim.world import clearance_m
+from mavlink_sim.world import clearance_m, hull_gap
+from params.vessels import VESSELS
 
-__all__ = ["RunConfig", "RunOutcome", "fly", "run_scenario"]
+__all__ = ["RunConfig", "RunOutcome", "fly", "judge_inputs", "run_scenario"]
 
 _log = logging.getLogger(__name__)
 
@@ -357,12 +358,35 @@ def run_scenario(config: RunConfig, scenario: Scenario, progress: ProgressBar) -
         },
     )
     clearance = functools.partial(clearance_m, scenario.world)
-    report = build_report(facts, track, clearance)
+    report = build_report(facts, track, clearance, judge_inputs(scenario))
     if config.plots_dir is not None:
-        report["figures"] = [str(p) for p in _figures(config, scenario, track, flight_log, mission_start)]
+        figures = _figures(config, scenario, track, flight_log, mission_start, deepest=deepest_entry(report))
+        report["figures"] = [str(p) for p in figures]
     config.report_path.parent.mkdir(parents=True, exist_ok=True)
     config.report_path.write_text(json.dumps(report, indent=2, allow_nan=False) + "\n", encoding="utf-8")
     return report, 0 if report["completed"] else 1
+
+
+def deepest_entry(report: dict[str, object]) -> tuple[float, float, str] | None:
+    """The deepest zone entry as the map marks it: ``(north_m, east_m, "<depth> m into <zone>")``, or None."""
+    depth = report.get("max_zone_penetration_m")
+    at = report.get("max_zone_penetration_at")
+    zone = report.get("max_zone_penetration_zone")
+    if not isinstance(depth, float) or not isinstance(at, dict) or depth <= 0.0:
+        return None
+    return float(at["north_m"]), float(at["east_m"]), f"{depth:.2f} m into {zone}"
+
+
+def judge_inputs(scenario: Scenario) -> JudgeInputs:
+    """The plan's zones, its restore point and the hull's gap to the world's true shapes."""
+    vessel = VESSELS[scenario.world.vessel_profile]
+    gap = functools.partial(hull_gap, scenario.world, length_m=vessel.length_m, beam_m=vessel.beam_m)
+    return JudgeInputs(
+        zones=scenario.zones(),
+        restore=scenario.restore(),
+        hull_gap=gap,
+        reach_m=0.5 * math.hypot(vessel.length_m, vessel.beam_m),
+    )
 
 
 def _figures(
@@ -371,6 +395,8 @@ def _figures(
     track: Track | None,
     flight_log: FlightLog | None,
     mission_start_s: float | None,
+    *,
+    deepest: tuple[float, float, str] | None = None,
 ) -> list[Path]:
     assert config.plots_dir is not None
     path = None
@@ -378,7 +404,7 @@ def _figures(
         contacts = tuple(
             (float(track["north_m"][i]), float(track["east_m"][i])) for i, name in enumerate(track.contact) if name
         )[:1]
-        path = PathData(track["t_s"], track["north_m"], track["east_m"], "truth track", contacts)
+        path = PathData(track["t_s"], track["north_m"], track["east_m"], "truth track", contacts, deepest)
     t0 = mission_start_s
     if t0 is None or not math.isfinite(t0):
         t0 = float(track["t_s"][0]) if track is not None and len(track) else 0.0

@@ -14,9 +14,18 @@ from pathlib import Path
 from mavlink_sim.geodesy import LocalFrame
 from mavlink_sim.runner.plan import Plan, PlanError, load_plan
 from mavlink_sim.runner.plots import MapLayers
+from mavlink_sim.runner.report import Zone, ZoneCircle, ZonePolygon
 from mavlink_sim.world import CircleObstacle, PolygonObstacle, World, WorldError, load_world
 
-__all__ = ["Scenario", "ScenarioError", "default_plan", "default_world", "load_scenario", "plan_layers"]
+__all__ = [
+    "Scenario",
+    "ScenarioError",
+    "default_plan",
+    "default_world",
+    "load_scenario",
+    "plan_layers",
+    "plan_zones",
+]
 
 
 class ScenarioError(ValueError):
@@ -59,6 +68,14 @@ class Scenario:
     frame: LocalFrame
     targets: tuple[tuple[int, float, float], ...]
 
+    def zones(self) -> tuple[Zone, ...]:
+        """The plan's fences in the world's frame (see :func:`plan_zones`)."""
+        return plan_zones(self.plan, self.frame)
+
+    def restore(self) -> tuple[float, float]:
+        """The restore point in the world's frame: the first rally point, else the plan's home."""
+        return self.frame.to_local(*(self.plan.rally[0] if self.plan.rally else self.plan.home[:2]))
+
     def layers(self) -> MapLayers:
         """Map layers for the figures: plan zones and targets plus the world's true shapes."""
         base = plan_layers(self.plan, self.frame)
@@ -89,6 +106,27 @@ def plan_layers(plan: Plan, frame: LocalFrame) -> MapLayers:
         zone_polygons=polygons,
         restore=frame.to_local(*restore_ll),
     )
+
+
+def plan_zones(plan: Plan, frame: LocalFrame) -> tuple[Zone, ...]:
+    """The plan's fences in ``frame``, named as the companion names them (``companion/mission_sync.py``).
+
+    The fence items reach the vehicle as every polygon's vertices (file order) then every circle
+    (:mod:`mavlink_sim.plan`); the companion calls a circle ``circle <seq>`` (``keep-in circle <seq>``),
+    ``seq`` being its fence item number, and a polygon ``polygon <k>`` (``keep-in <k>``), ``k`` counting
+    every polygon from 1.
+    """
+    zones: list[Zone] = []
+    for k, polygon in enumerate(plan.polygons, start=1):
+        vertices = tuple(frame.to_local(lat, lon) for lat, lon in polygon.vertices)
+        name = f"keep-in {k}" if polygon.inclusion else f"polygon {k}"
+        zones.append(ZonePolygon(name, vertices, polygon.inclusion))
+    seq = sum(len(p.vertices) for p in plan.polygons)
+    for i, circle in enumerate(plan.circles):
+        north, east = frame.to_local(circle.lat_deg, circle.lon_deg)
+        name = f"keep-in circle {seq + i}" if circle.inclusion else f"circle {seq + i}"
+        zones.append(ZoneCircle(name, north, east, circle.radius_m, circle.inclusion))
+    return tuple(zones)
 
 
 def scenario_name(world_path: Path) -> str:
