@@ -95,7 +95,7 @@ class Simulation:
         values = ParamValues(specs, overrides)
         seed = self.world.seed if config.seed is None else config.seed
         self.boat = Boat(self.world, vessel(self.world.vessel_profile), seed, physics_dt_s=float(values["SIM_PHYS_DT"]))
-        self.sensors = Sensors(self.world.sensors, seed + 1)
+        self.sensors = Sensors(self.world.sensors, seed + 1, noise=self.world.sensor_noise)
         self.autopilot = Autopilot(
             self.world, self.boat, self.sensors, values, px4=config.px4, unix_start_s=time.time()
         )

@@ -17,6 +17,13 @@ Figures from VESSEL.md:
   error; heading with the compass's bias and deviation and a little slow noise; yaw rate with a small
   residual gyro bias (the estimator removes most of the turn-on bias).
 
+The figures are a :class:`~mavlink_sim.world.NoiseFigures` (re-exported here): the defaults above are the
+``"standard"`` GPS profile; ``world.toml`` ``[sensors]`` picks a profile (``gps = "rtk"``: 0.02 m slow error,
+time constant 60 s, 0.01 m white noise, 0.014 m/s velocity noise per axis, fused velocity error 0.01 m/s, fix
+type 6 = RTK fixed) and overrides single figures (see :mod:`mavlink_sim.world`); a world's figures are
+``world.sensor_noise``.
+Only the readings change: the truth is untouched, and the random draws are the same for any figures.
+
 Every call advances that sensor's own noise process to ``truth.t_s``; the slowly varying position error is
 shared by :meth:`Sensors.gps` and :meth:`Sensors.fused`. Random numbers come from
 ``numpy.random.default_rng(seed)``: the same seed and call sequence give the same readings.
@@ -30,7 +37,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from mavlink_sim.boat import Truth, wrap_to_pi
-from mavlink_sim.world import SensorRates
+from mavlink_sim.world import NoiseFigures, SensorRates
 
 __all__ = [
     "DECLINATION_ECHO_PARK_RAD",
@@ -41,29 +48,6 @@ __all__ = [
 ]
 
 DECLINATION_ECHO_PARK_RAD = math.radians(12.0)
-_DEG = math.pi / 180.0
-
-
-@dataclass(frozen=True, slots=True)
-class NoiseFigures:
-    """Noise levels of the sensors (SI units; defaults from VESSEL.md)."""
-
-    gps_slow_sigma_m: float = 1.6
-    gps_slow_tau_s: float = 90.0
-    gps_slow_smoothing_s: float = 10.0
-    gps_white_sigma_m: float = 0.4
-    gps_velocity_sigma_m_s: float = 0.07
-    compass_white_sigma_rad: float = 0.5 * _DEG
-    compass_bias_rad: float = 1.0 * _DEG
-    compass_deviation_rad: float = 1.5 * _DEG
-    gyro_density_rad_s_sqrt_hz: float = 0.05 * _DEG
-    gyro_bias_sigma_rad_s: float = 0.3 * _DEG
-    fused_velocity_sigma_m_s: float = 0.03
-    fused_velocity_tau_s: float = 2.0
-    fused_heading_sigma_rad: float = 0.3 * _DEG
-    fused_heading_tau_s: float = 20.0
-    fused_yaw_rate_bias_rad_s: float = 0.05 * _DEG
-    fused_error_bound_sigmas: float = 3.0
 
 
 @dataclass(frozen=True, slots=True)
@@ -146,8 +130,8 @@ class Sensors:
         Seed of every noise process.
     declination_rad : float
         Magnetic declination (east positive) applied to the compass.
-    noise : NoiseFigures
-        Noise levels.
+    noise : NoiseFigures, optional
+        Noise levels (default: VESSEL.md's, the ``"standard"`` profile; a world's are ``world.sensor_noise``).
     """
 
     def __init__(
@@ -199,7 +183,7 @@ class Sensors:
             velocity_east_m_s=ve,
             speed_m_s=math.hypot(vn, ve),
             course_rad=math.atan2(ve, vn),
-            fix_type=3,
+            fix_type=n.gps_fix_type,
             eph_m=math.hypot(n.gps_slow_sigma_m, n.gps_white_sigma_m) * math.sqrt(2.0),
             satellites=12,
         )

@@ -10,9 +10,16 @@ File format (see ``mavlink_sim/scenarios/echo_park/world.toml``)::
     [wind]      mean_speed, gust_speed (m/s), from_deg                     optional (calm)
     [current]   speed (m/s), to_deg                                        optional (none)
     [sensors]   gps_rate_hz, compass_rate_hz, gyro_rate_hz                 optional (1, 32, 120)
+                gps = "standard" | "rtk" and noise figures (see below)     optional ("standard")
     [run]       seed                                                       optional (0)
 
-Inside a table every key is required and unknown keys are refused (a typo never passes silently).
+Inside a table every key is required, except in ``[sensors]`` where each key is optional, and unknown keys
+are refused (a typo never passes silently).
+
+``[sensors]`` noise: ``gps`` names a profile of :data:`GPS_PROFILES` (``"standard"``, the u-blox-class
+receiver of VESSEL.md, or ``"rtk"``, centimetre level); any figure of the table :data:`SENSOR_KEYS` then
+overrides the profile's value (degrees in the file, radians in :class:`NoiseFigures`). Figures are finite
+numbers >= 0; time constants are > 0.
 Coordinates are metres north/east of the origin. Any problem raises :class:`WorldError` with the message
 ``"<file>: <key>: <reason>"``.
 
@@ -26,15 +33,19 @@ from __future__ import annotations
 import math
 import tomllib
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
+from typing import Any
 
 from params.vessels import VESSELS
 
 __all__ = [
+    "GPS_PROFILES",
+    "SENSOR_KEYS",
     "CircleObstacle",
     "Current",
     "HullPose",
+    "NoiseFigures",
     "Obstacle",
     "PolygonObstacle",
     "SensorRates",
@@ -50,6 +61,7 @@ __all__ = [
 
 Point = tuple[float, float]
 SHORE_NAME = "shore"
+_DEG = math.pi / 180.0
 
 
 class WorldError(ValueError):
@@ -110,6 +122,87 @@ class SensorRates:
 
 
 @dataclass(frozen=True, slots=True)
+class NoiseFigures:
+    """Noise levels of the sensors (SI units; defaults from VESSEL.md: the ``"standard"`` GPS profile).
+
+    Attributes
+    ----------
+    gps_slow_sigma_m, gps_slow_tau_s, gps_slow_smoothing_s
+        The slowly varying GPS position error, per axis: standard deviation, Gauss-Markov time constant
+        and the time constant of the smoother it passes through.
+    gps_white_sigma_m
+        GPS white position noise per axis.
+    gps_velocity_sigma_m_s
+        GPS velocity noise per axis (0.07 m/s is about 0.1 m/s on the speed over ground).
+    gps_fix_type
+        The GPS_FIX_TYPE the receiver reports (3 = 3D fix, 6 = RTK fixed).
+    compass_white_sigma_rad, compass_bias_rad, compass_deviation_rad
+        Compass white noise, constant bias (sign from the seed) and deviation amplitude.
+    gyro_density_rad_s_sqrt_hz, gyro_bias_sigma_rad_s
+        Rate gyro noise density and the standard deviation of its turn-on bias.
+    fused_velocity_sigma_m_s, fused_velocity_tau_s
+        Slowly varying velocity error of the fused estimate, per axis.
+    fused_heading_sigma_rad, fused_heading_tau_s
+        Slowly varying heading error of the fused estimate (on top of the compass bias and deviation).
+    fused_yaw_rate_bias_rad_s
+        Residual gyro bias of the fused yaw rate.
+    fused_error_bound_sigmas
+        The fused position error is clipped to this many ``gps_slow_sigma_m``.
+    """
+
+    gps_slow_sigma_m: float = 1.6
+    gps_slow_tau_s: float = 90.0
+    gps_slow_smoothing_s: float = 10.0
+    gps_white_sigma_m: float = 0.4
+    gps_velocity_sigma_m_s: float = 0.07
+    gps_fix_type: int = 3
+    compass_white_sigma_rad: float = 0.5 * _DEG
+    compass_bias_rad: float = 1.0 * _DEG
+    compass_deviation_rad: float = 1.5 * _DEG
+    gyro_density_rad_s_sqrt_hz: float = 0.05 * _DEG
+    gyro_bias_sigma_rad_s: float = 0.3 * _DEG
+    fused_velocity_sigma_m_s: float = 0.03
+    fused_velocity_tau_s: float = 2.0
+    fused_heading_sigma_rad: float = 0.3 * _DEG
+    fused_heading_tau_s: float = 20.0
+    fused_yaw_rate_bias_rad_s: float = 0.05 * _DEG
+    fused_error_bound_sigmas: float = 3.0
+
+
+GPS_PROFILES: Mapping[str, NoiseFigures] = {
+    "standard": NoiseFigures(),
+    "rtk": NoiseFigures(
+        gps_slow_sigma_m=0.02,
+        gps_slow_tau_s=60.0,
+        gps_white_sigma_m=0.01,
+        gps_velocity_sigma_m_s=0.014,
+        gps_fix_type=6,
+        fused_velocity_sigma_m_s=0.01,
+    ),
+}
+"""Named GPS profiles of ``[sensors] gps``: the whole :class:`NoiseFigures` each one starts from."""
+
+SENSOR_KEYS: Mapping[str, tuple[str, float, bool]] = {
+    "gps_slow_error_m": ("gps_slow_sigma_m", 1.0, False),
+    "gps_slow_tau_s": ("gps_slow_tau_s", 1.0, True),
+    "gps_slow_smoothing_s": ("gps_slow_smoothing_s", 1.0, True),
+    "gps_white_noise_m": ("gps_white_sigma_m", 1.0, False),
+    "gps_velocity_noise_m_s": ("gps_velocity_sigma_m_s", 1.0, False),
+    "compass_noise_deg": ("compass_white_sigma_rad", _DEG, False),
+    "compass_bias_deg": ("compass_bias_rad", _DEG, False),
+    "compass_deviation_deg": ("compass_deviation_rad", _DEG, False),
+    "gyro_noise_density_deg_s_rthz": ("gyro_density_rad_s_sqrt_hz", _DEG, False),
+    "gyro_bias_deg_s": ("gyro_bias_sigma_rad_s", _DEG, False),
+    "fused_velocity_noise_m_s": ("fused_velocity_sigma_m_s", 1.0, False),
+    "fused_velocity_tau_s": ("fused_velocity_tau_s", 1.0, True),
+    "fused_heading_noise_deg": ("fused_heading_sigma_rad", _DEG, False),
+    "fused_heading_tau_s": ("fused_heading_tau_s", 1.0, True),
+    "fused_yaw_rate_bias_deg_s": ("fused_yaw_rate_bias_rad_s", _DEG, False),
+}
+"""``[sensors]`` noise keys: ``key -> (NoiseFigures field, factor from the file's unit, must be > 0)``."""
+
+
+@dataclass(frozen=True, slots=True)
 class World:
     """Everything the simulator knows and the boat does not."""
 
@@ -125,6 +218,8 @@ class World:
     wind: Wind = Wind()
     current: Current = Current()
     sensors: SensorRates = SensorRates()
+    sensor_noise: NoiseFigures = NoiseFigures()
+    gps_profile: str = "standard"
     seed: int = 0
 
 
@@ -459,6 +554,7 @@ def load_world(path: str | Path) -> World:
         shore_table.only({"points"})
         shore = shore_table.polygon("points")
 
+    rates, noise, gps_profile = _sensors(top)
     world = World(
         path=name,
         origin_lat_deg=lat,
@@ -471,7 +567,9 @@ def load_world(path: str | Path) -> World:
         obstacles=_obstacles(name, data.get("obstacle")),
         wind=_wind(top) if "wind" in data else Wind(),
         current=_current(top) if "current" in data else Current(),
-        sensors=_sensors(top) if "sensors" in data else SensorRates(),
+        sensors=rates,
+        sensor_noise=noise,
+        gps_profile=gps_profile,
         seed=_seed(top) if "run" in data else 0,
     )
     hull = VESSELS[profile]
@@ -536,10 +634,23 @@ def _current(top: _Reader) -> Current:
     return Current(c.number("speed", 0.0, 5.0), math.radians(c.number("to_deg")) % math.tau)
 
 
-def _sensors(top: _Reader) -> SensorRates:
+def _sensors(top: _Reader) -> tuple[SensorRates, NoiseFigures, str]:
+    """The ``[sensors]`` table: rates, noise figures (profile plus overrides) and the GPS profile's name."""
+    if "sensors" not in top.table:
+        return SensorRates(), GPS_PROFILES["standard"], "standard"
     s = top.sub("sensors")
-    s.only({"gps_rate_hz", "compass_rate_hz", "gyro_rate_hz"})
-    return SensorRates(s.positive("gps_rate_hz"), s.positive("compass_rate_hz"), s.positive("gyro_rate_hz"))
+    rate_keys = {"gps_rate_hz": "gps_hz", "compass_rate_hz": "compass_hz", "gyro_rate_hz": "gyro_hz"}
+    s.only({"gps", *rate_keys, *SENSOR_KEYS})
+    rates = SensorRates(**{field: s.positive(key) for key, field in rate_keys.items() if key in s.table})
+    profile = s.string("gps") if "gps" in s.table else "standard"
+    if profile not in GPS_PROFILES:
+        raise s.error("gps", f"unknown GPS profile {profile!r} (known: {', '.join(sorted(GPS_PROFILES))})")
+    overrides: dict[str, Any] = {}  # float figures only (Any: replace() would check them against every field)
+    for key, (field, factor, positive) in SENSOR_KEYS.items():
+        if key in s.table:
+            overrides[field] = (s.positive(key) if positive else s.number(key, 0.0)) * factor
+    noise = replace(GPS_PROFILES[profile], **overrides) if overrides else GPS_PROFILES[profile]
+    return rates, noise, profile
 
 
 def _seed(top: _Reader) -> int:

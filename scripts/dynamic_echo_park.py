@@ -205,14 +205,14 @@ def run_dynamic(
     stop_after_reached
         Stop as soon as this many targets are reached (short runs for tests).
     noise
-        Sensor noise figures (default: VESSEL.md's, as the simulator uses).
+        Sensor noise figures (default: the world's, ``world.sensor_noise``, as the simulator uses).
 
     Returns
     -------
     DynamicRun
     """
     boat = Boat(world, vessel(world.vessel_profile), seed)
-    sensors = Sensors(world.sensors, seed, noise=noise)
+    sensors = Sensors(world.sensors, seed, noise=world.sensor_noise if noise is None else noise)
     run = DynamicRun(seed)
     memory = initial_memory()
     margin = params.nsb.shore_margin_m

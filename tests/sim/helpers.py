@@ -37,7 +37,7 @@ class Bench:
         specs = (PX4_SPECS if px4 else AUTOPILOT_SPECS) + SIM_SPECS
         values = ParamValues(specs, params or {})
         self.boat = Boat(self.world, vessel(self.world.vessel_profile), self.world.seed)
-        self.sensors = Sensors(self.world.sensors, self.world.seed + 1)
+        self.sensors = Sensors(self.world.sensors, self.world.seed + 1, noise=self.world.sensor_noise)
         self.ap = Autopilot(self.world, self.boat, self.sensors, values, px4=px4)
         self.t = 0.0
         self._steps = 0
