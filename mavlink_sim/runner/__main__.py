@@ -1,7 +1,8 @@
 """``nsb-run``: fly a scenario through the simulator, the companion and a MAVSDK ground station.
 
 Exit status: 0 mission completed (all targets, no contact, restore point held), 1 mission failed (contact,
-time-out, target missed, a process died), 2 bad input (the message names the file and the reason).
+time-out, target missed, a process died), 2 bad input (the message names the file and the reason). With
+``--suite``: 0 only if every scenario met its goals.
 """
 
 from __future__ import annotations
@@ -15,15 +16,17 @@ from pathlib import Path
 
 from mavlink_sim.runner.campaign import run_campaign
 from mavlink_sim.runner.progress import ProgressBar
-from mavlink_sim.runner.report import REPORT_KEYS
+from mavlink_sim.runner.report import JUDGE_KEYS, REPORT_KEYS
 from mavlink_sim.runner.run import RunConfig, run_scenario
 from mavlink_sim.runner.scenario import Scenario, ScenarioError, default_plan, default_world, load_scenario
+from mavlink_sim.runner.suite import SuiteError, default_suite, run_suite
 
 __all__ = ["build_parser", "main"]
 
 EXIT_COMPLETED = 0
 EXIT_FAILED = 1
 EXIT_BAD_INPUT = 2
+DEFAULT_TIMEOUT_S = 3600.0
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -50,7 +53,10 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--no-plots", action="store_true", help="do not draw figures")
     parser.add_argument("--tlog", type=Path, help="companion's tlog (default OUT/companion.tlog)")
     parser.add_argument(
-        "--timeout-s", type=float, default=3600.0, metavar="S", help="simulated-time limit, s (default 3600)"
+        "--timeout-s",
+        type=float,
+        metavar="S",
+        help=f"simulated-time limit, s (default {DEFAULT_TIMEOUT_S:g}; --suite: each scenario's expect.toml)",
     )
     parser.add_argument("--wall-timeout-s", type=float, metavar="S", help="wall-clock limit, s (default derived)")
     parser.add_argument("--seed", type=int, help="simulator seed (default: the world's)")
@@ -65,7 +71,16 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument(
         "--campaign", type=int, metavar="N", help="fly N seeds (seed, seed+1, ...) in parallel processes instead"
     )
-    parser.add_argument("--jobs", type=int, help="campaign: runs at once (default: the core count)")
+    parser.add_argument(
+        "--suite",
+        type=Path,
+        nargs="?",
+        const=default_suite(),
+        metavar="DIR",
+        help="fly every scenario folder of DIR (world.toml, mission.plan, expect.toml) in parallel processes and "
+        "judge each against its goals; OUT/suite.json and a table (default DIR: the installed suite)",
+    )
+    parser.add_argument("--jobs", type=int, help="campaign, suite: runs at once (default: the core count)")
     return parser
 
 
@@ -75,15 +90,15 @@ def _fail(message: str) -> int:
 
 
 def _summary(report: dict[str, object]) -> str:
-    # the report's own keys, less the two that do not fit on a line
-    keys = [key for key in REPORT_KEYS if key not in ("scenario", "visit_order")]
-    return "\n".join(f"  {key:<16} {report.get(key)}" for key in keys)
+    # the report's own keys, less those that do not fit on a line
+    keys = [key for key in (*REPORT_KEYS, *JUDGE_KEYS) if key not in ("scenario", "visit_order")]
+    return "\n".join(f"  {key:<27} {report.get(key)}" for key in keys)
 
 
 def _check_numbers(args: argparse.Namespace) -> str | None:
     if args.speedup is not None and not (math.isfinite(args.speedup) and args.speedup > 0):
         return f"--speedup: {args.speedup} is not a positive number"
-    if not (math.isfinite(args.timeout_s) and args.timeout_s > 0):
+    if args.timeout_s is not None and not (math.isfinite(args.timeout_s) and args.timeout_s > 0):
         return f"--timeout-s: {args.timeout_s} is not a positive number"
     if args.lock_timeout_s is not None and not 0.001 <= args.lock_timeout_s <= 5.0:
         return f"--lock-timeout-s: {args.lock_timeout_s} outside [0.001, 5] (SIM_LOCK_TMO range)"
@@ -92,14 +107,28 @@ def _check_numbers(args: argparse.Namespace) -> str | None:
     return None
 
 
+def _check_modes(args: argparse.Namespace) -> str | None:
+    if args.jobs is not None and args.jobs < 1:
+        return f"--jobs: {args.jobs} < 1"
+    if args.suite is not None:
+        clash = [name for name, value in (("--campaign", args.campaign), ("--world", args.world),
+                                          ("--plan", args.plan)) if value is not None]  # fmt: skip
+        if clash:
+            return f"--suite flies the suite's own worlds and plans, one run each: not with {', '.join(clash)}"
+    return None
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``nsb-run``; returns the exit status."""
     args = build_parser().parse_args(argv)
     world_path = args.world if args.world is not None else default_world()
     plan_path = args.plan if args.plan is not None else default_plan()
-    problem = _check_numbers(args)
+    problem = _check_numbers(args) or _check_modes(args)
     if problem is not None:
         return _fail(problem)
+    if args.suite is not None:
+        return _fly_suite(args)
+    timeout_s = args.timeout_s if args.timeout_s is not None else DEFAULT_TIMEOUT_S
     try:
         scenario = load_scenario(world_path, plan_path)
     except ScenarioError as exc:
@@ -113,15 +142,36 @@ def main(argv: Sequence[str] | None = None) -> int:
             out_dir=out,
             seeds=[seed0 + i for i in range(args.campaign)],
             jobs=args.jobs,
-            timeout_s=args.timeout_s,
+            timeout_s=timeout_s,
             speedup=args.speedup,
             quiet=args.quiet,
             lock_timeout_s=args.lock_timeout_s,
         )
-    return _fly_one(args, world_path, plan_path, scenario)
+    return _fly_one(args, world_path, plan_path, scenario, timeout_s)
 
 
-def _fly_one(args: argparse.Namespace, world_path: Path, plan_path: Path, scenario: Scenario) -> int:
+def _fly_suite(args: argparse.Namespace) -> int:
+    try:
+        return run_suite(
+            suite_dir=args.suite,
+            out_dir=args.out,
+            jobs=args.jobs,
+            timeout_s=args.timeout_s,
+            default_timeout_s=DEFAULT_TIMEOUT_S,
+            speedup=args.speedup,
+            quiet=args.quiet,
+            lock_timeout_s=args.lock_timeout_s,
+            seed=args.seed,
+            plots=not args.no_plots,
+        )
+    except SuiteError as exc:
+        return _fail(str(exc))
+    except KeyboardInterrupt:
+        print("nsb-run: interrupted", file=sys.stderr)
+        return EXIT_FAILED
+
+
+def _fly_one(args: argparse.Namespace, world_path: Path, plan_path: Path, scenario: Scenario, timeout_s: float) -> int:
     out: Path = args.out
 
     config = RunConfig(
@@ -134,7 +184,7 @@ def _fly_one(args: argparse.Namespace, world_path: Path, plan_path: Path, scenar
         plots_dir=None if args.no_plots else (args.plots or out / "plots"),
         lockstep=args.speedup is None,
         speedup=args.speedup if args.speedup is not None else 1.0,
-        timeout_s=args.timeout_s,
+        timeout_s=timeout_s,
         wall_timeout_s=args.wall_timeout_s,
         seed=args.seed,
         quiet=args.quiet,
