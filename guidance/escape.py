@@ -240,9 +240,7 @@ def _trigger(
     """The obstacle to escape round and why, or (None, "")."""
     gn, ge = goal_velocity_ne
     speed = math.hypot(gn, ge)
-    obstacles = [
-        c for c in constraints if c.kind is ConstraintKind.OBSTACLE and c.error_m > 0.0 and c.name in active_names
-    ]
+    obstacles = [c for c in constraints if c.kind is ConstraintKind.OBSTACLE and c.name in active_names]
     if not obstacles or speed <= 0.0:
         return None, ""
     for c in obstacles:
@@ -331,7 +329,7 @@ def blocked_pair(
                 continue
             if a.kind is not ConstraintKind.OBSTACLE and b.kind is not ConstraintKind.OBSTACLE:
                 continue
-            if max(a.error_m, b.error_m) <= 0.0 or a.error_m + b.error_m <= -pinch_m:
+            if a.error_m + b.error_m <= -pinch_m:
                 continue
             if a.jac_n * b.jac_n + a.jac_e * b.jac_e >= PINCH_COS:
                 continue

@@ -22,6 +22,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from guidance.geometry import circle_nearest, polygon_nearest, wrap_to_pi
+from guidance.route import RouteFollower, follow_route
 from guidance.step import GuidanceMemory, control_step, initial_memory
 from guidance.types import (
     CircleZone,
@@ -286,10 +287,12 @@ def run_closed_loop(
     reached_at: float | None = None
     max_hold = 0.0
     nan_command = False
+    follower = RouteFollower(params)  # the route layer, as the companion runs it (SUP_ROUTE turns it off)
     while boat.time_s - start.time_s <= max_time_s:
         state = boat.state(lim)
-        out = control_step(state, mission, params, mem, directive(boat.time_s) if directive else Directive.RUN)
-        mem = out.memory
+        command = directive(boat.time_s) if directive else Directive.RUN
+        out = control_step(state, mission, params, mem, command, follower.route)
+        mem = follow_route(follower, state, mission, out.memory, out.internals)
         events.extend(out.events)
         cmd = out.command
         if not all(math.isfinite(x) for x in (cmd.thrust_left_n, cmd.thrust_right_n, cmd.rudder_rad)):

@@ -281,13 +281,12 @@ def compose_planar_parts(
     vn, ve = lowest_n_m_s, lowest_e_m_s
     active: list[Constraint] = []
     for c in reversed(constraints):
-        if c.error_m > 0.0:
-            dot = c.jac_n * vn + c.jac_e * ve
-            if dot < 0.0:
-                # v <- v_c + (I - J^T J) v
-                vn += (c.speed_m_s - dot) * c.jac_n
-                ve += (c.speed_m_s - dot) * c.jac_e
-                active.append(c)
+        dot = c.jac_n * vn + c.jac_e * ve
+        if dot < c.speed_m_s:
+            # the barrier binds (Constraint.is_active): v <- v_c + (I - J^T J) v
+            vn += (c.speed_m_s - dot) * c.jac_n
+            ve += (c.speed_m_s - dot) * c.jac_e
+            active.append(c)
     active.reverse()
     parts: list[tuple[float, float]] = []
     # parts: c_i = N_1 ... N_{i-1} v_i; N_j is a rank-1 update, applied to each v_i in turn

@@ -31,7 +31,7 @@ from __future__ import annotations
 import math
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field, replace
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 from guidance.escape import EscapeState, blocked_pair, follow_velocity, pinch_escape, update_escape
 from guidance.geometry import wrap_angle
@@ -46,7 +46,14 @@ from guidance.supervisor import (
     _supervise,
     station_keep,
 )
-from guidance.tasks import Constraint, ExclusionCircleTask, ZoneTask, tasks_for_zones
+from guidance.tasks import (
+    Constraint,
+    ExclusionCircleTask,
+    ExclusionPolygonTask,
+    ZoneTask,
+    tasks_for_zones,
+    with_buffer,
+)
 from guidance.types import (
     NEUTRAL,
     ActuatorCommand,
@@ -60,6 +67,9 @@ from guidance.types import (
     Zone,
 )
 from params import NsbParams
+
+if TYPE_CHECKING:  # the route layer (shapely) is planned outside the control period; only its type here
+    from guidance.route import Route
 
 __all__ = [
     "AVOIDANCE_OFF_DELAY_S",
@@ -217,27 +227,55 @@ class GuidanceMemory:
 
 @dataclass(frozen=True, slots=True)
 class _ZoneCache:
-    """Zone tasks built from (zones, NSB parameters), reused while both are the very same objects.
+    """Zone tasks built from (zones, NSB parameters, the point moved to), reused while all three hold.
 
-    A cache of a pure function, not state. ``circles`` lists the exclusion circles as
-    (north, east, radius^2, task) so the hot path rejects them without a call; ``others`` holds the
-    remaining zone tasks.
+    A cache of a pure function, not state. ``tasks`` are the zone tasks as the parameters give them
+    (the supervisor's reachability checks use these); ``near_tasks`` the same with each exclusion
+    buffer (and the shore margin) shrunk to the goal's own clearance where the goal lies inside it,
+    so that a target placed near a zone stays reachable while every other approach keeps the full
+    buffer. ``circles`` lists the near tasks' exclusion circles as (north, east, reach^2, task) so
+    the hot path rejects them without a call; ``others`` holds the remaining near tasks.
     """
 
     zones: object
     nsb: object
     tasks: tuple[ZoneTask, ...]
-    circles: tuple[tuple[float, float, float, ExclusionCircleTask], ...]
-    others: tuple[ZoneTask, ...]
+    goal_ne: tuple[float, float] | None = None
+    near_tasks: tuple[ZoneTask, ...] = ()
+    circles: tuple[tuple[float, float, float, ExclusionCircleTask], ...] = ()
+    others: tuple[ZoneTask, ...] = ()
 
 
 def _zone_cache(zones: tuple[Zone, ...], nsb: NsbParams) -> _ZoneCache:
     tasks = tasks_for_zones(zones, nsb)
+    return _for_goal(_ZoneCache(zones, nsb, tasks), None)
+
+
+def _goal_buffer(task: ZoneTask, goal_ne: tuple[float, float] | None) -> ZoneTask:
+    """``task`` with its buffer shrunk to the goal's clearance from the zone, if the goal is within it."""
+    if goal_ne is None:
+        return task
+    if isinstance(task, ExclusionCircleTask | ExclusionPolygonTask):
+        keep = task.buffer_m
+        clearance = task.nearest(goal_ne[0], goal_ne[1]).distance_m
+    else:
+        keep = task.margin_m
+        clearance = -task.nearest(goal_ne[0], goal_ne[1]).distance_m
+    if clearance >= keep:
+        return task
+    return with_buffer(task, max(clearance, 0.0))
+
+
+def _for_goal(cache: _ZoneCache, goal_ne: tuple[float, float] | None) -> _ZoneCache:
+    """``cache`` for the point ``goal_ne`` (the same object when it is already for that point)."""
+    if cache.near_tasks and cache.goal_ne == goal_ne:
+        return cache
+    near_tasks = tuple(_goal_buffer(t, goal_ne) for t in cache.tasks)
     circles = tuple(
-        (t.center_n_m, t.center_e_m, t.radius_m * t.radius_m, t) for t in tasks if isinstance(t, ExclusionCircleTask)
+        (t.center_n_m, t.center_e_m, t.reach_m * t.reach_m, t) for t in near_tasks if isinstance(t, ExclusionCircleTask)
     )
-    others = tuple(t for t in tasks if not isinstance(t, ExclusionCircleTask))
-    return _ZoneCache(zones, nsb, tasks, circles, others)
+    others = tuple(t for t in near_tasks if not isinstance(t, ExclusionCircleTask))
+    return _ZoneCache(cache.zones, cache.nsb, cache.tasks, goal_ne, near_tasks, circles, others)
 
 
 def initial_memory() -> GuidanceMemory:
@@ -250,10 +288,11 @@ def restore_memory(visited: Iterable[int], skipped: Iterable[int] = ()) -> Guida
     return GuidanceMemory(SupervisorMemory(visited=frozenset(visited), skipped=frozenset(skipped)))
 
 
-def skip_target(memory: GuidanceMemory, seq: int | None = None) -> GuidanceMemory:
+def skip_target(memory: GuidanceMemory, seq: int | None = None, reason: str = "operator") -> GuidanceMemory:
     """Operator skip (``seq`` None: give up the current target) or set-current (``seq``: go there next).
 
-    Skipping queues a TARGET_SKIPPED event ("operator") for the next step. Setting the current target
+    Skipping queues a TARGET_SKIPPED event (detail ``reason``: "operator", or the route layer's "no
+    route ...") for the next step. Setting the current target
     takes ``seq`` out of the visited and skipped sets and makes it the target (if the mission has no
     such seq the next step selects as usual).
     """
@@ -262,7 +301,7 @@ def skip_target(memory: GuidanceMemory, seq: int | None = None) -> GuidanceMemor
         if sup.target_seq is None:
             return memory
         sup = replace(sup, skipped=sup.skipped | {sup.target_seq}, target_seq=None, progress=None)
-        pending = (*memory.pending, (EventKind.TARGET_SKIPPED, memory.supervisor.target_seq, "operator"))
+        pending = (*memory.pending, (EventKind.TARGET_SKIPPED, memory.supervisor.target_seq, reason))
         return GuidanceMemory(
             sup,
             memory.last_time_s,
@@ -347,6 +386,11 @@ class Internals(NamedTuple):
         v_NSB.
     saturated
         Whether the NSB saturation cut anything.
+    goal_north_m, goal_east_m
+        The point moved to (target, restore or hold point); NaN when idle or drifting. The route
+        layer (:class:`guidance.route.RouteFollower`) plans for it.
+    via_north_m, via_east_m
+        The route corner aimed at this period (NaN when going straight).
     """
 
     speed_desired_m_s: float
@@ -363,6 +407,10 @@ class Internals(NamedTuple):
     velocity_desired_n_m_s: float = 0.0
     velocity_desired_e_m_s: float = 0.0
     saturated: bool = False
+    goal_north_m: float = math.nan
+    goal_east_m: float = math.nan
+    via_north_m: float = math.nan
+    via_east_m: float = math.nan
 
     @property
     def tasks_mask(self) -> int:
@@ -420,12 +468,13 @@ _TARGET_TASKS: tuple[str, ...] = ("target",)
 _HOLD_TASKS: tuple[str, ...] = ("hold",)
 
 
-def control_step(
+def control_step(  # noqa: PLR0917 - the companion's one call per period
     state: VesselState | None,
     mission: Mission,
     params: GuidanceParams,
     memory: GuidanceMemory,
     directive: Directive = Directive.RUN,
+    route: Route | None = None,
 ) -> StepOutput:
     """One control period: supervisor -> NSB (with escape) -> maneuvering.
 
@@ -441,6 +490,10 @@ def control_step(
         What the previous call returned (:func:`initial_memory` at the start).
     directive
         RUN, HOLD, RETURN or STOP.
+    route
+        The route layer's plan (:class:`guidance.route.RouteFollower`), used only if it leads to this
+        period's point: the move-to-target task then aims at its next corner at the speed
+        lambda_2 x (the length left along the route), saturated. None: straight to the point.
 
     Returns
     -------
@@ -477,7 +530,12 @@ def control_step(
     if cache is None or cache.zones is not mission.zones or cache.nsb is not nsb:
         cache = _zone_cache(mission.zones, nsb)
     sup, hold_station, goal, phase = _plan(state, mission, params, memory, directive, cache.tasks, dt, events)
-    vn, ve, active, saturated, avoidance = _guide(state, nsb, memory, goal, cache, events)
+    if goal.mode is GoalMode.TARGET or goal.mode is GoalMode.STATION:
+        cache = _for_goal(cache, (goal.north_m, goal.east_m))
+    via = None
+    if route is not None and route.goal_ne == (goal.north_m, goal.east_m) and goal.mode is not GoalMode.DRIFT:
+        via = route
+    vn, ve, active, saturated, avoidance = _guide(state, nsb, memory, goal, cache, events, via)
     mode = goal.mode
     heading = state.heading_rad
     hold_heading = mode is GoalMode.DRIFT
@@ -531,6 +589,10 @@ def control_step(
         vn,
         ve,
         saturated,
+        goal.north_m if mode is not GoalMode.IDLE else math.nan,
+        goal.east_m if mode is not GoalMode.IDLE else math.nan,
+        via.via_ne[0] if via is not None else math.nan,
+        via.via_ne[1] if via is not None else math.nan,
     )
     return StepOutput(ActuatorCommand(left, right, rudder), new_memory, tuple(events) if events else (), internals)
 
@@ -581,22 +643,25 @@ def _plan(  # noqa: PLR0917 - private, positional on the hot path
     return sup, None, goal, phase
 
 
-def _inside(cache: _ZoneCache, north_m: float, east_m: float) -> list[Constraint]:
-    """The zone constraints the vessel is inside (error > 0), deepest first."""
+def _near(cache: _ZoneCache, state: VesselState) -> list[Constraint]:
+    """The zone constraints whose barrier can bind at the vessel, deepest first."""
+    north_m, east_m = state.north_m, state.east_m
+    vn, ve = state.velocity_north_m_s, state.velocity_east_m_s
     near: list[Constraint] = []
-    for cn, ce, radius2, circle in cache.circles:
+    for cn, ce, reach2, circle in cache.circles:
         dn = north_m - cn
         de = east_m - ce
-        if dn * dn + de * de < radius2:
-            near.append(circle.constraint(north_m, east_m))
+        if dn * dn + de * de < reach2:
+            c = circle.constraint(north_m, east_m, vn, ve)
+            if c.error_m > -circle.band_m:
+                near.append(c)
     for task in cache.others:
-        c = task.constraint_if_inside(north_m, east_m)
+        c = task.constraint_if_near(north_m, east_m, vn, ve)
         if c is not None:
             near.append(c)
     if len(near) > 1:
         # deepest first; ties keep the zones' order (a stable sort, as tasks_for_zones lists them)
-        order = {id(t): k for k, t in enumerate(cache.tasks)}
-        near.sort(key=lambda c: order[id(cache.tasks[c.zone_index])])
+        near.sort(key=_zone_order)
         near.sort(key=_depth_key)
     return near
 
@@ -608,15 +673,19 @@ def _guide(  # noqa: PLR0917 - private, positional on the hot path
     goal: Goal,
     cache: _ZoneCache,
     events: list[Event],
+    route: Route | None = None,
 ) -> tuple[float, float, tuple[str, ...], bool, _Avoidance]:
     """NSB composition with the escape rule, and the avoidance events.
 
     Returns (v_n, v_e, active task names, saturated, the new avoidance memory).
     """
     north, east = state.north_m, state.east_m
-    near = _inside(cache, north, east)
+    near = _near(cache, state)
     avoidance = memory.avoidance
-    goal_n, goal_e = _goal_velocity(goal, north, east, nsb)
+    if route is not None and len(route.points) > 1:
+        goal_n, goal_e = _via_velocity(route, north, east, nsb)
+    else:
+        goal_n, goal_e = _goal_velocity(goal, north, east, nsb)
     if not near and avoidance.escape is None:
         # open water, no escape: nothing to decide (the escape progress clock is kept, or dropped on
         # a new point, exactly as the full path below does)
@@ -636,7 +705,7 @@ def _guide(  # noqa: PLR0917 - private, positional on the hot path
         if progress is not avoidance.escape_progress or on is not avoidance.avoidance_on:
             avoidance = _Avoidance(None, progress, on, last_s)
         return s * goal_n, s * goal_e, active, s < 1.0, avoidance
-    return _guide_near(state, nsb, memory, goal, cache.tasks, near, (goal_n, goal_e), events)
+    return _guide_near(state, nsb, memory, goal, cache.near_tasks, near, (goal_n, goal_e), events)
 
 
 def _guide_near(  # noqa: PLR0917 - private
@@ -819,6 +888,10 @@ def _depth_key(c: Constraint) -> float:
     return -c.error_m
 
 
+def _zone_order(c: Constraint) -> int:
+    return c.zone_index
+
+
 def _goal_velocity(goal: Goal, north_m: float, east_m: float, nsb: NsbParams) -> tuple[float, float]:
     """The move-to-target CLIK velocity lambda2 (p_g - p), raised to the goal's speed floor."""
     if goal.mode in (GoalMode.DRIFT, GoalMode.IDLE):
@@ -830,6 +903,22 @@ def _goal_velocity(goal: Goal, north_m: float, east_m: float, nsb: NsbParams) ->
     if 0.0 < speed < floor:
         vn, ve = vn * floor / speed, ve * floor / speed
     return vn, ve
+
+
+def _via_velocity(route: Route, north_m: float, east_m: float, nsb: NsbParams) -> tuple[float, float]:
+    """Towards the route's next corner at lambda_2 x the length left along the route (saturated later).
+
+    Aiming at a corner with lambda_2 (p_via - p) would slow the boat at every corner; the speed is the
+    move-to-target law's for the whole remaining route instead, so the boat passes corners at cruise
+    and slows only on the last leg.
+    """
+    via_n, via_e = route.via_ne
+    dn, de = via_n - north_m, via_e - east_m
+    distance = math.hypot(dn, de)
+    if distance <= 0.0:
+        return 0.0, 0.0
+    speed = nsb.target_gain * (distance + route.remaining_after_via_m())
+    return speed * dn / distance, speed * de / distance
 
 
 def _zone_names(active: Sequence[str]) -> tuple[str, ...]:

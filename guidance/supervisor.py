@@ -30,7 +30,14 @@ from collections.abc import Sequence
 from dataclasses import dataclass, replace
 from typing import NamedTuple
 
-from guidance.tasks import ConstraintKind, KeepInsideCircleTask, KeepInsidePolygonTask, ZoneTask
+from guidance.tasks import (
+    ConstraintKind,
+    ExclusionCircleTask,
+    ExclusionPolygonTask,
+    KeepInsideCircleTask,
+    KeepInsidePolygonTask,
+    ZoneTask,
+)
 from guidance.types import Event, EventKind, Mission, Phase, Target
 from params import SupervisorParams
 
@@ -203,22 +210,21 @@ def select_target(
 def unreachable_reason(target: Target, zone_tasks: Sequence[ZoneTask], accept_m: float) -> str | None:
     """Why ``target`` cannot be reached through the zones, or None if it can.
 
-    A target inside an exclusion zone, outside an inclusion zone, or inside an inclusion zone's margin
-    by more than its acceptance radius is unreachable (the avoidance tasks would never let the boat
-    get within ``accept_m``).
+    A target inside an exclusion zone (deeper than ``accept_m``'s share of nothing: the zone is the
+    operator's no-go area, whatever the radius) or outside an inclusion zone is unreachable. A target
+    within an exclusion zone's buffer (``NSB_ZONE_BUF``) or the shore margin is reachable: guidance
+    shrinks that buffer to the target's own clearance while moving to it (``guidance.step``).
+    ``accept_m`` is kept for the callers; it does not widen the zone.
     """
+    del accept_m
     for task in zone_tasks:
         c = task.constraint(target.north_m, target.east_m)
         if c.kind is ConstraintKind.OBSTACLE:
-            if c.error_m > 0.0:
+            if isinstance(task, ExclusionCircleTask | ExclusionPolygonTask) and c.error_m > task.buffer_m:
                 return f"inside exclusion zone {task.zone_name}"
         elif isinstance(task, KeepInsideCircleTask | KeepInsidePolygonTask):
-            margin = task.margin_m
-            inside_m = margin - c.error_m
-            if inside_m < 0.0:
+            if c.error_m > task.margin_m:
                 return f"outside inclusion zone {task.zone_name}"
-            if inside_m + accept_m < margin:
-                return f"within the {margin:g} m margin of {task.zone_name}"
     return None
 
 

@@ -19,11 +19,25 @@ Tasks
   sigma = distance inside the boundary, sigma_d = the shore margin, J = inward normal^T.
 * :class:`MoveToTargetTask`: sigma = p, J = I, v = lambda (p_g - p).
 
-The 1-D (zone) tasks are *set-based*: :meth:`is_active` is true only while the vessel is inside the
-safety region (sigma < sigma_d) **and** the lower-priority velocity would take it deeper
-(J v_lower < 0); otherwise the task is left out of the composition. Their J is a unit row, so
-J^+ = J^T and the null-space projector is I - J^T J, the tangent. The hot path evaluates them with
-:meth:`ZoneTask.constraint`, which returns plain floats.
+The 1-D (zone) tasks are *set-based* with a barrier ahead of the edge (issue 8: an under-actuated
+boat that starts avoiding at the edge enters the zone by a turning radius). With h the signed
+distance outside the zone (or inside the shore), d_b the buffer kept (``NSB_ZONE_BUF`` for exclusion
+zones, ``NSB_SHORE_MARGIN`` for the shore) and e = d_b - h the depth inside the *buffered* region:
+
+* the desired outward speed along J is a = lambda_1 e inside (e > 0: the paper's CLIK push back) and
+  a = k_b e outside (e <= 0: an *allowed* closing speed k_b (h - d_b), ``NSB_BARRIER_K``), continuous
+  at the buffered edge; so the composed velocity never closes on the buffered edge faster than k_b
+  times the distance to it (a control-barrier condition h_dot >= -k_b (h - d_b));
+* the closing speed the boat already has (-J v_boat > 0), carried ``NSB_LOOKAHEAD`` seconds ahead,
+  is added to e before a is computed: the hull cannot change its course at once;
+* :meth:`Constraint.is_active` is true when the lower-priority velocity breaks that condition
+  (J v_lower < a); then v = a J^T + (I - J^T J) v_lower, the paper's composition with the task
+  velocity a J^T. Far outside (beyond the band where a < -v_max) the task can never bind and is
+  not evaluated. With k_b = 0, d_b = 0 and no lookahead this is the paper's rule: active inside the
+  zone while J v_lower < 0.
+
+Their J is a unit row, so J^+ = J^T and the null-space projector is I - J^T J, the tangent. The hot
+path evaluates them with :meth:`ZoneTask.constraint`, which returns plain floats.
 
 References
 ----------
@@ -38,7 +52,7 @@ from __future__ import annotations
 import enum
 import math
 from collections.abc import Iterable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Protocol, runtime_checkable
 
 import numpy as np
@@ -58,7 +72,9 @@ __all__ = [
     "MoveToTargetTask",
     "Task",
     "ZoneTask",
+    "barrier_band_m",
     "tasks_for_zones",
+    "with_buffer",
 ]
 
 
@@ -121,9 +137,12 @@ class Constraint:
     jac_n, jac_e
         The unit Jacobian row J (obstacle: outward normal; keep-inside: inward normal).
     error_m
-        sigma_d - sigma: how deep the vessel is inside the safety region (> 0 inside).
+        sigma_d - sigma: how deep the vessel is inside the buffered safety region (> 0 inside; the
+        buffer ``NSB_ZONE_BUF`` / ``NSB_SHORE_MARGIN`` included, the lookahead not).
     speed_m_s
-        lambda (sigma_d - sigma): the CLIK velocity is ``speed_m_s * J``.
+        The desired speed along J (the task velocity is ``speed_m_s * J``): lambda_1 e inside the
+        buffered region, k_b e (an allowed closing speed, <= 0) outside it, e with the lookahead;
+        -inf outside when there is no barrier (k_b = 0: the task cannot bind there).
     """
 
     name: str
@@ -135,8 +154,30 @@ class Constraint:
     speed_m_s: float
 
     def is_active(self, lower_n_m_s: float, lower_e_m_s: float) -> bool:
-        """Inside the safety region and the lower-priority velocity goes deeper (J v < 0)."""
-        return self.error_m > 0.0 and self.jac_n * lower_n_m_s + self.jac_e * lower_e_m_s < 0.0
+        """The lower-priority velocity breaks the barrier: J v < the desired speed along J."""
+        return self.jac_n * lower_n_m_s + self.jac_e * lower_e_m_s < self.speed_m_s
+
+
+def _barrier_speed(error_m: float, closing_m_s: float, gain: float, barrier_gain: float, lookahead_s: float) -> float:
+    """The desired speed along J: lambda_1 e inside the buffered region, k_b e outside (module notes)."""
+    if closing_m_s > 0.0:
+        error_m += lookahead_s * closing_m_s
+    if error_m > 0.0:
+        return gain * error_m
+    # outside: the allowed closing speed; without a barrier (the paper's rule) the task never binds here
+    return barrier_gain * error_m if barrier_gain > 0.0 else -math.inf
+
+
+def barrier_band_m(params: NsbParams) -> float:
+    """How far outside the buffered edge the barrier can still bind (a < -v_max beyond; inf if k_b = 0).
+
+    With k_b = 0 the band is 0: the task is evaluated only inside the buffered region. The boat's
+    own closing speed may exceed v_max in a gust, so the lookahead counts 1.5 v_max.
+    """
+    vmax = params.max_speed_m_s
+    if params.barrier_gain <= 0.0:
+        return 1.5 * vmax * params.lookahead_s
+    return vmax / params.barrier_gain + 1.5 * vmax * params.lookahead_s
 
 
 class _RowTask:
@@ -144,17 +185,23 @@ class _RowTask:
 
     __slots__ = ()
 
-    def constraint(self, north_m: float, east_m: float) -> Constraint:  # pragma: no cover - abstract
+    band_m: float
+
+    def constraint(
+        self, north_m: float, east_m: float, velocity_n_m_s: float = 0.0, velocity_e_m_s: float = 0.0
+    ) -> Constraint:  # pragma: no cover - abstract
         raise NotImplementedError
 
-    def constraint_if_inside(self, north_m: float, east_m: float) -> Constraint | None:
-        """:meth:`constraint` if the vessel is inside the safety region (error > 0), else None.
+    def constraint_if_near(
+        self, north_m: float, east_m: float, velocity_n_m_s: float = 0.0, velocity_e_m_s: float = 0.0
+    ) -> Constraint | None:
+        """:meth:`constraint` if the barrier can bind here (within ``band_m`` of the buffered edge), else None.
 
         The hot path: zones the vessel is clearly outside of are rejected before any closest-point
         search (bounding box for exclusion polygons, edge lines for convex inclusion polygons).
         """
-        c = self.constraint(north_m, east_m)
-        return c if c.error_m > 0.0 else None
+        c = self.constraint(north_m, east_m, velocity_n_m_s, velocity_e_m_s)
+        return c if c.error_m > -self.band_m else None
 
     def _sigma(self, north_m: float, east_m: float) -> float:  # pragma: no cover - abstract
         raise NotImplementedError
@@ -169,9 +216,10 @@ class _RowTask:
         return np.array([[c.jac_n, c.jac_e]])
 
     def velocity(self, p: FloatArray) -> FloatArray:
-        """J^T lambda (sigma_d - sigma), shape (2,), m/s (J^+ = J^T for a unit row)."""
+        """J^T a, shape (2,), m/s (J^+ = J^T for a unit row; a the desired speed along J, 0 where it cannot bind)."""
         c = self.constraint(*_point(p))
-        return np.array([c.speed_m_s * c.jac_n, c.speed_m_s * c.jac_e])
+        speed = c.speed_m_s if math.isfinite(c.speed_m_s) else 0.0
+        return np.array([speed * c.jac_n, speed * c.jac_e])
 
     def error(self, p: FloatArray) -> FloatArray:
         """sigma_d - sigma, shape (1,), metres (> 0 inside the safety region)."""
@@ -193,6 +241,9 @@ class _ExclusionRow(_RowTask):
     __slots__ = ()
     zone_index: int
     gain: float
+    buffer_m: float
+    barrier_gain: float
+    lookahead_s: float
 
     @property
     def name(self) -> str:  # pragma: no cover - abstract
@@ -202,19 +253,16 @@ class _ExclusionRow(_RowTask):
     def nearest(self, north_m: float, east_m: float) -> Nearest:  # pragma: no cover - abstract
         raise NotImplementedError
 
-    def constraint(self, north_m: float, east_m: float) -> Constraint:
-        """J = outward normal, error = -signed distance, CLIK speed = gain * error."""
+    def constraint(
+        self, north_m: float, east_m: float, velocity_n_m_s: float = 0.0, velocity_e_m_s: float = 0.0
+    ) -> Constraint:
+        """J = outward normal, error = buffer - signed distance, speed from the barrier (module notes)."""
         near = self.nearest(north_m, east_m)
-        error = -near.distance_m
-        return Constraint(
-            self.name,
-            ConstraintKind.OBSTACLE,
-            self.zone_index,
-            near.normal_north,
-            near.normal_east,
-            error,
-            self.gain * error,
-        )
+        nn, ne = near.normal_north, near.normal_east
+        error = self.buffer_m - near.distance_m
+        closing = -(nn * velocity_n_m_s + ne * velocity_e_m_s)
+        speed = _barrier_speed(error, closing, self.gain, self.barrier_gain, self.lookahead_s)
+        return Constraint(self.name, ConstraintKind.OBSTACLE, self.zone_index, nn, ne, error, speed)
 
 
 @dataclass(frozen=True, slots=True)
@@ -227,11 +275,20 @@ class ExclusionCircleTask(_ExclusionRow):
     gain: float
     zone_name: str = ""
     zone_index: int = 0
+    buffer_m: float = 0.0
+    barrier_gain: float = 0.0
+    lookahead_s: float = 0.0
+    band_m: float = 0.0
 
     @property
     def name(self) -> str:
         """``obstacle:<zone name>``."""
         return f"obstacle:{self.zone_name}"
+
+    @property
+    def reach_m(self) -> float:
+        """Radius beyond which the task can never bind (zone + buffer + band)."""
+        return self.radius_m + self.buffer_m + self.band_m
 
     def nearest(self, north_m: float, east_m: float) -> Nearest:
         """Closest point and outward normal of the circle."""
@@ -240,12 +297,16 @@ class ExclusionCircleTask(_ExclusionRow):
     def _sigma(self, north_m: float, east_m: float) -> float:
         return self.nearest(north_m, east_m).distance_m + self.radius_m
 
-    def constraint_if_inside(self, north_m: float, east_m: float) -> Constraint | None:
-        """The constraint inside the circle, else None (no closest-point object built)."""
+    def constraint_if_near(
+        self, north_m: float, east_m: float, velocity_n_m_s: float = 0.0, velocity_e_m_s: float = 0.0
+    ) -> Constraint | None:
+        """The constraint within :attr:`reach_m` of the centre and binding-capable, else None."""
         dn, de = north_m - self.center_n_m, east_m - self.center_e_m
-        if dn * dn + de * de >= self.radius_m * self.radius_m:
+        reach = self.reach_m
+        if dn * dn + de * de >= reach * reach:
             return None
-        return self.constraint(north_m, east_m)
+        c = self.constraint(north_m, east_m, velocity_n_m_s, velocity_e_m_s)
+        return c if c.error_m > -self.band_m else None
 
 
 @dataclass(frozen=True, slots=True)
@@ -256,25 +317,34 @@ class ExclusionPolygonTask(_ExclusionRow):
     gain: float
     zone_name: str = ""
     zone_index: int = 0
+    buffer_m: float = 0.0
+    barrier_gain: float = 0.0
+    lookahead_s: float = 0.0
+    band_m: float = 0.0
     _bbox: tuple[float, float, float, float] = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         norths = [v[0] for v in self.vertices_ne_m] or [0.0]
         easts = [v[1] for v in self.vertices_ne_m] or [0.0]
-        object.__setattr__(self, "_bbox", (min(norths), max(norths), min(easts), max(easts)))
+        grow = self.buffer_m + self.band_m
+        object.__setattr__(
+            self, "_bbox", (min(norths) - grow, max(norths) + grow, min(easts) - grow, max(easts) + grow)
+        )
 
     @property
     def name(self) -> str:
         """``obstacle:<zone name>``."""
         return f"obstacle:{self.zone_name}"
 
-    def constraint_if_inside(self, north_m: float, east_m: float) -> Constraint | None:
-        """The constraint inside the polygon, else None (bounding box first)."""
+    def constraint_if_near(
+        self, north_m: float, east_m: float, velocity_n_m_s: float = 0.0, velocity_e_m_s: float = 0.0
+    ) -> Constraint | None:
+        """The constraint where the barrier can bind, else None (grown bounding box first)."""
         n0, n1, e0, e1 = self._bbox
         if not (n0 < north_m < n1 and e0 < east_m < e1):
             return None
-        c = self.constraint(north_m, east_m)
-        return c if c.error_m > 0.0 else None
+        c = self.constraint(north_m, east_m, velocity_n_m_s, velocity_e_m_s)
+        return c if c.error_m > -self.band_m else None
 
     def nearest(self, north_m: float, east_m: float) -> Nearest:
         """Closest boundary point and outward normal of the polygon."""
@@ -293,6 +363,9 @@ class KeepInsidePolygonTask(_RowTask):
     gain: float
     zone_name: str = ""
     zone_index: int = 0
+    barrier_gain: float = 0.0
+    lookahead_s: float = 0.0
+    band_m: float = 0.0
     _lines: tuple[tuple[float, float, float, float], ...] = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
@@ -303,22 +376,25 @@ class KeepInsidePolygonTask(_RowTask):
         """``keep_inside:<zone name>``."""
         return f"keep_inside:{self.zone_name}"
 
-    def constraint_if_inside(self, north_m: float, east_m: float) -> Constraint | None:
-        """The constraint within the margin (or outside), else None.
+    def constraint_if_near(
+        self, north_m: float, east_m: float, velocity_n_m_s: float = 0.0, velocity_e_m_s: float = 0.0
+    ) -> Constraint | None:
+        """The constraint within the margin plus the band (or outside), else None.
 
         For a convex polygon the distance inside is the least distance to the edge lines, so a point
-        at least the margin inside every edge line is rejected without a closest-point search.
+        at least the margin plus the band inside every edge line is rejected without a closest-point
+        search.
         """
         lines = self._lines
         if lines:
-            margin = self.margin_m
+            reach = self.margin_m + self.band_m
             for an, ae, inn, ine in lines:
-                if (north_m - an) * inn + (east_m - ae) * ine < margin:
+                if (north_m - an) * inn + (east_m - ae) * ine < reach:
                     break
             else:
                 return None
-        c = self.constraint(north_m, east_m)
-        return c if c.error_m > 0.0 else None
+        c = self.constraint(north_m, east_m, velocity_n_m_s, velocity_e_m_s)
+        return c if c.error_m > -self.band_m else None
 
     def nearest(self, north_m: float, east_m: float) -> Nearest:
         """Closest boundary point and outward normal of the polygon."""
@@ -327,19 +403,11 @@ class KeepInsidePolygonTask(_RowTask):
     def _sigma(self, north_m: float, east_m: float) -> float:
         return -self.nearest(north_m, east_m).distance_m
 
-    def constraint(self, north_m: float, east_m: float) -> Constraint:
-        """J = -outward normal, error = margin - distance inside."""
-        near = self.nearest(north_m, east_m)
-        error = self.margin_m + near.distance_m
-        return Constraint(
-            self.name,
-            ConstraintKind.KEEP_INSIDE,
-            self.zone_index,
-            -near.normal_north,
-            -near.normal_east,
-            error,
-            self.gain * error,
-        )
+    def constraint(
+        self, north_m: float, east_m: float, velocity_n_m_s: float = 0.0, velocity_e_m_s: float = 0.0
+    ) -> Constraint:
+        """J = -outward normal, error = margin - distance inside, speed from the barrier."""
+        return _keep_inside(self, self.nearest(north_m, east_m), velocity_n_m_s, velocity_e_m_s)
 
 
 @dataclass(frozen=True, slots=True)
@@ -353,6 +421,9 @@ class KeepInsideCircleTask(_RowTask):
     gain: float
     zone_name: str = ""
     zone_index: int = 0
+    barrier_gain: float = 0.0
+    lookahead_s: float = 0.0
+    band_m: float = 0.0
 
     @property
     def name(self) -> str:
@@ -366,28 +437,33 @@ class KeepInsideCircleTask(_RowTask):
     def _sigma(self, north_m: float, east_m: float) -> float:
         return -self.nearest(north_m, east_m).distance_m
 
-    def constraint_if_inside(self, north_m: float, east_m: float) -> Constraint | None:
-        """The constraint within the margin (or outside), else None."""
-        inner = self.radius_m - self.margin_m
+    def constraint_if_near(
+        self, north_m: float, east_m: float, velocity_n_m_s: float = 0.0, velocity_e_m_s: float = 0.0
+    ) -> Constraint | None:
+        """The constraint within the margin plus the band (or outside), else None."""
+        inner = self.radius_m - self.margin_m - self.band_m
         dn, de = north_m - self.center_n_m, east_m - self.center_e_m
         if inner > 0.0 and dn * dn + de * de <= inner * inner:
             return None
-        c = self.constraint(north_m, east_m)
-        return c if c.error_m > 0.0 else None
+        c = self.constraint(north_m, east_m, velocity_n_m_s, velocity_e_m_s)
+        return c if c.error_m > -self.band_m else None
 
-    def constraint(self, north_m: float, east_m: float) -> Constraint:
-        """J = -r^T, error = margin - (R - |p - c|)."""
-        near = self.nearest(north_m, east_m)
-        error = self.margin_m + near.distance_m
-        return Constraint(
-            self.name,
-            ConstraintKind.KEEP_INSIDE,
-            self.zone_index,
-            -near.normal_north,
-            -near.normal_east,
-            error,
-            self.gain * error,
-        )
+    def constraint(
+        self, north_m: float, east_m: float, velocity_n_m_s: float = 0.0, velocity_e_m_s: float = 0.0
+    ) -> Constraint:
+        """J = -r^T, error = margin - (R - |p - c|), speed from the barrier."""
+        return _keep_inside(self, self.nearest(north_m, east_m), velocity_n_m_s, velocity_e_m_s)
+
+
+def _keep_inside(
+    task: KeepInsidePolygonTask | KeepInsideCircleTask, near: Nearest, velocity_n_m_s: float, velocity_e_m_s: float
+) -> Constraint:
+    """A keep-inside constraint: J = the inward normal, error = margin - distance inside."""
+    jn, je = -near.normal_north, -near.normal_east
+    error = task.margin_m + near.distance_m
+    closing = -(jn * velocity_n_m_s + je * velocity_e_m_s)
+    speed = _barrier_speed(error, closing, task.gain, task.barrier_gain, task.lookahead_s)
+    return Constraint(task.name, ConstraintKind.KEEP_INSIDE, task.zone_index, jn, je, error, speed)
 
 
 def _inward_lines(vertices: tuple[tuple[float, float], ...]) -> tuple[tuple[float, float, float, float], ...]:
@@ -489,6 +565,8 @@ def tasks_for_zones(zones: Iterable[Zone], params: NsbParams) -> tuple[ZoneTask,
     """
     tasks: list[ZoneTask] = []
     gain = params.obstacle_gain
+    buf, k_b, ahead, band = params.zone_buffer_m, params.barrier_gain, params.lookahead_s, barrier_band_m(params)
+    margin = params.shore_margin_m
     for index, zone in enumerate(zones):
         name = zone.name or f"zone{index}"
         if isinstance(zone, CircleZone):
@@ -498,17 +576,28 @@ def tasks_for_zones(zones: Iterable[Zone], params: NsbParams) -> tuple[ZoneTask,
             if zone.inclusion:
                 tasks.append(
                     KeepInsideCircleTask(
-                        zone.north_m, zone.east_m, zone.radius_m, params.shore_margin_m, gain, name, index
+                        zone.north_m, zone.east_m, zone.radius_m, margin, gain, name, index, k_b, ahead, band
                     )
                 )
             else:
-                tasks.append(ExclusionCircleTask(zone.north_m, zone.east_m, zone.radius_m, gain, name, index))
+                tasks.append(
+                    ExclusionCircleTask(
+                        zone.north_m, zone.east_m, zone.radius_m, gain, name, index, buf, k_b, ahead, band
+                    )
+                )
         elif isinstance(zone, PolygonZone):
             if len(zone.vertices_ne_m) < 3:
                 msg = f"zone {index} ({name}): a polygon needs at least 3 vertices, got {len(zone.vertices_ne_m)}"
                 raise GuidanceDimensionError(msg)
             if zone.inclusion:
-                tasks.append(KeepInsidePolygonTask(zone.vertices_ne_m, params.shore_margin_m, gain, name, index))
+                tasks.append(KeepInsidePolygonTask(zone.vertices_ne_m, margin, gain, name, index, k_b, ahead, band))
             else:
-                tasks.append(ExclusionPolygonTask(zone.vertices_ne_m, gain, name, index))
+                tasks.append(ExclusionPolygonTask(zone.vertices_ne_m, gain, name, index, buf, k_b, ahead, band))
     return tuple(tasks)
+
+
+def with_buffer(task: ZoneTask, buffer_m: float) -> ZoneTask:
+    """``task`` keeping ``buffer_m`` instead of its own buffer (the shore margin for keep-inside tasks)."""
+    if isinstance(task, KeepInsidePolygonTask | KeepInsideCircleTask):
+        return task if task.margin_m == buffer_m else replace(task, margin_m=buffer_m)
+    return task if task.buffer_m == buffer_m else replace(task, buffer_m=buffer_m)

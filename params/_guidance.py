@@ -49,6 +49,36 @@ GUIDANCE_SPECS: tuple[ParamSpec, ...] = (
         "m",
         "Two opposing zones leaving a passage narrower than this block it: escape round the far side",
     ),
+    # --- keeping the zones (issue 8) ---------------------------------------------------------------
+    # The zone is the operator's margin: guidance keeps the boat NSB_ZONE_BUF outside it (by the
+    # estimate), and limits the speed of closing on that buffered edge to NSB_BARRIER_K times the
+    # distance to it (a barrier on the closing speed, composed as the same set-based task). The
+    # closing speed the boat already has, carried NSB_LOOKAHEAD ahead, counts too: the hull turns on
+    # a 3-5 m circle and its course lags the guidance by about a second.
+    ParamSpec(
+        "NSB_ZONE_BUF",
+        3.0,
+        0.0,
+        50.0,
+        "m",
+        "Keep this far outside every exclusion zone (GPS error + turning); shrinks for a target nearer the zone",
+    ),
+    ParamSpec(
+        "NSB_BARRIER_K",
+        0.25,
+        0.0,
+        10.0,
+        "1/s",
+        "Closing speed on a zone's buffered edge at most this x the distance to it (0: act only inside)",
+    ),
+    ParamSpec(
+        "NSB_LOOKAHEAD",
+        1.5,
+        0.0,
+        30.0,
+        "s",
+        "The boat's own closing speed, carried this far ahead, counts in the barrier (course lag)",
+    ),
     # --- supervisor ------------------------------------------------------------------------------
     ParamSpec("SUP_REACH_RAD", 1.5, 0.1, 50.0, "m", "Target reached within this distance (paper: 1.5)"),
     ParamSpec(
@@ -73,6 +103,27 @@ GUIDANCE_SPECS: tuple[ParamSpec, ...] = (
     ParamSpec("SUP_HOLD_RAD", 3.0, 0.5, 100.0, "m", "Station-keeping radius around the restore point"),
     ParamSpec("SUP_HOLD_TIME", 30.0, 0.0, 3600.0, "s", "Restore counts as reached after holding this long"),
     ParamSpec("SUP_HOLD_SPD", 0.3, 0.0, 5.0, "m/s", "Least speed asked for when station keeping drives back"),
+    # --- route layer (issue 8) ---------------------------------------------------------------------
+    ParamSpec(
+        "SUP_ROUTE",
+        1,
+        0,
+        1,
+        "enum",
+        "Route round the zones (visibility graph, shortest path) or straight to the target (paper)",
+        ParamType.INT8,
+        {0: "straight", 1: "route"},
+    ),
+    ParamSpec(
+        "SUP_ROUTE_MARGIN",
+        2.0,
+        0.0,
+        50.0,
+        "m",
+        "The route keeps this much beyond NSB_ZONE_BUF / NSB_SHORE_MARGIN (room to turn at its corners)",
+    ),
+    ParamSpec("SUP_ROUTE_PERIOD", 1.0, 0.1, 60.0, "s", "Re-plan from where the boat is this often"),
+    ParamSpec("SUP_VIA_RAD", 3.0, 0.5, 50.0, "m", "A route corner counts as passed within this distance"),
     # --- maneuvering -----------------------------------------------------------------------------
     # Gains tuned on the QBoat-I dynamics (mavlink_sim Boat, Echo Park wind and gusts, noisy fused
     # estimate, compass and gyro at 10 Hz: scripts/dynamic_echo_park.py). At 1 m/s the rudder gives
@@ -154,6 +205,9 @@ class NsbParams:
     escape_time_s: float = param("NSB_ESC_TIME")
     escape_progress_m: float = param("NSB_ESC_DIST")
     pinch_m: float = param("NSB_PINCH_DIST")
+    zone_buffer_m: float = param("NSB_ZONE_BUF")
+    barrier_gain: float = param("NSB_BARRIER_K")
+    lookahead_s: float = param("NSB_LOOKAHEAD")
 
 
 @dataclass(frozen=True, slots=True)
@@ -167,6 +221,10 @@ class SupervisorParams:
     hold_radius_m: float = param("SUP_HOLD_RAD")
     hold_time_s: float = param("SUP_HOLD_TIME")
     hold_speed_m_s: float = param("SUP_HOLD_SPD")
+    route: int = param("SUP_ROUTE")
+    route_margin_m: float = param("SUP_ROUTE_MARGIN")
+    route_period_s: float = param("SUP_ROUTE_PERIOD")
+    via_radius_m: float = param("SUP_VIA_RAD")
 
 
 @dataclass(frozen=True, slots=True)

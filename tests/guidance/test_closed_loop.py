@@ -25,6 +25,10 @@ U_ZONE = ((12.0, -12.0), (12.0, 12.0), (-5.0, 12.0), (-5.0, 6.0), (6.0, 6.0), (6
 U_PIER = ((9.0, -9.0), (9.0, 9.0), (-2.0, 9.0), (-2.0, 8.9), (8.9, 8.9), (8.9, -8.9), (-2.0, -8.9), (-2.0, -9.0))
 
 
+#: The paper's local layer alone: no route, no barrier ahead of the zone, no buffer (the escape rule's tests).
+PAPER_LOCAL = {"SUP_ROUTE": 0, "NSB_BARRIER_K": 0.0, "NSB_ZONE_BUF": 0.0, "NSB_LOOKAHEAD": 0.0}
+
+
 def _assert_done(result, n_targets, hold_radius_m=3.0):
     assert not result.nan_command
     assert len(result.memory.visited) == n_targets, result.events
@@ -59,8 +63,9 @@ def test_echo_park_all_targets_no_collision_restore_held(layout, drift):
 def test_target_dead_behind_a_round_obstacle():
     mission = Mission((Target(1, 40.0, 0.0),), (CircleZone(20.0, 0.0, 8.0, False, "rock"),), 0.0, 0.0)
     rock = TrueObstacles(circles=(("rock", 20.0, 0.0, 4.0),))
+    # the escape rule is the local layer's answer (the route layer, off here, would plan round the rock)
     result = run_closed_loop(
-        mission, guidance_params(), KinematicBoat(0.0, 0.0, 0.0, 0.0), obstacles=rock, max_time_s=400.0
+        mission, guidance_params(**PAPER_LOCAL), KinematicBoat(0.0, 0.0, 0.0, 0.0), obstacles=rock, max_time_s=400.0
     )
     _assert_done(result, 1)
     on = result.kinds(EventKind.ESCAPE_ON)
@@ -85,8 +90,11 @@ def test_target_that_cannot_be_gained_on_is_skipped_after_the_stall_time():
 
 
 def test_target_walled_in_by_zones_is_skipped_after_the_stall_time():
-    """Not inside any zone, but four overlapping zones close it in: skipped, never chased forever."""
-    params = guidance_params(SUP_STALL_TIME=60.0)
+    """Not inside any zone, but four overlapping zones close it in: skipped, never chased forever.
+
+    The local layer alone (no route layer, which finds no route and skips it at once: next test).
+    """
+    params = guidance_params(SUP_STALL_TIME=60.0, **PAPER_LOCAL)
     ring = tuple(
         CircleZone(40.0 + dn, de, 5.0, False, f"rock{k}")
         for k, (dn, de) in enumerate([(6.0, 0.0), (-6.0, 0.0), (0.0, 6.0), (0.0, -6.0)])
@@ -103,7 +111,7 @@ def test_target_walled_in_by_zones_is_skipped_after_the_stall_time():
 
 @pytest.mark.parametrize("tangent_trigger", [0.17, 0.0], ids=["symmetry-trigger", "stall-trigger"])
 def test_u_shaped_pier_between_boat_and_target(tangent_trigger):
-    params = guidance_params(NSB_ESC_TAN=tangent_trigger)
+    params = guidance_params(NSB_ESC_TAN=tangent_trigger, **PAPER_LOCAL)  # the escape rule alone
     mission = Mission((Target(1, 30.0, 3.0),), (PolygonZone(U_ZONE, False, "pier"),), -20.0, 0.0)
     pier = TrueObstacles(polygons=(("pier", U_PIER),))
     result = run_closed_loop(mission, params, KinematicBoat(0.0, -20.0, 1.0, 0.0), obstacles=pier, max_time_s=600.0)
@@ -147,18 +155,25 @@ def test_constant_drift_station_keeping_bow_into_drift():
     assert all(abs(math.remainder(p.heading_rad - into, 2 * math.pi)) < 0.3 for p in drifting[-50:])
 
 
-def test_zone_reaching_into_the_shore_margin_is_passed_on_the_open_side():
+@pytest.mark.parametrize("layer", ["local", "route"])
+def test_zone_reaching_into_the_shore_margin_is_passed_on_the_open_side(layer):
     """An exclusion zone overlapping the shore margin closes that passage: go round the other side.
 
     Plain NSB slid along the shared tangent with both zones entered (the Echo Park fountain zone
-    against the east shore). The blocked-passage rule turns the boat back at the pinch.
+    against the east shore). Locally, the blocked-passage rule turns the boat back at the pinch; the
+    route layer plans round the open side from the start.
     """
     shore = PolygonZone(((-60.0, -60.0), (-60.0, 60.0), (60.0, 60.0), (60.0, -60.0)), True, "shore")
     rock = CircleZone(25.0, 48.0, 10.0, False, "rock")  # reaches east 58: 1 m into the 3 m margin
     mission = Mission((Target(1, 50.0, 52.0),), (rock, shore), 0.0, 45.0)
-    result = run_closed_loop(mission, guidance_params(), KinematicBoat(0.0, 0.0, 50.0, 0.0), max_time_s=600.0)
+    params = guidance_params(**PAPER_LOCAL) if layer == "local" else guidance_params()
+    result = run_closed_loop(mission, params, KinematicBoat(0.0, 0.0, 50.0, 0.0), max_time_s=600.0)
     assert result.memory.visited == {1}
-    assert any("passage blocked" in e.detail for e in result.kinds(EventKind.ESCAPE_ON))
+    if layer == "local":
+        assert any("passage blocked" in e.detail for e in result.kinds(EventKind.ESCAPE_ON))
+    else:
+        assert not result.kinds(EventKind.ESCAPE_ON)
+        assert max(10.0 - math.hypot(p.north_m - 25.0, p.east_m - 48.0) for p in result.track) <= 0.0
 
     def depth(p):
         rock_depth = 10.0 - math.hypot(p.north_m - 25.0, p.east_m - 48.0)
@@ -172,3 +187,31 @@ def test_zone_reaching_into_the_shore_margin_is_passed_on_the_open_side():
     passing = [p for p in result.track if 24.0 < p.north_m < 30.0 and p.time_s < reached_s]
     assert passing
     assert max(p.east_m for p in passing) < 40.0
+
+
+def test_u_shaped_pier_is_flown_round_by_the_route_without_entering_the_zone():
+    """The route layer plans round the concave pier zone: no escape needed, the zone never entered."""
+    mission = Mission((Target(1, 30.0, 3.0),), (PolygonZone(U_ZONE, False, "pier"),), -20.0, 0.0)
+    pier = TrueObstacles(polygons=(("pier", U_PIER),))
+    result = run_closed_loop(
+        mission, guidance_params(), KinematicBoat(0.0, -20.0, 1.0, 0.0), obstacles=pier, max_time_s=600.0
+    )
+    _assert_done(result, 1)
+    assert not result.kinds(EventKind.ESCAPE_ON)
+    assert max(-polygon_nearest(U_ZONE, p.north_m, p.east_m).distance_m for p in result.track) <= 0.0
+
+
+def test_target_walled_in_has_no_route_and_is_skipped_at_once():
+    """With the route layer a target closed in by zones is skipped at the start, with the reason."""
+    ring = tuple(
+        CircleZone(40.0 + dn, de, 5.0, False, f"rock{k}")
+        for k, (dn, de) in enumerate([(6.0, 0.0), (-6.0, 0.0), (0.0, 6.0), (0.0, -6.0)])
+    )
+    mission = Mission((Target(1, 40.0, 0.0), Target(2, 0.0, 30.0)), ring, 0.0, 0.0)
+    result = run_closed_loop(mission, guidance_params(), KinematicBoat(0.0, 0.0, 0.0, 0.0), max_time_s=300.0)
+    skipped = result.kinds(EventKind.TARGET_SKIPPED)
+    assert [e.seq for e in skipped] == [1]
+    assert skipped[0].detail.startswith("no route to (40.0, 0.0)")
+    selected = [e for e in result.kinds(EventKind.TARGET_SELECTED) if e.seq == 1]
+    assert skipped[0].time_s - selected[0].time_s < 0.5  # at once, not after the stall time
+    assert result.memory.visited == {2}

@@ -106,7 +106,10 @@ def test_target_inside_exclusion_zone_is_skipped_with_reason():
     assert phase is Phase.TRANSIT
     tasks = tasks_for_zones(mission.zones, PARAMS.nsb)
     assert unreachable_reason(Target(3, 0.0, 99.0), tasks, 1.5) == "outside inclusion zone shore"
-    assert unreachable_reason(Target(4, 0.0, 58.0), tasks, 0.5) == "within the 3 m margin of shore"
+    # within the shore margin, not outside the fence: reachable (guidance shrinks the margin for it)
+    assert unreachable_reason(Target(4, 0.0, 58.0), tasks, 0.5) is None
+    # within an exclusion zone's buffer (NSB_ZONE_BUF) but outside the zone: reachable too
+    assert unreachable_reason(Target(5, 26.0, 0.0), tasks, 0.5) is None
     assert unreachable_reason(Target(4, 0.0, 58.0), tasks, 1.5) is None
 
 

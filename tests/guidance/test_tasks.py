@@ -8,6 +8,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from guidance.geometry import GuidanceDimensionError
+from guidance.nsb import compose_planar
 from guidance.tasks import (
     ConstraintKind,
     ExclusionCircleTask,
@@ -58,7 +59,9 @@ def test_jacobian_matches_finite_differences(north, east):
             continue  # on a ridge of the distance function (equidistant from two edges): no gradient
         np.testing.assert_allclose(task.jacobian(p)[0], grad, atol=1e-4)
         # CLIK velocity: J^+ lambda (sigma_d - sigma) with J^+ = J^T for a unit row
-        np.testing.assert_allclose(task.velocity(p), task.jacobian(p)[0] * task.error(p)[0], atol=1e-12)
+        # inside the safety region: the paper's J^+ lambda (sigma_d - sigma); outside it cannot bind (k_b = 0)
+        expected = task.jacobian(p)[0] * task.error(p)[0] if task.error(p)[0] > 0.0 else np.zeros(2)
+        np.testing.assert_allclose(task.velocity(p), expected, atol=1e-12)
 
 
 def test_circle_obstacle_known_answer_and_activation():
@@ -67,11 +70,12 @@ def test_circle_obstacle_known_answer_and_activation():
     assert (c.jac_n, c.jac_e, c.error_m, c.speed_m_s) == pytest.approx((1.0, 0.0, 2.0, 4.0))
     assert c.kind is ConstraintKind.OBSTACLE
     assert c.is_active(-1.0, 0.0)  # inside and heading deeper
-    assert not c.is_active(1.0, 0.0)  # inside but leaving
-    assert not c.is_active(0.0, 1.0)  # tangent
+    assert c.is_active(1.0, 0.0)  # inside, leaving slower than lambda_1 e = 4 m/s: pushed out faster
+    assert not c.is_active(5.0, 0.0)  # leaving faster than that
+    assert c.is_active(0.0, 1.0)  # tangent, inside
     assert not task.constraint(6.0, 0.0).is_active(-1.0, 0.0)  # outside the safety region
-    assert task.constraint_if_inside(6.0, 0.0) is None
-    assert task.constraint_if_inside(3.0, 0.0) == c
+    assert task.constraint_if_near(6.0, 0.0) is None
+    assert task.constraint_if_near(3.0, 0.0) == c
 
 
 def test_keep_inside_known_answer():
@@ -80,8 +84,9 @@ def test_keep_inside_known_answer():
     assert (c.jac_n, c.jac_e, c.error_m) == pytest.approx((1.0, 0.0, 2.0))
     assert c.kind is ConstraintKind.KEEP_INSIDE
     assert c.is_active(-0.5, 0.0)
-    assert not c.is_active(0.5, 0.0)
-    assert task.constraint_if_inside(5.0, 5.0) is None  # 5 m inside every edge
+    assert c.is_active(0.5, 0.0)  # leaving slower than lambda_1 e = 2 m/s
+    assert not c.is_active(2.5, 0.0)
+    assert task.constraint_if_near(5.0, 5.0) is None  # 5 m inside every edge
     outside = task.constraint(-2.0, 5.0)
     assert outside.error_m == pytest.approx(5.0)
     assert (outside.jac_n, outside.jac_e) == pytest.approx((1.0, 0.0))
@@ -94,7 +99,7 @@ def test_keep_inside_known_answer():
 def test_fast_rejection_agrees_with_full_constraint(north, east):
     for task in TASKS:
         full = task.constraint(north, east)
-        fast = task.constraint_if_inside(north, east)
+        fast = task.constraint_if_near(north, east)
         if full.error_m > 1e-9:
             assert fast == full
         elif full.error_m < -1e-9:
@@ -112,7 +117,7 @@ def test_move_to_target():
 
 
 def test_tasks_for_zones_maps_fences_and_rejects_bad_ones():
-    nsb = NsbParams(1.0, 0.1, 1.0, 3.0, 0.17, 12.0, 1.0, 3.0)
+    nsb = NsbParams(1.0, 0.1, 1.0, 3.0, 0.17, 12.0, 1.0, 3.0, 0.0, 0.0, 0.0)
     zones = (
         CircleZone(0.0, 0.0, 5.0, name="rock"),
         PolygonZone(SQUARE, inclusion=True),
@@ -126,3 +131,35 @@ def test_tasks_for_zones_maps_fences_and_rejects_bad_ones():
         tasks_for_zones((PolygonZone(((0.0, 0.0), (1.0, 1.0)), name="bad"),), nsb)
     with pytest.raises(GuidanceDimensionError, match="radius_m"):
         tasks_for_zones((CircleZone(0.0, 0.0, float("nan")),), nsb)
+
+
+def test_barrier_limits_the_closing_speed_ahead_of_the_buffered_edge():
+    """Outside the zone the task binds only when closing faster than k_b x the distance to the buffered edge."""
+    task = ExclusionCircleTask(0.0, 0.0, 5.0, 1.0, "rock", 0, buffer_m=3.0, barrier_gain=0.25, band_m=4.0)
+    c = task.constraint(12.0, 0.0)  # 7 m outside the zone, 4 m outside the buffered edge
+    assert c.error_m == pytest.approx(-4.0)
+    assert c.speed_m_s == pytest.approx(-1.0)  # closing at up to 1 m/s is allowed here
+    assert not c.is_active(-0.9, 0.0)
+    assert c.is_active(-1.1, 0.0)
+    near = task.constraint(9.0, 0.0)  # 1 m outside the buffered edge: 0.25 m/s of closing allowed
+    assert near.speed_m_s == pytest.approx(-0.25)
+    inside_buffer = task.constraint(7.0, 0.0)  # outside the zone, 1 m inside the buffer: pushed out
+    assert inside_buffer.error_m == pytest.approx(1.0)
+    assert inside_buffer.speed_m_s == pytest.approx(1.0)
+    # the boat's own closing speed, carried NSB_LOOKAHEAD ahead, counts
+    ahead = ExclusionCircleTask(0.0, 0.0, 5.0, 1.0, "rock", 0, buffer_m=3.0, barrier_gain=0.25, lookahead_s=2.0)
+    assert ahead.constraint(12.0, 0.0, -1.0, 0.0).speed_m_s == pytest.approx(0.25 * (-4.0 + 2.0))
+    assert ahead.constraint(12.0, 0.0, 1.0, 0.0).speed_m_s == pytest.approx(-1.0)  # leaving: no credit
+    # beyond the band the fast path does not even build the constraint
+    assert task.constraint_if_near(20.0, 0.0) is None
+    assert task.constraint_if_near(11.0, 0.0) is not None
+
+
+def test_composition_never_closes_faster_than_the_barrier_allows():
+    task = ExclusionPolygonTask(SQUARE, 1.0, "dock", 0, buffer_m=2.0, barrier_gain=0.3, band_m=10.0)
+    for north in (-3.0, -5.0, -8.0):
+        c = task.constraint(north, 5.0)
+        out = compose_planar([c], 1.0, 0.3, max_speed_m_s=1.0)  # heading north, into the dock
+        closing = -(c.jac_n * out.velocity_n_m_s + c.jac_e * out.velocity_e_m_s)
+        assert closing <= 0.3 * max(-north - 2.0, 0.0) + 1e-9
+        assert out.velocity_e_m_s > 0.0  # the tangent part of the target velocity is kept
