@@ -427,6 +427,9 @@ class Companion:
         self._send_demand(demand_from_command(out.command, self.output_params))
         self.driving = True
         self._report(out, state)
+        note = self.controller.plan(state, out)  # after the outputs left: planning is off the latency path
+        if note is not None:
+            self.say(codec.MAV_SEVERITY_WARNING if note.startswith("Route error") else codec.MAV_SEVERITY_INFO, note)
 
     def _on_control_error(self, exc: Exception) -> None:
         """The control step raised: neutral outputs this period, the operator told once per episode.

@@ -31,6 +31,7 @@ from guidance import (
     skip_target,
     task_bitmask,
 )
+from guidance.route import RouteFollower, follow_route
 
 __all__ = ["Controller", "EventReport", "event_report", "internals_values"]
 
@@ -79,6 +80,8 @@ def event_report(event: Event, mission: Mission, memory: GuidanceMemory) -> Even
         return EventReport(info, "All targets done, restoring")
     if kind is EventKind.RESTORE_REACHED:
         return EventReport(info, "Restore reached")
+    if kind is EventKind.ZONE_ENTERED:
+        return EventReport(codec.MAV_SEVERITY_WARNING, f"Zone entered: {event.detail}")
     # EventKind.INVALID_STATE (mypy checks that every kind is handled above)
     return EventReport(
         codec.MAV_SEVERITY_WARNING, f"Invalid state: {event.detail}" if event.detail else "Invalid state"
@@ -124,11 +127,14 @@ class Controller:
         self.memory: GuidanceMemory = initial_memory()
         self._next_s: float | None = None
         self.steps = 0
+        self.router = RouteFollower(params)
+        self.route_error: str | None = None
 
     def set_params(self, params: GuidanceParams, control_rate_hz: float) -> None:
-        """Swap in new parameters."""
+        """Swap in new parameters (the route is planned afresh with them)."""
         self.params = params
         self.period_s = 1.0 / control_rate_hz
+        self.router = RouteFollower(params)
 
     @property
     def has_mission(self) -> bool:
@@ -197,7 +203,28 @@ class Controller:
         """One guidance step; ``None`` without a mission."""
         if self.mission is None:
             return None
-        out = control_step(state, self.mission, self.params, self.memory, directive)
+        out = control_step(state, self.mission, self.params, self.memory, directive, self.router.route)
         self.memory = out.memory
         self.steps += 1
         return out
+
+    def plan(self, state: VesselState | None, out: StepOutput) -> str | None:
+        """The route layer after a step (run after the outputs are sent): re-plan, pass corners, skip.
+
+        A target with no route is skipped at once (its TARGET_SKIPPED comes with the next step). A fault
+        in planning never stops the service: guidance flies straight to the point (the paper's
+        behaviour, NSB still keeping the zones) and the returned text tells the operator once.
+        """
+        if self.mission is None or state is None:
+            return None
+        try:
+            self.memory = follow_route(self.router, state, self.mission, self.memory, out.internals)
+        except Exception as exc:
+            self.router = RouteFollower(self.params)
+            first = self.route_error is None
+            self.route_error = f"{type(exc).__name__}: {exc}"
+            return f"Route error: {type(exc).__name__}; flying straight" if first else None
+        if self.route_error is not None:
+            self.route_error = None
+            return "Route back"
+        return None

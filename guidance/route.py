@@ -30,6 +30,7 @@ where the boat is (which also handles being pushed off the route), passes corner
 from __future__ import annotations
 
 import heapq
+import itertools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -37,6 +38,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import shapely
 from shapely.geometry import Point, Polygon
+from shapely.geometry.base import BaseGeometry
 from shapely.geometry.polygon import orient
 from shapely.ops import nearest_points
 
@@ -82,7 +84,7 @@ class Route:
 
     def __post_init__(self) -> None:
         pts = self.points
-        rest = sum(math.hypot(b[0] - a[0], b[1] - a[1]) for a, b in zip(pts, pts[1:], strict=False))
+        rest = sum(math.hypot(b[0] - a[0], b[1] - a[1]) for a, b in itertools.pairwise(pts))
         object.__setattr__(self, "_rest_m", rest)
 
     @property
@@ -99,11 +101,11 @@ class Route:
 class FreeWater:
     """The free water of a mission and its visibility graph (built once per zone set)."""
 
-    region: shapely.Geometry
+    region: BaseGeometry
     nodes: np.ndarray  # (N, 2) north, east of the corners
     neighbours: tuple[tuple[tuple[int, float], ...], ...]
-    water: shapely.Geometry  # inside the fences, outside the zones themselves (no margins)
-    zones: shapely.Geometry  # the exclusion zones themselves (no margins), or an empty geometry
+    water: BaseGeometry  # inside the fences, outside the zones themselves (no margins)
+    zones: BaseGeometry  # the exclusion zones themselves (no margins), or an empty geometry
     buffer_m: float = 0.0  # NSB_ZONE_BUF
     build_s: float = 0.0
 
@@ -113,7 +115,7 @@ def _circle(zone: CircleZone, grow_m: float) -> Polygon:
     return Point(zone.north_m, zone.east_m).buffer(radius, quad_segs=CIRCLE_SIDES // 4)
 
 
-def _zone_shape(zone: Zone, grow_m: float) -> shapely.Geometry:
+def _zone_shape(zone: Zone, grow_m: float) -> BaseGeometry:
     """The zone grown by ``grow_m`` (shrunk for a negative value), made valid."""
     if isinstance(zone, CircleZone):
         if grow_m < 0.0:
@@ -125,14 +127,14 @@ def _zone_shape(zone: Zone, grow_m: float) -> shapely.Geometry:
     return shape.buffer(grow_m, join_style="mitre", mitre_limit=2.0) if grow_m != 0.0 else shape
 
 
-def _concave_corners(region: shapely.Geometry) -> list[NorthEast]:
+def _concave_corners(region: BaseGeometry) -> list[NorthEast]:
     """Vertices of the region's rings where the free water is concave (where a shortest path may bend)."""
     corners: list[NorthEast] = []
     polygons = list(region.geoms) if hasattr(region, "geoms") else [region]
-    for poly in polygons:
-        if not isinstance(poly, Polygon) or poly.is_empty:
+    for part in polygons:
+        if not isinstance(part, Polygon) or part.is_empty:
             continue
-        poly = orient(poly, 1.0)  # exterior counter-clockwise, holes clockwise: free water on the left
+        poly = orient(part, 1.0)  # exterior counter-clockwise, holes clockwise: free water on the left
         for ring in (poly.exterior, *poly.interiors):
             pts = list(ring.coords)[:-1]
             count = len(pts)
@@ -198,7 +200,7 @@ def free_water(zones: Sequence[Zone], params: GuidanceParams, extra_points: Sequ
     return FreeWater(region, nodes, tuple(tuple(n) for n in neighbours), water, hard, params.nsb.zone_buffer_m)
 
 
-def _into_free(region: shapely.Geometry, point: NorthEast) -> NorthEast:
+def _into_free(region: BaseGeometry, point: NorthEast) -> NorthEast:
     """``point`` itself if it is in the free water, else the nearest free point."""
     p = Point(point)
     if region.covers(p):
@@ -214,14 +216,13 @@ def _into_free(region: shapely.Geometry, point: NorthEast) -> NorthEast:
     return (q.x, q.y)
 
 
-def _visible(region: shapely.Geometry, origin: NorthEast, targets: np.ndarray) -> np.ndarray:
+def _visible(region: BaseGeometry, origin: NorthEast, targets: np.ndarray) -> np.ndarray:
     """Which of ``targets`` (K, 2) the segment from ``origin`` reaches within the free water."""
     if len(targets) == 0:
         return np.zeros(0, dtype=bool)
     starts = np.broadcast_to(np.asarray(origin, dtype=float), targets.shape)
     lines = shapely.linestrings(np.stack([starts, targets], axis=1))
-    result: np.ndarray = shapely.covers(region, lines)
-    return result
+    return np.asarray(shapely.covers(region, lines), dtype=bool)
 
 
 def _walled_off(free: FreeWater, joint: NorthEast, goal_ne: NorthEast) -> bool:
@@ -258,14 +259,21 @@ def plan_route(free: FreeWater, start_ne: NorthEast, goal_ne: NorthEast) -> Rout
     head: tuple[NorthEast, ...] = (start,) if start != start_ne else ()
     if _visible(region, start, np.asarray([goal], dtype=float))[0]:
         return _route(goal_ne, start_ne, (*head, goal, *tail))
+    chain = _shortest_corners(free, start, goal)
+    if chain is None:
+        return None
+    return _route(goal_ne, start_ne, (*head, *chain, goal, *tail))
+
+
+def _shortest_corners(free: FreeWater, start: NorthEast, goal: NorthEast) -> tuple[NorthEast, ...] | None:
+    """Dijkstra from ``start`` over the corners to ``goal`` (neither sees the other): the corners passed."""
     nodes = free.nodes
     if len(nodes) == 0:
         return None
-    from_start = _visible(region, start, nodes)
-    to_goal = _visible(region, goal, nodes)
+    from_start = _visible(free.region, start, nodes)
+    to_goal = _visible(free.region, goal, nodes)
     if not from_start.any() or not to_goal.any():
         return None
-    # Dijkstra from the start over the corners, the goal's corners joined at the end
     goal_cost = {int(j): math.hypot(nodes[j, 0] - goal[0], nodes[j, 1] - goal[1]) for j in np.flatnonzero(to_goal)}
     dist = {int(j): math.hypot(nodes[j, 0] - start[0], nodes[j, 1] - start[1]) for j in np.flatnonzero(from_start)}
     previous: dict[int, int] = {}
@@ -275,10 +283,10 @@ def plan_route(free: FreeWater, start_ne: NorthEast, goal_ne: NorthEast) -> Rout
     done: set[int] = set()
     while queue:
         d, j = heapq.heappop(queue)
-        if j in done or d > dist.get(j, math.inf):
-            continue
         if d >= best_total:
             break
+        if j in done or d > dist.get(j, math.inf):
+            continue
         done.add(j)
         if j in goal_cost and d + goal_cost[j] < best_total:
             best_total, best_last = d + goal_cost[j], j
@@ -294,8 +302,7 @@ def plan_route(free: FreeWater, start_ne: NorthEast, goal_ne: NorthEast) -> Rout
     while chain[-1] in previous:
         chain.append(previous[chain[-1]])
     chain.reverse()
-    corners = tuple((float(nodes[j, 0]), float(nodes[j, 1])) for j in chain)
-    return _route(goal_ne, start_ne, (*head, *corners, goal, *tail))
+    return tuple((float(nodes[j, 0]), float(nodes[j, 1])) for j in chain)
 
 
 def _route(goal_ne: NorthEast, start_ne: NorthEast, points: tuple[NorthEast, ...]) -> Route:
@@ -422,9 +429,8 @@ def follow_route(
 
     Returns the memory to pass to the next step (``memory`` itself unless a target was skipped).
     """
-    goal: NorthEast | None = (internals.goal_north_m, internals.goal_east_m)
-    if not (math.isfinite(goal[0]) and math.isfinite(goal[1])):
-        goal = None
+    gn, ge = internals.goal_north_m, internals.goal_east_m
+    goal: NorthEast | None = (gn, ge) if math.isfinite(gn) and math.isfinite(ge) else None
     reason = follower.update(state.time_s, (state.north_m, state.east_m), mission, goal)
     if reason is not None and internals.phase is Phase.TRANSIT and memory.target_seq is not None:
         return skip_target(memory, reason=reason)

@@ -112,6 +112,7 @@ class _Avoidance:
     escape_progress: Progress | None = None
     avoidance_on: bool = False
     avoidance_last_s: float = -math.inf
+    zone_warned: bool = False
 
 
 @dataclass(frozen=True, slots=True)
@@ -535,7 +536,8 @@ def control_step(  # noqa: PLR0917 - the companion's one call per period
     via = None
     if route is not None and route.goal_ne == (goal.north_m, goal.east_m) and goal.mode is not GoalMode.DRIFT:
         via = route
-    vn, ve, active, saturated, avoidance = _guide(state, nsb, memory, goal, cache, events, via)
+    warn_m = params.supervisor.zone_warn_m
+    vn, ve, active, saturated, avoidance = _guide(state, nsb, memory, goal, cache, events, via, warn_m)
     mode = goal.mode
     heading = state.heading_rad
     hold_heading = mode is GoalMode.DRIFT
@@ -656,9 +658,9 @@ def _near(cache: _ZoneCache, state: VesselState) -> list[Constraint]:
             if c.error_m > -circle.band_m:
                 near.append(c)
     for task in cache.others:
-        c = task.constraint_if_near(north_m, east_m, vn, ve)
-        if c is not None:
-            near.append(c)
+        other = task.constraint_if_near(north_m, east_m, vn, ve)
+        if other is not None:
+            near.append(other)
     if len(near) > 1:
         # deepest first; ties keep the zones' order (a stable sort, as tasks_for_zones lists them)
         near.sort(key=_zone_order)
@@ -674,6 +676,7 @@ def _guide(  # noqa: PLR0917 - private, positional on the hot path
     cache: _ZoneCache,
     events: list[Event],
     route: Route | None = None,
+    warn_m: float = math.inf,
 ) -> tuple[float, float, tuple[str, ...], bool, _Avoidance]:
     """NSB composition with the escape rule, and the avoidance events.
 
@@ -702,10 +705,10 @@ def _guide(  # noqa: PLR0917 - private, positional on the hot path
         if on and state.time_s - last_s >= AVOIDANCE_OFF_DELAY_S:
             events.append(Event(EventKind.AVOIDANCE_OFF, state.time_s, seq, ""))
             on = False
-        if progress is not avoidance.escape_progress or on is not avoidance.avoidance_on:
-            avoidance = _Avoidance(None, progress, on, last_s)
+        if progress is not avoidance.escape_progress or on is not avoidance.avoidance_on or avoidance.zone_warned:
+            avoidance = _Avoidance(None, progress, on, last_s)  # far from every zone: the warning re-arms
         return s * goal_n, s * goal_e, active, s < 1.0, avoidance
-    return _guide_near(state, nsb, memory, goal, cache.near_tasks, near, (goal_n, goal_e), events)
+    return _guide_near(state, nsb, memory, goal, cache.near_tasks, near, (goal_n, goal_e), events, warn_m)
 
 
 def _guide_near(  # noqa: PLR0917 - private
@@ -717,6 +720,7 @@ def _guide_near(  # noqa: PLR0917 - private
     near: list[Constraint],
     goal_velocity_ne: tuple[float, float],
     events: list[Event],
+    warn_m: float,
 ) -> tuple[float, float, tuple[str, ...], bool, _Avoidance]:
     """:func:`_guide` inside or near a zone, or while escaping."""
     time_s = state.time_s
@@ -764,8 +768,36 @@ def _guide_near(  # noqa: PLR0917 - private
     if escape is not None and escape_constraint is not None and escape_constraint.error_m > -nsb.pinch_m:
         zones = _with(zones, escape.zone_name)  # going round a zone, near it, is avoiding it
     avoidance_on, avoidance_last_s = _avoidance_events(memory, zones, time_s, seq, events)
-    avoidance = _Avoidance(escape, escape_progress, avoidance_on, avoidance_last_s)
+    warned = _zone_warning(memory.avoidance.zone_warned, near, zone_tasks, warn_m, time_s, seq, events)
+    avoidance = _Avoidance(escape, escape_progress, avoidance_on, avoidance_last_s, warned)
     return out.velocity_n_m_s, out.velocity_e_m_s, out.active, out.saturated, avoidance
+
+
+def _zone_warning(  # noqa: PLR0917 - private
+    warned: bool,
+    near: list[Constraint],
+    zone_tasks: tuple[ZoneTask, ...],
+    warn_m: float,
+    time_s: float,
+    seq: int | None,
+    events: list[Event],
+) -> bool:
+    """ZONE_ENTERED once the estimate is deeper than ``warn_m`` in a zone; re-armed once out of every zone."""
+    deepest, detail = 0.0, ""
+    for c in near:
+        task = zone_tasks[c.zone_index]
+        if isinstance(task, ExclusionCircleTask | ExclusionPolygonTask):
+            depth, where = c.error_m - task.buffer_m, "inside"
+        else:
+            depth, where = c.error_m - task.margin_m, "outside"
+        if depth > deepest:
+            deepest, detail = depth, f"{where} {task.zone_name}"
+    if deepest <= 0.0:
+        return False
+    if not warned and deepest > warn_m:
+        events.append(Event(EventKind.ZONE_ENTERED, time_s, seq, f"{deepest:.1f} m {detail}"))
+        return True
+    return warned
 
 
 def _with(names: tuple[str, ...], name: str) -> tuple[str, ...]:

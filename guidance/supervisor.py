@@ -222,9 +222,8 @@ def unreachable_reason(target: Target, zone_tasks: Sequence[ZoneTask], accept_m:
         if c.kind is ConstraintKind.OBSTACLE:
             if isinstance(task, ExclusionCircleTask | ExclusionPolygonTask) and c.error_m > task.buffer_m:
                 return f"inside exclusion zone {task.zone_name}"
-        elif isinstance(task, KeepInsideCircleTask | KeepInsidePolygonTask):
-            if c.error_m > task.margin_m:
-                return f"outside inclusion zone {task.zone_name}"
+        elif isinstance(task, KeepInsideCircleTask | KeepInsidePolygonTask) and c.error_m > task.margin_m:
+            return f"outside inclusion zone {task.zone_name}"
     return None
 
 

@@ -141,6 +141,7 @@ class EventKind(enum.Enum):
     ALL_TARGETS_DONE = "all_targets_done"
     RESTORE_REACHED = "restore_reached"
     INVALID_STATE = "invalid_state"
+    ZONE_ENTERED = "zone_entered"  # the estimate is inside a zone (or outside the fence) by > SUP_ZONE_WARN
 
 
 @dataclass(frozen=True, slots=True)

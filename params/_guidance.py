@@ -124,6 +124,14 @@ GUIDANCE_SPECS: tuple[ParamSpec, ...] = (
     ),
     ParamSpec("SUP_ROUTE_PERIOD", 1.0, 0.1, 60.0, "s", "Re-plan from where the boat is this often"),
     ParamSpec("SUP_VIA_RAD", 3.0, 0.5, 50.0, "m", "A route corner counts as passed within this distance"),
+    ParamSpec(
+        "SUP_ZONE_WARN",
+        1.0,
+        0.0,
+        50.0,
+        "m",
+        "Warn the operator once the estimate is this deep in a zone (or outside the fence); again after leaving",
+    ),
     # --- maneuvering -----------------------------------------------------------------------------
     # Gains tuned on the QBoat-I dynamics (mavlink_sim Boat, Echo Park wind and gusts, noisy fused
     # estimate, compass and gyro at 10 Hz: scripts/dynamic_echo_park.py). At 1 m/s the rudder gives
@@ -225,6 +233,7 @@ class SupervisorParams:
     route_margin_m: float = param("SUP_ROUTE_MARGIN")
     route_period_s: float = param("SUP_ROUTE_PERIOD")
     via_radius_m: float = param("SUP_VIA_RAD")
+    zone_warn_m: float = param("SUP_ZONE_WARN")
 
 
 @dataclass(frozen=True, slots=True)

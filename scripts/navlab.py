@@ -22,22 +22,30 @@ Park's wind, <= 1.5 m with 2.5 m/s wind and 4.5 m/s gusts or 0.3 m/s current.
 from __future__ import annotations
 
 import argparse
-import importlib.util
+import itertools
 import json
 import math
-import statistics
 import sys
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from types import ModuleType
 from typing import Any
 
 import numpy as np
 
-from guidance import CircleZone, EventKind, GuidanceParams, Mission, PolygonZone, Target, VesselState, Zone
-from guidance import control_step, initial_memory
+from guidance import (
+    CircleZone,
+    EventKind,
+    GuidanceParams,
+    Mission,
+    PolygonZone,
+    Target,
+    VesselState,
+    Zone,
+    control_step,
+    initial_memory,
+)
 from guidance.geometry import polygon_nearest
 from guidance.route import RouteFollower, follow_route
 from mavlink_sim.boat import Boat
@@ -128,7 +136,7 @@ def _clear_of(point: Point, zones: Sequence[Zone], margin: float) -> bool:
     return True
 
 
-def _world(
+def _world(  # noqa: PLR0917 - a private builder, one argument per part of the world
     name: str,
     start: Point,
     heading: float,
@@ -444,6 +452,7 @@ class Result:
     unreachable: frozenset[int] = frozenset()
     targets: int = 0
     track: list[tuple[float, float, float]] = field(default_factory=list)
+    plan_s_max: float = 0.0
 
     @property
     def path_ratio(self) -> float:
@@ -471,39 +480,80 @@ class Result:
         return out
 
 
+class _Judge:
+    """Reads the truth after each period: path, clearance, deepest entry, events, restore error."""
+
+    def __init__(self, scenario: Scenario, result: Result) -> None:
+        self.mission = scenario.mission
+        self.result = result
+        self.order: list[int] = []
+        self.restore_at: float | None = None
+        self.errors: list[tuple[float, float]] = []
+        self.counting = True
+        self.last = (scenario.world.start_north_m, scenario.world.start_east_m)
+
+    def observe(self, t_s: float, pos: tuple[float, float], clearance_m: float, keep_track: bool) -> None:
+        r = self.result
+        if self.counting:
+            r.path_m += math.hypot(pos[0] - self.last[0], pos[1] - self.last[1])
+        self.last = pos
+        if keep_track:
+            r.track.append((t_s, pos[0], pos[1]))
+        r.min_clearance_m = min(r.min_clearance_m, clearance_m)
+        for zone in self.mission.zones:
+            depth = _depth(zone, pos[0], pos[1])
+            if depth > r.penetration_m:
+                r.penetration_m, r.penetration_zone = depth, zone.name
+                r.penetration_at = (t_s, pos[0], pos[1])
+
+    def events(self, t_s: float, pos: tuple[float, float], events: Sequence[Any]) -> None:
+        r = self.result
+        for event in events:
+            if event.kind is EventKind.TARGET_REACHED and event.seq is not None:
+                r.reached.add(event.seq)
+                self.order.append(event.seq)
+            elif event.kind is EventKind.TARGET_SKIPPED and event.seq is not None:
+                r.skipped[event.seq] = event.detail
+            elif event.kind is EventKind.ALL_TARGETS_DONE:
+                self.counting = False
+            elif event.kind is EventKind.RESTORE_REACHED and self.restore_at is None:
+                self.restore_at = t_s
+        if self.restore_at is not None:
+            m = self.mission
+            self.errors.append((t_s, math.hypot(pos[0] - m.restore_north_m, pos[1] - m.restore_east_m)))
+
+    def finish(self, start: Point) -> None:
+        r = self.result
+        by_seq = {t.seq: t for t in self.mission.targets}
+        points = [start] + [(by_seq[s].north_m, by_seq[s].east_m) for s in self.order]
+        r.tour_m = sum(math.hypot(b[0] - a[0], b[1] - a[1]) for a, b in itertools.pairwise(points))
+        if self.errors:
+            last = self.errors[-1][0]
+            r.restore_error_m = max(e for t, e in self.errors if t >= last - 10.0)
+
+
+def _time_limit(mission: Mission) -> float:
+    legs = sum(math.hypot(a.north_m - b.north_m, a.east_m - b.east_m) for a, b in itertools.pairwise(mission.targets))
+    return 900.0 + 4.0 * legs
+
+
 def fly(
     scenario: Scenario,
     params: GuidanceParams,
     *,
-    route: bool = True,
     max_time_s: float | None = None,
     hold_s: float = 40.0,
     keep_track: bool = False,
 ) -> Result:
-    """Fly ``scenario`` with the guidance (and the route layer) on the dynamics; judge it on the truth."""
+    """Fly ``scenario`` with the guidance (and the route layer, unless ``SUP_ROUTE`` is 0) on the dynamics."""
     world, mission = scenario.world, scenario.mission
     boat = Boat(world, vessel(world.vessel_profile), world.seed)
-    sensors = Sensors(world.sensors, world.seed)
+    sensors = Sensors(world.sensors, world.seed, noise=world.sensor_noise)
     memory = initial_memory()
-    follower = RouteFollower(params) if route else None
+    follower = RouteFollower(params)
     result = Result(scenario.name, scenario.wind_class, unreachable=scenario.unreachable, targets=len(mission.targets))
-    by_seq = {t.seq: t for t in mission.targets}
-    order: list[int] = []
-    restore_at: float | None = None
-    errors: list[tuple[float, float]] = []
-    last_pos = (boat.truth.north_m, boat.truth.east_m)
-    limit = (
-        max_time_s
-        if max_time_s is not None
-        else 300.0
-        + 4.0
-        * sum(
-            math.hypot(a.north_m - b.north_m, a.east_m - b.east_m)
-            for a, b in zip(mission.targets, mission.targets[1:], strict=False)
-        )
-        + 600.0
-    )
-    counting = True
+    judge = _Judge(scenario, result)
+    limit = max_time_s if max_time_s is not None else _time_limit(mission)
     while boat.t_s <= limit:
         truth = boat.truth
         est = sensors.fused(truth)
@@ -516,51 +566,25 @@ def fly(
             sensors.compass(truth),
             sensors.gyro(truth),
         )
-        out = control_step(state, mission, params, memory, route=follower.route if follower is not None else None)
-        memory = out.memory
-        if follower is not None:
-            memory = follow_route(follower, state, mission, memory, out.internals)
+        out = control_step(state, mission, params, memory, route=follower.route)
+        memory = follow_route(follower, state, mission, out.memory, out.internals)
         cmd = out.command
         if not all(math.isfinite(x) for x in (cmd.thrust_left_n, cmd.thrust_right_n, cmd.rudder_rad)):
             result.nan_command = True
         boat.set_thrust(cmd.thrust_left_n, cmd.thrust_right_n, cmd.rudder_rad)
         pos = (truth.north_m, truth.east_m)
-        if counting:
-            result.path_m += math.hypot(pos[0] - last_pos[0], pos[1] - last_pos[1])
-        last_pos = pos
-        if keep_track:
-            result.track.append((truth.t_s, pos[0], pos[1]))
-        result.min_clearance_m = min(result.min_clearance_m, truth.clearance_m)
-        for zone in mission.zones:
-            depth = _depth(zone, pos[0], pos[1])
-            if depth > result.penetration_m:
-                result.penetration_m, result.penetration_zone = depth, zone.name
-                result.penetration_at = (truth.t_s, pos[0], pos[1])
+        judge.observe(truth.t_s, pos, truth.clearance_m, keep_track)
         if truth.contact is not None:
             result.contact = truth.contact
             break
-        for event in out.events:
-            if event.kind is EventKind.TARGET_REACHED and event.seq is not None:
-                result.reached.add(event.seq)
-                order.append(event.seq)
-            elif event.kind is EventKind.TARGET_SKIPPED and event.seq is not None:
-                result.skipped[event.seq] = event.detail
-            elif event.kind is EventKind.ALL_TARGETS_DONE:
-                counting = False
-            elif event.kind is EventKind.RESTORE_REACHED and restore_at is None:
-                restore_at = truth.t_s
-        if restore_at is not None:
-            errors.append((truth.t_s, math.hypot(pos[0] - mission.restore_north_m, pos[1] - mission.restore_east_m)))
-            if truth.t_s - restore_at >= hold_s:
-                result.done = True
-                break
+        judge.events(truth.t_s, pos, out.events)
+        if judge.restore_at is not None and truth.t_s - judge.restore_at >= hold_s:
+            result.done = True
+            break
         boat.advance(CONTROL_DT_S)
     result.time_s = boat.t_s
-    points = [(world.start_north_m, world.start_east_m)] + [(by_seq[s].north_m, by_seq[s].east_m) for s in order]
-    result.tour_m = sum(math.hypot(b[0] - a[0], b[1] - a[1]) for a, b in zip(points, points[1:], strict=False))
-    if errors:
-        last = errors[-1][0]
-        result.restore_error_m = max(e for t, e in errors if t >= last - 10.0)
+    result.plan_s_max = follower.plan_s_max
+    judge.finish((world.start_north_m, world.start_east_m))
     return result
 
 
@@ -588,15 +612,17 @@ def main() -> int:
         for i in range(args.first, args.first + args.instances):
             sc = generate(kind, i)
             t0 = time.perf_counter()
-            r = fly(sc, params, route=not args.no_route)
+            r = fly(sc, params)
             wall = time.perf_counter() - t0
             fails = r.failures()
             bad += bool(fails)
+            restore = "-" if r.restore_error_m is None else f"{r.restore_error_m:.2f}"
+            t_at, n_at, e_at = r.penetration_at
             print(
-                f"{r.name:24s} reached {len(r.reached)}/{r.targets} entry {r.penetration_m:5.2f} m "
-                f"({r.penetration_zone or '-'} t={r.penetration_at[0]:.0f} at {r.penetration_at[1]:.0f},{r.penetration_at[2]:.0f}) "
-                f"clear {r.min_clearance_m:5.2f} ratio {r.path_ratio:4.2f} restore {r.restore_error_m if r.restore_error_m is None else round(r.restore_error_m, 2)} "
-                f"t {r.time_s:5.0f} s wall {wall:4.1f} s {'OK' if not fails else 'FAIL: ' + '; '.join(fails)}",
+                f"{r.name:26s} reached {len(r.reached)}/{r.targets} entry {r.penetration_m:5.2f} m "
+                f"({r.penetration_zone or '-'} t={t_at:.0f} at {n_at:.0f},{e_at:.0f}) clear {r.min_clearance_m:5.2f} "
+                f"ratio {r.path_ratio:4.2f} restore {restore} t {r.time_s:5.0f} s wall {wall:4.1f} s "
+                f"{'OK' if not fails else 'FAIL: ' + '; '.join(fails)}",
                 flush=True,
             )
             rows.append(
