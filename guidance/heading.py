@@ -43,6 +43,8 @@ from guidance.geometry import wrap_angle, wrap_to_pi
 from guidance.types import ActuatorCommand
 from params import ManeuveringParams
 
+_HALF_PI = 0.5 * math.pi
+
 __all__ = [
     "HeadingSurgeState",
     "ManeuverOutput",
@@ -171,8 +173,12 @@ def maneuver(  # noqa: PLR0917 - positional on purpose, the hot path
     gains: ManeuveringParams,
     dt_s: float,
     hold_heading: bool,
+    turn_sign: float = 0.0,
 ) -> tuple[float, float, float, float, float, float, float, float, float, float]:
     """:func:`step` in plain floats, for the control step (no objects built per period).
+
+    ``turn_sign`` (+1 starboard, -1 port, 0 the shorter way) forces the direction of a turn of more
+    than 90 deg: near a zone the shorter way round can sweep the bow, and the hull's drift, through it.
 
     Returns
     -------
@@ -185,6 +191,8 @@ def maneuver(  # noqa: PLR0917 - positional on purpose, the hot path
     else:
         chi = math.atan2(velocity_e_m_s, velocity_n_m_s)
     error = wrap_angle(course_desired_rad - chi)
+    if turn_sign != 0.0 and error * turn_sign < 0.0 and abs(error) > _HALF_PI:
+        error += math.tau if turn_sign > 0.0 else -math.tau  # the long way round, away from the zone
     moment = gains.kp_diff * error - gains.kd_diff * yaw_rate_rad_s
     rudder = gains.kp_rudder * error - gains.kd_rudder * yaw_rate_rad_s
     rudder_max = gains.rudder_max_rad

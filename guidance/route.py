@@ -24,7 +24,9 @@ segment-in-polygon tests are what it does well, and none of it runs in the contr
 :class:`RouteFollower` is the small stateful shell the companion (and the lab) runs after each
 control step: it re-plans on a new point, a mission or fence change, every ``SUP_ROUTE_PERIOD`` from
 where the boat is (which also handles being pushed off the route), passes corners within
-``SUP_VIA_RAD``, and skips a target with no route at once, with the reason.
+``SUP_VIA_RAD``, and skips a target with no route at once, with the reason. A goal with no route at
+the full clearance (a passage narrower than twice the margins) is planned again with less
+(:data:`CLEARANCE_LEVELS`), down to a tenth, before it counts as having none.
 """
 
 from __future__ import annotations
@@ -146,7 +148,21 @@ def _concave_corners(region: BaseGeometry) -> list[NorthEast]:
     return corners
 
 
-def free_water(zones: Sequence[Zone], params: GuidanceParams, extra_points: Sequence[NorthEast] = ()) -> FreeWater:
+#: A re-plan replaces the route being followed only if it is shorter by this much (and this fraction).
+SWITCH_GAIN_M = 5.0
+SWITCH_GAIN_FRACTION = 0.1
+
+#: Clearance levels tried in turn when a goal has no route with the full clearance (a passage, a bay's
+#: mouth, narrower than twice NSB_SHORE_MARGIN + SUP_ROUTE_MARGIN): the route then keeps what it can.
+CLEARANCE_LEVELS = (1.0, 0.6, 0.3, 0.1)
+
+
+def free_water(
+    zones: Sequence[Zone],
+    params: GuidanceParams,
+    extra_points: Sequence[NorthEast] = (),
+    clearance_scale: float = 1.0,
+) -> FreeWater:
     """The free water of ``zones`` for the route, and its visibility graph.
 
     Parameters
@@ -157,10 +173,12 @@ def free_water(zones: Sequence[Zone], params: GuidanceParams, extra_points: Sequ
         ``NSB_ZONE_BUF``, ``NSB_SHORE_MARGIN``, ``SUP_ROUTE_MARGIN``.
     extra_points
         Points that must lie in the planning box when there is no inclusion fence (targets, start).
+    clearance_scale
+        Fraction of the clearances kept (:data:`CLEARANCE_LEVELS`).
     """
     margin = params.supervisor.route_margin_m
-    grow = params.nsb.zone_buffer_m + margin
-    shrink = params.nsb.shore_margin_m + margin
+    grow = clearance_scale * (params.nsb.zone_buffer_m + margin)
+    shrink = clearance_scale * (params.nsb.shore_margin_m + margin)
     inclusions = [z for z in zones if z.inclusion]
     exclusions = [z for z in zones if not z.inclusion]
     if inclusions:
@@ -339,6 +357,9 @@ class RouteFollower:
     plans: int = 0
     plan_s_max: float = 0.0
     _free: FreeWater | None = field(default=None, repr=False)
+    _levels: dict[int, FreeWater] = field(default_factory=dict, repr=False)
+    _level: int = field(default=0, repr=False)
+    _goal: NorthEast | None = field(default=None, repr=False)
     _zones: object = field(default=None, repr=False)
     _planned_at_s: float = field(default=-math.inf, repr=False)
     _no_route: set[tuple[int, NorthEast]] = field(default_factory=set, repr=False)
@@ -375,9 +396,12 @@ class RouteFollower:
             self.route = None
             return None
         if self._free is None or (self._zones is not mission.zones and self._zones != mission.zones):
-            self._free = self._build(mission, position_ne, clock)
+            self._levels = {}
+            self._free = self._build(mission, position_ne, clock, 0)
             self._zones = mission.zones
             self.route = None
+        if goal_ne != self._goal:
+            self._goal, self._level = goal_ne, 0
         route = self.route
         if route is not None and route.goal_ne == goal_ne:
             points = route.points
@@ -392,22 +416,50 @@ class RouteFollower:
                 return None
         return self._plan(time_s, position_ne, goal_ne, mission, clock)
 
-    def _build(self, mission: Mission, position_ne: NorthEast, clock: object) -> FreeWater:
+    def _keep_or_switch(self, old: Route, new: Route, position_ne: NorthEast) -> Route:
+        """Keep the route being followed unless the new plan is clearly shorter or the next leg is closed.
+
+        Re-planning from where the boat is every period could flip between the two sides of a zone as
+        the boat moves (each plan a little shorter on the other side) and the boat would orbit it.
+        """
+        via = old.via_ne
+        remaining = math.hypot(via[0] - position_ne[0], via[1] - position_ne[1]) + old.remaining_after_via_m()
+        if new.length_m < remaining - max(SWITCH_GAIN_M, SWITCH_GAIN_FRACTION * remaining):
+            return new
+        free = self._levels.get(self._level)
+        if free is None:
+            return new
+        if not free.water.covers(shapely.linestrings([position_ne, via])):
+            return new  # the leg to the next corner crosses a zone (pushed off the route): take the new plan
+        return Route(old.goal_ne, old.points, remaining)
+
+    def _build(self, mission: Mission, position_ne: NorthEast, clock: object, level: int) -> FreeWater:
+        free = self._levels.get(level)
+        if free is not None:
+            return free
         start = clock() if callable(clock) else 0.0
         extra = [position_ne, *((t.north_m, t.east_m) for t in mission.targets)]
-        free = free_water(mission.zones, self.params, extra)
+        free = free_water(mission.zones, self.params, extra, CLEARANCE_LEVELS[level])
         if callable(clock):
             free = FreeWater(
                 free.region, free.nodes, free.neighbours, free.water, free.zones, free.buffer_m, clock() - start
             )
+        self._levels[level] = free
         return free
 
     def _plan(
         self, time_s: float, position_ne: NorthEast, goal_ne: NorthEast, mission: Mission, clock: object
     ) -> str | None:
-        assert self._free is not None
         start = clock() if callable(clock) else 0.0
-        route = plan_route(self._free, position_ne, goal_ne)
+        route = None
+        for level in range(self._level, len(CLEARANCE_LEVELS)):
+            route = plan_route(self._build(mission, position_ne, clock, level), position_ne, goal_ne)
+            if route is not None:
+                self._level = level
+                break
+        old = self.route
+        if route is not None and old is not None and old.goal_ne == goal_ne and len(old.points) > 1:
+            route = self._keep_or_switch(old, route, position_ne)
         if callable(clock):
             self.plan_s_max = max(self.plan_s_max, clock() - start)
         self.plans += 1

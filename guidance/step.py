@@ -33,7 +33,7 @@ from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING, NamedTuple
 
-from guidance.escape import EscapeState, blocked_pair, follow_velocity, pinch_escape, update_escape
+from guidance.escape import PINCH_COS, EscapeState, blocked_pair, follow_velocity, pinch_escape, update_escape
 from guidance.geometry import wrap_angle
 from guidance.heading import HeadingSurgeState, maneuver
 from guidance.nsb import NsbOutput, compose_planar, saturation_scale
@@ -44,6 +44,7 @@ from guidance.supervisor import (
     StationState,
     SupervisorMemory,
     _supervise,
+    accept_radius_m,
     station_keep,
 )
 from guidance.tasks import (
@@ -252,8 +253,13 @@ def _zone_cache(zones: tuple[Zone, ...], nsb: NsbParams) -> _ZoneCache:
     return _for_goal(_ZoneCache(zones, nsb, tasks), None)
 
 
-def _goal_buffer(task: ZoneTask, goal_ne: tuple[float, float] | None) -> ZoneTask:
-    """``task`` with its buffer shrunk to the goal's clearance from the zone, if the goal is within it."""
+#: A goal within a zone's buffer shrinks it to the goal's clearance plus this share of the acceptance
+#: radius: the boat still gets within the radius (from the outer side) and keeps that much more water.
+GOAL_SLACK_SHARE = 0.6
+
+
+def _goal_buffer(task: ZoneTask, goal_ne: tuple[float, float] | None, slack_m: float = 0.0) -> ZoneTask:
+    """``task`` with its buffer shrunk to the goal's clearance (+ ``slack_m``), if the goal is within it."""
     if goal_ne is None:
         return task
     if isinstance(task, ExclusionCircleTask | ExclusionPolygonTask):
@@ -262,16 +268,16 @@ def _goal_buffer(task: ZoneTask, goal_ne: tuple[float, float] | None) -> ZoneTas
     else:
         keep = task.margin_m
         clearance = -task.nearest(goal_ne[0], goal_ne[1]).distance_m
-    if clearance >= keep:
+    if clearance + slack_m >= keep:
         return task
-    return with_buffer(task, max(clearance, 0.0))
+    return with_buffer(task, max(clearance, 0.0) + slack_m)
 
 
-def _for_goal(cache: _ZoneCache, goal_ne: tuple[float, float] | None) -> _ZoneCache:
+def _for_goal(cache: _ZoneCache, goal_ne: tuple[float, float] | None, slack_m: float = 0.0) -> _ZoneCache:
     """``cache`` for the point ``goal_ne`` (the same object when it is already for that point)."""
     if cache.near_tasks and cache.goal_ne == goal_ne:
         return cache
-    near_tasks = tuple(_goal_buffer(t, goal_ne) for t in cache.tasks)
+    near_tasks = tuple(_goal_buffer(t, goal_ne, slack_m) for t in cache.tasks)
     circles = tuple(
         (t.center_n_m, t.center_e_m, t.reach_m * t.reach_m, t) for t in near_tasks if isinstance(t, ExclusionCircleTask)
     )
@@ -532,7 +538,11 @@ def control_step(  # noqa: PLR0917 - the companion's one call per period
         cache = _zone_cache(mission.zones, nsb)
     sup, hold_station, goal, phase = _plan(state, mission, params, memory, directive, cache.tasks, dt, events)
     if goal.mode is GoalMode.TARGET or goal.mode is GoalMode.STATION:
-        cache = _for_goal(cache, (goal.north_m, goal.east_m))
+        if goal.target is not None:
+            slack = GOAL_SLACK_SHARE * accept_radius_m(goal.target, params.supervisor)
+        else:
+            slack = GOAL_SLACK_SHARE * params.supervisor.hold_radius_m
+        cache = _for_goal(cache, (goal.north_m, goal.east_m), slack)
     via = None
     if route is not None and route.goal_ne == (goal.north_m, goal.east_m) and goal.mode is not GoalMode.DRIFT:
         via = route
@@ -540,19 +550,10 @@ def control_step(  # noqa: PLR0917 - the companion's one call per period
     vn, ve, active, saturated, avoidance = _guide(state, nsb, memory, goal, cache, events, via, warn_m)
     mode = goal.mode
     heading = state.heading_rad
-    hold_heading = mode is GoalMode.DRIFT
-    speed_d = math.hypot(vn, ve)
-    if hold_heading:
-        course_d = goal.heading_rad if goal.heading_rad is not None else heading
+    speed_d, course_d, hold_heading = _demand(goal, vn, ve, heading)
+    if mode is GoalMode.DRIFT:
         active = (*active, "hold")
-        speed_d = 0.0
-    elif speed_d > 0.0:
-        course_d = math.atan2(ve, vn)
-        # station keeping drives back slowly, where the rudder has little authority: turn the bow
-        # first (differential thrust, surge braking), else the boat orbits the point
-        hold_heading = mode is GoalMode.STATION and abs(wrap_angle(course_d - heading)) > STATION_TURN_FIRST_RAD
-    else:
-        course_d = heading
+    turn = 0.0 if hold_heading or speed_d <= 0.0 else _turn_away(state, course_d, cache, params)
     left, right, rudder, integral, chi, error, speed, speed_error, _, _ = maneuver(
         memory.surge_integral_n,
         state.velocity_north_m_s,
@@ -564,6 +565,7 @@ def control_step(  # noqa: PLR0917 - the companion's one call per period
         params.maneuvering,
         dt,
         hold_heading,
+        turn,
     )
     mission_id = mission.mission_id
     if (
@@ -597,6 +599,20 @@ def control_step(  # noqa: PLR0917 - the companion's one call per period
         via.via_ne[1] if via is not None else math.nan,
     )
     return StepOutput(ActuatorCommand(left, right, rudder), new_memory, tuple(events) if events else (), internals)
+
+
+def _demand(goal: Goal, vn: float, ve: float, heading: float) -> tuple[float, float, bool]:
+    """(U_NSB, chi_NSB, hold_heading) from the NSB velocity (DRIFT: no speed, the goal's heading kept)."""
+    if goal.mode is GoalMode.DRIFT:
+        return 0.0, goal.heading_rad if goal.heading_rad is not None else heading, True
+    speed_d = math.hypot(vn, ve)
+    if speed_d <= 0.0:
+        return speed_d, heading, False
+    course_d = math.atan2(ve, vn)
+    # station keeping drives back slowly, where the rudder has little authority: turn the bow first
+    # (differential thrust, surge braking), else the boat orbits the point
+    turn_first = goal.mode is GoalMode.STATION and abs(wrap_angle(course_d - heading)) > STATION_TURN_FIRST_RAD
+    return speed_d, course_d, turn_first
 
 
 def _plan(  # noqa: PLR0917 - private, positional on the hot path
@@ -662,10 +678,75 @@ def _near(cache: _ZoneCache, state: VesselState) -> list[Constraint]:
         if other is not None:
             near.append(other)
     if len(near) > 1:
+        near = _share_passage(near, cache.near_tasks, state)
         # deepest first; ties keep the zones' order (a stable sort, as tasks_for_zones lists them)
         near.sort(key=_zone_order)
         near.sort(key=_depth_key)
     return near
+
+
+#: A zone this close (outside its buffered edge) decides the direction of a turn of more than 90 deg.
+TURN_AWAY_BAND_M = 3.0
+
+
+def _turn_away(state: VesselState, course_d: float, cache: _ZoneCache, params: GuidanceParams) -> float:
+    """The side to turn to (+1 starboard, -1 port) when a turn of more than 90 deg is asked near a zone; else 0.
+
+    An under-actuated hull turning round keeps moving along its old course for a turning radius, and
+    the shorter way round may swing it into the zone beside it. The side that turns the velocity away
+    from the nearest zone (d(J . u)/d chi > 0, u the unit velocity, J the zone's outward normal) is
+    taken instead, whatever the length of the turn.
+    """
+    vn, ve = state.velocity_north_m_s, state.velocity_east_m_s
+    if math.hypot(vn, ve) < params.maneuvering.course_min_speed_m_s:
+        chi = state.heading_rad
+    else:
+        chi = math.atan2(ve, vn)
+    if abs(wrap_angle(course_d - chi)) <= 0.5 * math.pi:
+        return 0.0
+    near = [c for c in _near(cache, state) if c.error_m > -TURN_AWAY_BAND_M]
+    if not near:
+        return 0.0
+    c = near[0]  # the deepest
+    rate = -c.jac_n * math.sin(chi) + c.jac_e * math.cos(chi)
+    return 1.0 if rate > 0.0 else -1.0
+
+
+def _kept(task: ZoneTask) -> float:
+    """The buffer a zone task keeps (NSB_ZONE_BUF, or the shore margin of a keep-inside task)."""
+    return task.buffer_m if isinstance(task, ExclusionCircleTask | ExclusionPolygonTask) else task.margin_m
+
+
+def _share_passage(near: list[Constraint], tasks: tuple[ZoneTask, ...], state: VesselState) -> list[Constraint]:
+    """In a passage narrower than the two buffers, the buffers share the water: the boat keeps the middle.
+
+    Two zone constraints whose normals oppose and whose buffered regions both hold the vessel would
+    push it against each other, and the higher priority one would push it into the other zone (an
+    island's zone against the shore margin, a narrow channel). Their buffers shrink, in proportion, to
+    what the passage between the zones themselves leaves (each zone's distance from the vessel added
+    up), so both barriers meet in the middle and neither zone is entered.
+    """
+    out = list(near)
+    count = len(out)
+    for i in range(count):
+        a = out[i]
+        if a.error_m <= 0.0:
+            continue
+        for j in range(i + 1, count):
+            b = out[j]
+            if b.error_m <= 0.0 or a.jac_n * b.jac_n + a.jac_e * b.jac_e >= PINCH_COS:
+                continue
+            task_a, task_b = tasks[a.zone_index], tasks[b.zone_index]
+            keep_a, keep_b = _kept(task_a), _kept(task_b)
+            gap = (keep_a - a.error_m) + (keep_b - b.error_m)  # water between the zones themselves
+            if keep_a + keep_b <= 0.0 or gap >= keep_a + keep_b:
+                continue
+            share = max(gap, 0.0) / (keep_a + keep_b)
+            north, east = state.north_m, state.east_m
+            vn, ve = state.velocity_north_m_s, state.velocity_east_m_s
+            out[i] = a = with_buffer(task_a, keep_a * share).constraint(north, east, vn, ve)
+            out[j] = with_buffer(task_b, keep_b * share).constraint(north, east, vn, ve)
+    return out
 
 
 def _guide(  # noqa: PLR0917 - private, positional on the hot path
@@ -708,7 +789,8 @@ def _guide(  # noqa: PLR0917 - private, positional on the hot path
         if progress is not avoidance.escape_progress or on is not avoidance.avoidance_on or avoidance.zone_warned:
             avoidance = _Avoidance(None, progress, on, last_s)  # far from every zone: the warning re-arms
         return s * goal_n, s * goal_e, active, s < 1.0, avoidance
-    return _guide_near(state, nsb, memory, goal, cache.near_tasks, near, (goal_n, goal_e), events, warn_m)
+    routed = route is not None
+    return _guide_near(state, nsb, memory, goal, cache.near_tasks, near, (goal_n, goal_e), events, warn_m, routed)
 
 
 def _guide_near(  # noqa: PLR0917 - private
@@ -721,8 +803,14 @@ def _guide_near(  # noqa: PLR0917 - private
     goal_velocity_ne: tuple[float, float],
     events: list[Event],
     warn_m: float,
+    routed: bool = False,
 ) -> tuple[float, float, tuple[str, ...], bool, _Avoidance]:
-    """:func:`_guide` inside or near a zone, or while escaping."""
+    """:func:`_guide` inside or near a zone, or while escaping.
+
+    ``routed``: the move-to-target velocity follows the route layer's plan, which already goes round the
+    zones; the escape and blocked-passage rules (the local answers to the same traps) then stay off,
+    else boundary following would fight the route and orbit a zone.
+    """
     time_s = state.time_s
     seq = memory.supervisor.target_seq
     lowest_name = "target" if goal.mode is GoalMode.TARGET else "hold"
@@ -731,6 +819,14 @@ def _guide_near(  # noqa: PLR0917 - private
     out = compose_planar(
         near, goal_n, goal_e, max_speed_m_s=vmax, lowest_name=lowest_name, lowest_error_m=goal.distance_m
     )
+    if routed:
+        if memory.escape is not None:
+            events.append(Event(EventKind.ESCAPE_OFF, time_s, seq, "following the route"))
+        zones = _zone_names(out.active) if len(out.active) > 1 else ()
+        avoidance_on, avoidance_last_s = _avoidance_events(memory, zones, time_s, seq, events)
+        warned = _zone_warning(memory.avoidance.zone_warned, near, zone_tasks, warn_m, time_s, seq, events)
+        avoidance = _Avoidance(None, None, avoidance_on, avoidance_last_s, warned)
+        return out.velocity_n_m_s, out.velocity_e_m_s, out.active, out.saturated, avoidance
     escape, escape_progress, escape_constraint = _update_escape(
         state,
         nsb,

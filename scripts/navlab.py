@@ -412,6 +412,30 @@ KINDS: dict[str, Callable[[np.random.Generator, int], Scenario]] = {
 }
 
 
+SUITE = Path(__file__).resolve().parents[1] / "mavlink_sim" / "scenarios" / "suite"
+
+
+def from_files(folder: Path) -> Scenario:
+    """A shipped suite scenario (``world.toml`` + ``mission.plan`` + ``expect.toml``), in the world's frame."""
+    from mavlink_sim.runner.report import ZoneCircle  # noqa: PLC0415 - the lab's one file-scenario user
+    from mavlink_sim.runner.scenario import load_scenario  # noqa: PLC0415
+    from mavlink_sim.runner.suite import load_expect  # noqa: PLC0415
+
+    sc = load_scenario(folder / "world.toml", folder / "mission.plan")
+    expect = load_expect(folder / "expect.toml")
+    zones: list[Zone] = []
+    for z in sc.zones():
+        if isinstance(z, ZoneCircle):
+            zones.append(CircleZone(z.north_m, z.east_m, z.radius_m, z.inclusion, z.name))
+        else:
+            zones.append(PolygonZone(tuple(z.vertices), z.inclusion, z.name))
+    accept = {w.seq: w.acceptance_radius_m for w in sc.plan.targets}
+    targets = tuple(Target(seq, n, e, accept.get(seq, 0.0)) for seq, n, e in sc.targets)
+    rn, re = sc.restore()
+    mission = Mission(targets, tuple(zones), rn, re, 1)
+    return Scenario(folder.name, folder.name, sc.world, mission, expect.wind_class, frozenset(expect.unreachable))
+
+
 def generate(kind: str, instance: int) -> Scenario:
     """Instance ``instance`` of ``kind`` (deterministic: its own generator seeded by kind and instance)."""
     seed = 1000 * (list(KINDS).index(kind) + 1) + instance
@@ -600,6 +624,7 @@ def main() -> int:
     parser.add_argument("--first", type=int, default=0, help="first instance number")
     parser.add_argument("--param", action="append", default=[], help="override a parameter, NAME=VALUE")
     parser.add_argument("--no-route", action="store_true", help="fly the paper's straight-to-target behaviour")
+    parser.add_argument("--suite", action="store_true", help="fly the shipped suite (mavlink_sim/scenarios/suite)")
     parser.add_argument("--json", help="write the results here")
     args = parser.parse_args()
     overrides = {k.strip(): float(v) for k, _, v in (p.partition("=") for p in args.param)}
@@ -608,9 +633,15 @@ def main() -> int:
     params = params_with(overrides)
     rows = []
     bad = 0
-    for kind in args.kinds:
-        for i in range(args.first, args.first + args.instances):
-            sc = generate(kind, i)
+    cases: list[Callable[[], Scenario]] = []
+    if args.suite:
+        cases += [lambda d=d: from_files(d) for d in sorted(SUITE.iterdir()) if (d / "world.toml").exists()]
+    else:
+        for kind in args.kinds:
+            cases += [lambda k=kind, i=i: generate(k, i) for i in range(args.first, args.first + args.instances)]
+    for make in cases:
+        if True:
+            sc = make()
             t0 = time.perf_counter()
             r = fly(sc, params)
             wall = time.perf_counter() - t0
