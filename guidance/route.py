@@ -243,6 +243,17 @@ def _visible(region: BaseGeometry, origin: NorthEast, targets: np.ndarray) -> np
     return np.asarray(shapely.covers(region, lines), dtype=bool)
 
 
+def _open_leg(free: FreeWater, a: NorthEast, b: NorthEast) -> bool:
+    """Whether the straight leg a-b stays in the fences and as far from every zone as its ends are (or the buffer)."""
+    leg = shapely.linestrings([a, b])
+    if not free.water.covers(leg):
+        return False
+    if free.zones.is_empty:
+        return True
+    ends = min(float(free.zones.distance(Point(a))), float(free.zones.distance(Point(b))))
+    return float(free.zones.distance(leg)) >= min(free.buffer_m, ends) - 0.05
+
+
 def _walled_off(free: FreeWater, joint: NorthEast, goal_ne: NorthEast) -> bool:
     """Whether the last leg from the free water to a goal inside the margins is closed by the zones.
 
@@ -271,6 +282,10 @@ def plan_route(free: FreeWater, start_ne: NorthEast, goal_ne: NorthEast) -> Rout
         return None
     start = _into_free(region, start_ne)
     goal = _into_free(region, goal_ne)
+    if (start != start_ne or goal != goal_ne) and _open_leg(free, start_ne, goal_ne):
+        # near a zone or the fence (a target, the restore point or the boat inside the margins): the
+        # straight leg is fine as long as it keeps what the endpoints themselves keep
+        return _route(goal_ne, start_ne, (goal_ne,))
     if goal != goal_ne and _walled_off(free, goal, goal_ne):
         return None
     tail: tuple[NorthEast, ...] = (goal_ne,) if goal != goal_ne else ()

@@ -547,7 +547,9 @@ def control_step(  # noqa: PLR0917 - the companion's one call per period
     if route is not None and route.goal_ne == (goal.north_m, goal.east_m) and goal.mode is not GoalMode.DRIFT:
         via = route
     warn_m = params.supervisor.zone_warn_m
-    vn, ve, active, saturated, avoidance = _guide(state, nsb, memory, goal, cache, events, via, warn_m)
+    # a route layer at work (even one still planning for a new point) keeps the escape rules off
+    routed = route is not None
+    vn, ve, active, saturated, avoidance = _guide(state, nsb, memory, goal, cache, events, via, warn_m, routed)
     mode = goal.mode
     heading = state.heading_rad
     speed_d, course_d, hold_heading = _demand(goal, vn, ve, heading)
@@ -758,6 +760,7 @@ def _guide(  # noqa: PLR0917 - private, positional on the hot path
     events: list[Event],
     route: Route | None = None,
     warn_m: float = math.inf,
+    routed: bool = False,
 ) -> tuple[float, float, tuple[str, ...], bool, _Avoidance]:
     """NSB composition with the escape rule, and the avoidance events.
 
@@ -789,7 +792,6 @@ def _guide(  # noqa: PLR0917 - private, positional on the hot path
         if progress is not avoidance.escape_progress or on is not avoidance.avoidance_on or avoidance.zone_warned:
             avoidance = _Avoidance(None, progress, on, last_s)  # far from every zone: the warning re-arms
         return s * goal_n, s * goal_e, active, s < 1.0, avoidance
-    routed = route is not None
     return _guide_near(state, nsb, memory, goal, cache.near_tasks, near, (goal_n, goal_e), events, warn_m, routed)
 
 

@@ -51,6 +51,7 @@ from guidance import (
 )
 from guidance.geometry import wrap_to_pi
 from guidance.kinematic import mission_from_layout, zone_penetration_m
+from guidance.route import RouteFollower, follow_route
 from mavlink_sim.boat import Boat
 from mavlink_sim.sensors import NoiseFigures, Sensors
 from mavlink_sim.world import World, load_world
@@ -87,6 +88,7 @@ class Sample:
     escape: bool
     distance_m: float
     target_seq: int | None
+    via: tuple[float, float] | None = None
 
 
 @dataclass
@@ -122,7 +124,7 @@ class DynamicRun:
     def tracking(self) -> dict[str, float]:
         """Heading and speed tracking figures.
 
-        Steady transit: after a target is selected (or a zone task turned off), from the moment the
+        Steady transit: after a target (or a route corner) is selected (or a zone task turned off), from the moment the
         course error first falls below 10 deg, while more than 12 m from the target with no zone task
         active and no escape. Returns the RMS and 95th-percentile course error there (deg), the mean
         U / U_NSB, the RMS yaw rate (deg/s), the rudder reversals per minute (a limit-cycle
@@ -137,9 +139,11 @@ class DynamicRun:
         turn_sign = 0.0
         selected_at = settled_at = 0.0
         ten = math.radians(10.0)
+        via: tuple[float, float] | None = None
         for s in self.samples:
-            if s.target_seq != seq:
-                seq, settled, selected_at = s.target_seq, False, s.t_s
+            if s.target_seq != seq or s.via != via:
+                # a new target, or the next corner of its route: chi_NSB steps, settle again
+                seq, via, settled, selected_at = s.target_seq, s.via, False, s.t_s
                 big = abs(s.course_error_rad) > math.radians(45.0) and not s.avoiding and not s.escape
                 turn_sign = math.copysign(1.0, s.course_error_rad) if big else 0.0
             if s.avoiding or s.escape:
@@ -215,6 +219,7 @@ def run_dynamic(
     sensors = Sensors(world.sensors, seed, noise=world.sensor_noise if noise is None else noise)
     run = DynamicRun(seed)
     memory = initial_memory()
+    follower = RouteFollower(params)  # the route layer, as the companion runs it
     margin = params.nsb.shore_margin_m
     reached_at: float | None = None
     while boat.t_s <= max_time_s:
@@ -229,8 +234,8 @@ def run_dynamic(
             sensors.compass(truth),
             sensors.gyro(truth),
         )
-        out = control_step(state, mission, params, memory)
-        memory = out.memory
+        out = control_step(state, mission, params, memory, route=follower.route)
+        memory = follow_route(follower, state, mission, out.memory, out.internals)
         run.events.extend(out.events)
         cmd = out.command
         if not all(math.isfinite(x) for x in (cmd.thrust_left_n, cmd.thrust_right_n, cmd.rudder_rad)):
@@ -261,6 +266,7 @@ def run_dynamic(
                 internals.escape,
                 internals.distance_to_target_m,
                 internals.target_seq,
+                (internals.via_north_m, internals.via_east_m) if math.isfinite(internals.via_north_m) else None,
             )
         )
         if truth.contact is not None:
