@@ -57,11 +57,12 @@ GUIDANCE_SPECS: tuple[ParamSpec, ...] = (
     # a 3-5 m circle and its course lags the guidance by about a second.
     ParamSpec(
         "NSB_ZONE_BUF",
-        3.0,
+        4.0,
         0.0,
         50.0,
         "m",
-        "Keep this far outside every exclusion zone (GPS error + turning); shrinks for a target nearer the zone",
+        "Keep this far outside every exclusion zone: 2.5 sigma of a standard GPS's slow error (1.6 m) plus the"
+        " turn; shrinks for a target nearer the zone",
     ),
     ParamSpec(
         "NSB_BARRIER_K",
@@ -100,7 +101,14 @@ GUIDANCE_SPECS: tuple[ParamSpec, ...] = (
         "Skip a target after this long without progress; a detour round the Echo Park fountain zone takes 150 s",
     ),
     ParamSpec("SUP_STALL_DIST", 2.0, 0.1, 100.0, "m", "Progress: getting this much closer resets the stall timer"),
-    ParamSpec("SUP_HOLD_RAD", 3.0, 0.5, 100.0, "m", "Station-keeping radius around the restore point"),
+    ParamSpec(
+        "SUP_HOLD_RAD",
+        2.0,
+        0.5,
+        100.0,
+        "m",
+        "Station-keeping radius around the restore point (drive back beyond 0.6 of it: 1.2 m, RTK holds 1.5 m)",
+    ),
     ParamSpec("SUP_HOLD_TIME", 30.0, 0.0, 3600.0, "s", "Restore counts as reached after holding this long"),
     ParamSpec("SUP_HOLD_SPD", 0.3, 0.0, 5.0, "m/s", "Least speed asked for when station keeping drives back"),
     # --- route layer (issue 8) ---------------------------------------------------------------------
@@ -116,14 +124,21 @@ GUIDANCE_SPECS: tuple[ParamSpec, ...] = (
     ),
     ParamSpec(
         "SUP_ROUTE_MARGIN",
-        2.0,
+        0.5,
         0.0,
         50.0,
         "m",
         "The route keeps this much beyond NSB_ZONE_BUF / NSB_SHORE_MARGIN (room to turn at its corners)",
     ),
     ParamSpec("SUP_ROUTE_PERIOD", 1.0, 0.1, 60.0, "s", "Re-plan from where the boat is this often"),
-    ParamSpec("SUP_VIA_RAD", 3.0, 0.5, 50.0, "m", "A route corner counts as passed within this distance"),
+    ParamSpec(
+        "SUP_VIA_RAD",
+        6.0,
+        0.5,
+        50.0,
+        "m",
+        "A route corner counts as passed within this distance (about a turning circle)",
+    ),
     ParamSpec(
         "SUP_ZONE_WARN",
         1.0,

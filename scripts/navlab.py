@@ -48,15 +48,19 @@ from guidance import (
 )
 from guidance.geometry import polygon_nearest
 from guidance.route import RouteFollower, follow_route
+from guidance.supervisor import accept_radius_m
 from mavlink_sim.boat import Boat
 from mavlink_sim.sensors import Sensors
-from mavlink_sim.world import CircleObstacle, Current, PolygonObstacle, Wind, World, load_world
+from mavlink_sim.world import GPS_PROFILES, CircleObstacle, Current, PolygonObstacle, Wind, World, load_world
 from params import ParamValues
 from params.definitions import PARAMS
 from params.vessels import vessel
 
 CONTROL_DT_S = 0.1
 ECHO_PARK = Path(__file__).resolve().parents[1] / "mavlink_sim" / "scenarios" / "echo_park"
+
+#: With RTK the restore point must be held this close (truth) for the hold time.
+RTK_HOLD_M = 1.5
 
 #: Deepest allowed entry (truth) by wind class.
 GOAL_PENETRATION_M = {"calm": 0.5, "echo_park": 1.0, "strong": 1.5}
@@ -477,6 +481,10 @@ class Result:
     targets: int = 0
     track: list[tuple[float, float, float]] = field(default_factory=list)
     plan_s_max: float = 0.0
+    target_min_m: dict[int, float] = field(default_factory=dict)
+    accept_m: dict[int, float] = field(default_factory=dict)
+    hold_max_m: float | None = None
+    rtk: bool = False
 
     @property
     def path_ratio(self) -> float:
@@ -501,6 +509,12 @@ class Result:
             out.append(f"entry {self.penetration_m:.2f} m > {goal} m ({self.penetration_zone})")
         if not self.done:
             out.append("not finished")
+        if self.rtk:
+            far = {s: round(d, 2) for s, d in self.target_min_m.items() if s in self.reached and d > self.accept_m[s]}
+            if far:
+                out.append(f"RTK: reached but not within the radius in truth {far}")
+            if self.hold_max_m is not None and self.hold_max_m > RTK_HOLD_M:
+                out.append(f"RTK: restore held {self.hold_max_m:.2f} m > {RTK_HOLD_M} m")
         return out
 
 
@@ -524,6 +538,10 @@ class _Judge:
         if keep_track:
             r.track.append((t_s, pos[0], pos[1]))
         r.min_clearance_m = min(r.min_clearance_m, clearance_m)
+        for t in self.mission.targets:
+            d = math.hypot(pos[0] - t.north_m, pos[1] - t.east_m)
+            if d < r.target_min_m.get(t.seq, math.inf):
+                r.target_min_m[t.seq] = d
         for zone in self.mission.zones:
             depth = _depth(zone, pos[0], pos[1])
             if depth > r.penetration_m:
@@ -544,7 +562,9 @@ class _Judge:
                 self.restore_at = t_s
         if self.restore_at is not None:
             m = self.mission
-            self.errors.append((t_s, math.hypot(pos[0] - m.restore_north_m, pos[1] - m.restore_east_m)))
+            error = math.hypot(pos[0] - m.restore_north_m, pos[1] - m.restore_east_m)
+            self.errors.append((t_s, error))
+            r.hold_max_m = max(r.hold_max_m or 0.0, error)
 
     def finish(self, start: Point) -> None:
         r = self.result
@@ -568,14 +588,19 @@ def fly(
     max_time_s: float | None = None,
     hold_s: float = 40.0,
     keep_track: bool = False,
+    gps: str = "standard",
 ) -> Result:
     """Fly ``scenario`` with the guidance (and the route layer, unless ``SUP_ROUTE`` is 0) on the dynamics."""
     world, mission = scenario.world, scenario.mission
+    if gps != "standard":
+        world = replace(world, sensor_noise=GPS_PROFILES[gps], gps_profile=gps)
     boat = Boat(world, vessel(world.vessel_profile), world.seed)
     sensors = Sensors(world.sensors, world.seed, noise=world.sensor_noise)
     memory = initial_memory()
     follower = RouteFollower(params)
     result = Result(scenario.name, scenario.wind_class, unreachable=scenario.unreachable, targets=len(mission.targets))
+    result.rtk = gps == "rtk"
+    result.accept_m = {t.seq: accept_radius_m(t, params.supervisor) for t in mission.targets}
     judge = _Judge(scenario, result)
     limit = max_time_s if max_time_s is not None else _time_limit(mission)
     while boat.t_s <= limit:
@@ -625,6 +650,7 @@ def main() -> int:
     parser.add_argument("--param", action="append", default=[], help="override a parameter, NAME=VALUE")
     parser.add_argument("--no-route", action="store_true", help="fly the paper's straight-to-target behaviour")
     parser.add_argument("--suite", action="store_true", help="fly the shipped suite (mavlink_sim/scenarios/suite)")
+    parser.add_argument("--gps", choices=sorted(GPS_PROFILES), default="standard", help="GPS profile")
     parser.add_argument("--json", help="write the results here")
     args = parser.parse_args()
     overrides = {k.strip(): float(v) for k, _, v in (p.partition("=") for p in args.param)}
@@ -643,7 +669,7 @@ def main() -> int:
         if True:
             sc = make()
             t0 = time.perf_counter()
-            r = fly(sc, params)
+            r = fly(sc, params, gps=args.gps)
             wall = time.perf_counter() - t0
             fails = r.failures()
             bad += bool(fails)

@@ -255,3 +255,72 @@ def test_rc_override_release_uses_65534_above_channel_8():
     assert [getattr(msg, f"chan{i}_raw") for i in range(2, 9)] == [65535] * 7  # ignored
     assert (msg.chan9_raw, msg.chan10_raw) == (65534, 65534)  # released
     assert [getattr(msg, f"chan{i}_raw") for i in range(11, 19)] == [0] * 8  # ignored
+
+
+# --- the route layer in the controller --------------------------------------------------------------
+def _walled_in_mission():
+    from guidance import CircleZone, Mission, Target  # noqa: PLC0415 - these tests' own names
+
+    ring = tuple(
+        CircleZone(40.0 + dn, de, 5.0, False, f"rock{k}")
+        for k, (dn, de) in enumerate([(6.0, 0.0), (-6.0, 0.0), (0.0, 6.0), (0.0, -6.0)])
+    )
+    return Mission((Target(1, 40.0, 0.0), Target(2, 0.0, 60.0)), ring, 0.0, 0.0, mission_id=3)
+
+
+def test_controller_skips_a_target_with_no_route_and_says_why():
+    from guidance import EventKind, VesselState  # noqa: PLC0415
+
+    c = Controller(GuidanceParams.from_values(VALUES), 10.0)
+    c.set_mission(_walled_in_mission(), None)
+    texts = []
+    for k in range(5):
+        state = VesselState(0.1 * k, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+        out = c.step(state, Directive.RUN)
+        assert out is not None
+        assert c.plan(state, out) is None
+        texts += [event_report_text(e, c) for e in out.events if e.kind is EventKind.TARGET_SKIPPED]
+    assert texts == ["Target seq 1 skipped: no route to (40.0, 0.0) through the zones"]
+    assert c.memory.target_seq == 2
+    assert c.router.route is not None
+    assert c.router.route.goal_ne == (0.0, 60.0)
+
+
+def event_report_text(event, controller):
+    from companion.control import event_report  # noqa: PLC0415
+
+    assert controller.mission is not None
+    return event_report(event, controller.mission, controller.memory).text
+
+
+def test_controller_planning_fault_flies_straight_and_is_said_once(monkeypatch):
+    from companion import control  # noqa: PLC0415
+    from guidance import VesselState  # noqa: PLC0415
+
+    c = Controller(GuidanceParams.from_values(VALUES), 10.0)
+    c.set_mission(_walled_in_mission(), None)
+    state = VesselState(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    out = c.step(state, Directive.RUN)
+    assert out is not None
+
+    def broken(*_args, **_kwargs):
+        raise ValueError("GEOS said no")
+
+    monkeypatch.setattr(control, "follow_route", broken)
+    assert c.plan(state, out) == "Route error: ValueError; flying straight"
+    assert c.plan(state, out) is None  # once per episode
+    assert c.router.route is None  # straight to the point meanwhile
+    out = c.step(state, Directive.RUN)
+    assert out is not None
+    assert all(math.isfinite(v) for v in (out.command.thrust_left_n, out.command.thrust_right_n))
+    monkeypatch.undo()
+    assert c.plan(state, out) == "Route back"
+
+
+def test_zone_entered_is_a_warning_for_the_operator():
+    from companion.control import event_report  # noqa: PLC0415
+    from guidance import Event, EventKind  # noqa: PLC0415
+
+    report = event_report(Event(EventKind.ZONE_ENTERED, 1.0, 2, "1.4 m inside rock"), _walled_in_mission(), None)  # type: ignore[arg-type]
+    assert report.severity == codec.MAV_SEVERITY_WARNING
+    assert report.text == "Zone entered: 1.4 m inside rock"

@@ -72,10 +72,11 @@ def test_first_step_selects_nearest_and_moves_towards_it():
 
 
 def test_dt_from_consecutive_states():
-    first = control_step(_state(t=10.0), MISSION, PARAMS, initial_memory())
-    second = control_step(_state(t=10.5), MISSION, PARAMS, first.memory)
+    params = guidance_params(NSB_BARRIER_K=0.0, NSB_LOOKAHEAD=0.0)  # dead ahead, no barrier shaping the course
+    first = control_step(_state(t=10.0), MISSION, params, initial_memory())
+    second = control_step(_state(t=10.5), MISSION, params, first.memory)
     error = second.internals.speed_error_m_s
-    assert second.memory.maneuver.surge_integral_n == pytest.approx(PARAMS.maneuvering.ki_surge * error * 0.5)
+    assert second.memory.maneuver.surge_integral_n == pytest.approx(params.maneuvering.ki_surge * error * 0.5)
 
 
 def test_stop_is_neutral_and_resets_integrators():
@@ -233,3 +234,51 @@ def test_pause_during_an_escape_reports_escape_off():
     memory = type(memory)(memory.supervisor, 1.0, 3.0, type(memory.avoidance)(escape=object()), memory.context)  # type: ignore[arg-type]
     out = control_step(_state(2.0), MISSION, PARAMS, pause_memory(memory))
     assert (EventKind.ESCAPE_OFF, "paused") in [(e.kind, e.detail) for e in out.events]
+
+
+def test_zone_entered_is_reported_once_per_entry_and_rearmed_outside():
+    params = guidance_params(SUP_ZONE_WARN=1.0, SUP_ROUTE=0)
+    memory = initial_memory()
+
+    def at(t, north):
+        nonlocal memory
+        out = control_step(VesselState(t, north, 0.0, 0.0, 0.0, 0.0, 0.0), MISSION, params, memory)
+        memory = out.memory
+        return [e for e in out.events if e.kind is EventKind.ZONE_ENTERED]
+
+    assert not at(0.0, 10.5)  # 0.5 m inside the rock's 5 m zone: within SUP_ZONE_WARN
+    entered = at(0.1, 12.0)  # 2 m inside
+    assert len(entered) == 1
+    assert entered[0].detail == "2.0 m inside rock"
+    assert not at(0.2, 13.0)  # still inside: said once
+    assert not at(0.3, -5.0)  # out (far): re-armed
+    assert len(at(0.4, 12.5)) == 1
+    outside_fence = at(0.5, 0.0)  # back out of the rock first
+    assert not outside_fence
+    beyond = [e for e in (at(0.6, 0.0) + at(0.7, -62.0)) if "shore" in e.detail]
+    assert beyond
+    assert beyond[0].detail == "2.0 m outside shore"
+
+
+def test_a_big_turn_near_a_zone_goes_the_side_that_turns_away_from_it():
+    """Heading south-west past a zone on its west side, asked to go north: turn east (port), not through it."""
+    from guidance.heading import maneuver  # noqa: PLC0415 - this test's one extra name
+
+    zone = CircleZone(0.0, -11.0, 6.0, name="rock")  # its edge 5 m west of the boat
+    mission = Mission((Target(1, 40.0, 0.0),), (zone,), 0.0, 0.0, mission_id=9)
+    params = guidance_params(SUP_ROUTE=0)
+    v = 0.8
+    chi = math.radians(-135.0)  # south-west, closing on the zone
+    state = VesselState(0.0, 0.0, 0.0, v * math.cos(chi), v * math.sin(chi), chi, 0.0)
+    out = control_step(state, mission, params, initial_memory())
+    assert out.internals.heading_error_rad < 0.0  # turning port (anticlockwise) although starboard is shorter
+    assert out.command.rudder_rad < 0.0
+    # the same turn in open water goes the shorter way
+    far = Mission((Target(1, 40.0, 0.0),), (), 0.0, 0.0, mission_id=9)
+    assert control_step(state, far, params, initial_memory()).internals.heading_error_rad > 0.0
+    # maneuver's own rule: only turns of more than 90 deg are forced
+    m = params.maneuvering
+    small = maneuver(0.0, 1.0, 0.0, 0.0, 0.0, 1.0, math.radians(60.0), m, 0.1, False, -1.0)
+    assert small[5] == pytest.approx(math.radians(60.0))
+    big = maneuver(0.0, 1.0, 0.0, 0.0, 0.0, 1.0, math.radians(120.0), m, 0.1, False, -1.0)
+    assert big[5] == pytest.approx(math.radians(120.0) - 2.0 * math.pi)
