@@ -14,8 +14,10 @@ The composition (the paper's eq. 6, generalised to k tasks) is
 
 evaluated from the lowest priority upwards, so that each set-based task decides whether it is
 active from the velocity composed *below* it (obstacle avoidance turns on only while that velocity
-points into the zone). Expanded, v = c_1 + c_2 + ... with c_i = N_1 ... N_{i-1} v_i, the part level
-i adds in the null space of every level above it.
+points into the zone). It judges that velocity saturated to ``v_max`` (what the boat would be asked
+for): a move-to-target velocity lambda_2 (p_g - p) of 10 m/s towards a zone far away would otherwise
+break a barrier's allowed closing speed long before the boat could. Expanded, v = c_1 + c_2 + ...
+with c_i = N_1 ... N_{i-1} v_i, the part level i adds in the null space of every level above it.
 
 Saturation (:func:`saturate`) keeps the higher-priority parts: levels are added in priority order and
 the first level that would take the speed above ``v_max`` is scaled by the s in [0, 1] that lands
@@ -239,7 +241,9 @@ def compose(tasks: Sequence[Task], p: FloatArray, max_speed_m_s: float, damping:
     active: list[Task] = []
     jacobians: list[FloatArray] = []
     for task in reversed(tasks):
-        if not task.is_active(p, velocity):
+        speed = float(np.linalg.norm(velocity))
+        seen = velocity * (max_speed_m_s / speed) if speed > max_speed_m_s else velocity
+        if not task.is_active(p, seen):  # a set-based task judges the velocity the boat would get
             continue
         jac = task.jacobian(p)
         velocity = task.velocity(p) + null_space_projector(jac, damping) @ velocity
@@ -280,10 +284,14 @@ def compose_planar_parts(
         return s * lowest_n_m_s, s * lowest_e_m_s, [], s < 1.0, lowest_n_m_s, lowest_e_m_s
     vn, ve = lowest_n_m_s, lowest_e_m_s
     active: list[Constraint] = []
+    vmax2 = max_speed_m_s * max_speed_m_s
     for c in reversed(constraints):
         dot = c.jac_n * vn + c.jac_e * ve
-        if dot < c.speed_m_s:
-            # the barrier binds (Constraint.is_active): v <- v_c + (I - J^T J) v
+        speed2 = vn * vn + ve * ve
+        # the barrier binds (Constraint.is_active) on the velocity the boat would get, saturated
+        seen = dot * max_speed_m_s / math.sqrt(speed2) if speed2 > vmax2 else dot
+        if seen < c.speed_m_s:
+            # v <- v_c + (I - J^T J) v
             vn += (c.speed_m_s - dot) * c.jac_n
             ve += (c.speed_m_s - dot) * c.jac_e
             active.append(c)

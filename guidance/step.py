@@ -49,9 +49,11 @@ from guidance.supervisor import (
 )
 from guidance.tasks import (
     Constraint,
+    ConstraintKind,
     ExclusionCircleTask,
     ExclusionPolygonTask,
     ZoneTask,
+    barrier_speed,
     tasks_for_zones,
     with_buffer,
 )
@@ -475,7 +477,7 @@ _TARGET_TASKS: tuple[str, ...] = ("target",)
 _HOLD_TASKS: tuple[str, ...] = ("hold",)
 
 
-def control_step(  # noqa: PLR0917 - the companion's one call per period
+def control_step(  # noqa: PLR0912, PLR0915, PLR0917 - the period's one flow, kept flat (calls cost here)
     state: VesselState | None,
     mission: Mission,
     params: GuidanceParams,
@@ -537,7 +539,7 @@ def control_step(  # noqa: PLR0917 - the companion's one call per period
     if cache is None or cache.zones is not mission.zones or cache.nsb is not nsb:
         cache = _zone_cache(mission.zones, nsb)
     sup, hold_station, goal, phase = _plan(state, mission, params, memory, directive, cache.tasks, dt, events)
-    if goal.mode is GoalMode.TARGET or goal.mode is GoalMode.STATION:
+    if (goal.mode is GoalMode.TARGET or goal.mode is GoalMode.STATION) and cache.goal_ne != (goal.north_m, goal.east_m):
         if goal.target is not None:
             slack = GOAL_SLACK_SHARE * accept_radius_m(goal.target, params.supervisor)
         else:
@@ -549,13 +551,21 @@ def control_step(  # noqa: PLR0917 - the companion's one call per period
     warn_m = params.supervisor.zone_warn_m
     # a route layer at work (even one still planning for a new point) keeps the escape rules off
     routed = route is not None
-    vn, ve, active, saturated, avoidance = _guide(state, nsb, memory, goal, cache, events, via, warn_m, routed)
+    vn, ve, active, saturated, avoidance, deepest = _guide(state, nsb, memory, goal, cache, events, via, warn_m, routed)
     mode = goal.mode
     heading = state.heading_rad
-    speed_d, course_d, hold_heading = _demand(goal, vn, ve, heading)
     if mode is GoalMode.DRIFT:
+        speed_d, course_d, hold_heading = 0.0, goal.heading_rad if goal.heading_rad is not None else heading, True
         active = (*active, "hold")
-    turn = 0.0 if hold_heading or speed_d <= 0.0 else _turn_away(state, course_d, cache, params)
+    else:
+        speed_d = math.hypot(vn, ve)
+        course_d, hold_heading = heading, False
+        if speed_d > 0.0:
+            course_d = math.atan2(ve, vn)
+            # station keeping drives back slowly, where the rudder has little authority: turn the bow
+            # first (differential thrust, surge braking), else the boat orbits the point
+            hold_heading = mode is GoalMode.STATION and abs(wrap_angle(course_d - heading)) > STATION_TURN_FIRST_RAD
+    turn = 0.0 if hold_heading or speed_d <= 0.0 or deepest is None else _turn_away(state, course_d, deepest, params)
     left, right, rudder, integral, chi, error, speed, speed_error, _, _ = maneuver(
         memory.surge_integral_n,
         state.velocity_north_m_s,
@@ -601,20 +611,6 @@ def control_step(  # noqa: PLR0917 - the companion's one call per period
         via.via_ne[1] if via is not None else math.nan,
     )
     return StepOutput(ActuatorCommand(left, right, rudder), new_memory, tuple(events) if events else (), internals)
-
-
-def _demand(goal: Goal, vn: float, ve: float, heading: float) -> tuple[float, float, bool]:
-    """(U_NSB, chi_NSB, hold_heading) from the NSB velocity (DRIFT: no speed, the goal's heading kept)."""
-    if goal.mode is GoalMode.DRIFT:
-        return 0.0, goal.heading_rad if goal.heading_rad is not None else heading, True
-    speed_d = math.hypot(vn, ve)
-    if speed_d <= 0.0:
-        return speed_d, heading, False
-    course_d = math.atan2(ve, vn)
-    # station keeping drives back slowly, where the rudder has little authority: turn the bow first
-    # (differential thrust, surge braking), else the boat orbits the point
-    turn_first = goal.mode is GoalMode.STATION and abs(wrap_angle(course_d - heading)) > STATION_TURN_FIRST_RAD
-    return speed_d, course_d, turn_first
 
 
 def _plan(  # noqa: PLR0917 - private, positional on the hot path
@@ -671,10 +667,15 @@ def _near(cache: _ZoneCache, state: VesselState) -> list[Constraint]:
     for cn, ce, reach2, circle in cache.circles:
         dn = north_m - cn
         de = east_m - ce
-        if dn * dn + de * de < reach2:
-            c = circle.constraint(north_m, east_m, vn, ve)
-            if c.error_m > -circle.band_m:
-                near.append(c)
+        rho2 = dn * dn + de * de
+        if rho2 < reach2:
+            # ExclusionCircleTask.constraint inlined (the hot path: no closest-point object)
+            rho = math.sqrt(rho2)
+            nn, ne = (dn / rho, de / rho) if rho > 1e-12 else (1.0, 0.0)
+            error = circle.buffer_m - (rho - circle.radius_m)
+            if error > -circle.band_m:
+                speed = barrier_speed(error, -(nn * vn + ne * ve), circle.gain, circle.barrier_gain, circle.lookahead_s)
+                near.append(Constraint(circle.name, ConstraintKind.OBSTACLE, circle.zone_index, nn, ne, error, speed))
     for task in cache.others:
         other = task.constraint_if_near(north_m, east_m, vn, ve)
         if other is not None:
@@ -691,7 +692,7 @@ def _near(cache: _ZoneCache, state: VesselState) -> list[Constraint]:
 TURN_AWAY_BAND_M = 3.0
 
 
-def _turn_away(state: VesselState, course_d: float, cache: _ZoneCache, params: GuidanceParams) -> float:
+def _turn_away(state: VesselState, course_d: float, deepest: Constraint, params: GuidanceParams) -> float:
     """The side to turn to (+1 starboard, -1 port) when a turn of more than 90 deg is asked near a zone; else 0.
 
     An under-actuated hull turning round keeps moving along its old course for a turning radius, and
@@ -699,6 +700,8 @@ def _turn_away(state: VesselState, course_d: float, cache: _ZoneCache, params: G
     from the nearest zone (d(J . u)/d chi > 0, u the unit velocity, J the zone's outward normal) is
     taken instead, whatever the length of the turn.
     """
+    if deepest.error_m <= -TURN_AWAY_BAND_M:
+        return 0.0
     vn, ve = state.velocity_north_m_s, state.velocity_east_m_s
     if math.hypot(vn, ve) < params.maneuvering.course_min_speed_m_s:
         chi = state.heading_rad
@@ -706,11 +709,7 @@ def _turn_away(state: VesselState, course_d: float, cache: _ZoneCache, params: G
         chi = math.atan2(ve, vn)
     if abs(wrap_angle(course_d - chi)) <= 0.5 * math.pi:
         return 0.0
-    near = [c for c in _near(cache, state) if c.error_m > -TURN_AWAY_BAND_M]
-    if not near:
-        return 0.0
-    c = near[0]  # the deepest
-    rate = -c.jac_n * math.sin(chi) + c.jac_e * math.cos(chi)
+    rate = -deepest.jac_n * math.sin(chi) + deepest.jac_e * math.cos(chi)
     return 1.0 if rate > 0.0 else -1.0
 
 
@@ -761,10 +760,11 @@ def _guide(  # noqa: PLR0917 - private, positional on the hot path
     route: Route | None = None,
     warn_m: float = math.inf,
     routed: bool = False,
-) -> tuple[float, float, tuple[str, ...], bool, _Avoidance]:
+) -> tuple[float, float, tuple[str, ...], bool, _Avoidance, Constraint | None]:
     """NSB composition with the escape rule, and the avoidance events.
 
-    Returns (v_n, v_e, active task names, saturated, the new avoidance memory).
+    Returns (v_n, v_e, active task names, saturated, the new avoidance memory, the deepest zone
+    constraint at the vessel or None).
     """
     north, east = state.north_m, state.east_m
     near = _near(cache, state)
@@ -773,9 +773,12 @@ def _guide(  # noqa: PLR0917 - private, positional on the hot path
         goal_n, goal_e = _via_velocity(route, north, east, nsb)
     else:
         goal_n, goal_e = _goal_velocity(goal, north, east, nsb)
-    if not near and avoidance.escape is None:
-        # open water, no escape: nothing to decide (the escape progress clock is kept, or dropped on
-        # a new point, exactly as the full path below does)
+    if (not near and avoidance.escape is None) or (
+        routed and avoidance.escape is None and _free_of(near, goal_n, goal_e, nsb)
+    ):
+        # open water, or (following a route) near zones that neither bind nor hold the vessel in a
+        # buffer: nothing to decide (the escape progress clock is kept, or dropped on a new point,
+        # exactly as the full path below does)
         vmax = nsb.max_speed_m_s
         s = saturation_scale(0.0, 0.0, goal_n, goal_e, vmax)
         active: tuple[str, ...] = ()
@@ -791,8 +794,19 @@ def _guide(  # noqa: PLR0917 - private, positional on the hot path
             on = False
         if progress is not avoidance.escape_progress or on is not avoidance.avoidance_on or avoidance.zone_warned:
             avoidance = _Avoidance(None, progress, on, last_s)  # far from every zone: the warning re-arms
-        return s * goal_n, s * goal_e, active, s < 1.0, avoidance
-    return _guide_near(state, nsb, memory, goal, cache.near_tasks, near, (goal_n, goal_e), events, warn_m, routed)
+        return s * goal_n, s * goal_e, active, s < 1.0, avoidance, near[0] if near else None
+    vn, ve, active, saturated, avoidance = _guide_near(
+        state, nsb, memory, goal, cache.near_tasks, near, (goal_n, goal_e), events, warn_m, routed
+    )
+    return vn, ve, active, saturated, avoidance, near[0] if near else None
+
+
+def _free_of(near: list[Constraint], goal_n: float, goal_e: float, nsb: NsbParams) -> bool:
+    """No constraint binds the (saturated) move-to-target velocity and none holds the vessel in its buffer."""
+    speed2 = goal_n * goal_n + goal_e * goal_e
+    vmax = nsb.max_speed_m_s
+    scale = vmax / math.sqrt(speed2) if speed2 > vmax * vmax else 1.0
+    return all(c.error_m <= 0.0 and (c.jac_n * goal_n + c.jac_e * goal_e) * scale >= c.speed_m_s for c in near)
 
 
 def _guide_near(  # noqa: PLR0917 - private
@@ -827,7 +841,15 @@ def _guide_near(  # noqa: PLR0917 - private
         zones = _zone_names(out.active) if len(out.active) > 1 else ()
         avoidance_on, avoidance_last_s = _avoidance_events(memory, zones, time_s, seq, events)
         warned = _zone_warning(memory.avoidance.zone_warned, near, zone_tasks, warn_m, time_s, seq, events)
-        avoidance = _Avoidance(None, None, avoidance_on, avoidance_last_s, warned)
+        avoidance = memory.avoidance
+        if (
+            avoidance.escape is not None
+            or avoidance.escape_progress is not None
+            or avoidance.avoidance_on is not avoidance_on
+            or avoidance.avoidance_last_s != avoidance_last_s
+            or avoidance.zone_warned is not warned
+        ):
+            avoidance = _Avoidance(None, None, avoidance_on, avoidance_last_s, warned)
         return out.velocity_n_m_s, out.velocity_e_m_s, out.active, out.saturated, avoidance
     escape, escape_progress, escape_constraint = _update_escape(
         state,
@@ -881,6 +903,8 @@ def _zone_warning(  # noqa: PLR0917 - private
     events: list[Event],
 ) -> bool:
     """ZONE_ENTERED once the estimate is deeper than ``warn_m`` in a zone; re-armed once out of every zone."""
+    if all(c.error_m <= 0.0 for c in near):
+        return False  # outside every buffered edge, so outside every zone: re-armed
     deepest, detail = 0.0, ""
     for c in near:
         task = zone_tasks[c.zone_index]

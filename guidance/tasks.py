@@ -53,7 +53,7 @@ import enum
 import math
 from collections.abc import Iterable
 from dataclasses import dataclass, field, replace
-from typing import Protocol, runtime_checkable
+from typing import NamedTuple, Protocol, runtime_checkable
 
 import numpy as np
 
@@ -73,6 +73,7 @@ __all__ = [
     "Task",
     "ZoneTask",
     "barrier_band_m",
+    "barrier_speed",
     "tasks_for_zones",
     "with_buffer",
 ]
@@ -122,9 +123,12 @@ class ConstraintKind(enum.Enum):
     KEEP_INSIDE = "keep_inside"
 
 
-@dataclass(frozen=True, slots=True)
-class Constraint:
+class Constraint(NamedTuple):
     """A zone task evaluated at the vessel, in plain floats.
+
+    A NamedTuple rather than a frozen dataclass (the house default): several are built every control
+    period near the zones, and a 7-field frozen dataclass costs about four times as much to build
+    (``scripts/bench_guidance.py``). Immutable all the same; read it by attribute name.
 
     Attributes
     ----------
@@ -158,7 +162,7 @@ class Constraint:
         return self.jac_n * lower_n_m_s + self.jac_e * lower_e_m_s < self.speed_m_s
 
 
-def _barrier_speed(error_m: float, closing_m_s: float, gain: float, barrier_gain: float, lookahead_s: float) -> float:
+def barrier_speed(error_m: float, closing_m_s: float, gain: float, barrier_gain: float, lookahead_s: float) -> float:
     """The desired speed along J: lambda_1 e inside the buffered region, k_b e outside (module notes)."""
     if closing_m_s > 0.0:
         error_m += lookahead_s * closing_m_s
@@ -261,7 +265,7 @@ class _ExclusionRow(_RowTask):
         nn, ne = near.normal_north, near.normal_east
         error = self.buffer_m - near.distance_m
         closing = -(nn * velocity_n_m_s + ne * velocity_e_m_s)
-        speed = _barrier_speed(error, closing, self.gain, self.barrier_gain, self.lookahead_s)
+        speed = barrier_speed(error, closing, self.gain, self.barrier_gain, self.lookahead_s)
         return Constraint(self.name, ConstraintKind.OBSTACLE, self.zone_index, nn, ne, error, speed)
 
 
@@ -279,11 +283,15 @@ class ExclusionCircleTask(_ExclusionRow):
     barrier_gain: float = 0.0
     lookahead_s: float = 0.0
     band_m: float = 0.0
+    _name: str = field(init=False, repr=False, compare=False, default="")
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "_name", f"obstacle:{self.zone_name}")
 
     @property
     def name(self) -> str:
-        """``obstacle:<zone name>``."""
-        return f"obstacle:{self.zone_name}"
+        """``obstacle:<zone name>`` (built once)."""
+        return self._name
 
     @property
     def reach_m(self) -> float:
@@ -322,8 +330,10 @@ class ExclusionPolygonTask(_ExclusionRow):
     lookahead_s: float = 0.0
     band_m: float = 0.0
     _bbox: tuple[float, float, float, float] = field(init=False, repr=False, compare=False)
+    _name: str = field(init=False, repr=False, compare=False, default="")
 
     def __post_init__(self) -> None:
+        object.__setattr__(self, "_name", f"obstacle:{self.zone_name}")
         norths = [v[0] for v in self.vertices_ne_m] or [0.0]
         easts = [v[1] for v in self.vertices_ne_m] or [0.0]
         grow = self.buffer_m + self.band_m
@@ -333,8 +343,8 @@ class ExclusionPolygonTask(_ExclusionRow):
 
     @property
     def name(self) -> str:
-        """``obstacle:<zone name>``."""
-        return f"obstacle:{self.zone_name}"
+        """``obstacle:<zone name>`` (built once)."""
+        return self._name
 
     def constraint_if_near(
         self, north_m: float, east_m: float, velocity_n_m_s: float = 0.0, velocity_e_m_s: float = 0.0
@@ -367,14 +377,16 @@ class KeepInsidePolygonTask(_RowTask):
     lookahead_s: float = 0.0
     band_m: float = 0.0
     _lines: tuple[tuple[float, float, float, float], ...] = field(init=False, repr=False, compare=False)
+    _name: str = field(init=False, repr=False, compare=False, default="")
 
     def __post_init__(self) -> None:
+        object.__setattr__(self, "_name", f"keep_inside:{self.zone_name}")
         object.__setattr__(self, "_lines", _inward_lines(self.vertices_ne_m))
 
     @property
     def name(self) -> str:
-        """``keep_inside:<zone name>``."""
-        return f"keep_inside:{self.zone_name}"
+        """``keep_inside:<zone name>`` (built once)."""
+        return self._name
 
     def constraint_if_near(
         self, north_m: float, east_m: float, velocity_n_m_s: float = 0.0, velocity_e_m_s: float = 0.0
@@ -424,11 +436,15 @@ class KeepInsideCircleTask(_RowTask):
     barrier_gain: float = 0.0
     lookahead_s: float = 0.0
     band_m: float = 0.0
+    _name: str = field(init=False, repr=False, compare=False, default="")
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "_name", f"keep_inside:{self.zone_name}")
 
     @property
     def name(self) -> str:
-        """``keep_inside:<zone name>``."""
-        return f"keep_inside:{self.zone_name}"
+        """``keep_inside:<zone name>`` (built once)."""
+        return self._name
 
     def nearest(self, north_m: float, east_m: float) -> Nearest:
         """Closest point and outward normal of the circle."""
@@ -462,7 +478,7 @@ def _keep_inside(
     jn, je = -near.normal_north, -near.normal_east
     error = task.margin_m + near.distance_m
     closing = -(jn * velocity_n_m_s + je * velocity_e_m_s)
-    speed = _barrier_speed(error, closing, task.gain, task.barrier_gain, task.lookahead_s)
+    speed = barrier_speed(error, closing, task.gain, task.barrier_gain, task.lookahead_s)
     return Constraint(task.name, ConstraintKind.KEEP_INSIDE, task.zone_index, jn, je, error, speed)
 
 

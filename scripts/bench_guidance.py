@@ -1,8 +1,9 @@
 """Benchmark: one full control period (supervisor + NSB with the Echo Park fences + maneuvering).
 
-Replays states recorded from a kinematic Echo Park run (so the supervisor, avoidance, escape and
-station keeping all take their turn) through ``guidance.control_step`` and prints the median and
-percentiles of the time per call, and the load average (the cores are shared: compare runs at a
+Replays states recorded from a kinematic Echo Park run (so the supervisor, avoidance, the route's corners
+and station keeping all take their turn) through ``guidance.control_step``, with the route layer run
+after each step as the companion runs it, and prints the median and percentiles of the time per call,
+the route planning time separately (it never runs inside the control period), and the load average (the cores are shared: compare runs at a
 similar load). Target: <= 20 us median in CPython.
 
     .venv/bin/python scripts/bench_guidance.py [--periods N] [--repeat R]
@@ -19,6 +20,7 @@ from importlib.resources import files
 
 from guidance import GuidanceParams, VesselState, control_step, initial_memory
 from guidance.kinematic import KinematicBoat, mission_from_layout, run_closed_loop
+from guidance.route import RouteFollower, follow_route
 from params import ParamValues
 from params.definitions import PARAMS
 
@@ -43,14 +45,23 @@ def main() -> int:
     samples: list[float] = []
     gc.disable()  # as timeit does: collector pauses are not the control step's cost
     clock = time.perf_counter_ns
+    plans: list[float] = []
+    builds: list[float] = []
     for _ in range(args.repeat):
         memory = initial_memory()
+        follower = RouteFollower(params)  # planning runs after each step, outside the timed call
         for state in states:
             t0 = clock()
-            out = control_step(state, mission, params, memory)
+            out = control_step(state, mission, params, memory, route=follower.route)
             t1 = clock()
             memory = out.memory
             samples.append((t1 - t0) / 1000.0)
+            before = follower.plans
+            t2 = clock()
+            memory = follow_route(follower, state, mission, memory, out.internals)
+            t3 = clock()
+            if follower.plans > before:
+                (plans if builds else builds).append((t3 - t2) / 1e6)
     samples.sort()
     n = len(samples)
     print(f"control_step (Echo Park: {len(mission.targets)} targets, {len(mission.zones)} zones), {n} calls")
@@ -58,6 +69,13 @@ def main() -> int:
         f"  median {statistics.median(samples):.1f} us   p10 {samples[n // 10]:.1f} us   "
         f"p90 {samples[9 * n // 10]:.1f} us   p99 {samples[99 * n // 100]:.1f} us"
     )
+    plans.sort()
+    if plans:
+        print(
+            f"route planning (after the step, not in it): {len(plans)} plans, median {statistics.median(plans):.2f} ms, "
+            f"p99 {plans[99 * len(plans) // 100]:.2f} ms, max {plans[-1]:.2f} ms; free water and visibility graph "
+            f"built once per zone set: {builds[0]:.1f} ms"
+        )
     print(f"  load average (1, 5, 15 min) before / after: {load} / {_loadavg()}  (other work shares the cores)")
     return 0
 
