@@ -3,8 +3,8 @@
 Replays states recorded from a kinematic Echo Park run (so the supervisor, avoidance, the route's corners
 and station keeping all take their turn) through ``guidance.control_step``, with the route layer run
 after each step as the companion runs it, and prints the median and percentiles of the time per call,
-the route planning time separately (it never runs inside the control period), and the load average (the cores are shared: compare runs at a
-similar load). Target: <= 20 us median in CPython.
+the route planning time separately (it never runs inside the control period), and the load average
+(the cores are shared: compare runs at a similar load). Target: <= 20 us median in CPython.
 
     .venv/bin/python scripts/bench_guidance.py [--periods N] [--repeat R]
 """
@@ -72,7 +72,8 @@ def main() -> int:
     plans.sort()
     if plans:
         print(
-            f"route planning (after the step, not in it): {len(plans)} plans, median {statistics.median(plans):.2f} ms, "
+            f"route planning (after the step, not in it): {len(plans)} plans, "
+            f"median {statistics.median(plans):.2f} ms, "
             f"p99 {plans[99 * len(plans) // 100]:.2f} ms, max {plans[-1]:.2f} ms; free water and visibility graph "
             f"built once per zone set: {builds[0]:.1f} ms"
         )
