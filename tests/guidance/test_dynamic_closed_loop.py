@@ -79,3 +79,67 @@ def test_whole_echo_park_mission_on_the_dynamics(echo_park, seed):
     # the blocked-passage rule: no squeezing between the fountain zone and the east shore margin
     # (plain NSB went 4-6 m into both there); what is left is the turning radius at a zone's edge
     assert run.max_est_penetration_m < 3.5, (run.max_est_penetration_m, run.max_est_penetration_zone)
+
+
+@pytest.mark.parametrize(
+    ("current", "wind"), [((0.3, 90.0), (0.0, 0.0, 0.0)), ((0.0, 0.0), (2.5, 4.5, 90.0))], ids=["current", "wind"]
+)
+def test_course_over_ground_is_made_good_with_the_crab_angle_in_beam_current_and_wind(echo_park, current, wind):
+    """The heading autopilot steers the course over ground, so the bow takes the crab angle drift asks for.
+
+    A 500 m leg north with a 0.3 m/s current (or 2.5 m/s wind gusting 4.5) from the beam: after the start,
+    the course made good stays on chi_NSB (no steady error), while the heading is offset from it by the
+    crab angle (in current about asin(0.3 / 1.0), 17 deg).
+    """
+    from dataclasses import replace  # noqa: PLC0415 - this test's own names
+
+    from guidance import Mission, Target, VesselState, control_step, initial_memory  # noqa: PLC0415
+    from mavlink_sim.boat import Boat  # noqa: PLC0415
+    from mavlink_sim.sensors import Sensors  # noqa: PLC0415
+    from mavlink_sim.world import Current, Wind  # noqa: PLC0415
+    from params.vessels import vessel  # noqa: PLC0415
+
+    world, _layout, _mission = echo_park
+    big = ((-600.0, -600.0), (-600.0, 600.0), (600.0, 600.0), (600.0, -600.0))
+    world = replace(
+        world,
+        obstacles=(),
+        shore=big,
+        start_north_m=-200.0,
+        start_east_m=0.0,
+        start_heading_rad=0.0,
+        current=Current(current[0], math.radians(current[1])),
+        wind=Wind(wind[0], wind[1], math.radians(wind[2])),
+    )
+    mission = Mission((Target(1, 300.0, 0.0),), (), -200.0, 0.0, 1)
+    params = guidance_params()
+    boat = Boat(world, vessel(world.vessel_profile), 5)
+    sensors = Sensors(world.sensors, 5)
+    memory = initial_memory()
+    errors, crabs = [], []
+    while boat.t_s < 300.0:
+        truth = boat.truth
+        est = sensors.fused(truth)
+        state = VesselState(
+            truth.t_s,
+            est.north_m,
+            est.east_m,
+            est.velocity_north_m_s,
+            est.velocity_east_m_s,
+            sensors.compass(truth),
+            sensors.gyro(truth),
+        )
+        out = control_step(state, mission, params, memory)
+        memory = out.memory
+        boat.set_thrust(out.command.thrust_left_n, out.command.thrust_right_n, out.command.rudder_rad)
+        if truth.t_s > 60.0:
+            errors.append(out.internals.heading_error_rad)
+            course = math.atan2(truth.velocity_east_m_s, truth.velocity_north_m_s)
+            crabs.append(math.remainder(course - truth.heading_rad, math.tau))
+        boat.advance(0.1)
+    mean_error = math.degrees(sum(errors) / len(errors))
+    mean_crab = math.degrees(sum(crabs) / len(crabs))
+    assert abs(mean_error) < 1.0, mean_error
+    if current[0] > 0.0:
+        assert 10.0 < abs(mean_crab) < 25.0, mean_crab
+    assert abs(boat.truth.east_m) < 4.0  # pushed sideways by no more than the start's transient
