@@ -36,7 +36,7 @@ from typing import TYPE_CHECKING, NamedTuple
 from guidance.escape import PINCH_COS, EscapeState, blocked_pair, follow_velocity, pinch_escape, update_escape
 from guidance.geometry import wrap_angle
 from guidance.heading import HeadingSurgeState, maneuver
-from guidance.nsb import NsbOutput, compose_planar, saturation_scale
+from guidance.nsb import NsbOutput, compose_planar, compose_planar_parts, saturation_scale
 from guidance.supervisor import (
     Goal,
     GoalMode,
@@ -832,13 +832,14 @@ def _guide_near(  # noqa: PLR0917 - private
     lowest_name = "target" if goal.mode is GoalMode.TARGET else "hold"
     goal_n, goal_e = goal_velocity_ne
     vmax = nsb.max_speed_m_s
-    out = compose_planar(
-        near, goal_n, goal_e, max_speed_m_s=vmax, lowest_name=lowest_name, lowest_error_m=goal.distance_m
-    )
     if routed:
+        # the route layer's path: the composition alone (no escape rules), no output object built
+        vn, ve, bound, saturated, _, _ = compose_planar_parts(near, goal_n, goal_e, vmax)
+        names = tuple(c.name for c in bound)
+        active = (*names, lowest_name) if goal_n != 0.0 or goal_e != 0.0 else names
         if memory.escape is not None:
             events.append(Event(EventKind.ESCAPE_OFF, time_s, seq, "following the route"))
-        zones = _zone_names(out.active) if len(out.active) > 1 else ()
+        zones = tuple(c.name.split(":", 1)[1] for c in bound) if bound and len(active) > 1 else ()
         avoidance_on, avoidance_last_s = _avoidance_events(memory, zones, time_s, seq, events)
         warned = _zone_warning(memory.avoidance.zone_warned, near, zone_tasks, warn_m, time_s, seq, events)
         avoidance = memory.avoidance
@@ -850,7 +851,10 @@ def _guide_near(  # noqa: PLR0917 - private
             or avoidance.zone_warned is not warned
         ):
             avoidance = _Avoidance(None, None, avoidance_on, avoidance_last_s, warned)
-        return out.velocity_n_m_s, out.velocity_e_m_s, out.active, out.saturated, avoidance
+        return vn, ve, active, saturated, avoidance
+    out = compose_planar(
+        near, goal_n, goal_e, max_speed_m_s=vmax, lowest_name=lowest_name, lowest_error_m=goal.distance_m
+    )
     escape, escape_progress, escape_constraint = _update_escape(
         state,
         nsb,
