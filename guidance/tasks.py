@@ -188,6 +188,12 @@ class _RowTask:
     """Shared numpy face of the 1-D zone tasks (J a unit row, sigma_dot_d = 0)."""
 
     __slots__ = ()
+    _name: str
+
+    @property
+    def name(self) -> str:
+        """``obstacle:<zone name>`` or ``keep_inside:<zone name>`` (built once, in ``__post_init__``)."""
+        return self._name
 
     band_m: float
 
@@ -249,11 +255,6 @@ class _ExclusionRow(_RowTask):
     barrier_gain: float
     lookahead_s: float
 
-    @property
-    def name(self) -> str:  # pragma: no cover - abstract
-        """The task's name (``obstacle:<zone>``)."""
-        raise NotImplementedError
-
     def nearest(self, north_m: float, east_m: float) -> Nearest:  # pragma: no cover - abstract
         raise NotImplementedError
 
@@ -287,11 +288,6 @@ class ExclusionCircleTask(_ExclusionRow):
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "_name", f"obstacle:{self.zone_name}")
-
-    @property
-    def name(self) -> str:
-        """``obstacle:<zone name>`` (built once)."""
-        return self._name
 
     @property
     def reach_m(self) -> float:
@@ -341,11 +337,6 @@ class ExclusionPolygonTask(_ExclusionRow):
             self, "_bbox", (min(norths) - grow, max(norths) + grow, min(easts) - grow, max(easts) + grow)
         )
 
-    @property
-    def name(self) -> str:
-        """``obstacle:<zone name>`` (built once)."""
-        return self._name
-
     def constraint_if_near(
         self, north_m: float, east_m: float, velocity_n_m_s: float = 0.0, velocity_e_m_s: float = 0.0
     ) -> Constraint | None:
@@ -382,11 +373,6 @@ class KeepInsidePolygonTask(_RowTask):
     def __post_init__(self) -> None:
         object.__setattr__(self, "_name", f"keep_inside:{self.zone_name}")
         object.__setattr__(self, "_lines", _inward_lines(self.vertices_ne_m))
-
-    @property
-    def name(self) -> str:
-        """``keep_inside:<zone name>`` (built once)."""
-        return self._name
 
     def constraint_if_near(
         self, north_m: float, east_m: float, velocity_n_m_s: float = 0.0, velocity_e_m_s: float = 0.0
@@ -440,11 +426,6 @@ class KeepInsideCircleTask(_RowTask):
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "_name", f"keep_inside:{self.zone_name}")
-
-    @property
-    def name(self) -> str:
-        """``keep_inside:<zone name>`` (built once)."""
-        return self._name
 
     def nearest(self, north_m: float, east_m: float) -> Nearest:
         """Closest point and outward normal of the circle."""

@@ -214,6 +214,24 @@ class Sensors:
         """:meth:`gyro` of a true yaw rate alone (no :class:`Truth` snapshot needed)."""
         return yaw_rate_rad_s + self.gyro_bias_rad_s + self._gyro_sigma * float(self._gyro_rng.standard_normal())
 
+    def fc_state(self, truth: Truth) -> tuple[float, float, float, float, float, float, float]:
+        """What a flight controller reports of ``truth``: (t_s, north_m, east_m, v_n, v_e, heading_rad, yaw_rate).
+
+        The fused position and velocity (GLOBAL_POSITION_INT), the compass heading and the gyro rate
+        (ATTITUDE), in the order of ``guidance.VesselState``; the noise processes advance as
+        :meth:`fused`, :meth:`compass` and :meth:`gyro` called in that order.
+        """
+        est = self.fused(truth)
+        return (
+            truth.t_s,
+            est.north_m,
+            est.east_m,
+            est.velocity_north_m_s,
+            est.velocity_east_m_s,
+            self.compass(truth),
+            self.gyro(truth),
+        )
+
     def fused(self, truth: Truth) -> Estimate:
         """The flight controller's fused estimate of ``truth`` (smooth, bounded slowly varying error)."""
         en, ee = self.slow_position_error_m(truth.t_s)

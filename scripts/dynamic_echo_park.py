@@ -224,16 +224,8 @@ def run_dynamic(
     reached_at: float | None = None
     while boat.t_s <= max_time_s:
         truth = boat.truth
-        estimate = sensors.fused(truth)
-        state = VesselState(
-            truth.t_s,
-            estimate.north_m,
-            estimate.east_m,
-            estimate.velocity_north_m_s,
-            estimate.velocity_east_m_s,
-            sensors.compass(truth),
-            sensors.gyro(truth),
-        )
+        state = VesselState(*sensors.fc_state(truth))
+        estimate = state  # the flight controller's estimate (position fields as Estimate names them)
         out = control_step(state, mission, params, memory, route=follower.route)
         memory = follow_route(follower, state, mission, out.memory, out.internals)
         run.events.extend(out.events)

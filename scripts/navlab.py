@@ -605,16 +605,7 @@ def fly(
     limit = max_time_s if max_time_s is not None else _time_limit(mission)
     while boat.t_s <= limit:
         truth = boat.truth
-        est = sensors.fused(truth)
-        state = VesselState(
-            truth.t_s,
-            est.north_m,
-            est.east_m,
-            est.velocity_north_m_s,
-            est.velocity_east_m_s,
-            sensors.compass(truth),
-            sensors.gyro(truth),
-        )
+        state = VesselState(*sensors.fc_state(truth))
         out = control_step(state, mission, params, memory, route=follower.route)
         memory = follow_route(follower, state, mission, out.memory, out.internals)
         cmd = out.command

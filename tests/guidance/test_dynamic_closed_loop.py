@@ -119,16 +119,7 @@ def test_course_over_ground_is_made_good_with_the_crab_angle_in_beam_current_and
     errors, crabs = [], []
     while boat.t_s < 300.0:
         truth = boat.truth
-        est = sensors.fused(truth)
-        state = VesselState(
-            truth.t_s,
-            est.north_m,
-            est.east_m,
-            est.velocity_north_m_s,
-            est.velocity_east_m_s,
-            sensors.compass(truth),
-            sensors.gyro(truth),
-        )
+        state = VesselState(*sensors.fc_state(truth))
         out = control_step(state, mission, params, memory)
         memory = out.memory
         boat.set_thrust(out.command.thrust_left_n, out.command.thrust_right_n, out.command.rudder_rad)
