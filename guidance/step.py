@@ -92,8 +92,12 @@ __all__ = [
 #: AVOIDANCE_OFF is reported once no zone task has been active for this long.
 AVOIDANCE_OFF_DELAY_S = 2.0
 
-#: Station keeping: while chi_NSB is further than this from the bow, turn in place before driving back.
+#: Station keeping (or slower than TURN_IN_PLACE_SPEED_M_S): while chi_NSB is further than this from the
+#: bow, turn in place before driving.
 STATION_TURN_FIRST_RAD = math.radians(60.0)
+
+#: Below this speed over ground a turn of more than STATION_TURN_FIRST_RAD is made in place.
+TURN_IN_PLACE_SPEED_M_S = 0.5
 
 #: The companion's TASKS bitmask: task-name prefix -> bit.
 TASK_BITS: dict[str, int] = {"obstacle": 1, "target": 2, "keep_inside": 4, "hold": 8, "escape": 16}
@@ -562,9 +566,14 @@ def control_step(  # noqa: PLR0912, PLR0915, PLR0917 - the period's one flow, ke
         course_d, hold_heading = heading, False
         if speed_d > 0.0:
             course_d = math.atan2(ve, vn)
-            # station keeping drives back slowly, where the rudder has little authority: turn the bow
-            # first (differential thrust, surge braking), else the boat orbits the point
-            hold_heading = mode is GoalMode.STATION and abs(wrap_angle(course_d - heading)) > STATION_TURN_FIRST_RAD
+            # slow (station keeping's drive-back, or leaving a target for one behind), the rudder has little
+            # authority: turn the bow first (differential thrust, surge braking). Else the boat orbits the
+            # point, or a full spin's forward push (T_fwd - T_rev) carries it on, with any drift, a
+            # turning circle towards what lies ahead
+            if abs(wrap_angle(course_d - heading)) > STATION_TURN_FIRST_RAD:
+                vel_n, vel_e = state.velocity_north_m_s, state.velocity_east_m_s
+                slow = vel_n * vel_n + vel_e * vel_e < TURN_IN_PLACE_SPEED_M_S * TURN_IN_PLACE_SPEED_M_S
+                hold_heading = mode is GoalMode.STATION or slow
     turn = 0.0 if hold_heading or speed_d <= 0.0 or deepest is None else _turn_away(state, course_d, deepest, params)
     left, right, rudder, integral, chi, error, speed, speed_error, _, _ = maneuver(
         memory.surge_integral_n,

@@ -35,7 +35,14 @@ GUIDANCE_SPECS: tuple[ParamSpec, ...] = (
     ParamSpec("NSB_LAMBDA1", 1.0, 0.0, 10.0, "1/s", "Obstacle-avoidance task gain (paper: 1)"),
     ParamSpec("NSB_LAMBDA2", 0.1, 0.0, 5.0, "1/s", "Move-to-target task gain (paper: 0.1)"),
     ParamSpec("NSB_VMAX", 1.0, 0.05, 5.0, "m/s", "Commanded speed saturation (paper: 1)"),
-    ParamSpec("NSB_SHORE_MARGIN", 3.0, 0.0, 50.0, "m", "Keep-inside margin from an inclusion fence"),
+    ParamSpec(
+        "NSB_SHORE_MARGIN",
+        4.0,
+        0.0,
+        50.0,
+        "m",
+        "Keep-inside margin from an inclusion fence (as NSB_ZONE_BUF: the GPS error and the turn)",
+    ),
     ParamSpec(
         "NSB_ESC_TAN", 0.17, 0.0, 1.0, "", "Escape when the target's tangent share at a zone is below this (sin 10 deg)"
     ),

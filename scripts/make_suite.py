@@ -482,22 +482,34 @@ def build(layout: Layout) -> dict[str, str]:
     }
 
 
-def echo_park_variant(
-    name: str, description: str, *, wind: Mapping[str, float] | None, current: Mapping[str, float] | None, seed: int
+def echo_park_variant(  # noqa: PLR0913 - one keyword per thing a variant changes
+    name: str,
+    description: str,
+    *,
+    wind: Mapping[str, float] | None,
+    current: Mapping[str, float] | None,
+    seed: int,
+    gps: str | None = None,
+    wind_class: str = STRONG,
+    extra: str = "",
 ) -> dict[str, str]:
-    """The shipped Echo Park plan, and its world with another wind or current."""
+    """The shipped Echo Park plan, and its world with another wind, current or GPS."""
     source = SCENARIOS / "echo_park"
     world = tomllib.loads((source / "world.toml").read_text(encoding="utf-8"))
     if wind is not None:
         world["wind"] = dict(wind)
     if current is not None:
         world["current"] = dict(current)
+    if gps is not None:
+        world["sensors"] = {**world.get("sensors", {}), "gps": gps}
     world["run"] = {"seed": seed}
-    comment = f"{name}: {description}.\nThe Echo Park world (echo_park/world.toml) with another wind or current."
+    comment = f"{name}: {description}.\nThe Echo Park world (echo_park/world.toml) with another wind, current or GPS."
     return {
         "world.toml": toml_text(world, comment),
         "mission.plan": (source / "mission.plan").read_text(encoding="utf-8"),
-        "expect.toml": expect_text(description=description, wind_class=STRONG, unreachable=[], timeout_s=3000.0),
+        "expect.toml": expect_text(
+            description=description, wind_class=wind_class, unreachable=[], timeout_s=3000.0, extra=extra
+        ),
     }
 
 
@@ -517,6 +529,21 @@ def suite() -> dict[str, dict[str, str]]:
         wind=None,
         current={"speed": 0.3, "to_deg": 90.0},
         seed=22,
+    )
+    out["echo_park_rtk"] = echo_park_variant(
+        "echo_park_rtk",
+        "the Echo Park layout, plan and wind with an RTK GPS: every target within its acceptance radius in truth, "
+        "the restore point held within 1.5 m",
+        wind=None,
+        current=None,
+        seed=23,
+        gps="rtk",
+        wind_class="echo_park",
+        extra=(
+            "# RTK: the truth comes within the acceptance radius (1.5 m) of every target and holds the restore point\n"
+            "max_target_distance_m = 1.5\n"
+            "max_restore_error_m = 1.5\n"
+        ),
     )
     return dict(sorted(out.items()))
 

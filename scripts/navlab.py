@@ -599,7 +599,7 @@ def fly(
     memory = initial_memory()
     follower = RouteFollower(params)
     result = Result(scenario.name, scenario.wind_class, unreachable=scenario.unreachable, targets=len(mission.targets))
-    result.rtk = gps == "rtk"
+    result.rtk = gps == "rtk" or world.gps_profile == "rtk"
     result.accept_m = {t.seq: accept_radius_m(t, params.supervisor) for t in mission.targets}
     judge = _Judge(scenario, result)
     limit = max_time_s if max_time_s is not None else _time_limit(mission)

@@ -77,6 +77,12 @@ class Expect:
         The deepest allowed zone entry, metres (the wind class's unless the file says otherwise).
     max_path_ratio
         Goal on ``path_ratio``, or None for no such goal.
+    max_target_distance_m
+        Goal on the truth's closest approach to every reached target (``target_min_distance_m``, e.g. the
+        acceptance radius with RTK), or None.
+    max_restore_error_m
+        Goal on ``restore_error_m`` (the truth's distance from the restore point over the last 10 s),
+        or None.
     """
 
     wind_class: str
@@ -85,6 +91,8 @@ class Expect:
     timeout_s: float | None = None
     max_penetration_m: float = PENETRATION_LIMITS_M["calm"]
     max_path_ratio: float | None = None
+    max_target_distance_m: float | None = None
+    max_restore_error_m: float | None = None
 
 
 @dataclass(frozen=True, slots=True)
@@ -121,7 +129,16 @@ def parse_expect(text: str, name: str = "<expect>") -> Expect:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise SuiteError(f"{name}: (toml): {exc}") from None
-    allowed = {"description", "wind_class", "unreachable", "timeout_s", "max_penetration_m", "max_path_ratio"}
+    allowed = {
+        "description",
+        "wind_class",
+        "unreachable",
+        "timeout_s",
+        "max_penetration_m",
+        "max_path_ratio",
+        "max_target_distance_m",
+        "max_restore_error_m",
+    }
     for key in data:
         if key not in allowed:
             raise SuiteError(f"{name}: {key}: unknown key (expected one of: {', '.join(sorted(allowed))})")
@@ -141,6 +158,8 @@ def parse_expect(text: str, name: str = "<expect>") -> Expect:
     timeout = data.get("timeout_s")
     ratio = data.get("max_path_ratio")
     limit = data.get("max_penetration_m")
+    near = data.get("max_target_distance_m")
+    hold = data.get("max_restore_error_m")
     return Expect(
         wind_class=wind,
         unreachable=tuple(unreachable),
@@ -148,6 +167,8 @@ def parse_expect(text: str, name: str = "<expect>") -> Expect:
         timeout_s=None if timeout is None else _positive(name, "timeout_s", timeout),
         max_penetration_m=PENETRATION_LIMITS_M[wind] if limit is None else _positive(name, "max_penetration_m", limit),
         max_path_ratio=None if ratio is None else _positive(name, "max_path_ratio", ratio),
+        max_target_distance_m=None if near is None else _positive(name, "max_target_distance_m", near),
+        max_restore_error_m=None if hold is None else _positive(name, "max_restore_error_m", hold),
     )
 
 
@@ -205,6 +226,10 @@ def judge(report: Mapping[str, object] | None, scenario: SuiteScenario) -> dict[
     names = ["report", "no_contact", "reachable_reached", "unreachable_skipped", "restore_reached", "zone_penetration"]
     if expect.max_path_ratio is not None:
         names.append("path_ratio")
+    if expect.max_target_distance_m is not None:
+        names.append("target_distance")
+    if expect.max_restore_error_m is not None:
+        names.append("restore_error")
     if report is None:
         return dict.fromkeys(names, False)
     reached = _seqs(report, "visit_order")
@@ -222,6 +247,15 @@ def judge(report: Mapping[str, object] | None, scenario: SuiteScenario) -> dict[
     if expect.max_path_ratio is not None:
         ratio = report.get("path_ratio")
         goals["path_ratio"] = isinstance(ratio, int | float) and ratio <= expect.max_path_ratio
+    if expect.max_target_distance_m is not None:
+        closest = report.get("target_min_distance_m")
+        limit = expect.max_target_distance_m
+        goals["target_distance"] = isinstance(closest, Mapping) and all(
+            isinstance(closest.get(str(seq)), int | float) and closest[str(seq)] <= limit for seq in reached
+        )
+    if expect.max_restore_error_m is not None:
+        error = report.get("restore_error_m")
+        goals["restore_error"] = isinstance(error, int | float) and error <= expect.max_restore_error_m
     return goals
 
 

@@ -41,6 +41,7 @@ KINDS = {
     "narrow_channel",
     "target_in_zone",
     "zone_touching_shore",
+    "echo_park_rtk",
 }
 MIN_MARGIN_M = 4.9  # zones are drawn 5-7 m round the obstacles (degE7 rounding: about a centimetre)
 
@@ -278,3 +279,24 @@ def test_nsb_run_suite_end_to_end_one_short_scenario(tmp_path: Path) -> None:
         assert math.isfinite(report["restore_error_mean_m"])
     assert "rock_dead_behind" in result.stderr  # the table
     assert "max penetration (zone)" in result.stderr
+
+
+def test_rtk_goals_read_the_truth_of_every_reached_target_and_the_restore_error() -> None:
+    scenario = next(s for s in discover(SUITE) if s.name == "echo_park_rtk")
+    assert scenario.expect.max_target_distance_m == 1.5
+    assert scenario.expect.max_restore_error_m == 1.5
+    good = {
+        "collisions": 0,
+        "visit_order": list(scenario.targets),
+        "skipped_seqs": [],
+        "restore_reached": True,
+        "max_zone_penetration_m": 0.0,
+        "target_min_distance_m": {str(seq): 0.4 for seq in scenario.targets},
+        "restore_error_m": 0.8,
+    }
+    assert all(judge(good, scenario).values())
+    far = {**good, "target_min_distance_m": {**good["target_min_distance_m"], str(scenario.targets[3]): 1.6}}
+    assert judge(far, scenario)["target_distance"] is False
+    drifting = {**good, "restore_error_m": 1.7}
+    assert judge(drifting, scenario)["restore_error"] is False
+    assert judge({**good, "restore_error_m": None}, scenario)["restore_error"] is False
