@@ -482,7 +482,7 @@ def build(layout: Layout) -> dict[str, str]:
     }
 
 
-def echo_park_variant(  # noqa: PLR0913 - one keyword per thing a variant changes
+def echo_park_variant(
     name: str,
     description: str,
     *,
