@@ -285,7 +285,7 @@ def test_rtk_goals_read_the_truth_of_every_reached_target_and_the_restore_error(
     scenario = next(s for s in discover(SUITE) if s.name == "echo_park_rtk")
     assert scenario.expect.max_target_distance_m == 1.5
     assert scenario.expect.max_restore_error_m == 1.5
-    good = {
+    good: dict[str, object] = {
         "collisions": 0,
         "visit_order": list(scenario.targets),
         "skipped_seqs": [],
@@ -295,7 +295,9 @@ def test_rtk_goals_read_the_truth_of_every_reached_target_and_the_restore_error(
         "restore_error_m": 0.8,
     }
     assert all(judge(good, scenario).values())
-    far = {**good, "target_min_distance_m": {**good["target_min_distance_m"], str(scenario.targets[3]): 1.6}}
+    closest = {str(seq): 0.4 for seq in scenario.targets}
+    closest[str(scenario.targets[3])] = 1.6
+    far = {**good, "target_min_distance_m": closest}
     assert judge(far, scenario)["target_distance"] is False
     drifting = {**good, "restore_error_m": 1.7}
     assert judge(drifting, scenario)["restore_error"] is False
