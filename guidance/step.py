@@ -570,10 +570,9 @@ def control_step(  # noqa: PLR0912, PLR0915, PLR0917 - the period's one flow, ke
             # authority: turn the bow first (differential thrust, surge braking). Else the boat orbits the
             # point, or a full spin's forward push (T_fwd - T_rev) carries it on, with any drift, a
             # turning circle towards what lies ahead
-            if abs(wrap_angle(course_d - heading)) > STATION_TURN_FIRST_RAD:
-                vel_n, vel_e = state.velocity_north_m_s, state.velocity_east_m_s
-                slow = vel_n * vel_n + vel_e * vel_e < TURN_IN_PLACE_SPEED_M_S * TURN_IN_PLACE_SPEED_M_S
-                hold_heading = mode is GoalMode.STATION or slow
+            vel_n, vel_e = state.velocity_north_m_s, state.velocity_east_m_s
+            if mode is GoalMode.STATION or vel_n * vel_n + vel_e * vel_e < TURN_IN_PLACE_SPEED_M_S**2:
+                hold_heading = abs(wrap_angle(course_d - heading)) > STATION_TURN_FIRST_RAD
     turn = 0.0 if hold_heading or speed_d <= 0.0 or deepest is None else _turn_away(state, course_d, deepest, params)
     left, right, rudder, integral, chi, error, speed, speed_error, _, _ = maneuver(
         memory.surge_integral_n,

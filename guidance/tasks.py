@@ -385,12 +385,20 @@ class KeepInsidePolygonTask(_RowTask):
         """
         lines = self._lines
         if lines:
-            reach = self.margin_m + self.band_m
+            # convex: inside the polygon the distance to the boundary is the least distance to an edge
+            # line, and that edge's inward normal is J (exact; no closest-point search)
+            least, jn, je = math.inf, 0.0, 0.0
             for an, ae, inn, ine in lines:
-                if (north_m - an) * inn + (east_m - ae) * ine < reach:
-                    break
-            else:
+                d = (north_m - an) * inn + (east_m - ae) * ine
+                if d < least:
+                    least, jn, je = d, inn, ine
+            error = self.margin_m - least
+            if error <= -self.band_m:
                 return None
+            if least >= 0.0:
+                closing = -(jn * velocity_n_m_s + je * velocity_e_m_s)
+                speed = barrier_speed(error, closing, self.gain, self.barrier_gain, self.lookahead_s)
+                return Constraint(self._name, ConstraintKind.KEEP_INSIDE, self.zone_index, jn, je, error, speed)
         c = self.constraint(north_m, east_m, velocity_n_m_s, velocity_e_m_s)
         return c if c.error_m > -self.band_m else None
 
