@@ -259,13 +259,18 @@ def _zone_cache(zones: tuple[Zone, ...], nsb: NsbParams) -> _ZoneCache:
     return _for_goal(_ZoneCache(zones, nsb, tasks), None)
 
 
-#: A goal within a zone's buffer shrinks it to the goal's clearance plus this share of the acceptance
+#: A goal within a zone's buffer makes it the goal's clearance plus this share of the acceptance
 #: radius: the boat still gets within the radius (from the outer side) and keeps that much more water.
-GOAL_SLACK_SHARE = 0.6
+GOAL_SLACK_SHARE = 0.8
 
 
 def _goal_buffer(task: ZoneTask, goal_ne: tuple[float, float] | None, slack_m: float = 0.0) -> ZoneTask:
-    """``task`` with its buffer shrunk to the goal's clearance (+ ``slack_m``), if the goal is within it."""
+    """``task`` keeping the goal's clearance + ``slack_m`` instead of its buffer, if the goal is within the buffer.
+
+    The boat then reaches such a goal from the far side, ``slack_m`` short of it (inside the acceptance
+    radius), and keeps that much more water between itself and the zone than the goal has; a goal just
+    inside the buffer therefore gets a little more than the buffer.
+    """
     if goal_ne is None:
         return task
     if isinstance(task, ExclusionCircleTask | ExclusionPolygonTask):
@@ -274,7 +279,7 @@ def _goal_buffer(task: ZoneTask, goal_ne: tuple[float, float] | None, slack_m: f
     else:
         keep = task.margin_m
         clearance = -task.nearest(goal_ne[0], goal_ne[1]).distance_m
-    if clearance + slack_m >= keep:
+    if clearance >= keep:
         return task
     return with_buffer(task, max(clearance, 0.0) + slack_m)
 
