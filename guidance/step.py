@@ -261,7 +261,7 @@ def _zone_cache(zones: tuple[Zone, ...], nsb: NsbParams) -> _ZoneCache:
 
 #: A goal within a zone's buffer makes it the goal's clearance plus this share of the acceptance
 #: radius: the boat still gets within the radius (from the outer side) and keeps that much more water.
-GOAL_SLACK_SHARE = 0.8
+GOAL_SLACK_SHARE = 0.6
 
 
 def _goal_buffer(task: ZoneTask, goal_ne: tuple[float, float] | None, slack_m: float = 0.0) -> ZoneTask:
