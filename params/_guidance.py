@@ -37,7 +37,7 @@ GUIDANCE_SPECS: tuple[ParamSpec, ...] = (
     ParamSpec("NSB_VMAX", 1.0, 0.05, 5.0, "m/s", "Commanded speed saturation (paper: 1)"),
     ParamSpec(
         "NSB_SHORE_MARGIN",
-        4.0,
+        4.5,
         0.0,
         50.0,
         "m",
@@ -64,11 +64,11 @@ GUIDANCE_SPECS: tuple[ParamSpec, ...] = (
     # a 3-5 m circle and its course lags the guidance by about a second.
     ParamSpec(
         "NSB_ZONE_BUF",
-        4.0,
+        4.5,
         0.0,
         50.0,
         "m",
-        "Keep this far outside every exclusion zone: 2.5 sigma of a standard GPS's slow error (1.6 m) plus the"
+        "Keep this far outside every exclusion zone: 2.8 sigma of a standard GPS's slow error (1.6 m) plus the"
         " turn; shrinks for a target nearer the zone",
     ),
     ParamSpec(
