@@ -6,7 +6,7 @@ after each step as the companion runs it, and prints the median and percentiles 
 the route planning time separately (it never runs inside the control period), and the load average
 (the cores are shared: compare runs at a similar load). Target: <= 20 us median in CPython.
 
-    .venv/bin/python scripts/bench_guidance.py [--periods N] [--repeat R]
+    .venv/bin/python scripts/bench_guidance.py [--periods N] [--repeat R] [--param NAME=VALUE]...
 """
 
 from __future__ import annotations
@@ -29,10 +29,14 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--periods", type=int, default=3000, help="control periods replayed per repeat")
     parser.add_argument("--repeat", type=int, default=5, help="repeats (the median of all calls is reported)")
+    parser.add_argument(
+        "--param", action="append", default=[], help="override a parameter, NAME=VALUE (e.g. SUP_ROUTE=0)"
+    )
     args = parser.parse_args()
+    overrides = {k.strip(): float(v) for k, _, v in (p.partition("=") for p in args.param)}
     layout = json.loads((files("mavlink_sim") / "scenarios" / "echo_park" / "layout.json").read_text())
     mission = mission_from_layout(layout)
-    params = GuidanceParams.from_values(ParamValues(PARAMS))
+    params = GuidanceParams.from_values(ParamValues(PARAMS, overrides))
     start = layout["start"]
     run = run_closed_loop(mission, params, KinematicBoat(0.0, start[0], start[1], start[2]), max_time_s=1400.0)
     stride = max(1, len(run.track) // args.periods)
