@@ -7,32 +7,15 @@ marked slow.
 
 from __future__ import annotations
 
-import importlib.util
 import math
-import sys
-from pathlib import Path
-from types import ModuleType
 
 import pytest
 
 from guidance import EventKind
 
-from .conftest import guidance_params
+from .conftest import guidance_params, load_script
 
-SCRIPT = Path(__file__).resolve().parents[2] / "scripts" / "dynamic_echo_park.py"
-
-
-def _load_script() -> ModuleType:
-    spec = importlib.util.spec_from_file_location("dynamic_echo_park", SCRIPT)
-    assert spec is not None
-    assert spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module  # dataclasses look their module up by name
-    spec.loader.exec_module(module)
-    return module
-
-
-dyn = _load_script()
+dyn = load_script("dynamic_echo_park")
 
 
 @pytest.fixture(scope="module")

@@ -12,29 +12,11 @@ point held within 1.5 m.
 
 from __future__ import annotations
 
-import importlib.util
-import sys
-from pathlib import Path
-from types import ModuleType
-
 import pytest
 
-from .conftest import guidance_params
+from .conftest import guidance_params, load_script
 
-SCRIPT = Path(__file__).resolve().parents[2] / "scripts" / "navlab.py"
-
-
-def _load() -> ModuleType:
-    spec = importlib.util.spec_from_file_location("navlab", SCRIPT)
-    assert spec is not None
-    assert spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module  # dataclasses look their module up by name
-    spec.loader.exec_module(module)
-    return module
-
-
-lab = _load()
+lab = load_script("navlab")
 # instance numbers not used while tuning (0-3 were): the goals must hold on fresh layouts
 FRESH = 7
 
