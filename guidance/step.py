@@ -99,6 +99,11 @@ STATION_TURN_FIRST_RAD = math.radians(60.0)
 #: Below this speed over ground a turn of more than STATION_TURN_FIRST_RAD is made in place.
 TURN_IN_PLACE_SPEED_M_S = 0.5
 
+#: ... and, within this of a zone's buffered edge with the bow pointing into the zone, of more than
+#: BOW_CLEAR_RAD: driving off with the bow still into the zone carried the hull a turning circle into it.
+BOW_CLEAR_BAND_M = 1.5
+BOW_CLEAR_RAD = math.radians(20.0)
+
 #: The companion's TASKS bitmask: task-name prefix -> bit.
 TASK_BITS: dict[str, int] = {"obstacle": 1, "target": 2, "keep_inside": 4, "hold": 8, "escape": 16}
 
@@ -577,7 +582,15 @@ def control_step(  # noqa: PLR0912, PLR0915, PLR0917 - the period's one flow, ke
             # turning circle towards what lies ahead
             vel_n, vel_e = state.velocity_north_m_s, state.velocity_east_m_s
             if mode is GoalMode.STATION or vel_n * vel_n + vel_e * vel_e < TURN_IN_PLACE_SPEED_M_S**2:
-                hold_heading = abs(wrap_angle(course_d - heading)) > STATION_TURN_FIRST_RAD
+                off = abs(wrap_angle(course_d - heading))
+                hold_heading = off > STATION_TURN_FIRST_RAD or (
+                    # close to a zone with the bow into it: finish the turn before driving off
+                    off > BOW_CLEAR_RAD
+                    and mode is GoalMode.TARGET
+                    and deepest is not None
+                    and deepest.error_m > -BOW_CLEAR_BAND_M
+                    and deepest.jac_n * math.cos(heading) + deepest.jac_e * math.sin(heading) < 0.0
+                )
     turn = 0.0 if hold_heading or speed_d <= 0.0 or deepest is None else _turn_away(state, course_d, deepest, params)
     left, right, rudder, integral, chi, error, speed, speed_error, _, _ = maneuver(
         memory.surge_integral_n,
