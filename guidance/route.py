@@ -109,7 +109,6 @@ class FreeWater:
     water: BaseGeometry  # inside the fences, outside the zones themselves (no margins)
     zones: BaseGeometry  # the exclusion zones themselves (no margins), or an empty geometry
     buffer_m: float = 0.0  # NSB_ZONE_BUF
-    build_s: float = 0.0
 
 
 def _circle(zone: CircleZone, grow_m: float) -> Polygon:
@@ -364,13 +363,12 @@ class RouteFollower:
     route
         The route for the next control step, or None (straight to the point, the paper's behaviour).
     plans
-        How many plans were made; ``plan_s_max`` the longest one took (wall seconds, for the report).
+        How many plans were made.
     """
 
     params: GuidanceParams
     route: Route | None = None
     plans: int = 0
-    plan_s_max: float = 0.0
     _free: FreeWater | None = field(default=None, repr=False)
     _levels: dict[int, FreeWater] = field(default_factory=dict, repr=False)
     _level: int = field(default=0, repr=False)
@@ -385,8 +383,6 @@ class RouteFollower:
         position_ne: NorthEast,
         mission: Mission,
         goal_ne: NorthEast | None,
-        *,
-        clock: object = None,
     ) -> str | None:
         """Plan or advance the route after a control step; the reason if the goal has no route.
 
@@ -398,8 +394,6 @@ class RouteFollower:
             The mission flown (a new zone set rebuilds the free water).
         goal_ne
             The point the step moved to (None when idle or drifting: no route).
-        clock
-            A ``time.perf_counter``-like callable to measure planning with (None: not measured).
 
         Returns
         -------
@@ -412,7 +406,7 @@ class RouteFollower:
             return None
         if self._free is None or (self._zones is not mission.zones and self._zones != mission.zones):
             self._levels = {}
-            self._free = self._build(mission, position_ne, clock, 0)
+            self._free = self._build(mission, position_ne, 0)
             self._zones = mission.zones
             self.route = None
         if goal_ne != self._goal:
@@ -429,7 +423,7 @@ class RouteFollower:
                 self.route = route = Route(goal_ne, points, route.length_m)
             if time_s - self._planned_at_s < sup.route_period_s:
                 return None
-        return self._plan(time_s, position_ne, goal_ne, mission, clock)
+        return self._plan(time_s, position_ne, goal_ne, mission)
 
     def _keep_or_switch(self, old: Route, new: Route, position_ne: NorthEast) -> Route:
         """Keep the route being followed unless the new plan is clearly shorter or the next leg is closed.
@@ -448,35 +442,24 @@ class RouteFollower:
             return new  # the leg to the next corner crosses a zone (pushed off the route): take the new plan
         return Route(old.goal_ne, old.points, remaining)
 
-    def _build(self, mission: Mission, position_ne: NorthEast, clock: object, level: int) -> FreeWater:
+    def _build(self, mission: Mission, position_ne: NorthEast, level: int) -> FreeWater:
         free = self._levels.get(level)
-        if free is not None:
-            return free
-        start = clock() if callable(clock) else 0.0
-        extra = [position_ne, *((t.north_m, t.east_m) for t in mission.targets)]
-        free = free_water(mission.zones, self.params, extra, CLEARANCE_LEVELS[level])
-        if callable(clock):
-            free = FreeWater(
-                free.region, free.nodes, free.neighbours, free.water, free.zones, free.buffer_m, clock() - start
-            )
-        self._levels[level] = free
+        if free is None:
+            extra = [position_ne, *((t.north_m, t.east_m) for t in mission.targets)]
+            free = free_water(mission.zones, self.params, extra, CLEARANCE_LEVELS[level])
+            self._levels[level] = free
         return free
 
-    def _plan(
-        self, time_s: float, position_ne: NorthEast, goal_ne: NorthEast, mission: Mission, clock: object
-    ) -> str | None:
-        start = clock() if callable(clock) else 0.0
+    def _plan(self, time_s: float, position_ne: NorthEast, goal_ne: NorthEast, mission: Mission) -> str | None:
         route = None
         for level in range(self._level, len(CLEARANCE_LEVELS)):
-            route = plan_route(self._build(mission, position_ne, clock, level), position_ne, goal_ne)
+            route = plan_route(self._build(mission, position_ne, level), position_ne, goal_ne)
             if route is not None:
                 self._level = level
                 break
         old = self.route
         if route is not None and old is not None and old.goal_ne == goal_ne and len(old.points) > 1:
             route = self._keep_or_switch(old, route, position_ne)
-        if callable(clock):
-            self.plan_s_max = max(self.plan_s_max, clock() - start)
         self.plans += 1
         self._planned_at_s = time_s
         self.route = route

@@ -35,7 +35,7 @@ from typing import TYPE_CHECKING, NamedTuple
 
 from guidance.escape import PINCH_COS, EscapeState, blocked_pair, follow_velocity, pinch_escape, update_escape
 from guidance.geometry import wrap_angle
-from guidance.heading import HeadingSurgeState, maneuver
+from guidance.heading import HeadingSurgeState, course_over_ground, maneuver
 from guidance.nsb import NsbOutput, compose_planar, compose_planar_parts, saturation_scale
 from guidance.supervisor import (
     Goal,
@@ -51,7 +51,6 @@ from guidance.tasks import (
     Constraint,
     ConstraintKind,
     ExclusionCircleTask,
-    ExclusionPolygonTask,
     ZoneTask,
     barrier_speed,
     tasks_for_zones,
@@ -278,12 +277,8 @@ def _goal_buffer(task: ZoneTask, goal_ne: tuple[float, float] | None, slack_m: f
     """
     if goal_ne is None:
         return task
-    if isinstance(task, ExclusionCircleTask | ExclusionPolygonTask):
-        keep = task.buffer_m
-        clearance = task.nearest(goal_ne[0], goal_ne[1]).distance_m
-    else:
-        keep = task.margin_m
-        clearance = -task.nearest(goal_ne[0], goal_ne[1]).distance_m
+    keep = task.kept_m
+    clearance = keep - task.constraint(goal_ne[0], goal_ne[1]).error_m  # outside the zone, inside the fence
     if clearance >= keep:
         return task
     return with_buffer(task, max(clearance, 0.0) + slack_m)
@@ -728,20 +723,13 @@ def _turn_away(state: VesselState, course_d: float, deepest: Constraint, params:
     """
     if deepest.error_m <= -TURN_AWAY_BAND_M:
         return 0.0
-    vn, ve = state.velocity_north_m_s, state.velocity_east_m_s
-    if math.hypot(vn, ve) < params.maneuvering.course_min_speed_m_s:
-        chi = state.heading_rad
-    else:
-        chi = math.atan2(ve, vn)
+    chi = course_over_ground(
+        state.velocity_north_m_s, state.velocity_east_m_s, state.heading_rad, params.maneuvering.course_min_speed_m_s
+    )
     if abs(wrap_angle(course_d - chi)) <= 0.5 * math.pi:
         return 0.0
     rate = -deepest.jac_n * math.sin(chi) + deepest.jac_e * math.cos(chi)
     return 1.0 if rate > 0.0 else -1.0
-
-
-def _kept(task: ZoneTask) -> float:
-    """The buffer a zone task keeps (NSB_ZONE_BUF, or the shore margin of a keep-inside task)."""
-    return task.buffer_m if isinstance(task, ExclusionCircleTask | ExclusionPolygonTask) else task.margin_m
 
 
 def _share_passage(near: list[Constraint], tasks: tuple[ZoneTask, ...], state: VesselState) -> list[Constraint]:
@@ -764,7 +752,7 @@ def _share_passage(near: list[Constraint], tasks: tuple[ZoneTask, ...], state: V
             if b.error_m <= 0.0 or a.jac_n * b.jac_n + a.jac_e * b.jac_e >= PINCH_COS:
                 continue
             task_a, task_b = tasks[a.zone_index], tasks[b.zone_index]
-            keep_a, keep_b = _kept(task_a), _kept(task_b)
+            keep_a, keep_b = task_a.kept_m, task_b.kept_m
             gap = (keep_a - a.error_m) + (keep_b - b.error_m)  # water between the zones themselves
             if keep_a + keep_b <= 0.0 or gap >= keep_a + keep_b:
                 continue
@@ -865,7 +853,7 @@ def _guide_near(  # noqa: PLR0917 - private
         active = (*names, lowest_name) if goal_n != 0.0 or goal_e != 0.0 else names
         if memory.escape is not None:
             events.append(Event(EventKind.ESCAPE_OFF, time_s, seq, "following the route"))
-        zones = tuple(c.name.split(":", 1)[1] for c in bound) if bound and len(active) > 1 else ()
+        zones = _zone_names(active) if len(active) > 1 else ()
         avoidance_on, avoidance_last_s = _avoidance_events(memory, zones, time_s, seq, events)
         warned = _zone_warning(memory.avoidance.zone_warned, near, zone_tasks, warn_m, time_s, seq, events)
         avoidance = memory.avoidance
@@ -938,10 +926,8 @@ def _zone_warning(  # noqa: PLR0917 - private
     deepest, detail = 0.0, ""
     for c in near:
         task = zone_tasks[c.zone_index]
-        if isinstance(task, ExclusionCircleTask | ExclusionPolygonTask):
-            depth, where = c.error_m - task.buffer_m, "inside"
-        else:
-            depth, where = c.error_m - task.margin_m, "outside"
+        depth = c.error_m - task.kept_m
+        where = "inside" if c.kind is ConstraintKind.OBSTACLE else "outside"
         if depth > deepest:
             deepest, detail = depth, f"{where} {task.zone_name}"
     if deepest <= 0.0:

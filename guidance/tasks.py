@@ -258,6 +258,11 @@ class _ExclusionRow(_RowTask):
     def nearest(self, north_m: float, east_m: float) -> Nearest:  # pragma: no cover - abstract
         raise NotImplementedError
 
+    @property
+    def kept_m(self) -> float:
+        """The water kept between the vessel and the zone (``NSB_ZONE_BUF``)."""
+        return self.buffer_m
+
     def constraint(
         self, north_m: float, east_m: float, velocity_n_m_s: float = 0.0, velocity_e_m_s: float = 0.0
     ) -> Constraint:
@@ -402,6 +407,11 @@ class KeepInsidePolygonTask(_RowTask):
         c = self.constraint(north_m, east_m, velocity_n_m_s, velocity_e_m_s)
         return c if c.error_m > -self.band_m else None
 
+    @property
+    def kept_m(self) -> float:
+        """The water kept between the vessel and the fence (the shore margin)."""
+        return self.margin_m
+
     def nearest(self, north_m: float, east_m: float) -> Nearest:
         """Closest boundary point and outward normal of the polygon."""
         return polygon_nearest(self.vertices_ne_m, north_m, east_m)
@@ -434,6 +444,11 @@ class KeepInsideCircleTask(_RowTask):
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "_name", f"keep_inside:{self.zone_name}")
+
+    @property
+    def kept_m(self) -> float:
+        """The water kept between the vessel and the fence (the shore margin)."""
+        return self.margin_m
 
     def nearest(self, north_m: float, east_m: float) -> Nearest:
         """Closest point and outward normal of the circle."""
@@ -602,7 +617,9 @@ def tasks_for_zones(zones: Iterable[Zone], params: NsbParams) -> tuple[ZoneTask,
 
 
 def with_buffer(task: ZoneTask, buffer_m: float) -> ZoneTask:
-    """``task`` keeping ``buffer_m`` instead of its own buffer (the shore margin for keep-inside tasks)."""
+    """``task`` keeping ``buffer_m`` instead of its :attr:`kept_m` (the shore margin for keep-inside tasks)."""
+    if task.kept_m == buffer_m:
+        return task
     if isinstance(task, KeepInsidePolygonTask | KeepInsideCircleTask):
-        return task if task.margin_m == buffer_m else replace(task, margin_m=buffer_m)
-    return task if task.buffer_m == buffer_m else replace(task, buffer_m=buffer_m)
+        return replace(task, margin_m=buffer_m)
+    return replace(task, buffer_m=buffer_m)

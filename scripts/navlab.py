@@ -480,7 +480,6 @@ class Result:
     unreachable: frozenset[int] = frozenset()
     targets: int = 0
     track: list[tuple[float, float, float]] = field(default_factory=list)
-    plan_s_max: float = 0.0
     target_min_m: dict[int, float] = field(default_factory=dict)
     accept_m: dict[int, float] = field(default_factory=dict)
     hold_max_m: float | None = None
@@ -623,7 +622,6 @@ def fly(
             break
         boat.advance(CONTROL_DT_S)
     result.time_s = boat.t_s
-    result.plan_s_max = follower.plan_s_max
     judge.finish((world.start_north_m, world.start_east_m))
     return result
 
