@@ -242,31 +242,21 @@ def _visible(region: BaseGeometry, origin: NorthEast, targets: np.ndarray) -> np
     return np.asarray(shapely.covers(region, lines), dtype=bool)
 
 
-def _open_leg(free: FreeWater, a: NorthEast, b: NorthEast) -> bool:
-    """Whether the straight leg a-b stays in the fences and as far from every zone as its ends are (or the buffer)."""
+def _open_leg(free: FreeWater, a: NorthEast, b: NorthEast, *ends: NorthEast) -> bool:
+    """Whether the straight leg a-b stays in the fences and as far from every zone as ``ends`` are.
+
+    ``ends`` (default: both ends of the leg) are the points whose own clearance the leg must keep, up
+    to the buffer: near a goal inside the margins guidance keeps the zones by the goal's clearance
+    (``NSB_ZONE_BUF`` shrunk to it), so a leg that passes closer (a target in a gap between zones
+    narrower than that: walled in) is closed.
+    """
     leg = shapely.linestrings([a, b])
     if not free.water.covers(leg):
         return False
     if free.zones.is_empty:
         return True
-    ends = min(float(free.zones.distance(Point(a))), float(free.zones.distance(Point(b))))
-    return float(free.zones.distance(leg)) >= min(free.buffer_m, ends) - 0.05
-
-
-def _walled_off(free: FreeWater, joint: NorthEast, goal_ne: NorthEast) -> bool:
-    """Whether the last leg from the free water to a goal inside the margins is closed by the zones.
-
-    Near the goal guidance keeps the zones by the goal's own clearance (``NSB_ZONE_BUF`` shrunk to it),
-    so the leg is open only if it stays inside the fences and at least that far from every zone: a
-    target in a gap between zones narrower than that is walled in.
-    """
-    leg = shapely.linestrings([joint, goal_ne])
-    if not free.water.covers(leg):
-        return True
-    if free.zones.is_empty:
-        return False
-    keep = min(free.buffer_m, float(free.zones.distance(Point(goal_ne))))
-    return float(free.zones.distance(leg)) < keep - 0.05
+    clearance = min(float(free.zones.distance(Point(p))) for p in (ends or (a, b)))
+    return float(free.zones.distance(leg)) >= min(free.buffer_m, clearance) - 0.05
 
 
 def plan_route(free: FreeWater, start_ne: NorthEast, goal_ne: NorthEast) -> Route | None:
@@ -285,7 +275,7 @@ def plan_route(free: FreeWater, start_ne: NorthEast, goal_ne: NorthEast) -> Rout
         # near a zone or the fence (a target, the restore point or the boat inside the margins): the
         # straight leg is fine as long as it keeps what the endpoints themselves keep
         return _route(goal_ne, start_ne, (goal_ne,))
-    if goal != goal_ne and _walled_off(free, goal, goal_ne):
+    if goal != goal_ne and not _open_leg(free, goal, goal_ne, goal_ne):  # the goal is walled off
         return None
     tail: tuple[NorthEast, ...] = (goal_ne,) if goal != goal_ne else ()
     head: tuple[NorthEast, ...] = (start,) if start != start_ne else ()
