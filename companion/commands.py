@@ -5,23 +5,21 @@
   -> ACCEPTED and the companion's own AUTOPILOT_VERSION; any other request or command ->
   UNSUPPORTED, at once (an unanswered request stalls QGroundControl's connect). Retries (same
   command again) are answered again: answering is stateless.
-* :class:`CommandClient` sends commands to the flight controller and awaits their COMMAND_ACK with
-  the pending-futures pattern: one future per command id, removed in ``finally``, each attempt under
-  ``asyncio.timeout``, bounded retries with ``confirmation`` counting up; a refusal raises
-  :class:`CommandRejectedError` with the MAV_RESULT. Output commands (DO_SET_SERVO/ACTUATOR) are not
-  sent through it: they go out every period without waiting (see :mod:`companion.outputs`).
+* :class:`CommandQueue` (sans-I/O) sends set-up commands to the flight controller one at a time and
+  matches their COMMAND_ACK, with time-outs and bounded retries (``confirmation`` counting up) read
+  from the caller's clock. Output commands (DO_SET_SERVO/ACTUATOR) are not sent through it: they go
+  out every period without waiting (see :mod:`companion.outputs`).
 """
 
 from __future__ import annotations
 
-import asyncio
-from collections.abc import Callable, Sequence
+import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 from companion import codec
-from companion.errors import CommandRejectedError, CommandTimeoutError
 
-__all__ = ["CommandAnswer", "CommandClient", "answer_command"]
+__all__ = ["CommandAnswer", "CommandOutcome", "CommandQueue", "answer_command"]
 
 
 @dataclass(frozen=True, slots=True)
@@ -34,73 +32,93 @@ class CommandAnswer:
 
 def answer_command(command: codec.Command) -> CommandAnswer:
     """How the companion answers a command addressed to it."""
-    if command.command == codec.MAV_CMD_REQUEST_MESSAGE and int(command.params[0]) == codec.MSG_ID_AUTOPILOT_VERSION:
+    if command.command == codec.MAV_CMD_REQUEST_MESSAGE and command.params[0] == codec.MSG_ID_AUTOPILOT_VERSION:
+        # Compared as a float: a NaN or inf id is simply not AUTOPILOT_VERSION (UNSUPPORTED below).
         return CommandAnswer(codec.MAV_RESULT_ACCEPTED, send_autopilot_version=True)
     if command.command == codec.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES:
         return CommandAnswer(codec.MAV_RESULT_ACCEPTED, send_autopilot_version=True)
     return CommandAnswer(codec.MAV_RESULT_UNSUPPORTED)
 
 
-class CommandClient:
-    """Sends COMMAND_LONGs to one target and waits for their acknowledgement.
+@dataclass(frozen=True, slots=True)
+class CommandOutcome:
+    """How one queued command ended: the MAV_RESULT, or ``None`` if it was never acknowledged."""
+
+    command: int
+    result: int | None
+
+
+class CommandQueue:
+    """Commands to the flight controller, one at a time, each acknowledged or retried (sans-I/O).
+
+    The acknowledgement names only the command id, so two commands with the same id (two stream
+    requests, say) cannot be in flight together: the queue sends one, waits for its COMMAND_ACK (an
+    IN_PROGRESS ack keeps waiting), re-sends it with ``confirmation`` counting up after ``timeout_s``,
+    gives up after ``retries`` attempts, then sends the next. :meth:`replace` drops whatever was
+    queued or in flight (a reconnect starts the set-up afresh; nothing is ever "already in flight").
+    Every finished command lands in :attr:`outcomes` (drained by the caller).
 
     Parameters
     ----------
-    send
-        Sends a packed frame to the flight controller.
     encoder
-        The companion's encoder.
-    target
-        (system, component) of the target, read at each send.
+        Packs COMMAND_LONG as the companion component.
+    timeout_s, retries
+        Time-out of one attempt, and attempts per command.
     """
 
-    def __init__(
-        self, send: Callable[[bytes], None], encoder: codec.Encoder, target: Callable[[], tuple[int, int]]
-    ) -> None:
-        self._send = send
+    def __init__(self, encoder: codec.Encoder, timeout_s: float = 0.5, retries: int = 3) -> None:
         self._encoder = encoder
+        self._timeout_s = timeout_s
+        self._retries = retries
+        self._queue: list[tuple[int, tuple[float, ...]]] = []
+        self._target = (0, 0)
+        self._attempt = 0
+        self._deadline_s = math.inf
+        self.outcomes: list[CommandOutcome] = []
+
+    @property
+    def in_flight(self) -> int | None:
+        """The command id waiting for its acknowledgement, if any."""
+        return self._queue[0][0] if self._queue else None
+
+    def replace(
+        self, commands: Sequence[tuple[int, Sequence[float]]], target: tuple[int, int], now_s: float
+    ) -> list[bytes]:
+        """Forget what was queued; queue ``commands`` for ``target`` and send the first."""
+        self._queue = [(command, tuple(params)) for command, params in commands]
         self._target = target
-        self._pending: dict[int, asyncio.Future[int]] = {}
+        self._attempt = 0
+        return self._send(now_s)
 
-    def on_ack(self, ack: codec.CommandAck) -> bool:
-        """Resolve the pending command this ack is for; ``False`` if nobody waits for it."""
-        future = self._pending.get(ack.command)
-        if future is None or future.done():
-            return False
+    def _send(self, now_s: float) -> list[bytes]:
+        if not self._queue:
+            self._deadline_s = math.inf
+            return []
+        command, params = self._queue[0]
+        frame = self._encoder.command_long(*self._target, command, params, confirmation=self._attempt)
+        self._attempt += 1
+        self._deadline_s = now_s + self._timeout_s
+        return [frame]
+
+    def _finish(self, result: int | None, now_s: float) -> list[bytes]:
+        command, _ = self._queue.pop(0)
+        self.outcomes.append(CommandOutcome(command, result))
+        self._attempt = 0
+        return self._send(now_s)
+
+    def on_ack(self, ack: codec.CommandAck, now_s: float) -> tuple[bool, list[bytes]]:
+        """Whether ``ack`` was for the command in flight, and the frames to send next."""
+        if ack.command != self.in_flight:
+            return False, []
         if ack.result == codec.MAV_RESULT_IN_PROGRESS:
-            return True
-        future.set_result(ack.result)
-        return True
+            self._deadline_s = now_s + self._timeout_s
+            return True, []
+        return True, self._finish(ack.result, now_s)
 
-    async def send(self, command: int, params: Sequence[float], timeout_s: float = 0.5, retries: int = 3) -> int:
-        """Send ``command`` and return MAV_RESULT_ACCEPTED.
-
-        Raises
-        ------
-        CommandRejectedError
-            The target answered with another result.
-        CommandTimeoutError
-            No answer after ``retries`` attempts.
-        """
-        if command in self._pending:
-            msg = f"command {command} is already in flight"
-            raise RuntimeError(msg)
-        future: asyncio.Future[int] = asyncio.get_running_loop().create_future()
-        self._pending[command] = future
-        try:
-            for attempt in range(retries):
-                system, component = self._target()
-                self._send(self._encoder.command_long(system, component, command, params, confirmation=attempt))
-                try:
-                    async with asyncio.timeout(timeout_s):
-                        result = await asyncio.shield(future)
-                except TimeoutError:
-                    continue
-                if result != codec.MAV_RESULT_ACCEPTED:
-                    raise CommandRejectedError(command, result)
-                return result
-            raise CommandTimeoutError(command, retries)
-        finally:
-            del self._pending[command]
-            if not future.done():
-                future.cancel()
+    def tick(self, now_s: float) -> list[bytes]:
+        """Re-send on a time-out, or give up on the command and go on with the next."""
+        if now_s < self._deadline_s:
+            return []
+        if self._attempt >= self._retries:
+            return self._finish(None, now_s)
+        return self._send(now_s)

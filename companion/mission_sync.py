@@ -9,9 +9,9 @@ Two parts:
   the restore point, else home. In the ArduPilot flavour mission seq 0 is home and is the origin;
   otherwise the origin is HOME_POSITION. ``NAV_RETURN_TO_LAUNCH`` agrees with what the supervisor does
   anyway (go to the restore point at the end) and needs no warning; everything else is reported.
-* :class:`MissionClient` (async): the client side of the mission protocol towards component 1
+* :class:`MissionDownload` (sans-I/O): the client side of the mission protocol towards component 1
   (MISSION_REQUEST_LIST, MISSION_REQUEST_INT per item with time-outs and re-requests, duplicates and
-  stray items ignored, final MISSION_ACK).
+  stray items ignored, final MISSION_ACK), for the three lists in turn.
 
 The caller (the app) re-downloads at start, after every FC reconnect and whenever it sees a change
 notice: a MISSION_ACK(ACCEPTED) from the FC ending an upload that passed through the router, or a
@@ -21,10 +21,9 @@ are not available; see the MAVLink notes, section 1.1.)
 
 from __future__ import annotations
 
-import asyncio
 import math
 import zlib
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 from pyproj.exceptions import ProjError
@@ -35,7 +34,7 @@ from companion.errors import MissionSyncError
 from companion.state import LocalFrame
 from guidance import CircleZone, Mission, PolygonZone, Target, Zone
 
-__all__ = ["MAX_RANGE_M", "MissionClient", "SyncedMission", "build_mission", "mission_identity"]
+__all__ = ["MAX_RANGE_M", "MissionDownload", "SyncedMission", "build_mission", "mission_identity"]
 
 _COMMAND_NAMES = {
     codec.MAV_CMD_DO_CHANGE_SPEED: "DO_CHANGE_SPEED",
@@ -263,96 +262,123 @@ _POLYGON_COMMANDS = (codec.MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION, codec.MAV
 _CIRCLE_COMMANDS = (codec.MAV_CMD_NAV_FENCE_CIRCLE_INCLUSION, codec.MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION)
 
 
-class MissionClient:
-    """Downloads one list (mission, fence or rally) from the FC's component 1.
+class MissionDownload:
+    """Downloads mission, fence and rally from the FC's component 1, in that order (sans-I/O).
+
+    :meth:`start` returns the first request; :meth:`feed` takes every mission message the FC addressed
+    to the companion and :meth:`tick` the time, and both return the frames to send next. The download
+    is over when :attr:`done` is true: then :attr:`lists` holds the three lists in seq order, or
+    :attr:`error` says why it failed (a time-out after all retries, or an error MISSION_ACK).
+    Duplicate, stray and stale answers are ignored; each list ends with our MISSION_ACK(ACCEPTED).
 
     Parameters
     ----------
-    send
-        Sends one packed frame to the flight controller.
     encoder
         Packs our requests (as the companion component).
     target
-        (system id, component id) of the autopilot; read at each download (the sysid is latched late).
+        (system id, component id) of the autopilot.
     item_timeout_s, retries
-        Re-request an item (or the list) after this long, this many times, then fail.
+        Re-request an item after this long (the list: twice as long), this many times, then fail.
     """
 
+    TYPES: tuple[int, ...] = (
+        codec.MAV_MISSION_TYPE_MISSION,
+        codec.MAV_MISSION_TYPE_FENCE,
+        codec.MAV_MISSION_TYPE_RALLY,
+    )
+
     def __init__(
-        self,
-        send: Callable[[bytes], None],
-        encoder: codec.Encoder,
-        target: Callable[[], tuple[int, int]],
-        item_timeout_s: float = 0.5,
-        retries: int = 5,
+        self, encoder: codec.Encoder, target: tuple[int, int], item_timeout_s: float = 0.5, retries: int = 5
     ) -> None:
-        self._send = send
         self._encoder = encoder
-        self._target = target
+        self._system, self._component = target
         self._item_timeout_s = item_timeout_s
         self._retries = retries
-        self._inbox: asyncio.Queue[MissionCount | MissionItem | MissionAck] = asyncio.Queue()
+        self.lists: list[list[MissionItem]] = []
+        self.error: MissionSyncError | None = None
         self.rerequests = 0
+        self._items: list[MissionItem] = []
+        self._count: int | None = None  # None while waiting for MISSION_COUNT
+        self._attempts = 0
+        self._deadline_s = math.inf
 
-    def feed(self, message: MissionCount | MissionItem | MissionAck) -> None:
-        """Hand over a mission message the FC addressed to the companion."""
-        self._inbox.put_nowait(message)
+    @property
+    def done(self) -> bool:
+        """Whether the download is over (all three lists, or an error)."""
+        return self.error is not None or len(self.lists) == len(self.TYPES)
 
-    async def _next(self, deadline: float) -> MissionCount | MissionItem | MissionAck | None:
-        loop = asyncio.get_running_loop()
-        remaining = deadline - loop.time()
-        if remaining <= 0:
-            return None
-        try:
-            async with asyncio.timeout(remaining):
-                return await self._inbox.get()
-        except TimeoutError:
-            return None
+    @property
+    def mission_type(self) -> int:
+        """The list being downloaded."""
+        return self.TYPES[min(len(self.lists), len(self.TYPES) - 1)]
 
-    async def download(self, mission_type: int) -> list[MissionItem]:
-        """The FC's list of ``mission_type``, in seq order.
+    def start(self, now_s: float) -> list[bytes]:
+        """The first request."""
+        return [self._request(now_s)]
 
-        Raises
-        ------
-        MissionSyncError
-            On a time-out after all retries, or an error MISSION_ACK from the FC.
-        """
-        while not self._inbox.empty():  # stale answers from an earlier, abandoned transfer
-            self._inbox.get_nowait()
-        system, component = self._target()
-        count = await self._count(system, component, mission_type)
-        items = [await self._item(system, component, mission_type, seq, count) for seq in range(count)]
-        self._send(self._encoder.mission_ack(system, component, codec.MAV_MISSION_ACCEPTED, mission_type))
-        return items
+    def _request(self, now_s: float) -> bytes:
+        self._attempts += 1
+        if self._count is None:
+            self._deadline_s = now_s + 2 * self._item_timeout_s
+            return self._encoder.mission_request_list(self._system, self._component, self.mission_type)
+        self._deadline_s = now_s + self._item_timeout_s
+        seq = len(self._items)
+        return self._encoder.mission_request_int(self._system, self._component, seq, self.mission_type)
 
-    async def _count(self, system: int, component: int, mission_type: int) -> int:
-        loop = asyncio.get_running_loop()
-        for _attempt in range(self._retries):
-            self._send(self._encoder.mission_request_list(system, component, mission_type))
-            deadline = loop.time() + 2 * self._item_timeout_s
-            while (message := await self._next(deadline)) is not None:
-                if isinstance(message, MissionCount) and message.mission_type == mission_type:
-                    return message.count
-                if isinstance(message, MissionAck) and message.mission_type == mission_type:
-                    raise self._error(mission_type, f"refused with MISSION_ACK {message.result}")
-            self.rerequests += 1
-        raise self._error(mission_type, f"no MISSION_COUNT after {self._retries} requests")
+    def _next(self, now_s: float) -> list[bytes]:
+        """The current step succeeded: request the next item, or end this list and start the next one."""
+        self._attempts = 0
+        assert self._count is not None
+        if len(self._items) < self._count:
+            return [self._request(now_s)]
+        ack = self._encoder.mission_ack(self._system, self._component, codec.MAV_MISSION_ACCEPTED, self.mission_type)
+        self.lists.append(self._items)
+        self._items = []
+        self._count = None
+        if self.done:
+            self._deadline_s = math.inf
+            return [ack]
+        return [ack, self._request(now_s)]
 
-    async def _item(self, system: int, component: int, mission_type: int, seq: int, count: int) -> MissionItem:
-        loop = asyncio.get_running_loop()
-        for _attempt in range(self._retries):
-            self._send(self._encoder.mission_request_int(system, component, seq, mission_type))
-            deadline = loop.time() + self._item_timeout_s
-            while (message := await self._next(deadline)) is not None:
-                if isinstance(message, MissionItem):
-                    if message.seq == seq and message.mission_type == mission_type:
-                        return message
-                elif isinstance(message, MissionAck) and message.mission_type == mission_type:
-                    raise self._error(mission_type, f"item {seq}: refused with MISSION_ACK {message.result}")
-            self.rerequests += 1
-        raise self._error(mission_type, f"item {seq} of {count} not received after {self._retries} requests")
+    def feed(self, message: MissionCount | MissionItem | MissionAck, now_s: float) -> list[bytes]:  # noqa: PLR0911
+        """Take one mission message addressed to the companion; the frames to send next."""
+        if self.done or message.mission_type != self.mission_type:
+            return []
+        if isinstance(message, MissionAck):
+            where = "" if self._count is None else f"item {len(self._items)}: "
+            self._fail(f"{where}refused with MISSION_ACK {message.result}")
+            return []
+        if self._count is None:
+            if isinstance(message, MissionCount):
+                if not 0 <= message.count <= _MAX_ITEMS:
+                    self._fail(f"MISSION_COUNT {message.count} out of range")
+                    return []
+                self._count = message.count
+                return self._next(now_s)
+            return []
+        if isinstance(message, MissionItem) and message.seq == len(self._items):
+            self._items.append(message)
+            return self._next(now_s)
+        return []
 
-    @staticmethod
-    def _error(mission_type: int, reason: str) -> MissionSyncError:
+    def tick(self, now_s: float) -> list[bytes]:
+        """Re-request on a time-out; fail after the last retry."""
+        if self.done or now_s < self._deadline_s:
+            return []
+        self.rerequests += 1
+        if self._attempts >= self._retries:
+            if self._count is None:
+                self._fail(f"no MISSION_COUNT after {self._retries} requests")
+            else:
+                self._fail(f"item {len(self._items)} of {self._count} not received after {self._retries} requests")
+            return []
+        return [self._request(now_s)]
+
+    def _fail(self, reason: str) -> None:
         names = {0: "mission", 1: "fence", 2: "rally"}
-        return MissionSyncError(f"{names.get(mission_type, mission_type)} download: {reason}")
+        self.error = MissionSyncError(f"{names[self.mission_type]} download: {reason}")
+        self._deadline_s = math.inf
+
+
+#: More items than any autopilot stores (ArduPilot's largest mission storage holds a few thousand).
+_MAX_ITEMS = 65535

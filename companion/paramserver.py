@@ -7,16 +7,16 @@ float value), as QGroundControl and MAVSDK expect from an ArduPilot system.
 
 * PARAM_REQUEST_LIST (to 191 or to component 0) -> every PARAM_VALUE, stable count and index;
 * PARAM_REQUEST_READ by name or index -> one PARAM_VALUE; unknown -> a STATUSTEXT, no PARAM_VALUE;
-* PARAM_SET -> range-checked; accepted -> stored, written atomically to the ``.parm`` file, broadcast;
+* PARAM_SET -> range-checked; accepted -> stored, persisted (the store writes the ``.parm`` file atomically), broadcast;
   refused -> PARAM_VALUE with the unchanged value and a STATUSTEXT naming the reason.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
-from pathlib import Path
 
-from params import ParamReport, ParamServer, ParamValues, write_parm
+from params import ParamReport, ParamServer, ParamValues
 from params.definitions import COMPANION_SPECS, GUIDANCE_SPECS
 from params.spec import ParamSpec
 
@@ -43,13 +43,14 @@ class CompanionParams:
     ----------
     values
         The starting values (defaults plus the ``.parm`` file and config overrides).
-    path
-        Where accepted changes are persisted (``None``: not persisted).
+    save
+        Persists the values after an accepted change (:meth:`companion.persistence.Store.save_params`;
+        ``None``: not persisted); an :class:`OSError` from it is reported, the change is kept.
     """
 
-    def __init__(self, values: ParamValues, path: Path | None = None) -> None:
+    def __init__(self, values: ParamValues, save: Callable[[Mapping[str, float]], None] | None = None) -> None:
         self._server = ParamServer(values)
-        self._path = path
+        self._save = save
         self.persist_errors = 0
 
     @property
@@ -76,9 +77,9 @@ class CompanionParams:
             return ParamAnswer((), error=f"Param {name} unknown"[:50])
         if not outcome.accepted:
             return ParamAnswer((outcome.report,), error=f"Param refused: {outcome.error}")
-        if outcome.changed and self._path is not None:
+        if outcome.changed and self._save is not None:
             try:
-                write_parm(self._path, dict(self._server.values), COMPONENT_SPECS)
+                self._save(dict(self._server.values))
             except OSError as exc:
                 self.persist_errors += 1
                 return ParamAnswer(

@@ -1,5 +1,8 @@
 """Mission progress on disk, so that a restart mid-mission continues where it stopped.
 
+The companion's core reaches its files only through a :class:`Store` (the service passes a
+:class:`FileStore`; in-memory tests a :class:`MemoryStore`).
+
 One JSON file, ``progress.json`` in the state directory: the mission identity (a CRC of the plan)
 and the visited and skipped target seqs. Written atomically (temporary file, fsync, rename) after
 every reached or skipped target, so a crash at any moment leaves either the old or the new file.
@@ -13,10 +16,15 @@ import json
 import logging
 import os
 import tempfile
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Protocol
 
-__all__ = ["PROGRESS_FILE", "Progress", "load_progress", "save_progress"]
+from params import write_parm
+from params.definitions import COMPANION_SPECS, GUIDANCE_SPECS
+
+__all__ = ["PROGRESS_FILE", "FileStore", "MemoryStore", "Progress", "Store", "load_progress", "save_progress"]
 
 _log = logging.getLogger(__name__)
 
@@ -70,3 +78,62 @@ def save_progress(state_dir: Path, progress: Progress) -> None:
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
+
+
+class Store(Protocol):
+    """Where the companion keeps what must survive a restart: mission progress and changed parameters."""
+
+    def load_progress(self) -> Progress | None:
+        """The saved progress, ``None`` if there is none (or it cannot be read)."""
+
+    def save_progress(self, progress: Progress) -> None:
+        """Keep ``progress``; raises :class:`OSError` if it could not be written."""
+
+    def save_params(self, values: Mapping[str, float]) -> None:
+        """Keep the parameter values; raises :class:`OSError` if they could not be written."""
+
+
+class FileStore:
+    """The service's store: ``progress.json`` in ``state_dir``, parameters in the ``.parm`` file (if any)."""
+
+    def __init__(self, state_dir: Path, params_path: Path | None = None) -> None:
+        self.state_dir = state_dir
+        self.params_path = params_path
+
+    def load_progress(self) -> Progress | None:
+        """:func:`load_progress` from the state directory."""
+        return load_progress(self.state_dir)
+
+    def save_progress(self, progress: Progress) -> None:
+        """:func:`save_progress` into the state directory."""
+        save_progress(self.state_dir, progress)
+
+    def save_params(self, values: Mapping[str, float]) -> None:
+        """Write the ``.parm`` file atomically (nothing without a params path)."""
+        if self.params_path is not None:
+            write_parm(self.params_path, dict(values), GUIDANCE_SPECS + COMPANION_SPECS)
+
+
+class MemoryStore:
+    """A store in memory (tests, and a companion run without a state directory)."""
+
+    def __init__(self, progress: Progress | None = None) -> None:
+        self.progress = progress
+        self.params: dict[str, float] | None = None
+        self.fail: OSError | None = None  # set to make every save fail with it
+
+    def load_progress(self) -> Progress | None:
+        """The last saved progress."""
+        return self.progress
+
+    def save_progress(self, progress: Progress) -> None:
+        """Keep ``progress`` (or raise :attr:`fail`)."""
+        if self.fail is not None:
+            raise self.fail
+        self.progress = progress
+
+    def save_params(self, values: Mapping[str, float]) -> None:
+        """Keep a copy of ``values`` (or raise :attr:`fail`)."""
+        if self.fail is not None:
+            raise self.fail
+        self.params = dict(values)

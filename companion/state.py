@@ -71,6 +71,8 @@ class StateTracker:
         self._heading: _Heading | None = None
         #: How many times the FC clock went backwards (an FC reboot); the app pauses guidance on a change.
         self.reboots = 0
+        #: Reports ignored because a field was not finite or out of range (NaN/inf yaw, time, position).
+        self.invalid = 0
 
     def set_origin(self, lat_deg: float, lon_deg: float) -> None:
         """Set the mission origin (home); positions are reported relative to it from now on."""
@@ -88,7 +90,10 @@ class StateTracker:
         self.fc_time_s = time_s
 
     def on_attitude(self, attitude: Attitude) -> None:
-        """Take heading and yaw rate from ATTITUDE."""
+        """Take heading and yaw rate from ATTITUDE (ignored and counted if either is not finite)."""
+        if not (math.isfinite(attitude.yaw_rad) and math.isfinite(attitude.yaw_rate_rad_s)):
+            self.invalid += 1
+            return
         self._clock(attitude.time_s)
         self._heading = _Heading(attitude.time_s, attitude.yaw_rad, attitude.yaw_rate_rad_s)
 
@@ -100,7 +105,11 @@ class StateTracker:
         """A new state from GLOBAL_POSITION_INT, or ``None`` without an origin or a heading source.
 
         The heading and yaw rate come from ATTITUDE while it is fresh, else from ``hdg`` (yaw rate 0).
+        A fix outside the globe (integer fields, so always finite) is ignored and counted.
         """
+        if not (abs(fix.lat_deg) <= 90.0 and abs(fix.lon_deg) <= 180.0):
+            self.invalid += 1
+            return None
         self._clock(fix.time_s)
         self.last_fix = fix
         if self.frame is None:

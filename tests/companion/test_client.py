@@ -36,7 +36,7 @@ async def test_downloads_mission_fence_rally_at_start(tmp_path):
         _mission(rig.fc, circles=[(*geo(15.0, 0.0), 5.0)], rally=[geo(-5.0, -5.0)])
         await wait_synced(rig)
         assert "Mission: 3 targets, 1 zones" in rig.gcs.texts()
-        mission = rig.app.controller.mission
+        mission = rig.app.core.controller.mission
         assert mission is not None
         assert [t.seq for t in mission.targets] == [1, 2, 3]
         assert mission.targets[0].north_m == pytest.approx(20.0, abs=0.01)
@@ -54,12 +54,12 @@ async def test_lossy_download_rerequests_and_ignores_duplicates(tmp_path):
     _mission(fc)
     async with companion_rig(tmp_path, fc=fc) as rig:
         await wait_synced(rig, timeout=10)
-        assert rig.app.controller.mission is not None
-        assert [t.seq for t in rig.app.controller.mission.targets] == [1, 2, 3]
+        assert rig.app.core.controller.mission is not None
+        assert [t.seq for t in rig.app.core.controller.mission.targets] == [1, 2, 3]
         mission_requests = [seq for kind, seq in fc.requests if kind == 0]
         assert mission_requests.count(1) == 2
         assert mission_requests.count(3) == 2
-        assert rig.app.mission_client.rerequests >= 3
+        assert rig.app.core.sync_rerequests >= 3
 
 
 async def test_upload_passing_through_triggers_resync(tmp_path):
@@ -205,7 +205,7 @@ async def test_refused_servo_command_reported_once(tmp_path):
         await asyncio.sleep(0.2)
         refusals = [x for x in rig.gcs.texts() if "refused" in x]
         assert refusals == ["DO_SET_SERVO refused: FAILED"]
-        assert rig.app.refusals.refusals >= 20
+        assert rig.app.core.refusals.refusals >= 20
         hb = [m for m in rig.gcs.of_type("HEARTBEAT") if m.get_srcComponent() == 191]
         await rig.gcs.wait_for(
             lambda: any(m.system_status == 5 for m in rig.gcs.of_type("HEARTBEAT") if m.get_srcComponent() == 191),

@@ -76,7 +76,7 @@ async def test_component_191_params_and_commands(tmp_path):
         v = await gcs.wait_message("PARAM_VALUE", lambda m: m.param_id == "OUT_PROFILE", since=since)
         assert v.param_value == 1.0
         assert read_parm(parm)["OUT_PROFILE"] == 1
-        assert rig.app.output_params.profile == 1
+        assert rig.app.core.output_params.profile == 1
         # commands addressed to 191
         since = len(gcs.received)
         gcs.send(mavlink.MAVLink_command_long_message(1, 191, 512, 0, 148, 0, 0, 0, 0, 0, 0))

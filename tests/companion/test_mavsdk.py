@@ -70,9 +70,9 @@ async def test_mavsdk_mission_telemetry_and_companion_params(nsb_sim_factory, tm
         await mission.upload_rally_points(data.rally_items)
         async with asyncio.timeout(20):
             while not (  # noqa: ASYNC110 - the sync is observed from outside, as a test should
-                app.controller.mission
-                and len(app.controller.mission.targets) == 22
-                and len(app.controller.mission.zones) == 5
+                app.core.controller.mission
+                and len(app.core.controller.mission.targets) == 22
+                and len(app.core.controller.mission.zones) == 5
             ):
                 await asyncio.sleep(0.1)
         # telemetry passes through untouched
@@ -99,7 +99,7 @@ async def test_mavsdk_mission_telemetry_and_companion_params(nsb_sim_factory, tm
         await param.set_param_float("COMP_CTRL_HZ", 20.0)
         assert await param.get_param_float("COMP_CTRL_HZ") == pytest.approx(20.0)
         assert read_parm(parm)["COMP_CTRL_HZ"] == 20.0
-        assert app.service.control_rate_hz == 20.0
+        assert app.core.service.control_rate_hz == 20.0
         # out of range: refused, value unchanged, the operator told
         with pytest.raises(Exception):  # noqa: B017, PT011 - MAVSDK's ParamError
             await param.set_param_float("COMP_CTRL_HZ", 500.0)

@@ -33,7 +33,9 @@ async def _states(rig: Rig, n: int, *, start_s: float, north: float = 0.0, east:
 async def _mode(rig: Rig, mode: int, *, armed: bool = True) -> None:
     rig.fc.armed, rig.fc.mode = armed, mode
     rig.fc.heartbeat()
-    await rig.fc.wait_for(lambda: rig.app.fc_heartbeat is not None and rig.app.fc_heartbeat.custom_mode == mode)
+    await rig.fc.wait_for(
+        lambda: rig.app.core.fc_heartbeat is not None and rig.app.core.fc_heartbeat.custom_mode == mode
+    )
 
 
 async def test_hold_after_manual_holds_where_the_new_hold_begins(tmp_path):
@@ -42,15 +44,15 @@ async def test_hold_after_manual_holds_where_the_new_hold_begins(tmp_path):
         await _mode(rig, HOLD)
         await wait_synced(rig)
         t = await _states(rig, 5, start_s=1.0)
-        station = rig.app.controller.memory.hold_station
+        station = rig.app.core.controller.memory.hold_station
         assert station is not None
         assert (station.north_m, station.east_m) == pytest.approx((0.0, 0.0), abs=0.05)
         await _mode(rig, MANUAL)  # the operator takes over and drives 80 m east
-        await rig.fc.wait_for(lambda: not rig.app.driving)
+        await rig.fc.wait_for(lambda: not rig.app.core.driving)
         t = await _states(rig, 3, start_s=t + 60.0, east=80.0)
         await _mode(rig, HOLD)
         await _states(rig, 3, start_s=t, east=80.0)
-        station = rig.app.controller.memory.hold_station
+        station = rig.app.core.controller.memory.hold_station
         assert station is not None
         assert (station.north_m, station.east_m) == pytest.approx((0.0, 80.0), abs=0.05)
 
@@ -61,13 +63,13 @@ async def test_auto_after_a_long_idle_does_not_skip_the_target(tmp_path):
         await _mode(rig, AUTO)
         await wait_synced(rig)
         t = await _states(rig, 5, start_s=1.0)
-        assert rig.app.controller.memory.target_seq == 1
-        assert rig.app.controller.memory.supervisor.progress is not None
+        assert rig.app.core.controller.memory.target_seq == 1
+        assert rig.app.core.controller.memory.supervisor.progress is not None
         await _mode(rig, AUTO, armed=False)  # disarmed for far longer than SUP_STALL_TIME
-        await rig.fc.wait_for(lambda: not rig.app.driving)
+        await rig.fc.wait_for(lambda: not rig.app.core.driving)
         await _mode(rig, AUTO)
         await _states(rig, 5, start_s=t + 100.0, north=0.5)
-        memory = rig.app.controller.memory
+        memory = rig.app.core.controller.memory
         assert memory.target_seq == 1
         assert memory.skipped == frozenset()
         assert not any("skipped" in text for text in rig.gcs.texts())
@@ -79,11 +81,11 @@ async def test_fc_reboot_restarts_guidance(tmp_path):
         await _mode(rig, HOLD)
         await wait_synced(rig)
         await _states(rig, 5, start_s=50.0)
-        assert rig.app.controller.memory.hold_station is not None
+        assert rig.app.core.controller.memory.hold_station is not None
         await _states(rig, 1, start_s=1.0, east=30.0)  # time_boot_ms went back: the FC rebooted
         await rig.gcs.wait_for(lambda: "FC rebooted: guidance restarts" in rig.gcs.texts())
         await _states(rig, 3, start_s=1.1, east=30.0)
-        station = rig.app.controller.memory.hold_station
+        station = rig.app.core.controller.memory.hold_station
         assert station is not None
         assert (station.north_m, station.east_m) == pytest.approx((0.0, 30.0), abs=0.05)
 
@@ -115,8 +117,8 @@ async def test_failed_fence_download_without_a_plan_stays_idle_and_retries(tmp_p
         await rig.gcs.wait_for(lambda: any("no plan: idle" in t for t in rig.gcs.texts()))
         assert any(t.startswith("Mission sync failed: fence download") for t in rig.gcs.texts())
         await _states(rig, 5, start_s=1.0)
-        assert rig.app.controller.mission is None
-        assert not rig.app.driving
+        assert rig.app.core.controller.mission is None
+        assert not rig.app.core.driving
         assert fc.servo_commands() == []
         fc.refuse_fence = False  # the retry gets the whole plan
         await wait_synced(rig, timeout=8.0)
@@ -132,22 +134,22 @@ async def test_failed_fence_download_keeps_the_previous_plan_and_progress(tmp_pa
         await wait_synced(rig)
         t = await _states(rig, 5, start_s=1.0, north=40.0)  # on target seq 1: reached
         await rig.gcs.wait_for(lambda: any("reached (seq 1)" in text for text in rig.gcs.texts()))
-        previous = rig.app.controller.mission
+        previous = rig.app.core.controller.mission
         assert previous is not None
         assert len(previous.zones) == 1
         fc.refuse_fence = True
         _plan_changed(rig)
         await rig.gcs.wait_for(lambda: any("keeping the previous plan" in text for text in rig.gcs.texts()))
-        assert rig.app.controller.mission is previous
-        assert rig.app.controller.memory.visited == frozenset({1})
+        assert rig.app.core.controller.mission is previous
+        assert rig.app.core.controller.memory.visited == frozenset({1})
         await _states(rig, 3, start_s=t, north=40.0)
-        assert rig.app.driving
+        assert rig.app.core.driving
         # the fence changes (a second circle) and now downloads: same targets, progress kept
         fc.refuse_fence = False
         fc.stores[1].append(item(1, 5004, *geo(50.0, 50.0), p1=4.0, mission_type=1, frame=0))
         before = len(rig.gcs.received)
         await rig.gcs.wait_for(lambda: "Mission: 2 targets, 2 zones" in rig.gcs.texts(before), timeout=8.0)
-        assert rig.app.controller.memory.visited == frozenset({1})
+        assert rig.app.core.controller.memory.visited == frozenset({1})
         saved = json.loads((tmp_path / PROGRESS_FILE).read_text(encoding="utf-8"))
         assert saved["visited"] == [1]
 
@@ -171,8 +173,10 @@ async def test_stopped_attitude_falls_back_to_hdg_then_heading_lost(tmp_path):
             _position_only(rig, t, 0.0, 0.0, 9000)
             t += 0.1
             await asyncio.sleep(0.01)
-        await rig.fc.wait_for(lambda: rig.app.tracker.latest is not None and rig.app.tracker.latest.time_s >= t - 0.15)
-        latest = rig.app.tracker.latest
+        await rig.fc.wait_for(
+            lambda: rig.app.core.tracker.latest is not None and rig.app.core.tracker.latest.time_s >= t - 0.15
+        )
+        latest = rig.app.core.tracker.latest
         assert latest is not None
         assert latest.heading_rad == pytest.approx(1.5708, abs=1e-3)
         assert latest.yaw_rate_rad_s == 0.0
@@ -197,11 +201,11 @@ async def test_mission_cleared_but_fence_kept_goes_idle(tmp_path):
         await _mode(rig, AUTO)
         await wait_synced(rig)
         t = await _states(rig, 5, start_s=1.0)
-        assert rig.app.driving
+        assert rig.app.core.driving
         rig.fc.stores[0] = rig.fc.stores[0][:1]  # the operator clears the mission (home stays), fence kept
         _plan_changed(rig)
         await rig.gcs.wait_for(lambda: "Mission empty: idle" in rig.gcs.texts())
-        await rig.fc.wait_for(lambda: not rig.app.driving)
+        await rig.fc.wait_for(lambda: not rig.app.core.driving)
         assert rig.fc.servo_commands()[-1].param2 == 1500
         mark = len(rig.fc.received)
         await _states(rig, 10, start_s=t)  # armed in AUTO: still nothing to drive to
@@ -211,7 +215,7 @@ async def test_mission_cleared_but_fence_kept_goes_idle(tmp_path):
 
 
 def _is_driving(rig) -> bool:
-    return bool(rig.app.driving)
+    return bool(rig.app.core.driving)
 
 
 def _mi(seq: int, lat: float, lon: float, *, command: int = 16, p1: float = 0.0, mission_type: int = 0) -> MissionItem:
@@ -257,14 +261,14 @@ async def test_bad_home_keeps_the_previous_plan_and_the_service_running(tmp_path
         rig.fc.set_mission(HOME, WAYPOINTS)
         await _mode(rig, AUTO)
         await wait_synced(rig)
-        previous = rig.app.controller.mission
+        previous = rig.app.core.controller.mission
         rig.fc.set_mission((95.0, 8.0), WAYPOINTS)
         _plan_changed(rig)
         wanted = "Mission sync failed: home 95,8 is not a position; keeping the previous plan"
         await rig.gcs.wait_for(lambda: wanted in "".join(rig.gcs.texts()))  # long texts come in 50-char chunks
-        assert rig.app.controller.mission is previous
+        assert rig.app.core.controller.mission is previous
         await _states(rig, 3, start_s=1.0)
-        assert rig.app.driving
+        assert rig.app.core.driving
         assert not rig.task.done()
 
 
@@ -275,20 +279,20 @@ async def test_a_failing_control_step_goes_neutral_reports_once_and_recovers(tmp
         await _mode(rig, AUTO)
         await wait_synced(rig)
         t = await _states(rig, 5, start_s=1.0)
-        assert rig.app.driving
-        real_step = rig.app.controller.step
+        assert rig.app.core.driving
+        real_step = rig.app.core.controller.step
 
         def broken_step(*_args, **_kwargs):
             raise ZeroDivisionError("injected")
 
-        rig.app.controller.step = broken_step  # type: ignore[method-assign]
+        rig.app.core.controller.step = broken_step  # type: ignore[method-assign]
         mark = len(rig.fc.received)
         t = await _states(rig, 5, start_s=t)
         commands = rig.fc.servo_commands(mark)
         assert commands
         assert {c.param2 for c in commands} == {1500}  # neutral on every output, every period
         assert rig.gcs.texts().count("Control error: ZeroDivisionError; neutral") == 1
-        rig.app.controller.step = real_step  # type: ignore[method-assign]
+        rig.app.core.controller.step = real_step  # type: ignore[method-assign]
         mark = len(rig.fc.received)
         await _states(rig, 5, start_s=t)
         await rig.gcs.wait_for(lambda: "Control back: resuming" in rig.gcs.texts())

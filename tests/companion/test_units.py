@@ -26,6 +26,7 @@ from companion.outputs import (
     pwm_from_normalised,
 )
 from companion.paramserver import COMPONENT_SPECS, CompanionParams
+from companion.persistence import FileStore
 from companion.router import Router
 from companion.statustext import StatusTextQueue, chunk_text
 from guidance import ActuatorCommand, Directive, GuidanceParams
@@ -230,7 +231,7 @@ def test_parse_endpoint_errors_name_the_endpoint(text):
 # --- parameters -----------------------------------------------------------------------------------
 def test_param_set_range_checked_and_persisted(tmp_path):
     path = tmp_path / "c.parm"
-    p = CompanionParams(VALUES, path)
+    p = CompanionParams(VALUES, FileStore(tmp_path, path).save_params)
     refused = p.set("COMP_CTRL_HZ", 500.0)
     assert refused.error is not None
     assert "COMP_CTRL_HZ" in refused.error

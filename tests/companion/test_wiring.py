@@ -21,7 +21,7 @@ WAYPOINTS = [geo(20.0, 0.0), geo(30.0, 30.0), geo(0.0, 40.0)]
 
 
 def _directive(rig: Rig) -> Directive:
-    return rig.app.controller.memory.last_directive
+    return rig.app.core.controller.memory.last_directive
 
 
 async def _states(rig, n, *, start_s=1.0, north=0.0, east=0.0):
@@ -39,7 +39,7 @@ async def test_stop_while_driving_sends_neutral(tmp_path):
         rig.fc.armed, rig.fc.mode = True, 10
         await wait_synced(rig)
         await _states(rig, 10)
-        assert rig.app.driving
+        assert rig.app.core.driving
         assert rig.fc.servo_commands()[-1].param2 != 1500
         rig.stop.set()  # what SIGTERM does
         await asyncio.wait_for(rig.task, 5)
@@ -69,12 +69,12 @@ async def test_operator_set_current_is_followed(tmp_path):
         rig.fc.armed, rig.fc.mode = True, 10
         await wait_synced(rig)
         t = await _states(rig, 5)
-        assert rig.app.controller.memory.target_seq == 1
+        assert rig.app.core.controller.memory.target_seq == 1
         rig.gcs.heartbeat()
         rig.gcs.send(mavlink.MAVLink_mission_set_current_message(1, 1, 3))  # to the autopilot
         await rig.fc.wait_message("MISSION_SET_CURRENT", lambda m: m.get_srcSystem() == 255 and m.seq == 3)
         await _states(rig, 3, start_s=t)
-        assert rig.app.controller.memory.target_seq == 3
+        assert rig.app.core.controller.memory.target_seq == 3
 
 
 async def test_tlog_records_both_directions(tmp_path):

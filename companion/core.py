@@ -1,0 +1,792 @@
+"""The companion without I/O: frames and time in, frames to send and publications out.
+
+:class:`CompanionCore` is the whole service's behaviour as a state machine, in the style of h11 and of
+the simulator's :class:`mavlink_sim.autopilot.Autopilot`: no sockets, no sleeps, no clock of its own.
+
+* :meth:`CompanionCore.receive` takes one decoded frame, the name of the link it came on and the
+  time ``now`` (seconds on any monotonic clock: the event loop's, or a test's);
+* :meth:`CompanionCore.tick` takes the time alone (the shell calls it every ``TICK_S``; a test as
+  it pleases): heartbeat, link and position failsafes, RC override refresh, STATUSTEXT pacing,
+  mission download and set-up command time-outs;
+
+both return the :class:`Transmit` records to send, in order. What the MQTT bridges should publish
+collects in :attr:`CompanionCore.publications` (only with ``publish=True``); the files go through a
+:class:`companion.persistence.Store`. :mod:`companion.app` is the shell: links, timers, signals, the
+tlog and the bridges.
+
+Driving is one explicit state machine (:class:`Drive`, :data:`TRANSITIONS`): a due control period, a
+failsafe check or a link event fires a :class:`Trigger`; the table gives the next state, and leaving or
+entering a state says what the operator must hear. Guidance itself runs on the flight controller's
+clock (``time_boot_ms``, through :class:`companion.control.Controller`); every other time is ``now``.
+"""
+
+from __future__ import annotations
+
+import enum
+import logging
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import NamedTuple
+
+from companion import codec
+from companion.commands import CommandQueue, answer_command
+from companion.control import Controller, event_report, internals_values
+from companion.errors import MissionSyncError
+from companion.failsafe import Situation, decide, mode_meaning
+from companion.mission_sync import MissionDownload, build_mission
+from companion.outputs import NEUTRAL_DEMAND, ActuatorDemand, OutputProfile, RefusalReporter, demand_from_command
+from companion.paramserver import CompanionParams
+from companion.persistence import MemoryStore, Store
+from companion.router import Router
+from companion.state import StateTracker
+from companion.statustext import StatusTextQueue
+from guidance import Directive, GuidanceParams, StepOutput, VesselState
+from params import OutputParams, ParamReport, ParamValues, ServiceParams
+from params._companion import FailsafeParams
+
+__all__ = [
+    "AUTOPILOT_COMPONENT",
+    "COMPONENT_ID",
+    "FC",
+    "TICK_S",
+    "TRANSITIONS",
+    "CompanionCore",
+    "Drive",
+    "Publication",
+    "Transmit",
+    "Trigger",
+]
+
+_log = logging.getLogger(__name__)
+
+COMPONENT_ID = 191
+AUTOPILOT_COMPONENT = 1
+#: The flight controller's link name; ground-station links have any other name.
+FC = "fc"
+#: How often the shell calls :meth:`CompanionCore.tick` (failsafe resolution).
+TICK_S = 0.05
+_RC_COMPONENT = 190  # MAV_COMP_ID_MISSIONPLANNER: RC overrides come "from the ground station"
+_HEARTBEAT_S = 1.0
+_SYNC_RETRY_S = 2.0
+#: flight_sw_version of the companion's AUTOPILOT_VERSION: 0.1.0, FIRMWARE_VERSION_TYPE_DEV (0).
+_SW_VERSION = (0 << 24) | (1 << 16) | (0 << 8) | 0
+
+
+class Transmit(NamedTuple):
+    """One frame to send: to these links, now (``urgent``: flush at once, it is an actuator command)."""
+
+    links: tuple[str, ...]
+    data: bytes
+    urgent: bool = False
+
+
+class Publication(NamedTuple):
+    """One record for the MQTT bridges: ``kind`` is ``state``, ``internals`` or ``event``."""
+
+    kind: str
+    payload: Mapping[str, object]
+
+
+class Drive(enum.Enum):
+    """What the companion does with the outputs."""
+
+    IDLE = "idle"  # nothing sent; the outputs are the flight controller's (RC override released)
+    DRIVING = "driving"  # guidance commands every period
+    POSITION_LOST = "position lost"  # neutral every period: position stale or no GPS fix
+    HEADING_LOST = "heading lost"  # neutral every period: a position without any heading
+    FAULT = "fault"  # neutral every period: the control step raised
+
+
+class Trigger(enum.Enum):
+    """What a control period, a failsafe check or a link event found."""
+
+    RUN = "run"  # a due period with a directive, a usable state and a step that succeeded
+    STAND_DOWN = "stand down"  # nothing to drive: disarmed, a hands-off mode, no plan, FC lost or rebooted
+    POSITION_STALE = "position stale"
+    HEADING_MISSING = "heading missing"
+    STEP_FAILED = "step failed"
+
+
+_D, _T = Drive, Trigger
+#: The driving state machine. A stale position outranks a missing heading and a failed step (the
+#: outputs are neutral in all three; the operator hears the most basic cause).
+TRANSITIONS: Mapping[tuple[Drive, Trigger], Drive] = {
+    (_D.IDLE, _T.RUN): _D.DRIVING,
+    (_D.IDLE, _T.STAND_DOWN): _D.IDLE,
+    (_D.IDLE, _T.POSITION_STALE): _D.POSITION_LOST,
+    (_D.IDLE, _T.HEADING_MISSING): _D.HEADING_LOST,
+    (_D.IDLE, _T.STEP_FAILED): _D.FAULT,
+    (_D.DRIVING, _T.RUN): _D.DRIVING,
+    (_D.DRIVING, _T.STAND_DOWN): _D.IDLE,
+    (_D.DRIVING, _T.POSITION_STALE): _D.POSITION_LOST,
+    (_D.DRIVING, _T.HEADING_MISSING): _D.HEADING_LOST,
+    (_D.DRIVING, _T.STEP_FAILED): _D.FAULT,
+    (_D.POSITION_LOST, _T.RUN): _D.DRIVING,
+    (_D.POSITION_LOST, _T.STAND_DOWN): _D.IDLE,
+    (_D.POSITION_LOST, _T.POSITION_STALE): _D.POSITION_LOST,
+    (_D.POSITION_LOST, _T.HEADING_MISSING): _D.HEADING_LOST,  # the position is back, the heading is not
+    (_D.POSITION_LOST, _T.STEP_FAILED): _D.POSITION_LOST,
+    (_D.HEADING_LOST, _T.RUN): _D.DRIVING,
+    (_D.HEADING_LOST, _T.STAND_DOWN): _D.IDLE,
+    (_D.HEADING_LOST, _T.POSITION_STALE): _D.POSITION_LOST,
+    (_D.HEADING_LOST, _T.HEADING_MISSING): _D.HEADING_LOST,
+    (_D.HEADING_LOST, _T.STEP_FAILED): _D.HEADING_LOST,
+    (_D.FAULT, _T.RUN): _D.DRIVING,
+    (_D.FAULT, _T.STAND_DOWN): _D.IDLE,
+    (_D.FAULT, _T.POSITION_STALE): _D.POSITION_LOST,
+    (_D.FAULT, _T.HEADING_MISSING): _D.HEADING_LOST,
+    (_D.FAULT, _T.STEP_FAILED): _D.FAULT,
+}
+#: Said when a state is entered from another one (severity, text).
+_ENTER_TEXT = {
+    Drive.POSITION_LOST: (codec.MAV_SEVERITY_CRITICAL, "Position lost: outputs neutral"),
+    Drive.HEADING_LOST: (codec.MAV_SEVERITY_CRITICAL, "Heading lost: outputs neutral"),
+}
+#: Said when a failsafe state is left for DRIVING.
+_RESUME_TEXT = {
+    Drive.POSITION_LOST: "Position back: resuming",
+    Drive.HEADING_LOST: "Heading back: resuming",
+    Drive.FAULT: "Control back: resuming",
+}
+_NEUTRAL_STATES = frozenset({Drive.POSITION_LOST, Drive.HEADING_LOST, Drive.FAULT})
+
+
+class _FcSetupCommands:
+    """The stream requests after each FC connect (and HOME_POSITION where home is not mission item 0)."""
+
+    @staticmethod
+    def of(autopilot: int, control_rate_hz: float) -> list[tuple[int, tuple[float, ...]]]:
+        interval_us = 1e6 / control_rate_hz
+        commands: list[tuple[int, tuple[float, ...]]] = [
+            (codec.MAV_CMD_SET_MESSAGE_INTERVAL, (codec.MSG_ID_GLOBAL_POSITION_INT, interval_us)),
+            (codec.MAV_CMD_SET_MESSAGE_INTERVAL, (codec.MSG_ID_ATTITUDE, interval_us)),
+        ]
+        if autopilot != codec.MAV_AUTOPILOT_ARDUPILOTMEGA:
+            commands.append((codec.MAV_CMD_REQUEST_MESSAGE, (codec.MSG_ID_HOME_POSITION,)))
+        return commands
+
+
+@dataclass(frozen=True, slots=True)
+class CoreConfig:
+    """What the core is: its parameter values, the names of its ground-station links, its system id.
+
+    ``publish`` fills :attr:`CompanionCore.publications` for MQTT bridges (off: no per-period dicts).
+    """
+
+    values: ParamValues
+    gcs_links: tuple[str, ...] = ("gcs0",)
+    system_id: int = 1
+    publish: bool = False
+
+
+class CompanionCore:
+    """The companion's behaviour, sans I/O.
+
+    Parameters
+    ----------
+    config
+        Parameters, link names, identity.
+    store
+        Progress and parameter persistence (default: in memory).
+    """
+
+    def __init__(self, config: CoreConfig, store: Store | None = None) -> None:
+        values = config.values
+        self.store: Store = store if store is not None else MemoryStore()
+        self.params = CompanionParams(values, self.store.save_params)
+        self.gcs_links = config.gcs_links
+        self.links = (FC, *config.gcs_links)
+        self.router = Router([*self.links, _LOCAL])
+        self.publish = config.publish
+        self.publications: list[Publication] = []
+        self.encoder = codec.Encoder(config.system_id, COMPONENT_ID)
+        self.tracker = StateTracker()
+        self.texts = StatusTextQueue()
+        self.refusals = RefusalReporter()
+        self._apply_params(values)
+        self.controller = Controller(GuidanceParams.from_values(values), self.service.control_rate_hz)
+        self.commands = CommandQueue(self.encoder)
+        self.state = Drive.IDLE
+        self.control_error: str | None = None  # the last control step's exception, until a step succeeds
+        # Flight controller.
+        self.fc_heartbeat: codec.Heartbeat | None = None
+        self.fc_seen_s: float | None = None
+        self.fc_ok = False
+        self.fc_system: int | None = None
+        self.mission_state = 0
+        self.home: tuple[float, float] | None = None
+        self.gps_fix_ok = True
+        # Mission sync.
+        self.sync_needed = False
+        self.download: MissionDownload | None = None
+        self._sync_after_s = -math.inf
+        self.sync_rerequests = 0  # re-requests of every download so far (lossy-link evidence)
+        # Ground stations.
+        self.gcs_seen_s: float | None = None
+        self.gcs_lost = False
+        # Outputs and timing.
+        self.last_position_s: float | None = None
+        self.last_output: list[bytes] = []
+        self.last_output_s = -math.inf
+        self.last_internals_s = -math.inf
+        self._next_heartbeat_s = -math.inf
+        self._reboots_seen = 0
+        self.frames_in = 0
+        self.frames_out = 0
+        self._out: list[Transmit] = []
+        self._fc_only = (FC,)
+        self._everywhere = self.links
+        self._now = 0.0
+
+    # --- the two entry points -------------------------------------------------------------------
+    def receive(self, link: str, frame: codec.Frame, now: float) -> list[Transmit]:
+        """Route one frame that arrived on ``link`` and act on it; the frames to send, in order.
+
+        Acting comes first, then forwarding: the actuator commands a position report causes leave
+        before the report is copied to the ground stations (latency), and forwarded frames keep
+        their order.
+        """
+        self._now = now
+        self.frames_in += 1
+        self.router.learn(link, frame.src_system, frame.src_component)
+        for_us = frame.target_system == self.encoder.system_id and frame.target_component == COMPONENT_ID
+        message = frame.message
+        if message is not None:
+            if link == FC:
+                self._from_fc(frame, message, for_us)
+            else:
+                self._from_gcs(frame, message, for_us)
+        if not for_us:
+            destinations = tuple(
+                name
+                for name in self.router.destinations(link, frame.target_system, frame.target_component)
+                if name != _LOCAL
+            )
+            if destinations:
+                self._out.append(Transmit(destinations, frame.raw))
+        return self._take()
+
+    def tick(self, now: float) -> list[Transmit]:
+        """Everything that happens with time: heartbeat, failsafes, refreshes, time-outs."""
+        self._now = now
+        if now >= self._next_heartbeat_s:
+            self._next_heartbeat_s = now + _HEARTBEAT_S
+            self._broadcast(self.encoder.heartbeat(self._system_status()))
+        self._check_fc(now)
+        self._check_gcs(now)
+        self._check_position(now)
+        self._refresh_rc(now)
+        for frame in self.commands.tick(now):
+            self._send_fc(frame)
+        self._log_command_outcomes()
+        self._run_sync(now)
+        self._pump_texts()
+        return self._take()
+
+    def shutdown(self, now: float) -> list[Transmit]:
+        """On exit: neutral outputs if driving, RC override released."""
+        self._now = now
+        if self.state is not Drive.IDLE:
+            self._release()
+        return self._take()
+
+    # --- views ---------------------------------------------------------------------------------
+    @property
+    def driving(self) -> bool:
+        """Whether the companion holds the outputs (driving them, or neutral in a failsafe)."""
+        return self.state is not Drive.IDLE
+
+    @property
+    def position_lost(self) -> bool:
+        """Whether the outputs are neutral because the position is stale."""
+        return self.state is Drive.POSITION_LOST
+
+    # --- sending --------------------------------------------------------------------------------
+    def _take(self) -> list[Transmit]:
+        out, self._out = self._out, []
+        self.frames_out += len(out)
+        return out
+
+    def _send_fc(self, data: bytes, *, urgent: bool = False) -> None:
+        self._out.append(Transmit(self._fc_only, data, urgent))
+
+    def _send_gcs(self, data: bytes) -> None:
+        self._out.append(Transmit(self.gcs_links, data))
+
+    def _broadcast(self, data: bytes) -> None:
+        """Heartbeat, STATUSTEXT, NAMED_VALUE_FLOAT, MISSION_ITEM_REACHED: to every link."""
+        self._out.append(Transmit(self._everywhere, data))
+
+    def _send_to(self, system: int, component: int, data: bytes) -> None:
+        destinations = tuple(n for n in self.router.destinations(_LOCAL, system, component) if n != _LOCAL)
+        self._out.append(Transmit(destinations, data))
+
+    def say(self, severity: int, text: str) -> None:
+        """Tell the operator (STATUSTEXT, paced) and the log."""
+        _log.log(logging.WARNING if severity <= codec.MAV_SEVERITY_WARNING else logging.INFO, "%s", text)
+        self.texts.push(severity, text)
+        self._pump_texts()
+        if self.publish:
+            self.publications.append(Publication("event", {"kind": "statustext", "severity": severity, "text": text}))
+
+    def _pump_texts(self) -> None:
+        for chunk in self.texts.take(self._now):
+            self._broadcast(self.encoder.statustext(chunk.severity, chunk.text, chunk.chunk_id, chunk.chunk_seq))
+
+    def _fc_target(self) -> tuple[int, int]:
+        return (self.fc_system or self.encoder.system_id, AUTOPILOT_COMPONENT)
+
+    def _system_status(self) -> int:
+        if self.refusals.has_refusals or self.state in _NEUTRAL_STATES:
+            return int(codec.MAV_STATE_CRITICAL)
+        if self.state is Drive.DRIVING:
+            return int(codec.MAV_STATE_ACTIVE)
+        return int(codec.MAV_STATE_STANDBY)
+
+    # --- parameters -----------------------------------------------------------------------------
+    def _apply_params(self, values: ParamValues) -> None:
+        self.output_params = values.build(OutputParams)
+        self.service = values.build(ServiceParams)
+        self.failsafe = values.build(FailsafeParams)
+        self.tracker.attitude_timeout_s = self.failsafe.position_timeout_s
+        self.rc_encoder = codec.Encoder(self.output_params.rc_sysid, _RC_COMPONENT)
+        self.profile = OutputProfile(self.output_params, self.encoder, self.rc_encoder, self.encoder.system_id)
+
+    def _params_changed(self) -> None:
+        values = self.params.values
+        was_rc = self.profile.is_rc_override
+        release = self.profile.release_frames() if self.driving else []
+        self._apply_params(values)
+        self.controller.set_params(GuidanceParams.from_values(values), self.service.control_rate_hz)
+        if was_rc and not self.profile.is_rc_override:
+            for frame in release:
+                self._send_fc(frame)
+
+    def _param_answer(self, reports: Sequence[ParamReport], *, broadcast: bool) -> None:
+        for report in reports:
+            frame = self.encoder.param_value(report.name, report.value, int(report.type), report.count, report.index)
+            if broadcast:
+                self._broadcast(frame)
+            else:
+                self._send_gcs(frame)
+
+    # --- receiving ------------------------------------------------------------------------------
+    def _from_fc(self, frame: codec.Frame, message: codec.Message, for_us: bool) -> None:  # noqa: PLR0912
+        from_autopilot = frame.src_component == AUTOPILOT_COMPONENT
+        match message:
+            case codec.GlobalPosition():
+                if from_autopilot:
+                    self._on_position(message)
+            case codec.Attitude():
+                if from_autopilot:
+                    self.tracker.on_attitude(message)
+                    self._check_reboot()
+            case codec.Heartbeat():
+                if from_autopilot and message.autopilot != codec.MAV_AUTOPILOT_INVALID:
+                    self._on_fc_heartbeat(frame.src_system, message)
+            case codec.GpsRaw():
+                self.gps_fix_ok = message.fix_type >= 3
+            case codec.HomePosition():
+                if self.home != (message.lat_deg, message.lon_deg):
+                    self.home = (message.lat_deg, message.lon_deg)
+                    if (
+                        self.fc_heartbeat is not None
+                        and self.fc_heartbeat.autopilot != codec.MAV_AUTOPILOT_ARDUPILOTMEGA
+                    ):
+                        self.sync_needed = True
+            case codec.MissionCurrent():
+                self.mission_state = message.mission_state
+            case codec.MissionCount() | codec.MissionItem():
+                if for_us and self.download is not None:
+                    for out in self.download.feed(message, self._now):
+                        self._send_fc(out)
+                    self._sync_progress()
+            case codec.MissionAck():
+                if for_us:
+                    if self.download is not None:
+                        for out in self.download.feed(message, self._now):
+                            self._send_fc(out)
+                        self._sync_progress()
+                elif message.result == codec.MAV_MISSION_ACCEPTED:
+                    # An upload (or clear) by a ground station just finished: the plan changed.
+                    self.sync_needed = True
+            case codec.CommandAck():
+                if for_us:
+                    ours, frames = self.commands.on_ack(message, self._now)
+                    for out in frames:
+                        self._send_fc(out)
+                    self._log_command_outcomes()
+                    if not ours:
+                        text = self.refusals.on_ack(message)
+                        if text is not None:
+                            self.say(codec.MAV_SEVERITY_WARNING, text)
+            case codec.Command():
+                if for_us:
+                    self._answer(frame, message)
+            case _:
+                pass
+
+    def _from_gcs(self, frame: codec.Frame, message: codec.Message, for_us: bool) -> None:  # noqa: PLR0912
+        own = self.encoder.system_id
+        to_component = frame.target_system in (0, own) and frame.target_component in (0, COMPONENT_ID)
+        to_our_autopilot = frame.target_system in (0, own) and frame.target_component in (0, AUTOPILOT_COMPONENT)
+        match message:
+            case codec.Heartbeat():
+                if message.type == codec.MAV_TYPE_GCS:
+                    self.gcs_seen_s = self._now
+                    if self.gcs_lost:
+                        self.gcs_lost = False
+                        self.say(codec.MAV_SEVERITY_INFO, "GCS link back")
+            case codec.ParamRequestList():
+                if to_component:
+                    self._param_answer(self.params.request_list().reports, broadcast=False)
+            case codec.ParamRequestRead():
+                if for_us:
+                    answer = self.params.request_read(message.name, message.index)
+                    self._param_answer(answer.reports, broadcast=False)
+                    if answer.error:
+                        self.say(codec.MAV_SEVERITY_WARNING, answer.error)
+            case codec.ParamSet():
+                if for_us:
+                    answer = self.params.set(message.name, message.value)
+                    self._param_answer(answer.reports, broadcast=answer.broadcast)
+                    if answer.changed:
+                        self._params_changed()
+                    if answer.error:
+                        self.say(codec.MAV_SEVERITY_WARNING, answer.error)
+            case codec.Command():
+                if for_us:
+                    self._answer(frame, message)
+                elif message.command == codec.MAV_CMD_DO_SET_MISSION_CURRENT and to_our_autopilot:
+                    seq = message.params[0]
+                    if math.isfinite(seq) and 0 <= seq <= 0xFFFF:
+                        self._operator_set_current(int(seq))
+            case codec.MissionSetCurrent():
+                if frame.target_system == own and frame.target_component == AUTOPILOT_COMPONENT:
+                    self._operator_set_current(message.seq)
+            case _:
+                pass
+
+    def _answer(self, frame: codec.Frame, command: codec.Command) -> None:
+        answer = answer_command(command)
+        ack = self.encoder.command_ack(frame.src_system, frame.src_component, command.command, answer.result)
+        self._send_to(frame.src_system, frame.src_component, ack)
+        if answer.send_autopilot_version:
+            self._send_to(frame.src_system, frame.src_component, self.encoder.autopilot_version(_SW_VERSION))
+
+    def _operator_set_current(self, seq: int) -> None:
+        mission = self.controller.mission
+        if mission is None:
+            return
+        if any(t.seq == seq for t in mission.targets) and seq != self.controller.memory.target_seq:
+            _log.info("operator set the current item to %d", seq)
+            self.controller.skip(seq)
+
+    # --- flight controller ----------------------------------------------------------------------
+    def _on_fc_heartbeat(self, system: int, heartbeat: codec.Heartbeat) -> None:
+        if self.fc_system != system:
+            _log.info("autopilot is system %d", system)
+            self.fc_system = system
+            self.encoder.system_id = system
+            self.profile.target_system = system
+        self.fc_heartbeat = heartbeat
+        self.fc_seen_s = self._now
+        if not self.fc_ok:
+            self.fc_ok = True
+            self.controller.pause()  # whatever happened while the link was down, start afresh
+            self.say(codec.MAV_SEVERITY_INFO, "FC link up")
+            self.sync_needed = True
+            setup = _FcSetupCommands.of(heartbeat.autopilot, self.service.control_rate_hz)
+            for frame in self.commands.replace(setup, self._fc_target(), self._now):
+                self._send_fc(frame)
+        if self.driving and self._directive(position_fresh=self.state is not Drive.POSITION_LOST) is None:
+            self._fire(Trigger.STAND_DOWN)
+
+    def _log_command_outcomes(self) -> None:
+        for outcome in self.commands.outcomes:
+            if outcome.result == codec.MAV_RESULT_ACCEPTED:
+                continue
+            what = "no answer" if outcome.result is None else f"MAV_RESULT {outcome.result}"
+            level = logging.WARNING if outcome.command == codec.MAV_CMD_REQUEST_MESSAGE else logging.DEBUG
+            _log.log(level, "set-up command %d: %s", outcome.command, what)
+        self.commands.outcomes.clear()
+
+    def _directive(self, *, position_fresh: bool) -> Directive | None:
+        hb = self.fc_heartbeat
+        if hb is None or not self.controller.has_mission:
+            return None
+        situation = Situation(
+            fc_link_ok=self.fc_ok,
+            armed=hb.is_armed,
+            mode=mode_meaning(hb.autopilot, hb.custom_mode),
+            mission_paused=self.mission_state == codec.MISSION_STATE_PAUSED,
+            position_fresh=position_fresh and self.gps_fix_ok,
+            gcs_link_lost=self.gcs_lost,
+            gcs_loss_action=self.failsafe.gcs_loss_action,
+        )
+        return decide(situation)
+
+    def _on_position(self, fix: codec.GlobalPosition) -> None:
+        state = self.tracker.on_position(fix)
+        self._check_reboot()
+        if state is None and not self.tracker.heading_lost:
+            return  # no origin yet (or an unusable fix, counted by the tracker)
+        self.last_position_s = self._now  # the position itself is fresh, with or without a heading
+        if state is not None and self.publish:
+            self.publications.append(Publication("state", _state_record(state, fix)))
+        if not self.controller.due(fix.time_s):
+            return
+        directive = self._directive(position_fresh=True)
+        if directive is None:
+            self._fire(Trigger.STAND_DOWN)
+        elif state is None:
+            self._fire(Trigger.HEADING_MISSING)
+        elif directive is Directive.STOP:  # no 3D GPS fix
+            self._fire(Trigger.POSITION_STALE)
+        else:
+            self._period(state, directive)
+
+    def _period(self, state: VesselState, directive: Directive) -> None:
+        """One control period: guidance, outputs, reports; then the route layer, off the latency path."""
+        try:
+            out = self.controller.step(state, directive)
+        except Exception as exc:  # a fault in one period must neither kill the service nor leave the outputs driving
+            self._on_control_error(exc)
+            return
+        if out is None:
+            return
+        self._fire(Trigger.RUN)
+        self.control_error = None
+        self._send_demand(demand_from_command(out.command, self.output_params))
+        self._report(out, state)
+        note = self.controller.plan(state, out)  # after the outputs left: planning is off the latency path
+        if note is not None:
+            self.say(codec.MAV_SEVERITY_WARNING if note.startswith("Route error") else codec.MAV_SEVERITY_INFO, note)
+
+    def _on_control_error(self, exc: Exception) -> None:
+        """The control step raised: neutral this period, the operator told once per episode.
+
+        The service keeps running (a deterministic fault would otherwise become a crash-restart loop that
+        forgets the mission state); the next period tries again and ``Control back`` reports recovery.
+        """
+        if self.control_error is None:
+            _log.error("control step failed, outputs neutral", exc_info=exc)
+            self.say(codec.MAV_SEVERITY_CRITICAL, f"Control error: {type(exc).__name__}; neutral")
+        self.control_error = f"{type(exc).__name__}: {exc}"
+        self._fire(Trigger.STEP_FAILED)
+
+    def _fire(self, trigger: Trigger) -> None:
+        """Move the driving state machine; say what changed; hold neutral in a failsafe state."""
+        before = self.state
+        after = TRANSITIONS[(before, trigger)]
+        self.state = after
+        if after is not before:
+            _log.info("drive: %s -> %s (%s)", before.value, after.value, trigger.value)
+            if after is Drive.IDLE:
+                self._go_idle()
+                return
+            if after is Drive.DRIVING and before in _RESUME_TEXT:
+                self.say(codec.MAV_SEVERITY_INFO, _RESUME_TEXT[before])
+            elif after in _ENTER_TEXT:
+                self.say(*_ENTER_TEXT[after])
+        if after in _NEUTRAL_STATES:
+            self._hold_neutral(tell_guidance=after is not Drive.FAULT)
+
+    def _hold_neutral(self, *, tell_guidance: bool) -> None:
+        """A failsafe period: neutral on the outputs; guidance is told to STOP (unless it is what failed)."""
+        if tell_guidance:
+            try:
+                out = self.controller.step(None, Directive.STOP)
+            except Exception:  # the outputs go neutral below in any case
+                out = None
+            if out is not None:
+                self._report(out, None)
+        self._send_demand(NEUTRAL_DEMAND)
+
+    def _send_demand(self, demand: ActuatorDemand) -> None:
+        frames = self.profile.frames(demand)
+        for frame in frames:
+            self._send_fc(frame, urgent=True)
+        self.last_output = frames
+        self.last_output_s = self._now
+
+    def _release(self) -> None:
+        """Neutral once, then hand the outputs back (RC override release)."""
+        self._send_demand(NEUTRAL_DEMAND)
+        for frame in self.profile.release_frames():
+            self._send_fc(frame, urgent=True)
+        self.last_output = []
+
+    def _go_idle(self) -> None:
+        """Stop driving: outputs released; a later HOLD holds where it begins, no stale stall clock."""
+        self._release()
+        self.controller.pause()
+        _log.info("idle: outputs neutral")
+
+    def _check_reboot(self) -> None:
+        """The FC clock went backwards (a reboot): neutral if driving, and guidance starts afresh."""
+        if self.tracker.reboots == self._reboots_seen:
+            return
+        self._reboots_seen = self.tracker.reboots
+        self.say(codec.MAV_SEVERITY_WARNING, "FC rebooted: guidance restarts")
+        if self.driving:
+            self._fire(Trigger.STAND_DOWN)
+        else:
+            self.controller.pause()
+
+    def _report(self, out: StepOutput, state: VesselState | None) -> None:
+        mission = self.controller.mission
+        assert mission is not None
+        persist = False
+        for event in out.events:
+            report = event_report(event, mission, out.memory)
+            if report.text and report.severity is not None:
+                self.say(report.severity, report.text)
+            if report.reached_seq is not None:
+                self._broadcast(self.encoder.mission_item_reached(report.reached_seq))
+            if report.current_seq is not None:
+                system, component = self._fc_target()
+                self._send_fc(self.encoder.mission_set_current(system, component, report.current_seq))
+            persist = persist or report.persist
+            if self.publish:
+                payload = {"kind": event.kind.value, "time_s": event.time_s, "seq": event.seq, "detail": event.detail}
+                self.publications.append(Publication("event", payload))
+        if persist:
+            progress = self.controller.progress()
+            if progress is not None:
+                try:
+                    self.store.save_progress(progress)
+                except OSError as exc:
+                    self.say(codec.MAV_SEVERITY_ERROR, f"Progress not saved: {exc.strerror}")
+        rate = self.service.internals_rate_hz
+        if state is None or rate <= 0.0 or state.time_s - self.last_internals_s < 1.0 / rate - 0.002:
+            return
+        self.last_internals_s = state.time_s
+        values = internals_values(out.internals)
+        for name, value in values:  # to the ground stations (and the tlog), not to the FC
+            self._send_gcs(self.encoder.named_value_float(state.time_s, name, value))
+        if self.publish:
+            payload = dict(values) | {"phase": out.internals.phase.value, "target_seq": out.internals.target_seq}
+            self.publications.append(Publication("internals", payload))
+
+    # --- mission sync ---------------------------------------------------------------------------
+    def _run_sync(self, now: float) -> None:
+        download = self.download
+        if download is not None:
+            for frame in download.tick(now):
+                self._send_fc(frame)
+            self._sync_progress()
+            return
+        if not self.sync_needed or now < self._sync_after_s or not self.fc_ok or self.fc_heartbeat is None:
+            return
+        self.sync_needed = False
+        self.download = MissionDownload(self.encoder, self._fc_target())
+        for frame in self.download.start(now):
+            self._send_fc(frame)
+
+    def _sync_progress(self) -> None:
+        """The download moved: if it is over, use the plan (or report the failure and retry)."""
+        download = self.download
+        if download is None or not download.done:
+            return
+        self.download = None
+        self.sync_rerequests += download.rerequests
+        try:
+            if download.error is not None:
+                raise download.error
+            self._use_plan(*download.lists)
+        except MissionSyncError as exc:
+            keeping = "keeping the previous plan" if self.controller.mission is not None else "no plan: idle"
+            self.say(codec.MAV_SEVERITY_WARNING, f"Mission sync failed: {exc}; {keeping}")
+            self.sync_needed = True
+            self._sync_after_s = self._now + _SYNC_RETRY_S
+
+    def _use_plan(
+        self,
+        mission_items: list[codec.MissionItem],
+        fence_items: list[codec.MissionItem],
+        rally_items: list[codec.MissionItem],
+    ) -> None:
+        # All three or nothing: a plan without its fence (or with the wrong restore point) is not the
+        # operator's plan. A failed conversion raises; the caller keeps the previous plan and retries.
+        assert self.fc_heartbeat is not None
+        ardupilot = self.fc_heartbeat.autopilot == codec.MAV_AUTOPILOT_ARDUPILOTMEGA
+        synced = build_mission(
+            mission_items, fence_items, rally_items, home_in_mission=ardupilot, home_lat_lon_deg=self.home
+        )
+        if synced is None:
+            self.say(codec.MAV_SEVERITY_WARNING, "Mission: no home position yet")
+            return
+        for warning in synced.warnings:
+            self.say(codec.MAV_SEVERITY_WARNING, warning)
+        self.tracker.set_origin(synced.origin_lat_deg, synced.origin_lon_deg)
+        restored = self.controller.set_mission(synced.mission, self.store.load_progress(), synced.targets_id)
+        mission = synced.mission
+        self.say(codec.MAV_SEVERITY_INFO, f"Mission: {len(mission.targets)} targets, {len(mission.zones)} zones")
+        if restored:
+            self.say(codec.MAV_SEVERITY_INFO, f"Resumed: {len(self.controller.memory.visited)} visited")
+        if not mission.targets:
+            self.say(codec.MAV_SEVERITY_WARNING, "Mission empty: idle")
+            if self.driving:
+                self._fire(Trigger.STAND_DOWN)
+
+    # --- failsafes in time ----------------------------------------------------------------------
+    def _check_fc(self, now: float) -> None:
+        if self.fc_ok and self.fc_seen_s is not None and now - self.fc_seen_s > self.failsafe.fc_timeout_s:
+            self.fc_ok = False
+            self.download = None  # the FC is gone: the transfer with it (a reconnect syncs afresh)
+            if self.driving:
+                self._fire(Trigger.STAND_DOWN)
+            self.say(codec.MAV_SEVERITY_CRITICAL, "FC link lost: outputs neutral")
+
+    def _check_gcs(self, now: float) -> None:
+        if self.gcs_seen_s is None or self.gcs_lost:
+            return
+        if now - self.gcs_seen_s > self.failsafe.gcs_timeout_s:
+            self.gcs_lost = True
+            action = {0: "continue", 1: "hold", 2: "return"}.get(self.failsafe.gcs_loss_action, "?")
+            self.say(codec.MAV_SEVERITY_WARNING, f"GCS link lost: {action}")
+
+    def _check_position(self, now: float) -> None:
+        """Position older than COMP_POS_TMO (FC time, or ``now`` if telemetry stopped) -> neutral."""
+        if self._directive(position_fresh=True) is None:
+            return
+        timeout = self.failsafe.position_timeout_s
+        age_fc = self.tracker.position_age_s()
+        stale = (
+            not self.gps_fix_ok
+            or self.last_position_s is None
+            or now - self.last_position_s > timeout
+            or (age_fc is not None and age_fc > timeout)
+        )
+        if stale and (self.state is not Drive.POSITION_LOST or now - self.last_output_s >= self.controller.period_s):
+            self._fire(Trigger.POSITION_STALE)
+
+    def _refresh_rc(self, now: float) -> None:
+        """RC overrides time out on the FC (RC_OVERRIDE_TIME): the last ones again at ``OUT_RC_HZ``."""
+        if (
+            self.driving
+            and self.profile.is_rc_override
+            and self.last_output
+            and now - self.last_output_s >= 1.0 / self.output_params.rc_rate_hz
+        ):
+            for frame in self.last_output:
+                self._send_fc(frame, urgent=True)
+            self.last_output_s = now
+
+
+_LOCAL = "companion"
+
+
+def _state_record(state: VesselState, fix: codec.GlobalPosition) -> dict[str, object]:
+    return {
+        "time_s": state.time_s,
+        "lat": fix.lat_deg,
+        "lon": fix.lon_deg,
+        "north_m": state.north_m,
+        "east_m": state.east_m,
+        "heading_rad": state.heading_rad,
+        "speed_m_s": math.hypot(state.velocity_north_m_s, state.velocity_east_m_s),
+        "yaw_rate_rad_s": state.yaw_rate_rad_s,
+    }

@@ -1,0 +1,195 @@
+"""The companion's core and the simulator's autopilot, paired in memory under one test clock.
+
+No sockets and no sleeps: :class:`Pair` owns a :class:`companion.core.CompanionCore`, the simulator's
+sans-I/O :class:`mavlink_sim.autopilot.Autopilot` with its boat and sensors, and a ground station made of
+a pymavlink ``MAVLink`` object. Every frame crosses as bytes (the simulator packs, the companion's
+decoder frames; the companion packs, the simulator's parser and a pymavlink parser read), so the codecs
+are in the loop; only the transports are left out. Time is one number, :attr:`Pair.t`: the autopilot's
+telemetry comes due on it, the core is ticked every ``TICK_S`` of it, and :meth:`Pair.run` advances it.
+
+Fault switches stand in for what a real link or a real flight controller does: ``drop_fc`` (frames from
+the FC lost, by message type or all), ``alter_fc`` (a message changed on its way), ``gcs_alive`` (ground
+station heartbeats), :meth:`Pair.reboot_fc` (a new autopilot whose clock starts again at zero).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Iterable, Mapping
+from pathlib import Path
+from typing import Any
+
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from companion import codec
+from companion.core import FC, TICK_S, CompanionCore, CoreConfig, Transmit
+from companion.paramserver import COMPONENT_SPECS
+from companion.persistence import MemoryStore, Store
+from mavlink_sim.autopilot import Autopilot, Mode
+from mavlink_sim.boat import Boat
+from mavlink_sim.codec import Packer, Parser
+from mavlink_sim.missions import FENCE, MISSION, RALLY
+from mavlink_sim.plan import read_plan
+from mavlink_sim.sensors import Sensors
+from mavlink_sim.world import load_world
+from params import ParamValues
+from params._autopilot import AUTOPILOT_SPECS, PX4_SPECS
+from params._sim import SIM_SPECS
+from params.vessels import vessel
+
+Msg = Any
+SMALL = Path(__file__).resolve().parent.parent / "runner" / "data" / "small"
+GCS = "gcs0"
+AUTO, HOLD, MANUAL = Mode.AUTO, Mode.HOLD, Mode.MANUAL
+
+
+class Pair:
+    """A companion core and a simulated flight controller, wired in memory.
+
+    Parameters
+    ----------
+    world, plan
+        The simulator's world and the plan loaded into its mission store (default: the small pond).
+    params
+        Companion parameter overrides.
+    sim_params
+        Autopilot/simulator parameter overrides.
+    store
+        The companion's store (default: a fresh :class:`MemoryStore`).
+    px4
+        PX4 flavour of the autopilot.
+    """
+
+    def __init__(
+        self,
+        world: Path = SMALL / "world.toml",
+        plan: Path | None = SMALL / "mission.plan",
+        *,
+        params: Mapping[str, float] | None = None,
+        sim_params: Mapping[str, float] | None = None,
+        store: Store | None = None,
+        px4: bool = False,
+    ) -> None:
+        self.world = load_world(str(world))
+        self.px4 = px4
+        self.sim_values = ParamValues((PX4_SPECS if px4 else AUTOPILOT_SPECS) + SIM_SPECS, dict(sim_params or {}))
+        seed = self.world.seed
+        self.boat = Boat(self.world, vessel(self.world.vessel_profile), seed)
+        self.sensors = Sensors(self.world.sensors, seed + 1, noise=self.world.sensor_noise)
+        self.plan = read_plan(plan, home_at_zero=not px4) if plan is not None else None
+        self.t = 0.0
+        self._epoch = 0.0  # autopilot time = t - epoch (a reboot starts its clock again)
+        self.autopilot = self._new_autopilot()
+        self.store = store if store is not None else MemoryStore()
+        self.core = CompanionCore(CoreConfig(ParamValues(COMPONENT_SPECS, dict(params or {})), (GCS,)), self.store)
+        self.decoder = codec.Decoder()
+        self.sim_parser = Parser()
+        self.gcs_mav = mavlink.MAVLink(None, srcSystem=255, srcComponent=190)
+        self.gcs_parser = mavlink.MAVLink(None)
+        self.gcs_parser.robust_parsing = True
+        #: Everything the ground station received, decoded by pymavlink.
+        self.gcs_received: list[Msg] = []
+        #: Everything the autopilot received from the companion (decoded by the simulator's parser).
+        self.fc_received: list[Msg] = []
+        self.drop_fc: Callable[[Msg], bool] = lambda m: False
+        self.alter_fc: Callable[[Msg], Msg] = lambda m: m
+        self.gcs_alive = True
+        self._next_tick_s = 0.0
+        self._next_gcs_heartbeat_s = 0.0
+
+    def _new_autopilot(self) -> Autopilot:
+        autopilot = Autopilot(self.world, self.boat, self.sensors, self.sim_values, px4=self.px4)
+        if self.plan is not None:
+            for kind, items in ((MISSION, self.plan.mission), (FENCE, self.plan.fence), (RALLY, self.plan.rally)):
+                autopilot.missions.replace(kind, items)
+        self.packer = Packer(autopilot.system_id, 1)
+        return autopilot
+
+    # --- wiring ---------------------------------------------------------------------------------
+    @property
+    def fc_time(self) -> float:
+        """The autopilot's own clock (time since its boot)."""
+        return self.t - self._epoch
+
+    def _from_fc(self, messages: Iterable[Msg]) -> None:
+        for message in messages:
+            if self.drop_fc(message):
+                continue
+            data = self.packer.pack(self.alter_fc(message))
+            for frame in self.decoder.feed(data):
+                self._deliver(self.core.receive(FC, frame, self.t))
+
+    def _deliver(self, transmits: list[Transmit]) -> None:
+        for transmit in transmits:
+            if GCS in transmit.links:
+                self.gcs_received.extend(
+                    m for m in self.gcs_parser.parse_buffer(transmit.data) or [] if m.get_msgId() >= 0
+                )
+            if FC in transmit.links:
+                for message in self.sim_parser.feed_datagram(transmit.data):
+                    self.fc_received.append(message)
+                    self._from_fc(self.autopilot.receive(message, self.fc_time))
+
+    def gcs_send(self, message: Msg) -> None:
+        """A ground station's message, through the companion (which routes it to the FC or answers it)."""
+        data = bytes(message.pack(self.gcs_mav))
+        for frame in self.decoder.feed(data):
+            self._deliver(self.core.receive(GCS, frame, self.t))
+
+    def gcs_command(self, command: int, *params: float, target: tuple[int, int] = (1, 1)) -> None:
+        p = [*params] + [0.0] * (7 - len(params))
+        self.gcs_send(mavlink.MAVLink_command_long_message(*target, command, 0, *p))
+
+    # --- time -----------------------------------------------------------------------------------
+    def run(self, duration_s: float, *, until: Callable[[], bool] | None = None) -> bool:
+        """Advance ``duration_s`` of simulated time (or until ``until()``); whether ``until`` came true."""
+        end = self.t + duration_s
+        while self.t < end - 1e-9:
+            if until is not None and until():
+                return True
+            due = min(self.autopilot.next_due_s() + self._epoch, self._next_tick_s, end)
+            due = max(due, self.t)
+            if due > self.t:
+                self.boat.advance(due - self.t)
+                self.t = due
+            if self.autopilot.next_due_s() + self._epoch <= self.t + 1e-9:
+                self._from_fc(self.autopilot.tick(self.fc_time))
+            if self._next_tick_s <= self.t + 1e-9:
+                self._next_tick_s = self.t + TICK_S
+                if self.gcs_alive and self.t >= self._next_gcs_heartbeat_s:
+                    self._next_gcs_heartbeat_s = self.t + 1.0
+                    self.gcs_send(mavlink.MAVLink_heartbeat_message(6, 8, 0, 0, 4, 3))
+                self._deliver(self.core.tick(self.t))
+        return until is not None and until()
+
+    def reboot_fc(self) -> None:
+        """The flight controller restarts: a new autopilot (disarmed, its clock from zero), the same boat."""
+        self._epoch = self.t
+        self.autopilot = self._new_autopilot()
+
+    # --- operator actions -----------------------------------------------------------------------
+    def start(self, mode: int = AUTO, *, sync_s: float = 10.0) -> None:
+        """Wait for the plan to sync, then arm and set ``mode`` through the companion, as a GCS would."""
+        assert self.run(sync_s, until=lambda: self.core.controller.mission is not None), self.texts()
+        self.set_mode(mode)
+        self.gcs_command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1.0)
+        assert self.autopilot.armed, self.texts()
+
+    def set_mode(self, mode: int) -> None:
+        """DO_SET_MODE with a custom mode (Rover numbers; the PX4 flavour maps them)."""
+        self.gcs_command(mavlink.MAV_CMD_DO_SET_MODE, mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, float(mode))
+
+    # --- what was seen --------------------------------------------------------------------------
+    def texts(self, since: int = 0) -> list[str]:
+        return [m.text for m in self.gcs_received[since:] if m.get_type() == "STATUSTEXT"]
+
+    def servo_pwm(self) -> tuple[int, ...]:
+        """The autopilot's outputs now (PWM per channel)."""
+        return tuple(self.autopilot.outputs.pwm_us)
+
+    def of_type(self, name: str, since: int = 0) -> list[Msg]:
+        return [m for m in self.fc_received[since:] if m.get_type() == name]
+
+    def distance_to(self, north_m: float, east_m: float) -> float:
+        truth = self.boat.truth
+        return math.hypot(truth.north_m - north_m, truth.east_m - east_m)
