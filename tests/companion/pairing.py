@@ -24,7 +24,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 from companion import codec
 from companion.core import FC, TICK_S, CompanionCore, CoreConfig, Transmit
 from companion.paramserver import COMPONENT_SPECS
-from companion.persistence import MemoryStore, Store
+from companion.persistence import MemoryStore
 from mavlink_sim.autopilot import Autopilot, Mode
 from mavlink_sim.boat import Boat
 from mavlink_sim.codec import Packer, Parser
@@ -67,7 +67,7 @@ class Pair:
         *,
         params: Mapping[str, float] | None = None,
         sim_params: Mapping[str, float] | None = None,
-        store: Store | None = None,
+        store: MemoryStore | None = None,
         px4: bool = False,
     ) -> None:
         self.world = load_world(str(world))
@@ -152,8 +152,9 @@ class Pair:
             if due > self.t:
                 self.boat.advance(due - self.t)
                 self.t = due
-            if self.autopilot.next_due_s() + self._epoch <= self.t + 1e-9:
-                self._from_fc(self.autopilot.tick(self.fc_time))
+            fc_due = self.autopilot.next_due_s()
+            if fc_due + self._epoch <= self.t + 1e-9:
+                self._from_fc(self.autopilot.tick(max(self.fc_time, fc_due)))  # no rounding may stall it
             if self._next_tick_s <= self.t + 1e-9:
                 self._next_tick_s = self.t + TICK_S
                 if self.gcs_alive and self.t >= self._next_gcs_heartbeat_s:
@@ -165,6 +166,7 @@ class Pair:
     def reboot_fc(self) -> None:
         """The flight controller restarts: a new autopilot (disarmed, its clock from zero), the same boat."""
         self._epoch = self.t
+        self.sensors = Sensors(self.world.sensors, self.world.seed + 2, noise=self.world.sensor_noise)
         self.autopilot = self._new_autopilot()
 
     # --- operator actions -----------------------------------------------------------------------
@@ -175,13 +177,66 @@ class Pair:
         self.gcs_command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1.0)
         assert self.autopilot.armed, self.texts()
 
+    def upload(self, mission_type: int, items: list[Msg]) -> int:
+        """Upload ``items`` (MISSION_ITEM_INT) as a GCS does, through the companion; the MISSION_ACK result."""
+        mark = len(self.gcs_received)
+        self.gcs_send(mavlink.MAVLink_mission_count_message(1, 1, len(items), mission_type))
+        sent = 0
+        while True:
+            fresh = self.gcs_received[mark:]
+            mark = len(self.gcs_received)
+            for m in fresh:
+                if m.get_type() == "MISSION_ACK" and m.mission_type == mission_type:
+                    return int(m.type)
+                if m.get_type() in ("MISSION_REQUEST_INT", "MISSION_REQUEST") and m.mission_type == mission_type:
+                    item = items[m.seq]
+                    item.target_system, item.target_component, item.seq = 1, 1, m.seq
+                    self.gcs_send(item)
+                    sent += 1
+            if sent > 3 * len(items) + 3 or not fresh:
+                self.run(0.1)
+
     def set_mode(self, mode: int) -> None:
         """DO_SET_MODE with a custom mode (Rover numbers; the PX4 flavour maps them)."""
         self.gcs_command(mavlink.MAV_CMD_DO_SET_MODE, mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, float(mode))
 
     # --- what was seen --------------------------------------------------------------------------
     def texts(self, since: int = 0) -> list[str]:
-        return [m.text for m in self.gcs_received[since:] if m.get_type() == "STATUSTEXT"]
+        """The operator texts, chunked ones joined by their id (as QGroundControl shows them)."""
+        out: list[str] = []
+        open_id = 0
+        for m in self.gcs_received[since:]:
+            if m.get_type() != "STATUSTEXT":
+                continue
+            if m.id and m.id == open_id:
+                out[-1] += m.text
+            else:
+                out.append(m.text)
+            open_id = m.id if m.id and len(m.text.encode()) == 50 else 0
+        return out
+
+    def item(
+        self, seq: int, command: int, north_m: float, east_m: float, *, p1: float = 0.0, mission_type: int = 0
+    ) -> Msg:
+        """A MISSION_ITEM_INT at a local point of the world."""
+        lat, lon = self.autopilot.frame.to_geodetic(north_m, east_m)
+        return mavlink.MAVLink_mission_item_int_message(
+            1,
+            1,
+            seq,
+            0 if command != 16 or seq == 0 else 3,
+            command,
+            0,
+            1,
+            p1,
+            0.0,
+            0.0,
+            0.0,
+            round(lat * 1e7),
+            round(lon * 1e7),
+            0.0,
+            mission_type,
+        )
 
     def servo_pwm(self) -> tuple[int, ...]:
         """The autopilot's outputs now (PWM per channel)."""

@@ -1,0 +1,425 @@
+"""The companion's core paired in memory with the simulator's autopilot: whole missions and every failsafe.
+
+Deterministic (one simulated clock, no sockets, no sleeps): each case runs in well under a second of
+wall time. The real-socket tests (``test_gcs_side``, ``test_mavsdk``, ``test_with_simulator``) keep
+the transports and the outside clients covered.
+"""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from companion.core import TRANSITIONS, Drive, Trigger
+from companion.persistence import MemoryStore
+from guidance import Mission
+from tests.companion.pairing import AUTO, HOLD, MANUAL, Pair
+
+TRIM = 1500
+
+
+def _reached(pair: Pair) -> list[str]:
+    return [t for t in pair.texts() if "reached (seq" in t]
+
+
+def _state(pair: Pair) -> Drive:
+    return pair.core.state  # read through a call: mypy must not narrow it across pair.run()
+
+
+def _mission(pair: Pair) -> Mission:
+    mission = pair.core.controller.mission
+    assert mission is not None
+    return mission
+
+
+def _neutral(pair: Pair) -> bool:
+    return all(pwm == TRIM for pwm in pair.servo_pwm()[:3])
+
+
+def test_the_table_covers_every_state_and_trigger():
+    assert {(s, t) for s in Drive for t in Trigger} == set(TRANSITIONS)
+    assert all(TRANSITIONS[(s, Trigger.STAND_DOWN)] is Drive.IDLE for s in Drive)
+    assert all(TRANSITIONS[(s, Trigger.RUN)] is Drive.DRIVING for s in Drive)
+
+
+def test_whole_mission_in_memory_reaches_every_target_and_restores():
+    pair = Pair()
+    pair.start(AUTO)
+    assert pair.run(400.0, until=lambda: "Restore reached" in pair.texts()), pair.texts()
+    assert len(_reached(pair)) == 3
+    assert pair.boat.contact is None
+    assert _state(pair) is Drive.DRIVING
+    progress = pair.store.load_progress()
+    assert progress is not None
+    assert progress.visited == frozenset({1, 2, 3})
+
+
+def test_same_inputs_same_run():
+    tracks = []
+    for _ in range(2):
+        pair = Pair()
+        pair.start(AUTO)
+        pair.run(30.0)
+        truth = pair.boat.truth
+        tracks.append((truth.north_m, truth.east_m, truth.heading_rad, len(pair.fc_received)))
+    assert tracks[0] == tracks[1]
+
+
+def test_position_lost_goes_neutral_then_resumes():
+    pair = Pair()
+    pair.start(AUTO)
+    pair.run(5.0)
+    assert _state(pair) is Drive.DRIVING
+    assert not _neutral(pair)
+    pair.drop_fc = lambda m: m.get_type() == "GLOBAL_POSITION_INT"
+    timeout = pair.core.failsafe.position_timeout_s
+    t0 = pair.t
+    assert pair.run(timeout + 1.0, until=lambda: _state(pair) is Drive.POSITION_LOST)
+    assert pair.t - t0 <= timeout + 2 * 0.05 + 0.11  # the last report's age, one tick, one report period
+    pair.run(0.2)
+    assert _neutral(pair)
+    assert pair.texts().count("Position lost: outputs neutral") == 1
+    pair.run(3.0)
+    assert _neutral(pair)  # kept neutral, said once
+    assert pair.texts().count("Position lost: outputs neutral") == 1
+    pair.drop_fc = lambda m: False
+    assert pair.run(2.0, until=lambda: _state(pair) is Drive.DRIVING)
+    assert "Position back: resuming" in pair.texts()
+
+
+def test_gps_fix_lost_is_a_stale_position():
+    pair = Pair()
+    pair.start(AUTO)
+    pair.run(3.0)
+
+    def no_fix(m):
+        if m.get_type() == "GPS_RAW_INT":
+            m.fix_type = 1
+        return m
+
+    pair.alter_fc = no_fix
+    assert pair.run(3.0, until=lambda: _state(pair) is Drive.POSITION_LOST)
+    pair.run(0.3)
+    assert _neutral(pair)
+
+
+def test_heading_falls_back_to_hdg_then_heading_lost_goes_neutral():
+    pair = Pair()
+    pair.start(AUTO)
+    pair.run(3.0)
+    pair.drop_fc = lambda m: m.get_type() == "ATTITUDE"
+    pair.run(3.0)  # ATTITUDE stale: the heading comes from GLOBAL_POSITION_INT.hdg
+    assert _state(pair) is Drive.DRIVING
+    assert pair.core.tracker.latest is not None
+    assert pair.core.tracker.latest.yaw_rate_rad_s == 0.0
+
+    def no_hdg(m):
+        if m.get_type() == "GLOBAL_POSITION_INT":
+            m.hdg = 65535
+        return m
+
+    pair.alter_fc = no_hdg
+    assert pair.run(1.0, until=lambda: _state(pair) is Drive.HEADING_LOST)
+    pair.run(0.3)
+    assert _neutral(pair)
+    assert "Position lost: outputs neutral" not in pair.texts()  # the position itself is fresh
+    pair.drop_fc = lambda m: False
+    pair.alter_fc = lambda m: m
+    assert pair.run(2.0, until=lambda: _state(pair) is Drive.DRIVING)
+    assert pair.texts().count("Heading lost: outputs neutral") == 1
+    assert "Heading back: resuming" in pair.texts()
+
+
+def test_fc_link_lost_goes_idle_and_a_reconnect_syncs_again():
+    pair = Pair()
+    pair.start(AUTO)
+    pair.run(3.0)
+    pair.drop_fc = lambda m: True
+    assert pair.run(pair.core.failsafe.fc_timeout_s + 1.5, until=lambda: not pair.core.fc_ok)
+    assert _state(pair) is Drive.IDLE
+    assert "FC link lost: outputs neutral" in pair.texts()
+    assert pair.of_type("COMMAND_LONG")[-1].param2 == TRIM  # neutral was sent at the transition
+    syncs = pair.texts().count("Mission: 3 targets, 1 zones")
+    pair.drop_fc = lambda m: False
+    assert pair.run(5.0, until=lambda: pair.texts().count("Mission: 3 targets, 1 zones") > syncs)
+    assert pair.run(2.0, until=lambda: _state(pair) is Drive.DRIVING)
+
+
+def test_link_flapping_during_the_stream_requests_never_stops_the_core():
+    """The FC link goes and comes back while the set-up commands are still being retried."""
+    pair = Pair(params={"COMP_FC_TMO": 0.5})
+    drop = {"on": False}
+    pair.drop_fc = lambda m: drop["on"]
+    for _ in range(12):
+        drop["on"] = not drop["on"]
+        pair.run(0.7)
+    drop["on"] = False
+    pair.start(AUTO)
+    assert pair.run(3.0, until=lambda: _state(pair) is Drive.DRIVING)
+
+
+def test_manual_mode_hands_the_outputs_back_and_hold_holds_where_it_begins():
+    pair = Pair()
+    pair.start(HOLD)
+    pair.run(3.0)
+    station = pair.core.controller.memory.hold_station
+    assert station is not None
+    pair.set_mode(MANUAL)
+    pair.run(1.5)  # the next FC heartbeat tells
+    assert _state(pair) is Drive.IDLE
+    assert pair.core.controller.memory.hold_station is None
+    pair.set_mode(HOLD)
+    pair.run(1.5)
+    assert _state(pair) is Drive.DRIVING
+    assert pair.core.controller.memory.hold_station is not None
+
+
+def test_disarm_goes_idle_and_outputs_neutral():
+    pair = Pair()
+    pair.start(AUTO)
+    pair.run(5.0)
+    pair.gcs_command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0.0)
+    pair.run(1.5)
+    assert _state(pair) is Drive.IDLE
+    assert _neutral(pair)
+
+
+def test_gcs_loss_action_hold_holds_and_the_return_of_the_gcs_continues():
+    pair = Pair(params={"COMP_GCS_TMO": 2.0, "COMP_GCS_ACTION": 1})
+    pair.start(AUTO)
+    pair.run(3.0)
+    pair.gcs_alive = False
+    assert pair.run(4.0, until=lambda: pair.core.gcs_lost)
+    assert "GCS link lost: hold" in pair.texts()
+    pair.run(1.0)
+    assert pair.core.controller.memory.hold_station is not None
+    pair.gcs_alive = True
+    assert pair.run(2.0, until=lambda: not pair.core.gcs_lost)
+    assert "GCS link back" in pair.texts()
+
+
+def test_a_failing_control_step_goes_neutral_reports_once_and_recovers(monkeypatch):
+    pair = Pair()
+    pair.start(AUTO)
+    pair.run(3.0)
+    real_step = pair.core.controller.step
+
+    def broken(state, directive):
+        raise ZeroDivisionError("boom")
+
+    monkeypatch.setattr(pair.core.controller, "step", broken)
+    pair.run(2.0)
+    assert _state(pair) is Drive.FAULT
+    assert _neutral(pair)
+    assert pair.texts().count("Control error: ZeroDivisionError; neutral") == 1
+    monkeypatch.setattr(pair.core.controller, "step", real_step)
+    assert pair.run(1.0, until=lambda: _state(pair) is Drive.DRIVING)
+    assert "Control back: resuming" in pair.texts()
+
+
+def test_fc_reboot_restarts_guidance_and_resyncs():
+    pair = Pair()
+    pair.start(AUTO)
+    pair.run(5.0)
+    pair.reboot_fc()  # a new autopilot: disarmed, time_boot_ms from zero
+    assert pair.run(3.0, until=lambda: "FC rebooted: guidance restarts" in pair.texts())
+    assert _state(pair) is Drive.IDLE
+    pair.start(AUTO)
+    assert pair.run(3.0, until=lambda: _state(pair) is Drive.DRIVING)
+
+
+def test_restart_resumes_from_the_store_and_revisits_nothing():
+    pair = Pair()
+    pair.start(AUTO)
+    assert pair.run(300.0, until=lambda: len(_reached(pair)) >= 1)
+    saved = pair.store.load_progress()
+    assert saved is not None
+    assert len(saved.visited) >= 1
+    again = Pair(store=MemoryStore(saved))
+    again.start(AUTO)
+    assert any(t.startswith("Resumed:") for t in again.texts())
+    assert again.core.controller.memory.visited == saved.visited
+
+
+def test_lossy_mission_download_rerequests_and_syncs():
+    lost = {"n": 0}
+
+    def lossy(m):  # every third mission item from the FC is lost once
+        if m.get_type() == "MISSION_ITEM_INT":
+            lost["n"] += 1
+            return lost["n"] % 3 == 0
+        return False
+
+    pair = Pair()
+    pair.drop_fc = lossy
+    assert pair.run(20.0, until=lambda: pair.core.controller.mission is not None)
+    assert pair.core.sync_rerequests >= 1
+    assert len(_mission(pair).targets) == 3
+
+
+def test_mission_download_that_never_completes_retries_and_keeps_no_plan():
+    pair = Pair()
+    pair.drop_fc = lambda m: m.get_type() == "MISSION_COUNT"
+    pair.run(12.0)
+    assert pair.core.controller.mission is None
+    failed = [t for t in pair.texts() if t.startswith("Mission sync failed")]
+    assert failed
+    assert "no plan: idle" in failed[0]
+    pair.drop_fc = lambda m: False
+    assert pair.run(10.0, until=lambda: pair.core.controller.mission is not None)
+
+
+@pytest.mark.parametrize("value", [math.nan, math.inf, -math.inf, 1e12])
+def test_bad_numbers_from_a_gcs_are_answered_not_raised(value):
+    pair = Pair()
+    pair.start(AUTO)
+    pair.run(2.0)
+    mark = len(pair.gcs_received)
+    pair.gcs_command(mavlink.MAV_CMD_REQUEST_MESSAGE, value, target=(1, 191))
+    acks = [m for m in pair.gcs_received[mark:] if m.get_type() == "COMMAND_ACK"]
+    assert [a.result for a in acks] == [mavlink.MAV_RESULT_UNSUPPORTED]
+    before = pair.core.controller.memory.target_seq
+    pair.gcs_command(mavlink.MAV_CMD_DO_SET_MISSION_CURRENT, value)
+    pair.run(1.0)
+    assert pair.core.controller.memory.target_seq == before
+    assert _state(pair) is Drive.DRIVING
+
+
+def test_non_finite_attitude_from_the_fc_is_ignored_and_counted():
+    pair = Pair()
+    pair.start(AUTO)
+    pair.run(2.0)
+
+    def bad_yaw(m):
+        if m.get_type() == "ATTITUDE":
+            m.yaw = math.inf
+        return m
+
+    pair.alter_fc = bad_yaw
+    pair.run(2.0)
+    assert pair.core.tracker.invalid > 0
+    assert _state(pair) is Drive.DRIVING  # the hdg of GLOBAL_POSITION_INT still gives a heading
+
+
+def test_set_current_for_another_system_is_not_acted_on():
+    pair = Pair()
+    pair.start(AUTO)
+    pair.run(2.0)
+    current = pair.core.controller.memory.target_seq
+    other = next(t.seq for t in _mission(pair).targets if t.seq != current)
+    pair.gcs_send(mavlink.MAVLink_mission_set_current_message(7, 1, other))
+    pair.gcs_command(mavlink.MAV_CMD_DO_SET_MISSION_CURRENT, float(other), target=(7, 1))
+    pair.run(0.5)
+    assert pair.core.controller.memory.target_seq == current
+    pair.gcs_send(mavlink.MAVLink_mission_set_current_message(1, 1, other))  # ours: followed
+    pair.run(0.5)
+    assert pair.core.controller.memory.target_seq == other
+
+
+def test_param_set_is_persisted_through_the_store():
+    pair = Pair()
+    pair.run(1.0)
+    pair.gcs_send(mavlink.MAVLink_param_set_message(1, 191, b"SUP_REACH_RAD", 3.5, 9))
+    assert pair.store.params is not None
+    assert pair.store.params["SUP_REACH_RAD"] == 3.5
+    values = [m for m in pair.gcs_received if m.get_type() == "PARAM_VALUE" and m.param_id == "SUP_REACH_RAD"]
+    assert values[-1].param_value == 3.5
+
+
+def test_a_long_disarmed_pause_does_not_skip_the_target():
+    pair = Pair(params={"SUP_STALL_TIME": 5.0})
+    pair.start(AUTO)
+    pair.run(3.0)
+    target = pair.core.controller.memory.target_seq
+    assert target is not None
+    pair.gcs_command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0.0)
+    pair.run(100.0)  # far longer than SUP_STALL_TIME
+    assert _state(pair) is Drive.IDLE
+    pair.gcs_command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1.0)
+    pair.run(5.0)
+    assert pair.core.controller.memory.target_seq == target
+    assert pair.core.controller.memory.skipped == frozenset()
+    assert not any("skipped" in text for text in pair.texts())
+
+
+def _refuse_fence(m):
+    """The FC answers a fence list request with MISSION_ACK ERROR."""
+    if m.get_type() == "MISSION_COUNT" and m.mission_type == 1:
+        return mavlink.MAVLink_mission_ack_message(m.target_system, m.target_component, 1, 1)
+    return m
+
+
+def test_failed_fence_download_without_a_plan_stays_idle_and_retries():
+    pair = Pair()
+    pair.alter_fc = _refuse_fence
+    pair.run(3.0)
+    assert any(t.startswith("Mission sync failed: fence download") and "no plan: idle" in t for t in pair.texts())
+    pair.set_mode(AUTO)
+    pair.gcs_command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1.0)
+    pair.run(1.5)
+    assert pair.core.controller.mission is None
+    assert _state(pair) is Drive.IDLE
+    assert pair.of_type("COMMAND_LONG") == [c for c in pair.of_type("COMMAND_LONG") if c.command != 183]
+    pair.alter_fc = lambda m: m  # the retry gets the whole plan
+    assert pair.run(5.0, until=lambda: pair.core.controller.mission is not None)
+    assert "Mission: 3 targets, 1 zones" in pair.texts()
+
+
+def test_failed_fence_download_keeps_the_previous_plan_and_progress():
+    pair = Pair()
+    pair.start(AUTO)
+    assert pair.run(300.0, until=lambda: len(_reached(pair)) >= 1)
+    previous = pair.core.controller.mission
+    visited = pair.core.controller.memory.visited
+    pair.alter_fc = _refuse_fence
+    fence = [
+        pair.item(0, 5004, 10.0, 25.0, p1=5.0, mission_type=1),
+        pair.item(1, 5004, 30.0, -20.0, p1=3.0, mission_type=1),
+    ]
+    assert pair.upload(1, fence) == 0  # the upload itself is accepted; the companion's download is refused
+    assert pair.run(3.0, until=lambda: any("keeping the previous plan" in t for t in pair.texts()))
+    assert pair.core.controller.mission is previous
+    assert pair.core.controller.memory.visited == visited
+    assert _state(pair) is Drive.DRIVING
+    pair.alter_fc = lambda m: m  # the retry downloads the new fence: same targets, progress kept
+    assert pair.run(5.0, until=lambda: pair.core.controller.mission is not previous)
+    assert len(_mission(pair).zones) == 2
+    assert pair.core.controller.memory.visited == visited
+
+
+def test_mission_cleared_but_fence_kept_goes_idle_and_stays_idle():
+    pair = Pair()
+    pair.start(AUTO)
+    pair.run(3.0)
+    assert _state(pair) is Drive.DRIVING
+    pair.gcs_send(mavlink.MAVLink_mission_clear_all_message(1, 1, 0))
+    assert pair.run(3.0, until=lambda: "Mission empty: idle" in pair.texts())
+    assert _state(pair) is Drive.IDLE
+    assert _neutral(pair)
+    mark = len(pair.fc_received)
+    pair.run(3.0)  # armed in AUTO: still nothing to drive to
+    assert [c for c in pair.of_type("COMMAND_LONG", mark) if c.command == 183] == []
+    assert pair.texts().count("Mission empty: idle") == 1
+
+
+def test_bad_home_keeps_the_previous_plan_and_the_core_running():
+    pair = Pair()
+    pair.start(AUTO)
+    pair.run(2.0)
+    previous = pair.core.controller.mission
+
+    def bad_home(m):
+        if m.get_type() == "MISSION_ITEM_INT" and m.mission_type == 0 and m.seq == 0:
+            m.x = 95 * 10**7
+        return m
+
+    pair.alter_fc = bad_home
+    targets = [pair.item(0, 16, 0.0, 0.0)] + [pair.item(i, 16, 10.0 * i, 0.0) for i in (1, 2)]
+    pair.upload(0, targets)
+    wanted = "Mission sync failed: home 95,-118.2606 is not a position; keeping the previous plan"
+    assert pair.run(3.0, until=lambda: wanted in pair.texts()), pair.texts()
+    assert pair.core.controller.mission is previous
+    pair.run(1.0)
+    assert _state(pair) is Drive.DRIVING
