@@ -129,6 +129,8 @@ class Companion:
                 for frame in decoder.feed(data):
                     self._record(frame.raw)
                     self._send(core.receive(name, frame, clock()))
+                    if core.has_deferred:  # the period's actuator commands have left: now its reports
+                        self._send(core.after_outputs(clock()))
                 for out in links:  # what this datagram caused leaves now, one batch per link
                     out.flush()
             except Exception as exc:  # re-raised in this task by the await below

@@ -235,6 +235,9 @@ class CompanionCore:
         self.frames_in = 0
         self.frames_out = 0
         self._out: list[Transmit] = []
+        self._deferred: tuple[StepOutput, VesselState] | None = None
+        self._decided_key: tuple[object, ...] | None = None
+        self._decided: Directive | None = None
         self._fc_only = (FC,)
         self._everywhere = self.links
         self._now = 0.0
@@ -248,6 +251,8 @@ class CompanionCore:
         their order.
         """
         self._now = now
+        if self._deferred is not None:
+            self._finish_period()
         self.frames_in += 1
         self.router.learn(link, frame.src_system, frame.src_component)
         for_us = frame.target_system == self.encoder.system_id and frame.target_component == COMPONENT_ID
@@ -270,6 +275,8 @@ class CompanionCore:
     def tick(self, now: float) -> list[Transmit]:
         """Everything that happens with time: heartbeat, failsafes, refreshes, time-outs."""
         self._now = now
+        if self._deferred is not None:
+            self._finish_period()
         if now >= self._next_heartbeat_s:
             self._next_heartbeat_s = now + _HEARTBEAT_S
             self._broadcast(self.encoder.heartbeat(self._system_status()))
@@ -283,6 +290,23 @@ class CompanionCore:
         self._run_sync(now)
         self._pump_texts()
         return self._take()
+
+    def after_outputs(self, now: float) -> list[Transmit]:
+        """The rest of a control period, once its actuator commands are on their way.
+
+        The operator reports of the step's events and the route layer's planning run here, off the
+        latency path: the shell sends what :meth:`receive` returned, then calls this. (If it does not,
+        the next :meth:`receive` or :meth:`tick` does the work first: nothing is lost.)
+        """
+        self._now = now
+        if self._deferred is not None:
+            self._finish_period()
+        return self._take()
+
+    @property
+    def has_deferred(self) -> bool:
+        """Whether :meth:`after_outputs` has work (a control period's reports and planning)."""
+        return self._deferred is not None
 
     def shutdown(self, now: float) -> list[Transmit]:
         """On exit: neutral outputs if driving, RC override released."""
@@ -513,9 +537,26 @@ class CompanionCore:
         self.commands.outcomes.clear()
 
     def _directive(self, *, position_fresh: bool) -> Directive | None:
+        """What the FC's mode and the failsafes ask of guidance (:func:`companion.failsafe.decide`), cached.
+
+        Its inputs change a few times a mission and it is asked on every position report: the decision
+        is made again only when one of them changed.
+        """
         hb = self.fc_heartbeat
         if hb is None or not self.controller.has_mission:
             return None
+        key = (
+            hb.autopilot,
+            hb.custom_mode,
+            hb.is_armed,
+            self.fc_ok,
+            self.mission_state,
+            position_fresh and self.gps_fix_ok,
+            self.gcs_lost,
+            self.failsafe.gcs_loss_action,
+        )
+        if key == self._decided_key:
+            return self._decided
         situation = Situation(
             fc_link_ok=self.fc_ok,
             armed=hb.is_armed,
@@ -525,7 +566,8 @@ class CompanionCore:
             gcs_link_lost=self.gcs_lost,
             gcs_loss_action=self.failsafe.gcs_loss_action,
         )
-        return decide(situation)
+        self._decided_key, self._decided = key, decide(situation)
+        return self._decided
 
     def _on_position(self, fix: codec.GlobalPosition) -> None:
         state = self.tracker.on_position(fix)
@@ -559,8 +601,14 @@ class CompanionCore:
         self._fire(Trigger.RUN)
         self.control_error = None
         self._send_demand(demand_from_command(out.command, self.output_params))
+        self._deferred = (out, state)  # reports and planning: after the outputs have left (after_outputs)
+
+    def _finish_period(self) -> None:
+        assert self._deferred is not None
+        out, state = self._deferred
+        self._deferred = None
         self._report(out, state)
-        note = self.controller.plan(state, out)  # after the outputs left: planning is off the latency path
+        note = self.controller.plan(state, out)
         if note is not None:
             self.say(codec.MAV_SEVERITY_WARNING if note.startswith("Route error") else codec.MAV_SEVERITY_INFO, note)
 

@@ -118,6 +118,7 @@ class Pair:
             data = self.packer.pack(self.alter_fc(message))
             for frame in self.decoder.feed(data):
                 self._deliver(self.core.receive(FC, frame, self.t))
+                self._deliver(self.core.after_outputs(self.t))
 
     def _deliver(self, transmits: list[Transmit]) -> None:
         for transmit in transmits:
