@@ -73,6 +73,7 @@ class Companion:
         self.stop = asyncio.Event()
         self._loop = asyncio.get_running_loop()
         self._tlog_pending: list[bytes] | None = None
+        self.faults: dict[str, int] = {}
 
     def _send(self, transmits: list[Transmit]) -> None:
         # Urgent frames (one period's actuator commands) leave together in one batch, before anything after them.
@@ -113,17 +114,17 @@ class Companion:
                     bridge.publish_event(publication.payload)
 
     async def rx(self, link: Link) -> None:
-        """Decode and hand to the core everything a link receives (until the link fails or is closed)."""
+        """Decode and hand to the core everything a link receives (until the service stops)."""
         decoder = codec.Decoder()
         name = link.name
         core = self.core
         links = tuple(self.links.values())
-        failed: asyncio.Future[None] = self._loop.create_future()
+        closed: asyncio.Future[None] = self._loop.create_future()  # until the TaskGroup ends (cancelled)
         clock = self._loop.time
         tlog = self.tlog
 
         def handle(data: bytes) -> None:
-            # Runs in the transport's callback (no task switch per datagram); errors surface in this task.
+            # Runs in the transport's callback (no task switch per datagram).
             try:
                 self._tlog_pending = [] if tlog is not None else None
                 for frame in decoder.feed(data):
@@ -133,9 +134,8 @@ class Companion:
                         self._send(core.after_outputs(clock()))
                 for out in links:  # what this datagram caused leaves now, one batch per link
                     out.flush()
-            except Exception as exc:  # re-raised in this task by the await below
-                if not failed.done():
-                    failed.set_exception(exc)
+            except Exception as exc:  # the core supervises itself; this is the shell's own last guard
+                self._fault(f"rx.{name}", exc)
             finally:
                 pending, self._tlog_pending = self._tlog_pending, None
                 if pending and tlog is not None:
@@ -143,17 +143,27 @@ class Companion:
 
         link.set_receiver(handle)
         try:
-            await failed
+            await closed
         finally:
             link.set_receiver(None)
 
     async def timer(self) -> None:
         """:meth:`CompanionCore.tick` every ``TICK_S`` (heartbeat, failsafes, refreshes, time-outs)."""
         while True:
-            self._send(self.core.tick(self._loop.time()))
-            for link in self.links.values():
-                link.flush()
+            try:
+                self._send(self.core.tick(self._loop.time()))
+                for link in self.links.values():
+                    link.flush()
+            except Exception as exc:  # a failing send must not stop the failsafes' clock
+                self._fault("timer", exc)
             await asyncio.sleep(TICK_S)
+
+    def _fault(self, where: str, exc: Exception) -> None:
+        """Log once per (where, type), count, and go on: no single input may stop the service."""
+        key = f"{where}: {type(exc).__name__}"
+        self.faults[key] = self.faults.get(key, 0) + 1
+        if self.faults[key] == 1:
+            _log.error("internal error in %s (the service goes on)", where, exc_info=exc)
 
     async def wait_stop(self) -> None:
         """End the TaskGroup when asked to stop."""

@@ -25,7 +25,7 @@ from __future__ import annotations
 import enum
 import logging
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -238,6 +238,18 @@ class CompanionCore:
         self._deferred: tuple[StepOutput, VesselState] | None = None
         self._decided_key: tuple[object, ...] | None = None
         self._decided: Directive | None = None
+        #: Unexpected exceptions caught by the supervisor, by "where: type" (each told to the operator once).
+        self.faults: dict[str, int] = {}
+        self._tick_jobs: tuple[Callable[[float], None], ...] = (
+            self._heartbeat,
+            self._check_fc,
+            self._check_gcs,
+            self._check_position,
+            self._refresh_rc,
+            self._retry_commands,
+            self._run_sync,
+            self._pump,
+        )
         self._fc_only = (FC,)
         self._everywhere = self.links
         self._now = 0.0
@@ -258,10 +270,13 @@ class CompanionCore:
         for_us = frame.target_system == self.encoder.system_id and frame.target_component == COMPONENT_ID
         message = frame.message
         if message is not None:
-            if link == FC:
-                self._from_fc(frame, message, for_us)
-            else:
-                self._from_gcs(frame, message, for_us)
+            try:
+                if link == FC:
+                    self._from_fc(frame, message, for_us)
+                else:
+                    self._from_gcs(frame, message, for_us)
+            except Exception as exc:  # one bad frame must not stop the service; it is still forwarded
+                self._fault(type(message).__name__, exc)
         if not for_us:
             destinations = tuple(
                 name
@@ -277,19 +292,35 @@ class CompanionCore:
         self._now = now
         if self._deferred is not None:
             self._finish_period()
+        for job in self._tick_jobs:
+            try:
+                job(now)
+            except Exception as exc:  # each job on its own: one failing never starves the others
+                self._fault(job.__name__, exc)
+        return self._take()
+
+    def _heartbeat(self, now: float) -> None:
         if now >= self._next_heartbeat_s:
             self._next_heartbeat_s = now + _HEARTBEAT_S
             self._broadcast(self.encoder.heartbeat(self._system_status()))
-        self._check_fc(now)
-        self._check_gcs(now)
-        self._check_position(now)
-        self._refresh_rc(now)
+
+    def _retry_commands(self, now: float) -> None:
         for frame in self.commands.tick(now):
             self._send_fc(frame)
         self._log_command_outcomes()
-        self._run_sync(now)
+
+    def _pump(self, now: float) -> None:
+        del now
         self._pump_texts()
-        return self._take()
+
+    def _fault(self, where: str, exc: Exception) -> None:
+        """The supervisor: an unexpected exception while handling ``where`` is logged, counted, told once."""
+        key = f"{where}: {type(exc).__name__}"
+        first = key not in self.faults
+        self.faults[key] = self.faults.get(key, 0) + 1
+        if first:
+            _log.error("internal error handling %s (the service goes on)", where, exc_info=exc)
+            self.say(codec.MAV_SEVERITY_CRITICAL, f"Internal error: {key}")
 
     def after_outputs(self, now: float) -> list[Transmit]:
         """The rest of a control period, once its actuator commands are on their way.

@@ -221,9 +221,10 @@ class _Converter:
 
     def polygon(self, items: Sequence[MissionItem], index: int, number: int) -> tuple[PolygonZone | None, int]:
         item = items[index]
-        count = int(item.param1) if math.isfinite(item.param1) else 0
-        group = items[index : index + count] if count >= 3 else []
-        if len(group) != count or any(g.command != item.command or int(g.param1) != count for g in group):
+        # param1 is the vertex count on every vertex; a NaN, inf or fractional count is no polygon.
+        count = int(item.param1) if math.isfinite(item.param1) and item.param1 == int(item.param1) else 0
+        group = items[index : index + count]
+        if count < 3 or len(group) != count or any(g.command != item.command or g.param1 != count for g in group):
             self.warnings.append(f"Fence item {item.seq}: incomplete polygon ignored")
             return None, 1
         points = [self.local(g) for g in group]

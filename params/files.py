@@ -43,6 +43,10 @@ def read_parm(path: str | os.PathLike[str], specs: Iterable[ParamSpec] | None = 
     except OSError as exc:
         msg = f"{path}: cannot read: {exc.strerror or exc}"
         raise ParamFileError(msg) from exc
+    except UnicodeDecodeError as exc:
+        line_number = Path(path).read_bytes()[: exc.start].count(b"\n") + 1
+        msg = f"{path}:{line_number}: not UTF-8 text (byte 0x{exc.object[exc.start]:02x} at offset {exc.start})"
+        raise ParamFileError(msg) from exc
     for number, raw in enumerate(text.splitlines(), start=1):
         line = raw.split("#", 1)[0].strip()
         if not line:

@@ -17,6 +17,8 @@ Behaviour follows the MAVLink parameter service, with the choices clients expect
 
 from __future__ import annotations
 
+import math
+import struct
 from dataclasses import dataclass
 
 from params.spec import ParamError, ParamType, UnknownParamError
@@ -58,6 +60,17 @@ class SetOutcome:
     error: str | None
 
 
+def _float32(value: float) -> float:
+    """``value`` rounded to the nearest float32 (what a PARAM_VALUE/PARAM_SET carries)."""
+    try:
+        return float(_F32.unpack(_F32.pack(value))[0])
+    except OverflowError:
+        return math.copysign(math.inf, value)
+
+
+_F32 = struct.Struct("<f")
+
+
 class ParamServer:
     """The parameter table of one MAVLink component.
 
@@ -96,6 +109,12 @@ class ParamServer:
         """Answer PARAM_SET: validate and store, or refuse and report the unchanged value."""
         if name not in self._index:
             return SetOutcome(None, accepted=False, changed=False, error=f"{name!r} is not a known parameter")
+        spec = self._values.spec(name)
+        for bound in (spec.minimum, spec.maximum):
+            # PARAM_SET carries a float32: a documented bound (0.01) arrives as its nearest float32
+            # (0.009999999776); taken as the bound itself, not refused as just outside the range.
+            if math.isfinite(value) and value != bound and _float32(value) == _float32(bound):
+                value = bound
         try:
             new_values = self._values.replace({name: value})
         except (ParamError, UnknownParamError) as exc:

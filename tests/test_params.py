@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import struct
 import subprocess
 import sys
 from pathlib import Path
@@ -221,3 +222,41 @@ def test_param_set_breaking_a_rule_is_refused_and_the_value_kept() -> None:
     assert outcome.error is not None
     assert "OUT_PWM_MIN < OUT_PWM_TRIM < OUT_PWM_MAX" in outcome.error
     assert server.values["OUT_PWM_TRIM"] == 1500
+
+
+@pytest.mark.parametrize("bound", [0.01, 10.0])
+def test_param_set_of_a_documented_bound_as_float32_is_accepted_as_the_bound(bound: float) -> None:
+    """PARAM_SET carries float32: 0.01 arrives as 0.009999999776 and must not be refused as below 0.01."""
+    wire = struct.unpack("<f", struct.pack("<f", bound))[0]
+    outcome = ParamServer(ParamValues(PARAMS)).set("MAN_THR_SPACING", wire)
+    assert outcome.accepted, outcome.error
+    assert outcome.report is not None
+    assert outcome.report.value == bound
+
+
+def test_param_set_just_outside_a_bound_is_still_refused() -> None:
+    values = ParamValues(PARAMS)
+    outcome = ParamServer(values).set("MAN_THR_SPACING", 0.0099)
+    assert not outcome.accepted
+
+
+def test_non_utf8_parm_file_is_a_clear_error_naming_file_and_line(tmp_path: Path) -> None:
+    path = tmp_path / "boat.parm"
+    path.write_bytes(b"SUP_REACH_RAD 2.0\nNSB_ZONE_BUF 4\xff.5\n")
+    with pytest.raises(ParamFileError, match=r"boat\.parm:2: not UTF-8"):
+        read_parm(path)
+
+
+def test_nsb_companion_exits_2_on_a_non_utf8_parm_file(tmp_path: Path) -> None:
+    path = tmp_path / "boat.parm"
+    path.write_bytes(b"SUP_REACH_RAD \xe9\n")
+    done = subprocess.run(
+        [sys.executable, "-m", "companion", "--params", str(path)],
+        check=False,
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert done.returncode == 2
+    assert "boat.parm:1: not UTF-8" in done.stderr
+    assert "Traceback" not in done.stderr

@@ -423,3 +423,42 @@ def test_bad_home_keeps_the_previous_plan_and_the_core_running():
     assert pair.core.controller.mission is previous
     pair.run(1.0)
     assert _state(pair) is Drive.DRIVING
+
+
+def test_a_fence_vertex_with_nan_from_the_fc_is_no_polygon_and_no_crash():
+    pair = Pair()
+    square = [(0.0, 30.0), (0.0, 35.0), (5.0, 35.0), (5.0, 30.0)]
+    fence = [pair.item(i, 5002, n, e, p1=4.0, mission_type=1) for i, (n, e) in enumerate(square)]
+    pair.start(AUTO)
+    assert pair.upload(1, fence) == 0
+
+    def nan_count(m):
+        if m.get_type() == "MISSION_ITEM_INT" and m.mission_type == 1 and m.seq == 2:
+            m.param1 = math.nan
+        return m
+
+    pair.alter_fc = nan_count
+    assert pair.run(3.0, until=lambda: any("incomplete polygon ignored" in t for t in pair.texts())), pair.texts()
+    assert pair.core.faults == {}
+    pair.run(2.0)  # the FC's next heartbeat says armed
+    assert _state(pair) is Drive.DRIVING, pair.texts()
+
+
+def test_an_unexpected_exception_is_caught_told_once_counted_and_the_core_goes_on(monkeypatch):
+    pair = Pair()
+    pair.start(AUTO)
+    pair.run(2.0)
+
+    def broken(*_args):
+        raise KeyError("injected")
+
+    monkeypatch.setattr(pair.core.tracker, "on_attitude", broken)  # an FC message handler
+    pair.core._tick_jobs = tuple(  # the job tuple holds bound methods: rebuild it
+        broken if job.__name__ == "_check_gcs" else job for job in pair.core._tick_jobs
+    )
+    pair.run(3.0)
+    assert pair.core.faults["Attitude: KeyError"] > 10
+    assert pair.core.faults["broken: KeyError"] > 10
+    assert pair.texts().count("Internal error: Attitude: KeyError") == 1
+    assert _state(pair) is Drive.DRIVING  # the position reports and the other jobs go on
+    assert any(m.get_type() == "ATTITUDE" for m in pair.gcs_received[-40:])  # and frames are still forwarded

@@ -50,3 +50,16 @@ def test_bad_home_is_a_sync_error_naming_home(home):
     if home != (0.0, 0.0):  # an ArduPilot home item at 0/0 means "not set": the plan waits for HOME_POSITION
         with pytest.raises(MissionSyncError, match="home"):
             build_mission([_mi(0, *home), _mi(1, 47.0001, 8.0)], [], [])
+
+
+@pytest.mark.parametrize("count", [0.0, 1.0, 2.0, 3.5, float("nan"), float("inf"), -4.0])
+def test_a_polygon_vertex_count_that_is_no_count_is_ignored_and_never_hangs(count):
+    """A vertex count of 0 once made the polygon reader step 0 items forward, forever."""
+    fence = [
+        _mi(i, *geo(n, e), command=5002, p1=count if i == 1 else 4.0, mission_type=1)
+        for i, (n, e) in enumerate([(0.0, 30.0), (0.0, 35.0), (5.0, 35.0), (5.0, 30.0)])
+    ]
+    synced = build_mission([_mi(0, *HOME)], fence, [])
+    assert synced is not None
+    assert synced.mission.zones == ()
+    assert any("incomplete polygon ignored" in w for w in synced.warnings)
