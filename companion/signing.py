@@ -139,8 +139,7 @@ class Signing:
     def clock(self, unix_s: float) -> None:
         """Let the outgoing timestamp follow the wall clock (it never goes back)."""
         now = _timestamp_of(unix_s)
-        if now > self.timestamp:
-            self.timestamp = now
+        self.timestamp = max(self.timestamp, now)
 
     def persist_value(self) -> int:
         """The timestamp to persist now: ahead of everything this run will have used by the next save."""
@@ -177,6 +176,5 @@ class Signing:
         if (last is not None and timestamp <= last) or (last is None and timestamp + self._grace < self.timestamp):
             return Verdict.REPLAYED
         self._streams[stream] = timestamp
-        if timestamp > self.timestamp:
-            self.timestamp = timestamp
+        self.timestamp = max(self.timestamp, timestamp)
         return Verdict.SIGNED
