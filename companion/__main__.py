@@ -24,13 +24,25 @@ from companion.errors import CompanionError, ConfigError
 from companion.link import parse_endpoint
 from companion.mqtt import MqttConfig
 from companion.paramserver import COMPONENT_SPECS
+from companion.signing import SigningError, read_key_file
 from params import ParamError, ParamValues, read_parm
 
 __all__ = ["build_config", "main", "parse_args"]
 
 _DEFAULT_FC = "udpout:127.0.0.1:14560"
 _DEFAULT_GCS = "udpout:127.0.0.1:14550"
-_CONFIG_KEYS = {"fc", "gcs", "params", "state_dir", "tlog", "mqtt", "log_level", "mqtt_prefix", "vessel_id"}
+_CONFIG_KEYS = {
+    "fc",
+    "gcs",
+    "params",
+    "state_dir",
+    "tlog",
+    "mqtt",
+    "log_level",
+    "mqtt_prefix",
+    "vessel_id",
+    "signing_key",
+}
 _MQTT_TLS_KEYS = ("ca_file", "cert_file", "key_file")
 
 
@@ -57,6 +69,12 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     parser.add_argument("--mqtt-ca-file", help="CA certificate for mqtts://")
     parser.add_argument("--mqtt-cert-file", help="client certificate for mqtts://")
     parser.add_argument("--mqtt-key-file", help="client key for mqtts://")
+    parser.add_argument(
+        "--signing-key",
+        type=Path,
+        help="MAVLink 2 signing: a file holding a passphrase whose SHA-256 is the key (MAVProxy's convention); "
+        "every frame of ours is signed, and from the ground stations only frames signed with it are accepted",
+    )
     parser.add_argument("--log-level", help="DEBUG, INFO, WARNING (default) or ERROR")
     return parser.parse_args(argv)
 
@@ -139,6 +157,11 @@ def build_config(args: argparse.Namespace) -> tuple[CompanionConfig, str]:
         msg = f"--mqtt: {exc}"
         raise ConfigError(msg) from exc
     tlog = pick("tlog", args.tlog, None)
+    key_path = pick("signing_key", args.signing_key, None)
+    try:
+        signing_key = read_key_file(Path(key_path)) if key_path is not None else None
+    except SigningError as exc:
+        raise ConfigError(str(exc)) from exc
     config = CompanionConfig(
         fc=fc,
         gcs=tuple(gcs),
@@ -147,6 +170,7 @@ def build_config(args: argparse.Namespace) -> tuple[CompanionConfig, str]:
         state_dir=Path(pick("state_dir", args.state_dir, "companion-state")),
         tlog=Path(tlog) if tlog is not None else None,
         mqtt=mqtt,
+        signing_key=signing_key,
     )
     level = str(pick("log_level", args.log_level, "WARNING")).upper()
     if level not in ("DEBUG", "INFO", "WARNING", "ERROR"):

@@ -21,6 +21,7 @@ import asyncio
 import contextlib
 import logging
 import signal
+import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -30,6 +31,7 @@ from companion.core import FC, TICK_S, CompanionCore, CoreConfig, Publication, T
 from companion.link import Link, open_link
 from companion.mqtt import MqttBridge, MqttConfig
 from companion.persistence import FileStore
+from companion.signing import Signing
 from companion.tlog import TlogWriter
 from params import ParamValues
 
@@ -50,6 +52,7 @@ class CompanionConfig:
     tlog: Path | None = None
     mqtt: tuple[MqttConfig, ...] = ()
     system_id: int = 1
+    signing_key: bytes | None = None
     extra: dict[str, object] = field(default_factory=dict)
 
 
@@ -68,10 +71,24 @@ class Companion:
         self.links: dict[str, Link] = {FC: fc} | {link.name: link for link in gcs}
         self.tlog = tlog
         self.bridges = [MqttBridge(c) for c in config.mqtt]
-        core_config = CoreConfig(values, tuple(link.name for link in gcs), config.system_id, bool(self.bridges))
-        self.core = CompanionCore(core_config, FileStore(config.state_dir, config.params_path))
-        self.stop = asyncio.Event()
         self._loop = asyncio.get_running_loop()
+        store = FileStore(config.state_dir, config.params_path)
+        signing = None
+        if config.signing_key is not None:
+            grace_s = float(values["COMP_SIGN_GRACE"])
+            signing = Signing(
+                config.signing_key, unix_s=time.time(), stored=store.load_signing_timestamp(), grace_s=grace_s
+            )
+        core_config = CoreConfig(
+            values,
+            tuple(link.name for link in gcs),
+            config.system_id,
+            publish=bool(self.bridges),
+            signing=signing,
+            unix_offset_s=time.time() - self._loop.time(),
+        )
+        self.core = CompanionCore(core_config, store)
+        self.stop = asyncio.Event()
         self._tlog_pending: list[bytes] | None = None
         self.faults: dict[str, int] = {}
 

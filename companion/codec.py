@@ -748,3 +748,9 @@ _RC_OVERRIDE_ID, _RC_OVERRIDE_EXTRA, _RC_OVERRIDE_PACK = _wire(
         *(f"chan{k}_raw" for k in range(9, 19)),
     ),
 )
+
+
+def crc_extra(msg_id: int) -> int | None:
+    """The dialect's CRC_EXTRA byte of ``msg_id`` (what signing needs to redo a frame's CRC), ``None`` if unknown."""
+    cls = _mav.mavlink_map.get(msg_id)
+    return None if cls is None else int(cls.crc_extra)

@@ -39,10 +39,11 @@ from companion.outputs import NEUTRAL_DEMAND, ActuatorDemand, OutputProfile, Ref
 from companion.paramserver import CompanionParams
 from companion.persistence import MemoryStore, Store
 from companion.router import Router
+from companion.signing import Signing
 from companion.state import StateTracker
 from companion.statustext import StatusTextQueue
 from guidance import Directive, GuidanceParams, StepOutput, VesselState
-from params import OutputParams, ParamReport, ParamValues, ServiceParams
+from params import OutputParams, ParamReport, ParamValues, SecurityParams, ServiceParams
 from params._companion import FailsafeParams
 
 __all__ = [
@@ -69,6 +70,15 @@ TICK_S = 0.05
 _RC_COMPONENT = 190  # MAV_COMP_ID_MISSIONPLANNER: RC overrides come "from the ground station"
 _HEARTBEAT_S = 1.0
 _SYNC_RETRY_S = 2.0
+_SIGNING_SAVE_S = 30.0
+_SETUP_SIGNING = 256
+#: Messages that command a vehicle: refused from a GCS system id other than COMP_GCS_SYSID (when set).
+_COMMANDING = frozenset(
+    {11, 23, 38, 39, 41, 44, 45, 48, 69, 70, 73, 75, 76, 82, 84, 86, 110, 243, 323}
+)  # SET_MODE, PARAM_SET, MISSION_WRITE_PARTIAL_LIST, MISSION_ITEM, MISSION_SET_CURRENT, MISSION_COUNT,
+# MISSION_CLEAR_ALL, SET_GPS_GLOBAL_ORIGIN, MANUAL_CONTROL, RC_CHANNELS_OVERRIDE, MISSION_ITEM_INT,
+# COMMAND_INT, COMMAND_LONG, SET_ATTITUDE_TARGET, SET_POSITION_TARGET_LOCAL_NED / _GLOBAL_INT,
+# FILE_TRANSFER_PROTOCOL, SET_HOME_POSITION, PARAM_EXT_SET
 #: flight_sw_version of the companion's AUTOPILOT_VERSION: 0.1.0, FIRMWARE_VERSION_TYPE_DEV (0).
 _SW_VERSION = (0 << 24) | (1 << 16) | (0 << 8) | 0
 
@@ -172,12 +182,17 @@ class CoreConfig:
     """What the core is: its parameter values, the names of its ground-station links, its system id.
 
     ``publish`` fills :attr:`CompanionCore.publications` for MQTT bridges (off: no per-period dicts).
+    ``signing`` (with the key from ``--signing-key``) signs every frame of ours and admits from the
+    ground-station links (and with ``COMP_SIGN_FC`` from the FC link) only frames signed with that key;
+    ``unix_offset_s`` is the wall clock minus ``now`` (signing timestamps follow the wall clock).
     """
 
     values: ParamValues
     gcs_links: tuple[str, ...] = ("gcs0",)
     system_id: int = 1
     publish: bool = False
+    signing: Signing | None = None
+    unix_offset_s: float = 0.0
 
 
 class CompanionCore:
@@ -191,7 +206,7 @@ class CompanionCore:
         Progress and parameter persistence (default: in memory).
     """
 
-    def __init__(self, config: CoreConfig, store: Store | None = None) -> None:
+    def __init__(self, config: CoreConfig, store: Store | None = None) -> None:  # noqa: PLR0915 - the state, listed
         values = config.values
         self.store: Store = store if store is not None else MemoryStore()
         self.params = CompanionParams(values, self.store.save_params)
@@ -200,6 +215,11 @@ class CompanionCore:
         self.router = Router([*self.links, _LOCAL])
         self.publish = config.publish
         self.publications: list[Publication] = []
+        self.signing = config.signing
+        self.unix_offset_s = config.unix_offset_s
+        self._next_signing_save_s = -math.inf
+        #: Frames refused at the door, by reason (unsigned, bad signature, replayed, GCS sysid, SETUP_SIGNING).
+        self.refused: dict[str, int] = {}
         self.encoder = codec.Encoder(config.system_id, COMPONENT_ID)
         self.tracker = StateTracker()
         self.texts = StatusTextQueue()
@@ -248,6 +268,7 @@ class CompanionCore:
             self._refresh_rc,
             self._retry_commands,
             self._run_sync,
+            self._signing_clock,
             self._pump,
         )
         self._fc_only = (FC,)
@@ -266,6 +287,8 @@ class CompanionCore:
         if self._deferred is not None:
             self._finish_period()
         self.frames_in += 1
+        if not self._admit(link, frame):
+            return self._take()
         self.router.learn(link, frame.src_system, frame.src_component)
         for_us = frame.target_system == self.encoder.system_id and frame.target_component == COMPONENT_ID
         message = frame.message
@@ -298,6 +321,57 @@ class CompanionCore:
             except Exception as exc:  # each job on its own: one failing never starves the others
                 self._fault(job.__name__, exc)
         return self._take()
+
+    def _admit(self, link: str, frame: codec.Frame) -> bool:
+        """Whether a frame may be acted on and forwarded: signing, the GCS system id, SETUP_SIGNING.
+
+        A refused frame is neither acted on nor routed, only counted (:attr:`refused`).
+        """
+        msg_id = frame.msg_id
+        reason = None
+        if msg_id == _SETUP_SIGNING:
+            reason = "SETUP_SIGNING"  # carries a key: never acted on from the wire, never forwarded (the spec)
+        elif link == FC:
+            if self.signing is not None and self.security.sign_fc_link:
+                reason = self._signing_reason(frame)
+        else:
+            gcs_sysid = self.security.gcs_sysid
+            if gcs_sysid and frame.src_system != gcs_sysid and msg_id in _COMMANDING:
+                reason = "GCS sysid"
+            elif self.signing is not None:
+                reason = self._signing_reason(frame)
+        if reason is None:
+            return True
+        self.refused[reason] = self.refused.get(reason, 0) + 1
+        return False
+
+    def _signing_reason(self, frame: codec.Frame) -> str | None:
+        assert self.signing is not None
+        verdict = self.signing.check(frame.raw, frame.msg_id, frame.src_system, frame.src_component)
+        return None if verdict.accepted else verdict.value
+
+    def _sign(self, data: bytes) -> bytes:
+        signing = self.signing
+        if signing is None or len(data) < 12:
+            return data
+        extra = codec.crc_extra(data[7] | (data[8] << 8) | (data[9] << 16))
+        return data if extra is None else signing.sign(data, extra)
+
+    def _signing_clock(self, now: float) -> None:
+        """The signing timestamp follows the wall clock, and is persisted every ``_SIGNING_SAVE_S``."""
+        signing = self.signing
+        if signing is None:
+            return
+        signing.clock(now + self.unix_offset_s)
+        if now < self._next_signing_save_s:
+            return
+        self._next_signing_save_s = now + _SIGNING_SAVE_S
+        try:
+            self.store.save_signing_timestamp(signing.persist_value())
+        except OSError as exc:
+            if "signing state" not in self.refused:
+                self.refused["signing state"] = 0
+                self.say(codec.MAV_SEVERITY_ERROR, f"Signing state not saved: {exc.strerror}")
 
     def _heartbeat(self, now: float) -> None:
         if now >= self._next_heartbeat_s:
@@ -364,18 +438,18 @@ class CompanionCore:
         return out
 
     def _send_fc(self, data: bytes, *, urgent: bool = False) -> None:
-        self._out.append(Transmit(self._fc_only, data, urgent))
+        self._out.append(Transmit(self._fc_only, self._sign(data) if self.signing else data, urgent))
 
     def _send_gcs(self, data: bytes) -> None:
-        self._out.append(Transmit(self.gcs_links, data))
+        self._out.append(Transmit(self.gcs_links, self._sign(data) if self.signing else data))
 
     def _broadcast(self, data: bytes) -> None:
         """Heartbeat, STATUSTEXT, NAMED_VALUE_FLOAT, MISSION_ITEM_REACHED: to every link."""
-        self._out.append(Transmit(self._everywhere, data))
+        self._out.append(Transmit(self._everywhere, self._sign(data) if self.signing else data))
 
     def _send_to(self, system: int, component: int, data: bytes) -> None:
         destinations = tuple(n for n in self.router.destinations(_LOCAL, system, component) if n != _LOCAL)
-        self._out.append(Transmit(destinations, data))
+        self._out.append(Transmit(destinations, self._sign(data) if self.signing else data))
 
     def say(self, severity: int, text: str) -> None:
         """Tell the operator (STATUSTEXT, paced) and the log."""
@@ -404,6 +478,7 @@ class CompanionCore:
         self.output_params = values.build(OutputParams)
         self.service = values.build(ServiceParams)
         self.failsafe = values.build(FailsafeParams)
+        self.security = values.build(SecurityParams)
         self.tracker.attitude_timeout_s = self.failsafe.position_timeout_s
         self.rc_encoder = codec.Encoder(self.output_params.rc_sysid, _RC_COMPONENT)
         self.profile = OutputProfile(self.output_params, self.encoder, self.rc_encoder, self.encoder.system_id)

@@ -24,11 +24,21 @@ from typing import Protocol
 from params import write_parm
 from params.definitions import COMPANION_SPECS, GUIDANCE_SPECS
 
-__all__ = ["PROGRESS_FILE", "FileStore", "MemoryStore", "Progress", "Store", "load_progress", "save_progress"]
+__all__ = [
+    "PROGRESS_FILE",
+    "SIGNING_FILE",
+    "FileStore",
+    "MemoryStore",
+    "Progress",
+    "Store",
+    "load_progress",
+    "save_progress",
+]
 
 _log = logging.getLogger(__name__)
 
 PROGRESS_FILE = "progress.json"
+SIGNING_FILE = "signing.json"
 
 
 @dataclass(frozen=True, slots=True)
@@ -60,7 +70,6 @@ def load_progress(state_dir: Path) -> Progress | None:
 
 def save_progress(state_dir: Path, progress: Progress) -> None:
     """Write ``progress`` atomically."""
-    state_dir.mkdir(parents=True, exist_ok=True)
     text = json.dumps(
         {
             "mission_id": progress.mission_id,
@@ -68,13 +77,19 @@ def save_progress(state_dir: Path, progress: Progress) -> None:
             "skipped": sorted(progress.skipped),
         }
     )
-    fd, tmp = tempfile.mkstemp(prefix=f".{PROGRESS_FILE}.", dir=state_dir)
+    _write_atomic(state_dir, PROGRESS_FILE, text)
+
+
+def _write_atomic(state_dir: Path, name: str, text: str) -> None:
+    """``text`` into ``state_dir/name``: a temporary file, fsync, rename (the old or the new file, never half)."""
+    state_dir.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{name}.", dir=state_dir)
     try:
         with os.fdopen(fd, "w", encoding="utf-8") as handle:
             handle.write(text)
             handle.flush()
             os.fsync(handle.fileno())
-        Path(tmp).replace(state_dir / PROGRESS_FILE)
+        Path(tmp).replace(state_dir / name)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
@@ -91,6 +106,12 @@ class Store(Protocol):
 
     def save_params(self, values: Mapping[str, float]) -> None:
         """Keep the parameter values; raises :class:`OSError` if they could not be written."""
+
+    def load_signing_timestamp(self) -> int | None:
+        """The signing timestamp persisted by an earlier run, ``None`` if none."""
+
+    def save_signing_timestamp(self, timestamp: int) -> None:
+        """Keep the signing timestamp; raises :class:`OSError` if it could not be written."""
 
 
 class FileStore:
@@ -113,6 +134,22 @@ class FileStore:
         if self.params_path is not None:
             write_parm(self.params_path, dict(values), GUIDANCE_SPECS + COMPANION_SPECS)
 
+    def load_signing_timestamp(self) -> int | None:
+        """``signing.json`` in the state directory (unreadable: logged, ``None``)."""
+        path = self.state_dir / SIGNING_FILE
+        try:
+            value = json.loads(path.read_text(encoding="utf-8"))["timestamp"]
+        except FileNotFoundError:
+            return None
+        except (OSError, ValueError, KeyError, TypeError) as exc:
+            _log.warning("%s: ignoring unreadable signing state: %s", path, exc)
+            return None
+        return value if isinstance(value, int) and value >= 0 else None
+
+    def save_signing_timestamp(self, timestamp: int) -> None:
+        """Write ``signing.json`` atomically."""
+        _write_atomic(self.state_dir, SIGNING_FILE, json.dumps({"timestamp": timestamp}))
+
 
 class MemoryStore:
     """A store in memory (tests, and a companion run without a state directory)."""
@@ -120,6 +157,7 @@ class MemoryStore:
     def __init__(self, progress: Progress | None = None) -> None:
         self.progress = progress
         self.params: dict[str, float] | None = None
+        self.signing_timestamp: int | None = None
         self.fail: OSError | None = None  # set to make every save fail with it
 
     def load_progress(self) -> Progress | None:
@@ -137,3 +175,13 @@ class MemoryStore:
         if self.fail is not None:
             raise self.fail
         self.params = dict(values)
+
+    def load_signing_timestamp(self) -> int | None:
+        """The last saved signing timestamp."""
+        return self.signing_timestamp
+
+    def save_signing_timestamp(self, timestamp: int) -> None:
+        """Keep ``timestamp`` (or raise :attr:`fail`)."""
+        if self.fail is not None:
+            raise self.fail
+        self.signing_timestamp = timestamp

@@ -4,7 +4,7 @@
 depend on it, and it depends on none of them.
 """
 
-from params._companion import FailsafeParams, OutputParams, ServiceParams
+from params._companion import FailsafeParams, OutputParams, SecurityParams, ServiceParams
 from params._guidance import ManeuveringParams, NsbParams, SupervisorParams
 from params.definitions import PARAMS, by_name
 from params.files import ParamFileError, format_parm, read_parm, write_parm
@@ -39,6 +39,7 @@ __all__ = [
     "ParamSpec",
     "ParamType",
     "ParamValues",
+    "SecurityParams",
     "ServiceParams",
     "SetOutcome",
     "SupervisorParams",

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 from params.spec import ParamRule, ParamSpec, ParamType
 from params.values import param
 
-__all__ = ["COMPANION_RULES", "COMPANION_SPECS", "FailsafeParams", "OutputParams", "ServiceParams"]
+__all__ = ["COMPANION_RULES", "COMPANION_SPECS", "FailsafeParams", "OutputParams", "SecurityParams", "ServiceParams"]
 
 _DEG = math.pi / 180.0
 
@@ -75,6 +75,21 @@ COMPANION_SPECS: tuple[ParamSpec, ...] = (
         {GCS_LOSS_CONTINUE: "continue", GCS_LOSS_HOLD: "hold", GCS_LOSS_RETURN: "return"},
     ),
     ParamSpec("COMP_NVF_HZ", 10.0, 0.0, 50.0, "Hz", "Rate of NAMED_VALUE_FLOAT guidance internals (0 = off)"),
+    # --- security (MAVLink 2 signing needs --signing-key; these say how strict it is) -------------
+    ParamSpec("COMP_SIGN_GRACE", 60.0, 0.0, 600.0, "s", "Signing: how far behind our timestamp a new stream may start"),
+    ParamSpec(
+        "COMP_SIGN_FC",
+        0,
+        0,
+        1,
+        "enum",
+        "Signing: also refuse unsigned frames from the flight controller",
+        ParamType.INT8,
+        {0: "GCS links only", 1: "GCS and FC links"},
+    ),
+    ParamSpec(
+        "COMP_GCS_SYSID", 0, 0, 255, "", "Only this ground-station system id may command (0 = any)", ParamType.INT16
+    ),
 )
 
 
@@ -119,6 +134,15 @@ class ServiceParams:
 
     control_rate_hz: float = param("COMP_CTRL_HZ")
     internals_rate_hz: float = param("COMP_NVF_HZ")
+
+
+@dataclass(frozen=True, slots=True)
+class SecurityParams:
+    """Who may command: signing strictness and the ground station's system id."""
+
+    signing_grace_s: float = param("COMP_SIGN_GRACE")
+    sign_fc_link: int = param("COMP_SIGN_FC")
+    gcs_sysid: int = param("COMP_GCS_SYSID")
 
 
 @dataclass(frozen=True, slots=True)

@@ -41,6 +41,7 @@ async def companion_rig(
     params_path: Path | None = None,
     tlog: Path | None = None,
     mqtt: tuple[MqttConfig, ...] = (),
+    signing_key: bytes | None = None,
 ) -> AsyncIterator[Rig]:
     fc = fc or ScriptedAutopilot()
     gcs = GroundStation()
@@ -55,6 +56,7 @@ async def companion_rig(
         params_path=params_path,
         tlog=tlog,
         mqtt=mqtt,
+        signing_key=signing_key,
     )
     stop = asyncio.Event()
     ready: asyncio.Future[Companion] = asyncio.get_running_loop().create_future()

@@ -25,6 +25,7 @@ from companion import codec
 from companion.core import FC, TICK_S, CompanionCore, CoreConfig, Transmit
 from companion.paramserver import COMPONENT_SPECS
 from companion.persistence import MemoryStore
+from companion.signing import EPOCH_UNIX_S, UNITS_PER_S, Signing
 from mavlink_sim.autopilot import Autopilot, Mode
 from mavlink_sim.boat import Boat
 from mavlink_sim.codec import Packer, Parser
@@ -41,6 +42,8 @@ Msg = Any
 SMALL = Path(__file__).resolve().parent.parent / "runner" / "data" / "small"
 GCS = "gcs0"
 AUTO, HOLD, MANUAL = Mode.AUTO, Mode.HOLD, Mode.MANUAL
+#: The wall clock at simulated time 0 (signing timestamps): 2026-01-01.
+UNIX_OFFSET_S = 1_767_225_600.0
 
 
 class Pair:
@@ -69,6 +72,8 @@ class Pair:
         sim_params: Mapping[str, float] | None = None,
         store: MemoryStore | None = None,
         px4: bool = False,
+        signing: Signing | None = None,
+        gcs_key: bytes | None = None,
     ) -> None:
         self.world = load_world(str(world))
         self.px4 = px4
@@ -81,12 +86,20 @@ class Pair:
         self._epoch = 0.0  # autopilot time = t - epoch (a reboot starts its clock again)
         self.autopilot = self._new_autopilot()
         self.store = store if store is not None else MemoryStore()
-        self.core = CompanionCore(CoreConfig(ParamValues(COMPONENT_SPECS, dict(params or {})), (GCS,)), self.store)
+        values = ParamValues(COMPONENT_SPECS, dict(params or {}))
+        self.core = CompanionCore(CoreConfig(values, (GCS,), signing=signing, unix_offset_s=UNIX_OFFSET_S), self.store)
         self.decoder = codec.Decoder()
         self.sim_parser = Parser()
         self.gcs_mav = mavlink.MAVLink(None, srcSystem=255, srcComponent=190)
         self.gcs_parser = mavlink.MAVLink(None)
         self.gcs_parser.robust_parsing = True
+        if gcs_key is not None:  # a signing ground station (it still reads the FC's unsigned telemetry)
+            for mav in (self.gcs_mav, self.gcs_parser):
+                mav.signing.secret_key = gcs_key
+                mav.signing.link_id = 2
+                mav.signing.timestamp = int(UNIX_OFFSET_S - EPOCH_UNIX_S) * UNITS_PER_S
+                mav.signing.allow_unsigned_callback = lambda mav, msg_id: True
+            self.gcs_mav.signing.sign_outgoing = True
         #: Everything the ground station received, decoded by pymavlink.
         self.gcs_received: list[Msg] = []
         #: Everything the autopilot received from the companion (decoded by the simulator's parser).

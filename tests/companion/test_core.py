@@ -7,6 +7,7 @@ the transports and the outside clients covered.
 
 from __future__ import annotations
 
+import hashlib
 import math
 
 import pytest
@@ -14,6 +15,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from companion.core import TRANSITIONS, Drive, Trigger
 from companion.persistence import MemoryStore
+from companion.signing import Signing
 from guidance import Mission
 from tests.companion.pairing import AUTO, HOLD, MANUAL, Pair
 
@@ -462,3 +464,87 @@ def test_an_unexpected_exception_is_caught_told_once_counted_and_the_core_goes_o
     assert pair.texts().count("Internal error: Attitude: KeyError") == 1
     assert _state(pair) is Drive.DRIVING  # the position reports and the other jobs go on
     assert any(m.get_type() == "ATTITUDE" for m in pair.gcs_received[-40:])  # and frames are still forwarded
+
+
+# --- who may command: signing and the GCS system id ----------------------------------------------
+KEY = hashlib.sha256(b"a passphrase only the operator knows").digest()
+
+
+def _signed_pair(**kwargs: object) -> Pair:
+    from tests.companion.pairing import UNIX_OFFSET_S  # noqa: PLC0415
+
+    return Pair(signing=Signing(KEY, unix_s=UNIX_OFFSET_S), **kwargs)  # type: ignore[arg-type]
+
+
+def test_a_signed_ground_station_commands_normally_and_our_frames_are_signed():
+    pair = _signed_pair(gcs_key=KEY)
+    pair.start(AUTO)  # arm and mode, signed, through the companion
+    assert pair.run(3.0, until=lambda: _state(pair) is Drive.DRIVING)
+    own = [m for m in pair.gcs_received if m.get_srcComponent() == 191]
+    assert own
+    assert all(m.get_signed() for m in own)
+    assert pair.gcs_parser.signing.badsig_count == 0
+    pair.gcs_send(mavlink.MAVLink_param_set_message(1, 191, b"SUP_REACH_RAD", 3.5, 9))
+    assert pair.store.params is not None
+    assert pair.store.params["SUP_REACH_RAD"] == 3.5
+    assert pair.core.refused == {}
+
+
+@pytest.mark.parametrize("station_key", [None, b"\x07" * 32])
+def test_unsigned_and_wrongly_signed_commands_are_dropped_and_counted(station_key):
+    pair = _signed_pair(gcs_key=station_key)
+    assert pair.run(5.0, until=lambda: pair.core.controller.mission is not None)
+    pair.set_mode(AUTO)
+    pair.gcs_command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1.0)
+    pair.gcs_send(mavlink.MAVLink_param_set_message(1, 191, b"SUP_REACH_RAD", 3.5, 9))
+    pair.gcs_send(mavlink.MAVLink_mission_clear_all_message(1, 1, 0))
+    pair.run(2.0)
+    assert not pair.autopilot.armed
+    assert pair.autopilot.mode != AUTO
+    assert pair.store.params is None
+    assert pair.core.controller.mission is not None
+    reason = "unsigned" if station_key is None else "bad signature"
+    assert pair.core.refused[reason] >= 4  # (plus the station's heartbeats)
+
+
+def test_a_replayed_signed_command_is_dropped():
+    pair = _signed_pair(gcs_key=KEY)
+    assert pair.run(5.0, until=lambda: pair.core.controller.mission is not None)
+    disarm = bytes(mavlink.MAVLink_command_long_message(1, 1, 400, 0, 0, 0, 0, 0, 0, 0, 0).pack(pair.gcs_mav))
+    pair.start(AUTO)
+    for frame in pair.decoder.feed(disarm):  # an attacker replays a disarm recorded earlier
+        pair._deliver(pair.core.receive("gcs0", frame, pair.t))
+    assert pair.autopilot.armed
+    assert pair.core.refused["replayed"] == 1
+
+
+def test_only_the_configured_gcs_system_may_command():
+    pair = Pair(params={"COMP_GCS_SYSID": 200})
+    assert pair.run(5.0, until=lambda: pair.core.controller.mission is not None)
+    pair.set_mode(AUTO)  # from system 255: mode and arm refused
+    pair.gcs_command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1.0)
+    pair.run(1.0)
+    assert not pair.autopilot.armed
+    assert pair.core.refused["GCS sysid"] >= 2
+    pair.gcs_mav.srcSystem = 200
+    pair.start(AUTO)
+    assert pair.autopilot.armed
+
+
+def test_setup_signing_is_never_forwarded_nor_acted_on():
+    pair = Pair()
+    pair.run(1.0)
+    mark = len(pair.fc_received)
+    pair.gcs_send(mavlink.MAVLink_setup_signing_message(1, 1, [1] * 32, 1))
+    pair.run(0.5)
+    assert [m for m in pair.fc_received[mark:] if m.get_type() == "SETUP_SIGNING"] == []
+    assert pair.core.refused["SETUP_SIGNING"] == 1
+
+
+def test_the_signing_timestamp_is_persisted_ahead_of_use():
+    pair = _signed_pair(gcs_key=KEY)
+    pair.start(AUTO)
+    pair.run(40.0)
+    assert pair.store.signing_timestamp is not None
+    assert pair.core.signing is not None
+    assert pair.store.signing_timestamp > pair.core.signing.timestamp

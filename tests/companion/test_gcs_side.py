@@ -3,10 +3,13 @@
 from __future__ import annotations
 
 import asyncio
+import hashlib
+import json
 import os
 import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -168,3 +171,49 @@ def test_cli_ready_sigterm_exit_0_and_bad_input_exit_2(tmp_path):
         if proc.stderr:
             proc.stderr.close()
     assert Path(tmp_path / "x.tlog").exists()
+
+
+async def test_signed_pymavlink_station_over_udp_and_an_unsigned_one_refused(tmp_path):
+    """The real service with --signing-key's key: a pymavlink station signing with the same passphrase
+    sets a parameter and gets signed answers; the same PARAM_SET unsigned is dropped, not answered."""
+    key = hashlib.sha256(b"harbour master").digest()
+    parm = tmp_path / "c.parm"
+    async with companion_rig(tmp_path, params_path=parm, signing_key=key) as rig:
+        gcs = rig.gcs
+        gcs.parser.signing.secret_key = key
+        gcs.parser.signing.allow_unsigned_callback = lambda mav, msg_id: True  # the FC's telemetry is unsigned
+        hb = await gcs.wait_message("HEARTBEAT", lambda m: m.get_srcComponent() == 191)  # and now it knows us
+        assert hb.get_signed()
+        since = len(gcs.received)
+        gcs.send(mavlink.MAVLink_param_set_message(1, 191, b"NSB_VMAX", 0.8, 9))  # unsigned
+        await asyncio.sleep(0.3)
+        assert not [m for m in gcs.of_type("PARAM_VALUE", since) if m.param_id == "NSB_VMAX"]
+        assert rig.app.core.refused.get("unsigned", 0) >= 1
+        gcs.mav.signing.secret_key = key
+        gcs.mav.signing.link_id = 1
+        gcs.mav.signing.timestamp = int((time.time() - 1_420_070_400) * 100_000)
+        gcs.mav.signing.sign_outgoing = True
+        gcs.send(mavlink.MAVLink_param_set_message(1, 191, b"NSB_VMAX", 0.8, 9))
+        v = await gcs.wait_message("PARAM_VALUE", lambda m: m.param_id == "NSB_VMAX", since=since)
+        assert v.param_value == pytest.approx(0.8)
+        assert v.get_signed()
+        assert read_parm(parm)["NSB_VMAX"] == pytest.approx(0.8)
+        assert gcs.parser.signing.badsig_count == 0
+    saved = json.loads((tmp_path / "signing.json").read_text())
+    assert saved["timestamp"] > int((time.time() - 1_420_070_400) * 100_000)
+
+
+def test_cli_signing_key_errors_exit_2(tmp_path):
+    empty = tmp_path / "key"
+    empty.write_text("\n")
+    for path in (empty, tmp_path / "missing"):
+        done = subprocess.run(
+            [sys.executable, "-m", "companion", "--signing-key", str(path)],
+            check=False,
+            capture_output=True,
+            text=True,
+            timeout=60,
+        )
+        assert done.returncode == 2
+        assert str(path) in done.stderr
+        assert "Traceback" not in done.stderr
