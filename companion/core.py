@@ -297,7 +297,7 @@ class CompanionCore:
                 if link == FC:
                     self._from_fc(frame, message, for_us)
                 else:
-                    self._from_gcs(frame, message, for_us)
+                    self._from_gcs(link, frame, message, for_us)
             except Exception as exc:  # one bad frame must not stop the service; it is still forwarded
                 self._fault(type(message).__name__, exc)
         if not for_us:
@@ -493,13 +493,12 @@ class CompanionCore:
             for frame in release:
                 self._send_fc(frame)
 
-    def _param_answer(self, reports: Sequence[ParamReport], *, broadcast: bool) -> None:
+    def _param_answer(self, reports: Sequence[ParamReport], *, to: str | None) -> None:
+        """PARAM_VALUEs to the station that asked (link ``to``), or to everyone (``None``: a change)."""
+        links = self._everywhere if to is None else (to,)
         for report in reports:
             frame = self.encoder.param_value(report.name, report.value, int(report.type), report.count, report.index)
-            if broadcast:
-                self._broadcast(frame)
-            else:
-                self._send_gcs(frame)
+            self._out.append(Transmit(links, self._sign(frame) if self.signing else frame))
 
     # --- receiving ------------------------------------------------------------------------------
     def _from_fc(self, frame: codec.Frame, message: codec.Message, for_us: bool) -> None:  # noqa: PLR0912
@@ -557,7 +556,7 @@ class CompanionCore:
             case _:
                 pass
 
-    def _from_gcs(self, frame: codec.Frame, message: codec.Message, for_us: bool) -> None:  # noqa: PLR0912
+    def _from_gcs(self, link: str, frame: codec.Frame, message: codec.Message, for_us: bool) -> None:  # noqa: PLR0912
         own = self.encoder.system_id
         to_component = frame.target_system in (0, own) and frame.target_component in (0, COMPONENT_ID)
         to_our_autopilot = frame.target_system in (0, own) and frame.target_component in (0, AUTOPILOT_COMPONENT)
@@ -570,17 +569,17 @@ class CompanionCore:
                         self.say(codec.MAV_SEVERITY_INFO, "GCS link back")
             case codec.ParamRequestList():
                 if to_component:
-                    self._param_answer(self.params.request_list().reports, broadcast=False)
+                    self._param_answer(self.params.request_list().reports, to=link)  # only the asker, as ArduPilot
             case codec.ParamRequestRead():
                 if for_us:
                     answer = self.params.request_read(message.name, message.index)
-                    self._param_answer(answer.reports, broadcast=False)
+                    self._param_answer(answer.reports, to=link)
                     if answer.error:
                         self.say(codec.MAV_SEVERITY_WARNING, answer.error)
             case codec.ParamSet():
                 if for_us:
                     answer = self.params.set(message.name, message.value)
-                    self._param_answer(answer.reports, broadcast=answer.broadcast)
+                    self._param_answer(answer.reports, to=None if answer.broadcast else link)
                     if answer.changed:
                         self._params_changed()
                     if answer.error:

@@ -13,10 +13,13 @@ import math
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from companion.core import TRANSITIONS, Drive, Trigger
+from companion import codec
+from companion.core import TRANSITIONS, CompanionCore, CoreConfig, Drive, Trigger
+from companion.paramserver import COMPONENT_SPECS
 from companion.persistence import MemoryStore
 from companion.signing import Signing
 from guidance import Mission
+from params import ParamValues
 from tests.companion.pairing import AUTO, HOLD, MANUAL, Pair
 
 TRIM = 1500
@@ -548,3 +551,13 @@ def test_the_signing_timestamp_is_persisted_ahead_of_use():
     assert pair.store.signing_timestamp is not None
     assert pair.core.signing is not None
     assert pair.store.signing_timestamp > pair.core.signing.timestamp
+
+
+def test_a_parameter_list_goes_only_to_the_station_that_asked():
+    core = CompanionCore(CoreConfig(ParamValues(COMPONENT_SPECS), ("gcs0", "gcs1")))
+    request = mavlink.MAVLink_param_request_list_message(1, 191).pack(mavlink.MAVLink(None, 255, 190))
+    (frame,) = codec.Decoder().feed(bytes(request))
+    out = core.receive("gcs1", frame, 0.0)
+    values = [t for t in out if t.data[7] == 22]  # PARAM_VALUE
+    assert len(values) == len(COMPONENT_SPECS)
+    assert {t.links for t in values} == {("gcs1",)}
