@@ -1,0 +1,258 @@
+"""The simulated autopilot's command dispatch: COMMAND_LONG / COMMAND_INT (and SET_MODE) executed and ACKed.
+
+:class:`Commands` is part of :class:`mavlink_sim.autopilot.Autopilot` (sans-I/O, time is an argument). Every
+command gets one COMMAND_ACK (queued on the autopilot, followed by whatever the command asks for, e.g.
+MESSAGE_INTERVAL or AUTOPILOT_VERSION); what is not supported is ACKed UNSUPPORTED.
+
+* A command retried with a higher ``confirmation`` and the same parameters within 3 s (of the wall-clock time
+  the autopilot passes, so a lockstep run does not starve a slow ground station) is ACKed again with the first
+  result, not executed twice (arming, mode changes, mission start, servo and actuator commands, ...).
+* Arming runs the pre-arm checks (a GPS fix, the hull clear of obstacles; ArduPilot ``ARMING_CHECK`` 0 skips
+  them, as does the force-arm magic 21196) and reports a failure as STATUSTEXT ``PreArm: <reason>``.
+* AUTO (by mode change or MAV_CMD_MISSION_START) needs a mission and (re)starts it.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import TYPE_CHECKING
+
+from mavlink_sim import codec
+from mavlink_sim.codec import Message, mavlink
+from mavlink_sim.modes import ARDUPILOT_MODES, PX4_ENCODE, PX4_MODES, Mode
+
+if TYPE_CHECKING:
+    from mavlink_sim.autopilot import Autopilot
+
+__all__ = ["Commands"]
+
+_M = mavlink
+_ACCEPTED: int = mavlink.MAV_RESULT_ACCEPTED
+_DENIED: int = mavlink.MAV_RESULT_DENIED
+_UNSUPPORTED: int = mavlink.MAV_RESULT_UNSUPPORTED
+_FAILED: int = mavlink.MAV_RESULT_FAILED
+
+_SEV_CRITICAL: int = mavlink.MAV_SEVERITY_CRITICAL
+_SEV_WARNING: int = mavlink.MAV_SEVERITY_WARNING
+_SEV_INFO: int = mavlink.MAV_SEVERITY_INFO
+
+_DEDUP_WINDOW_S = 3.0
+_DEDUPED_COMMANDS = frozenset({400, 176, 300, 193, 20, 224, 179, 178})
+_FORCE_ARM_MAGIC = 21196
+
+
+class Commands:
+    """COMMAND_LONG / COMMAND_INT / SET_MODE of one autopilot.
+
+    Parameters
+    ----------
+    autopilot
+        The state the commands change; replies are queued on it (:meth:`Autopilot.queue`).
+    """
+
+    def __init__(self, autopilot: Autopilot) -> None:
+        self._ap = autopilot
+        self._recent: dict[tuple[int, int, int], tuple[tuple[float, ...], int, float]] = {}
+
+    def on_command_long(self, message: Message, now_s: float, wall_s: float) -> None:
+        """Handle one COMMAND_LONG."""
+        params = (
+            message.param1,
+            message.param2,
+            message.param3,
+            message.param4,
+            message.param5,
+            message.param6,
+            message.param7,
+        )
+        self._command(message, int(message.command), params, int(message.confirmation), False, now_s, wall_s)
+
+    def on_command_int(self, message: Message, now_s: float, wall_s: float) -> None:
+        """Handle one COMMAND_INT (``x``, ``y`` as params 5 and 6, unscaled)."""
+        params = (
+            message.param1,
+            message.param2,
+            message.param3,
+            message.param4,
+            float(message.x),
+            float(message.y),
+            message.z,
+        )
+        self._command(message, int(message.command), params, 0, True, now_s, wall_s)
+
+    def on_set_mode(self, message: Message, now_s: float, wall_s: float) -> None:
+        """Handle the legacy SET_MODE message (no ACK, as on the real autopilots)."""
+        custom = int(message.custom_mode)
+        if self._ap.is_px4:
+            mode = PX4_MODES.get(((custom >> 16) & 0xFF, (custom >> 24) & 0xFF))
+            if mode is not None:
+                self.change_mode(mode)
+        else:
+            self.change_mode(custom)
+
+    def _command(  # noqa: PLR0917 - the decoded envelope of COMMAND_LONG / COMMAND_INT
+        self,
+        message: Message,
+        command: int,
+        params: tuple[float, ...],
+        confirmation: int,
+        is_int: bool,
+        now_s: float,
+        wall_s: float,
+    ) -> None:
+        ap = self._ap
+        sender_sys, sender_comp = message.get_srcSystem(), message.get_srcComponent()
+        key = (sender_sys, sender_comp, command)
+        if command in _DEDUPED_COMMANDS:
+            previous = self._recent.get(key)
+            if (
+                previous is not None
+                and confirmation > 0
+                and wall_s - previous[2] <= _DEDUP_WINDOW_S
+                and _same(previous[0], params)
+            ):
+                ap.queue(codec.command_ack(command, previous[1], sender_sys, sender_comp))
+                return
+        result, after = self._execute(command, params, is_int, now_s)
+        if command in _DEDUPED_COMMANDS:
+            self._recent[key] = (params, result, wall_s)
+        ap.queue(codec.command_ack(command, result, sender_sys, sender_comp))
+        if after:
+            ap.queue(*after)
+
+    def _execute(  # noqa: PLR0911, PLR0912 - one branch per MAV_CMD, as the dispatch table it is
+        self, command: int, p: tuple[float, ...], is_int: bool, now_s: float
+    ) -> tuple[int, list[Message]]:
+        ap = self._ap
+        if command == _M.MAV_CMD_DO_SET_SERVO:  # first: three of them every control period
+            outcome = ap.outputs.set_servo(int(p[0]) if math.isfinite(p[0]) else -1, p[1], now_s)
+            if outcome.text:
+                ap.statustext(_SEV_INFO, outcome.text)
+            if outcome.result == _ACCEPTED:
+                ap.outputs_changed(now_s)
+            return outcome.result, []
+        if command == _M.MAV_CMD_COMPONENT_ARM_DISARM:
+            return self._arm(p[0], p[1], now_s), []
+        if command == _M.MAV_CMD_DO_SET_MODE:
+            return self._set_mode_command(p), []
+        if command == _M.MAV_CMD_MISSION_START:
+            if p[0] != 0.0 or p[1] != 0.0:
+                return _DENIED, []
+            if not ap.missions.has_mission:
+                ap.statustext(_SEV_WARNING, "Mission start: no mission")
+                return _FAILED, []
+            ap.mode = Mode.AUTO
+            ap.missions.start()
+            return _ACCEPTED, []
+        if command == _M.MAV_CMD_DO_PAUSE_CONTINUE:
+            if ap.mode != Mode.AUTO:
+                return _FAILED, []
+            if p[0] == 0.0:
+                ap.missions.pause(True)
+            elif p[0] == 1.0:
+                ap.missions.pause(False)
+            else:
+                return _DENIED, []
+            return _ACCEPTED, []
+        if command == _M.MAV_CMD_NAV_RETURN_TO_LAUNCH:
+            return self.change_mode(Mode.RTL), []
+        if command == _M.MAV_CMD_DO_SET_ACTUATOR:
+            outcome = ap.outputs.set_actuator(p[:6], p[6], now_s)
+            if outcome.result == _ACCEPTED:
+                ap.outputs_changed(now_s)
+            return outcome.result, []
+        if command == _M.MAV_CMD_DO_SET_MISSION_CURRENT:
+            seq = ap.missions.current_seq if p[0] == -1.0 else int(p[0]) if math.isfinite(p[0]) else -2
+            if not ap.missions.set_current(seq, reset=p[1] == 1.0):
+                ap.statustext(_SEV_WARNING, f"Mission: no item {seq}")
+                return _DENIED, []
+            return _ACCEPTED, []
+        if command == _M.MAV_CMD_DO_CHANGE_SPEED:
+            if p[0] not in (0.0, 1.0):
+                return _DENIED, []
+            if p[1] > 0.0:
+                ap.speed_m_s = float(p[1])
+            return _ACCEPTED, []
+        if command == _M.MAV_CMD_DO_SET_HOME:
+            return self._set_home(p, is_int), []
+        telemetry = ap.telemetry
+        if command == _M.MAV_CMD_SET_MESSAGE_INTERVAL:
+            return (_ACCEPTED if telemetry.set_interval(p[0], p[1]) else _DENIED), []
+        if command == _M.MAV_CMD_GET_MESSAGE_INTERVAL:
+            msg_id = int(p[0]) if math.isfinite(p[0]) else -1
+            return _ACCEPTED, [codec.message_interval(max(0, msg_id), telemetry.interval_us(msg_id))]
+        if command == _M.MAV_CMD_REQUEST_MESSAGE:
+            reply = telemetry.message(int(p[0]) if math.isfinite(p[0]) else -1, now_s)
+            return (_UNSUPPORTED, []) if reply is None else (_ACCEPTED, [reply])
+        if command == _M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES:
+            return _ACCEPTED, [telemetry.autopilot_version()]
+        return _UNSUPPORTED, []
+
+    def _arm(self, value: float, magic: float, now_s: float) -> int:
+        ap = self._ap
+        if value == 0.0:
+            if ap.armed:
+                ap.armed = False
+                ap.statustext(_SEV_INFO, "Disarming motors")
+                ap.apply_outputs(now_s)
+            return _ACCEPTED
+        if value != 1.0:
+            return _DENIED
+        if ap.armed:
+            return _ACCEPTED
+        if magic != _FORCE_ARM_MAGIC:
+            reason = ap.prearm_failure()
+            if reason is not None:
+                ap.statustext(_SEV_CRITICAL, f"PreArm: {reason}")
+                return _FAILED
+        ap.armed = True
+        ap.statustext(_SEV_INFO, "Arming motors")
+        ap.apply_outputs(now_s)
+        return _ACCEPTED
+
+    def _set_mode_command(self, p: tuple[float, ...]) -> int:
+        if not math.isfinite(p[1]):
+            return _DENIED
+        if self._ap.is_px4:
+            mode = PX4_MODES.get((int(p[1]), int(p[2]) if math.isfinite(p[2]) else 0))
+            if mode is None:
+                return _DENIED
+            return self.change_mode(mode)
+        return self.change_mode(int(p[1]))
+
+    def change_mode(self, mode: int) -> int:
+        """Switch to ``mode`` (AUTO needs a mission and starts it); returns the MAV_RESULT."""
+        ap = self._ap
+        if (ap.is_px4 and mode not in PX4_ENCODE) or (not ap.is_px4 and mode not in ARDUPILOT_MODES):
+            return _DENIED
+        if mode == Mode.AUTO:
+            if not ap.missions.has_mission:
+                ap.statustext(_SEV_WARNING, "Mode change to AUTO failed: no mission")
+                return _FAILED
+            ap.missions.start()
+        if mode != ap.mode:
+            ap.mode = mode
+            ap.missions.current_dirty = True
+        return _ACCEPTED
+
+    def _set_home(self, p: tuple[float, ...], is_int: bool) -> int:
+        ap = self._ap
+        if p[0] == 1.0:
+            estimate = ap.telemetry.fused(ap.boat.truth)
+            north, east = estimate.north_m, estimate.east_m
+        else:
+            scale = 1e-7 if is_int else 1.0
+            lat, lon = p[4] * scale, p[5] * scale
+            if not (math.isfinite(lat) and math.isfinite(lon) and -90 <= lat <= 90 and -180 <= lon <= 180):
+                return _DENIED
+            if lat == 0.0 and lon == 0.0:
+                return _DENIED
+            north, east = ap.frame.to_local(lat, lon)
+        ap.home_north_m, ap.home_east_m = north, east
+        ap.home_lat_deg, ap.home_lon_deg = ap.frame.to_geodetic(north, east)
+        ap.queue(ap.telemetry.home_position(0.0))
+        return _ACCEPTED
+
+
+def _same(a: tuple[float, ...], b: tuple[float, ...]) -> bool:
+    return all(x == y or (math.isnan(x) and math.isnan(y)) for x, y in zip(a, b, strict=True))

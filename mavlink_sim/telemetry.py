@@ -1,0 +1,355 @@
+"""The simulated autopilot's telemetry: which message is due when, and how each is built.
+
+:class:`Telemetry` is part of :class:`mavlink_sim.autopilot.Autopilot` (sans-I/O, time is an argument). It
+keeps one stream per message with its interval (defaults below; GPS_RAW_INT at the world's GPS rate and
+ATTITUDE at the compass rate), changed by SET_MESSAGE_INTERVAL and REQUEST_DATA_STREAM (rates are global,
+not per link; GPS_RAW_INT never goes faster than the receiver), and builds each message from the
+autopilot's state and the sensors' readings of the truth:
+
+* GLOBAL_POSITION_INT, LOCAL_POSITION_NED and VFR_HUD from the fused estimate (one estimate per truth
+  snapshot, shared by the three);
+* ATTITUDE from compass + gyro, GPS_RAW_INT from the receiver (both draw sensor noise: each call is a new
+  reading);
+* HEARTBEAT (it also records the state it announces: :attr:`Telemetry.announced`), SYS_STATUS with the
+  pre-arm health bit, BATTERY_STATUS from an integrated current, SYSTEM_TIME, HOME_POSITION,
+  MISSION_CURRENT, SERVO_OUTPUT_RAW, EXTENDED_SYS_STATE.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+from mavlink_sim import codec
+from mavlink_sim.boat import Truth
+from mavlink_sim.codec import Message, mavlink
+from mavlink_sim.modes import PX4_ENCODE, Mode
+from mavlink_sim.sensors import Estimate
+
+if TYPE_CHECKING:
+    from mavlink_sim.autopilot import Autopilot
+
+__all__ = ["STREAM_GROUPS", "Telemetry"]
+
+_M = mavlink
+#: Default stream rates in Hz (0 = off); GPS and ATTITUDE follow the world's sensor rates.
+_DEFAULT_RATES_HZ: dict[int, float] = {
+    _M.MAVLINK_MSG_ID_HEARTBEAT: 1.0,
+    _M.MAVLINK_MSG_ID_SYS_STATUS: 1.0,
+    _M.MAVLINK_MSG_ID_SYSTEM_TIME: 1.0,
+    _M.MAVLINK_MSG_ID_GPS_RAW_INT: 1.0,
+    _M.MAVLINK_MSG_ID_ATTITUDE: 32.0,
+    _M.MAVLINK_MSG_ID_LOCAL_POSITION_NED: 10.0,
+    _M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 10.0,
+    _M.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW: 2.0,
+    _M.MAVLINK_MSG_ID_MISSION_CURRENT: 1.0,
+    _M.MAVLINK_MSG_ID_VFR_HUD: 4.0,
+    _M.MAVLINK_MSG_ID_BATTERY_STATUS: 1.0,
+    _M.MAVLINK_MSG_ID_HOME_POSITION: 0.2,
+    _M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: 1.0,
+}
+
+#: REQUEST_DATA_STREAM groups (ArduPilot Rover's STREAM_*_msgs).
+STREAM_GROUPS: dict[int, tuple[int, ...]] = {
+    _M.MAV_DATA_STREAM_EXTENDED_STATUS: (
+        _M.MAVLINK_MSG_ID_SYS_STATUS,
+        _M.MAVLINK_MSG_ID_MISSION_CURRENT,
+        _M.MAVLINK_MSG_ID_GPS_RAW_INT,
+    ),
+    _M.MAV_DATA_STREAM_RC_CHANNELS: (_M.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW,),
+    _M.MAV_DATA_STREAM_POSITION: (_M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, _M.MAVLINK_MSG_ID_LOCAL_POSITION_NED),
+    _M.MAV_DATA_STREAM_EXTRA1: (_M.MAVLINK_MSG_ID_ATTITUDE,),
+    _M.MAV_DATA_STREAM_EXTRA2: (_M.MAVLINK_MSG_ID_VFR_HUD,),
+    _M.MAV_DATA_STREAM_EXTRA3: (_M.MAVLINK_MSG_ID_SYSTEM_TIME, _M.MAVLINK_MSG_ID_BATTERY_STATUS),
+}
+
+_CAPABILITIES_COMMON = (
+    _M.MAV_PROTOCOL_CAPABILITY_MISSION_INT
+    | _M.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
+    | _M.MAV_PROTOCOL_CAPABILITY_MAVLINK2
+    | _M.MAV_PROTOCOL_CAPABILITY_MISSION_FENCE
+    | _M.MAV_PROTOCOL_CAPABILITY_MISSION_RALLY
+)
+_CAP_C_CAST = 131072  # MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST
+_CAP_BYTEWISE = 16  # MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE
+
+_SENSORS_PRESENT = (
+    _M.MAV_SYS_STATUS_SENSOR_3D_GYRO
+    | _M.MAV_SYS_STATUS_SENSOR_3D_ACCEL
+    | _M.MAV_SYS_STATUS_SENSOR_3D_MAG
+    | _M.MAV_SYS_STATUS_SENSOR_GPS
+    | _M.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS
+    | _M.MAV_SYS_STATUS_AHRS
+    | _M.MAV_SYS_STATUS_SENSOR_BATTERY
+    | _M.MAV_SYS_STATUS_PREARM_CHECK
+)
+
+
+@dataclass(slots=True)
+class _Stream:
+    interval_s: float  # <= 0: off
+    default_interval_s: float
+    next_s: float = 0.0
+
+
+def _interval(rate_hz: float) -> float:
+    return 1.0 / rate_hz if rate_hz > 0.0 else 0.0
+
+
+class Telemetry:
+    """The streams of one autopilot and their message builders.
+
+    Parameters
+    ----------
+    autopilot
+        The state the messages report (mode, arming, home, outputs, missions, the boat and its sensors).
+    """
+
+    def __init__(self, autopilot: Autopilot) -> None:
+        self._ap = autopilot
+        world = autopilot.world
+        self._world = world
+        self._boat = autopilot.boat
+        self._sensors = autopilot.sensors
+        self._frame = autopilot.frame
+        self._params = autopilot.params
+        self._outputs = autopilot.outputs
+        self._missions = autopilot.missions
+        self.streams: dict[int, _Stream] = {}
+        for msg_id, default_hz in _DEFAULT_RATES_HZ.items():
+            rate = default_hz
+            if msg_id == _M.MAVLINK_MSG_ID_GPS_RAW_INT:
+                rate = world.sensors.gps_hz
+            elif msg_id == _M.MAVLINK_MSG_ID_ATTITUDE:
+                rate = world.sensors.compass_hz
+            self.streams[msg_id] = _Stream(_interval(rate), _interval(rate))
+        self.builders: dict[int, Callable[[float], Message]] = {
+            _M.MAVLINK_MSG_ID_HEARTBEAT: self.heartbeat,
+            _M.MAVLINK_MSG_ID_SYS_STATUS: self._sys_status,
+            _M.MAVLINK_MSG_ID_SYSTEM_TIME: self._system_time,
+            _M.MAVLINK_MSG_ID_GPS_RAW_INT: self._gps_raw_int,
+            _M.MAVLINK_MSG_ID_ATTITUDE: self._attitude,
+            _M.MAVLINK_MSG_ID_LOCAL_POSITION_NED: self._local_position,
+            _M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: self._global_position,
+            _M.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW: self._servo_output_raw,
+            _M.MAVLINK_MSG_ID_MISSION_CURRENT: self.mission_current,
+            _M.MAVLINK_MSG_ID_VFR_HUD: self._vfr_hud,
+            _M.MAVLINK_MSG_ID_BATTERY_STATUS: self._battery_status,
+            _M.MAVLINK_MSG_ID_HOME_POSITION: self.home_position,
+            _M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: self._extended_sys_state,
+        }
+        self.next_due_s = 0.0
+        """Simulated time at which the next stream is due."""
+        self.announced: tuple[bool, int] = (False, autopilot.mode)
+        """``(armed, mode)`` as the last HEARTBEAT announced it."""
+        self.gps_fix = 0
+        """Fix type of the last GPS reading (0 before the first)."""
+        self._estimate: Estimate | None = None
+        self._estimate_t = -1.0
+        self._heading_rad = world.start_heading_rad
+        self._yaw_rate_rad_s = 0.0
+        self._battery_mah = 0.0
+        self._battery_t = 0.0
+
+    # --- scheduling ---------------------------------------------------------------------------------
+
+    def stream(self, now_s: float, out: list[Message]) -> None:
+        """Append every stream message due at ``now_s`` to ``out`` and schedule the next of each."""
+        builders = self.builders
+        next_due = math.inf
+        for msg_id, stream in self.streams.items():
+            interval = stream.interval_s
+            if interval <= 0.0:
+                continue
+            next_s = stream.next_s
+            if now_s >= next_s:
+                out.append(builders[msg_id](now_s))
+                next_s += interval
+                if next_s <= now_s:
+                    next_s = now_s + interval
+                stream.next_s = next_s
+            if next_s < next_due:  # noqa: PLR1730 - hot loop: a compare is cheaper than min()
+                next_due = next_s
+        self.next_due_s = next_due
+
+    def _reschedule(self) -> None:
+        self.next_due_s = min((s.next_s for s in self.streams.values() if s.interval_s > 0.0), default=math.inf)
+
+    def set_interval(self, msg_id_value: float, interval_us: float) -> bool:
+        """MAV_CMD_SET_MESSAGE_INTERVAL: ``-1`` off, ``0`` default, else the interval; ``False`` if refused."""
+        if not (math.isfinite(msg_id_value) and math.isfinite(interval_us)):
+            return False
+        stream = self.streams.get(int(msg_id_value))
+        if stream is None:
+            return False
+        if interval_us < 0:
+            stream.interval_s = 0.0
+        elif interval_us == 0:
+            stream.interval_s = stream.default_interval_s
+        else:
+            stream.interval_s = self._cap_interval(int(msg_id_value), interval_us * 1e-6)
+        stream.next_s = 0.0
+        self._reschedule()
+        return True
+
+    def interval_us(self, msg_id: int) -> int:
+        """MAV_CMD_GET_MESSAGE_INTERVAL's answer: 0 for an unknown message, -1 for a stream that is off."""
+        stream = self.streams.get(msg_id)
+        if stream is None:
+            return 0
+        return -1 if stream.interval_s <= 0.0 else round(stream.interval_s * 1e6)
+
+    def _cap_interval(self, msg_id: int, interval_s: float) -> float:
+        if msg_id == _M.MAVLINK_MSG_ID_GPS_RAW_INT and self._world.sensors.gps_hz > 0:
+            return max(interval_s, 1.0 / self._world.sensors.gps_hz)
+        return interval_s
+
+    def request_data_stream(self, stream_id: int, rate_hz: float, start: bool) -> None:
+        """REQUEST_DATA_STREAM: set (or stop) every message of one group, or of all (MAV_DATA_STREAM_ALL)."""
+        groups = list(STREAM_GROUPS) if stream_id == _M.MAV_DATA_STREAM_ALL else [stream_id]
+        for group in groups:
+            for msg_id in STREAM_GROUPS.get(group, ()):
+                stream = self.streams[msg_id]
+                stream.interval_s = self._cap_interval(msg_id, 1.0 / rate_hz) if start and rate_hz > 0 else 0.0
+                stream.next_s = 0.0
+        self._reschedule()
+
+    def message(self, msg_id: int, now_s: float) -> Message | None:
+        """One message built now (MAV_CMD_REQUEST_MESSAGE), or ``None`` for a message this autopilot lacks."""
+        if msg_id == _M.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
+            return self.autopilot_version()
+        builder = self.builders.get(msg_id)
+        return None if builder is None else builder(now_s)
+
+    def autopilot_version(self) -> Message:
+        """AUTOPILOT_VERSION: capabilities and a version number of the flavour."""
+        if self._ap.is_px4:
+            caps = _CAPABILITIES_COMMON | _CAP_BYTEWISE
+            version = (1 << 24) | (15 << 16) | (0 << 8) | 255
+        else:
+            caps = _CAPABILITIES_COMMON | _CAP_C_CAST
+            version = (4 << 24) | (5 << 16) | (0 << 8) | 255
+        return codec.autopilot_version(caps, version, b"nsbsim01", 0x4E5342)
+
+    # --- builders -----------------------------------------------------------------------------------
+
+    def fused(self, truth: Truth) -> Estimate:
+        """The flight controller's fused estimate of ``truth`` (one per truth snapshot)."""
+        if self._estimate is None or truth.t_s != self._estimate_t:
+            self._estimate = self._sensors.fused(truth)
+            self._estimate_t = truth.t_s
+        return self._estimate
+
+    def _custom_mode(self) -> int:
+        if self._ap.is_px4:
+            main, sub = PX4_ENCODE.get(self._ap.mode, (4, 3))
+            return (main << 16) | (sub << 24)
+        return self._ap.mode
+
+    def heartbeat(self, now_s: float) -> Message:
+        """HEARTBEAT; records the announced ``(armed, mode)``."""
+        ap = self._ap
+        armed, mode = ap.armed, ap.mode
+        self.announced = (armed, mode)
+        base = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+        if armed:
+            base |= mavlink.MAV_MODE_FLAG_SAFETY_ARMED
+        if mode == Mode.AUTO:
+            base |= mavlink.MAV_MODE_FLAG_AUTO_ENABLED | mavlink.MAV_MODE_FLAG_GUIDED_ENABLED
+        elif mode == Mode.GUIDED:
+            base |= mavlink.MAV_MODE_FLAG_GUIDED_ENABLED
+        elif mode in (Mode.MANUAL, Mode.ACRO, Mode.STEERING):
+            base |= mavlink.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED
+        if self._boat.contact is not None:
+            status = mavlink.MAV_STATE_CRITICAL
+        else:
+            status = mavlink.MAV_STATE_ACTIVE if armed else mavlink.MAV_STATE_STANDBY
+        autopilot = mavlink.MAV_AUTOPILOT_PX4 if ap.is_px4 else mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA
+        return codec.heartbeat(mavlink.MAV_TYPE_SURFACE_BOAT, autopilot, base, self._custom_mode(), status)
+
+    def _sys_status(self, now_s: float) -> Message:
+        health = _SENSORS_PRESENT
+        if self.gps_fix < 3:
+            health &= ~mavlink.MAV_SYS_STATUS_SENSOR_GPS
+        if self._ap.prearm_failure() is not None:
+            health &= ~mavlink.MAV_SYS_STATUS_PREARM_CHECK
+        voltage, current, remaining = self._battery(now_s)
+        return codec.sys_status(_SENSORS_PRESENT, _SENSORS_PRESENT, health, voltage, current, remaining)
+
+    def _battery(self, now_s: float) -> tuple[float, float, int]:
+        values = self._params.values
+        truth = self._boat.truth
+        profile = self._boat.profile
+        load = (abs(truth.thrust_left_n) + abs(truth.thrust_right_n)) / max(1e-6, 2.0 * profile.thrust_forward_max_n)
+        current = 0.3 + 15.0 * load
+        dt = max(0.0, now_s - self._battery_t)
+        self._battery_t = now_s
+        self._battery_mah += current * dt / 3.6
+        capacity = float(values["SIM_BATT_MAH"])
+        remaining = max(0, min(100, round(100.0 * (1.0 - self._battery_mah / capacity))))
+        return float(values["SIM_BATT_V"]), current, remaining
+
+    def _system_time(self, now_s: float) -> Message:
+        return codec.system_time(round((self._ap.unix_start_s + now_s) * 1e6), round(now_s * 1000.0))
+
+    def _gps_raw_int(self, now_s: float) -> Message:
+        truth = self._boat.truth
+        if self._params.values["SIM_GPS_DISABLE"] != 0:
+            self.gps_fix = 1
+            return codec.gps_raw_int(round(now_s * 1e6), 1, 0.0, 0.0, 0.0, 99.99, 0.0, 0.0, 0)
+        fix = self._sensors.gps(truth)
+        self.gps_fix = fix.fix_type
+        lat, lon = self._frame.to_geodetic(fix.north_m, fix.east_m)
+        return codec.gps_raw_int(
+            round(now_s * 1e6), fix.fix_type, lat, lon, 0.0, fix.eph_m, fix.speed_m_s, fix.course_rad, fix.satellites
+        )
+
+    def _attitude(self, now_s: float) -> Message:
+        heading_rad, yaw_rate_rad_s = self._boat.heading_and_rate()  # no Truth snapshot: ~3 of 4 ticks need only this
+        self._heading_rad = self._sensors.compass_of(heading_rad)
+        self._yaw_rate_rad_s = self._sensors.gyro_of(yaw_rate_rad_s)
+        return codec.attitude(round(now_s * 1000.0), self._heading_rad, self._yaw_rate_rad_s)
+
+    def _local_position(self, now_s: float) -> Message:
+        e = self.fused(self._boat.truth)
+        ap = self._ap
+        return codec.local_position_ned(
+            round(now_s * 1000.0),
+            e.north_m - ap.home_north_m,
+            e.east_m - ap.home_east_m,
+            e.velocity_north_m_s,
+            e.velocity_east_m_s,
+        )
+
+    def _global_position(self, now_s: float) -> Message:
+        e = self.fused(self._boat.truth)
+        lat, lon = self._frame.to_geodetic(e.north_m, e.east_m)
+        return codec.global_position_int(
+            round(now_s * 1000.0), lat, lon, 0.0, e.velocity_north_m_s, e.velocity_east_m_s, e.heading_rad
+        )
+
+    def _servo_output_raw(self, now_s: float) -> Message:
+        return codec.servo_output_raw(round(now_s * 1e6), self._outputs.pwm_us)
+
+    def mission_current(self, now_s: float) -> Message:
+        """MISSION_CURRENT of the mission's progress."""
+        return self._missions.current_message(self._ap.mode == Mode.AUTO)
+
+    def _vfr_hud(self, now_s: float) -> Message:
+        e = self.fused(self._boat.truth)
+        left, right, _ = self._outputs.actuators()
+        speed = math.hypot(e.velocity_north_m_s, e.velocity_east_m_s)
+        return codec.vfr_hud(speed, e.heading_rad, 50.0 * (left + right))
+
+    def _battery_status(self, now_s: float) -> Message:
+        voltage, current, remaining = self._battery(now_s)
+        return codec.battery_status(voltage, current, self._battery_mah, remaining)
+
+    def home_position(self, now_s: float) -> Message:
+        """HOME_POSITION of the current home."""
+        return codec.home_position(self._ap.home_lat_deg, self._ap.home_lon_deg, 0.0, 0.0, 0.0)
+
+    def _extended_sys_state(self, now_s: float) -> Message:
+        return codec.extended_sys_state(mavlink.MAV_LANDED_STATE_ON_GROUND)
