@@ -22,6 +22,7 @@ import asyncio
 import contextlib
 import gc
 import importlib.resources
+import math
 import signal
 import sys
 import time
@@ -31,7 +32,7 @@ from pathlib import Path
 
 from mavlink_sim.autopilot import Autopilot
 from mavlink_sim.boat import Boat
-from mavlink_sim.clock import LockstepClock, ScaledClock
+from mavlink_sim.clock import HOLD_REPEAT_S, LockstepClock, ScaledClock
 from mavlink_sim.codec import Message, Packer
 from mavlink_sim.missions import FENCE, MISSION, RALLY, PlanError
 from mavlink_sim.plan import PlanFileError, read_plan
@@ -130,6 +131,7 @@ class Simulation:
         self._answered = False
         self._settle_due = False
         self._finished = False
+        self._holding = False  # the current lockstep frame is held (no peer driving): see _hold
         self.router.after_data = self._next_frame_now
         self.autopilot.defer_outputs = True  # outputs recomputed once per datagram: see _next_frame_now
 
@@ -163,16 +165,26 @@ class Simulation:
     # --- the loop --------------------------------------------------------------------------------
 
     def _on_local(self, message: Message, channel: Channel) -> None:
-        replies = self.autopilot.receive(message, self._t, time.monotonic())
+        autopilot = self.autopilot
+        replies = autopilot.receive(message, self._t, time.monotonic())
         if replies:
             self.router.send(replies)
         waiter = self._waiter
-        if waiter is not None and not waiter.done() and self.autopilot.outputs.wired_refreshed():
+        if waiter is None or waiter.done():
+            return
+        if autopilot.outputs.wired_refreshed():
             if self._direct is not None:
                 self._answered = True  # the next frame starts once the whole datagram is handled
             else:
                 waiter.set_result(None)
             self.router.hold_flush = True  # replies leave with the next frame's telemetry
+        elif self._holding:
+            state = autopilot.companion_state()
+            if state is not None and state != autopilot.companion_announced():
+                # Armed in a companion mode while held: say so now (the companion learns it from the
+                # heartbeat) and release the frame; the next one waits for the companion's answer.
+                self.router.send([autopilot.announce(self._t)])
+                waiter.set_result(None)
 
     def _next_frame_now(self) -> None:
         """After a datagram that answered the frame: end it and run the next one here, in the callback.
@@ -208,7 +220,9 @@ class Simulation:
         except Exception as exc:  # raised in the run loop's task by its await, as before
             waiter.set_exception(exc)
             return
-        self._arm(loop, clock.wait_s(self.autopilot.companion_announced()))
+        wait_s = clock.wait_s(self.autopilot.companion_announced())
+        # never None here: a frame that ended on a full refresh expects the next answer (a peer drives)
+        self._arm(loop, clock.timeout_s if wait_s is None else wait_s)
 
     def _start_frame(self, clock: LockstepClock, duration: float | None) -> bool:
         """Advance to the current frame and send its telemetry; ``True`` once ``duration`` is reached."""
@@ -306,7 +320,11 @@ class Simulation:
                 self._settle_due = False
                 self._direct = (loop, stop, duration)  # answered frames now run from the callback
                 try:
-                    await self._wait(loop, clock.wait_s(autopilot.companion_announced()))
+                    wait_s = clock.wait_s(autopilot.companion_announced())
+                    if wait_s is None:
+                        await self._hold(loop, clock)
+                    else:
+                        await self._wait(loop, wait_s)
                 finally:
                     self._direct = None
                     self._answered = False
@@ -335,6 +353,39 @@ class Simulation:
         finally:
             self._waiter = None
 
+    async def _hold(self, loop: asyncio.AbstractEventLoop, clock: LockstepClock) -> None:
+        """Hold the frame (no peer drives): simulated time stays, the link stays alive, until released.
+
+        Released by a full refresh or a driving state (``_on_local``) or a stop. Meanwhile, every
+        ``idle_timeout_s`` (SIM_LOCK_IDLE) of wall time, the autopilot serves its protocol time-outs and
+        queued texts, and every :data:`~mavlink_sim.clock.HOLD_REPEAT_S` it repeats the frame's telemetry
+        (:meth:`Autopilot.hold`): a ground station sees a live vehicle while it uploads and arms.
+        """
+        waiter: asyncio.Future[None] = loop.create_future()
+        self._waiter = waiter
+        self._holding = True
+        self._deadline = math.inf  # the shared frame timer must not end a held frame
+        autopilot = self.autopilot
+        router = self.router
+        next_repeat = loop.time() + HOLD_REPEAT_S
+        try:
+            while True:
+                done, _ = await asyncio.wait((waiter,), timeout=clock.idle_timeout_s)
+                if done:
+                    break
+                now = loop.time()
+                repeat = now >= next_repeat
+                if repeat:
+                    next_repeat = now + HOLD_REPEAT_S
+                out = autopilot.hold(self._t, time.monotonic(), repeat)
+                if out:
+                    router.send(out)
+                    router.flush()
+            waiter.result()
+        finally:
+            self._holding = False
+            self._waiter = None
+
     def _arm(self, loop: asyncio.AbstractEventLoop, wait_s: float) -> None:
         """Set the deadline of the current wait to ``wait_s`` from now (re-arming the timer only if needed)."""
         deadline = loop.time() + wait_s
@@ -349,7 +400,7 @@ class Simulation:
         if loop.time() >= self._deadline:
             if self._waiter is not None:
                 _resolve(self._waiter)
-        else:
+        elif math.isfinite(self._deadline):  # not while a frame is held
             self._timer = loop.call_at(self._deadline, self._on_timer, loop)
 
     async def _settle(self, clock: LockstepClock, stop: asyncio.Event) -> None:
@@ -389,8 +440,9 @@ def build_parser() -> argparse.ArgumentParser:
         "--lockstep",
         action="store_true",
         help=(
-            "advance one frame (SIM_FRAME_DT) only once every wired output has been refreshed or the wall-clock "
-            "time-out passed (SIM_LOCK_TMO while a peer drives, SIM_LOCK_IDLE otherwise)"
+            "advance one frame (SIM_FRAME_DT) only once every wired output has been refreshed by a peer (or, while "
+            "a peer drives, SIM_LOCK_TMO passed without its answer); while nobody drives simulated time stands "
+            "still (the telemetry is repeated) until the boat is armed in a companion mode"
         ),
     )
     parser.add_argument("--track", default=None, help="write the truth track CSV (10 Hz) to this file")
@@ -480,7 +532,8 @@ async def _serve(sim: Simulation) -> int:
     if clock is not None:
         print(
             f"nsb-sim: lockstep {clock.frames} frames, {clock.timed_out_frames} advanced on a time-out, "
-            f"{clock.missed_frames} of them while a peer was driving, {clock.settled_answers} late answers settled",
+            f"{clock.missed_frames} of them while a peer was driving, {clock.settled_answers} late answers settled, "
+            f"{clock.held_frames} held until armed in a companion mode",
             file=sys.stderr,
             flush=True,
         )

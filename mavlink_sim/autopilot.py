@@ -214,6 +214,31 @@ class Autopilot:
         armed, mode = announced
         return announced if armed and mode in COMPANION_MODES else None
 
+    def companion_state(self) -> tuple[bool, int] | None:
+        """``(armed, mode)`` now (announced or not) if armed in one of :data:`COMPANION_MODES`, else ``None``."""
+        return (True, self.mode) if self.armed and self.mode in COMPANION_MODES else None
+
+    def announce(self, now_s: float) -> Message:
+        """A HEARTBEAT now, out of its schedule (it records the announced state, see :meth:`companion_announced`)."""
+        return self.telemetry.heartbeat(now_s)
+
+    def hold(self, now_s: float, wall_s: float, repeat: bool) -> list[Message]:
+        """While lockstep time is held at ``now_s``: protocol time-outs, queued texts, and the telemetry again.
+
+        Nothing moves: no physics, no command time-outs, no new sensor readings (see
+        :meth:`mavlink_sim.telemetry.Telemetry.repeat`). ``repeat``: include the repeated telemetry.
+        """
+        out = self._pending
+        self._pending = []
+        if self.missions.current_dirty:
+            self.missions.current_dirty = False
+            out.append(self.telemetry.mission_current(now_s))
+        out.extend(self.missions.tick(wall_s))
+        self._drain_texts(out)
+        if repeat:
+            out.extend(self.telemetry.repeat(now_s))
+        return out
+
     def queue(self, *messages: Message) -> None:
         """Queue messages for the next :meth:`receive` / :meth:`tick` (replies of the command dispatch)."""
         self._pending.extend(messages)

@@ -4,30 +4,39 @@
   (``speedup`` 1 is real time, for QGroundControl).
 * :class:`LockstepClock`: simulated time advances one frame (``frame_s``, SIM_FRAME_DT) at a time, only
   when the run loop calls :meth:`LockstepClock.advance`: after the frame's telemetry has been sent and
-  every wired output has been refreshed by a peer, or after a wall-clock time-out. A run is then as fast
-  as the peers answer, and repeatable: same seed + same answers -> same track.
+  every wired output has been refreshed by a peer. A run is then as fast as the peers answer, and
+  repeatable: same world, plan, seed and answers -> the same track, bit for bit, however fast or loaded the
+  machine is.
 
-The time-out adapts (:meth:`LockstepClock.wait_s`, :meth:`LockstepClock.end_frame`), so that a busy CPU
-cannot make a frame advance without the driving peer's answer, while an idle simulator (nobody driving)
-still runs fast:
+In lockstep, simulated time never advances on the wall clock while no peer is driving: such a frame is
+*held* (:meth:`LockstepClock.wait_s` returns ``None``). The run loop keeps the link alive meanwhile (it
+repeats the frame's telemetry, :data:`HOLD_REPEAT_S`, and serves protocol time-outs every ``idle_timeout_s``,
+SIM_LOCK_IDLE), but the boat, the sensors' random draws and the flight-controller clock stay where they
+are. A ground station can take its time to upload a plan and arm: the mission starts at the same
+simulated time, in the same state, every run. A held frame ends when
+
+* every wired output is refreshed (a peer started driving, e.g. RC overrides in MANUAL), or
+* the flight controller becomes armed in a mode the companion drives in (AUTO, GUIDED, HOLD, LOITER, RTL,
+  SMART_RTL): the run loop announces it at once (HEARTBEAT) and the next frame waits for the answer.
+
+The wait for an answer adapts (:meth:`LockstepClock.wait_s`, :meth:`LockstepClock.end_frame`):
 
 * an answer is *expected* when the previous frame ended on a full refresh (a peer is driving), or when
-  the flight controller has announced (HEARTBEAT) that it is armed in a mode the companion drives in
-  (AUTO, GUIDED, HOLD, LOITER, RTL, SMART_RTL), so the very first driven frame waits too;
-* while an answer is expected the frame waits up to ``timeout_s`` (SIM_LOCK_TMO, default 0.5 s);
-  otherwise up to ``idle_timeout_s`` (SIM_LOCK_IDLE, default 20 ms);
-* a frame that times out while an answer was expected is counted (:attr:`LockstepClock.missed_frames`,
-  0 in a healthy run) and the clock falls back to the idle time-out until a full refresh is seen again;
-  the announced state alone does not make it wait long again until that state changes (a peer that
-  does not drive in AUTO costs one long wait, not one per frame);
+  the flight controller has announced (HEARTBEAT) that it is armed in a companion mode, so the very
+  first driven frame waits too;
+* while an answer is expected the frame waits up to ``timeout_s`` (SIM_LOCK_TMO, default 0.5 s) and then
+  advances without it: the only way wall time reaches simulated time, for a peer that stopped answering
+  (it is counted, :attr:`LockstepClock.missed_frames`, 0 in a healthy run, and the clock then holds the
+  next frames until a full refresh is seen or the announced state changes: a peer that does not drive in
+  AUTO costs one long wait, not one per frame);
 * a frame that ends on a full refresh although no answer was expected (a peer starts driving while the
-  clock was idle) may have been ended by a *late* answer to an earlier frame, whose own answer is then
+  frame was held) may have been ended by a *late* answer to an earlier frame, whose own answer is then
   still on its way; were it taken as the next frame's answer, every later frame would run one answer
   behind. So the run loop then *settles* (:attr:`LockstepClock.settle_s`, 3 x SIM_LOCK_IDLE, kept below a
   companion's 10 Hz RC-override refresh): it keeps waiting while further full refreshes arrive within
-  that window, and goes on once the peer is quiet, in step again.
+  that window, and goes on once the peer is quiet, in step again. Settling never advances time.
 
-The wall clock is injectable (``wall``) so tests can drive either clock without sleeping.
+The wall clock is injectable (``wall``) so tests can drive the scaled clock without sleeping.
 """
 
 from __future__ import annotations
@@ -35,7 +44,10 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 
-__all__ = ["LockstepClock", "ScaledClock"]
+__all__ = ["HOLD_REPEAT_S", "LockstepClock", "ScaledClock"]
+
+HOLD_REPEAT_S = 0.25
+"""Wall-clock period at which a held lockstep frame repeats its telemetry (heartbeat, position, ...)."""
 
 
 class ScaledClock:
@@ -63,7 +75,7 @@ class ScaledClock:
 
 
 class LockstepClock:
-    """Simulated time advanced frame by frame by the run loop, with the adaptive wait (module docstring)."""
+    """Simulated time advanced frame by frame by the run loop: held frames, the adaptive wait (module docstring)."""
 
     def __init__(self, frame_s: float = 0.1, timeout_s: float = 0.5, idle_timeout_s: float = 0.02) -> None:
         if not frame_s > 0.0 or not timeout_s > 0.0 or not idle_timeout_s > 0.0:
@@ -77,9 +89,11 @@ class LockstepClock:
         self.settled_answers = 0
         """Extra answers taken while settling (late answers that had ended an earlier frame)."""
         self.timed_out_frames = 0
-        """Frames that advanced on a time-out (any)."""
+        """Frames that advanced on a time-out (the same as :attr:`missed_frames`: only an expected answer has one)."""
         self.missed_frames = 0
         """Frames that advanced on a time-out while an answer was expected (0 in a healthy run)."""
+        self.held_frames = 0
+        """Held frames (no peer driving) released by an announced driving state."""
         self._peer_driving = False
         self._struck: object = None  # the announced state whose expectation timed out
         self._expected = False
@@ -90,8 +104,8 @@ class LockstepClock:
         """Whether the current frame waits for an answer (long time-out)."""
         return self._expected
 
-    def wait_s(self, announced: object = None) -> float:
-        """The wall-clock wait for the frame about to wait.
+    def wait_s(self, announced: object = None) -> float | None:
+        """The wall-clock wait for the frame about to wait, or ``None``: the frame is held (no time-out).
 
         Parameters
         ----------
@@ -103,20 +117,26 @@ class LockstepClock:
             self._struck = None
         self._announced = announced
         self._expected = self._peer_driving or (announced is not None and announced != self._struck)
-        return self.timeout_s if self._expected else self.idle_timeout_s
+        return self.timeout_s if self._expected else None
 
     def end_frame(self, refreshed: bool) -> bool:
-        """Record how the frame's wait ended (full refresh or time-out); ``True``: settle before going on."""
+        """Record how the frame's wait ended; ``True``: settle before going on.
+
+        ``refreshed``: every wired output was refreshed; otherwise the wait timed out (an answer was
+        expected) or a held frame was released by a driving state the run loop announced.
+        """
         if refreshed:
             settle = not self._expected
             self._peer_driving = True
             self._struck = None
             return settle
-        self.timed_out_frames += 1
         if self._expected:
+            self.timed_out_frames += 1
             self.missed_frames += 1
             if self._announced is not None:
                 self._struck = self._announced
+        else:
+            self.held_frames += 1
         self._peer_driving = False
         return False
 

@@ -87,6 +87,18 @@ _SENSORS_PRESENT = (
 )
 
 
+#: Streams that carry sensor readings (each new one draws noise): repeated as sent, never rebuilt.
+_READINGS = frozenset(
+    {
+        _M.MAVLINK_MSG_ID_GPS_RAW_INT,
+        _M.MAVLINK_MSG_ID_ATTITUDE,
+        _M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT,
+        _M.MAVLINK_MSG_ID_LOCAL_POSITION_NED,
+        _M.MAVLINK_MSG_ID_VFR_HUD,
+    }
+)
+
+
 @dataclass(slots=True)
 class _Stream:
     interval_s: float  # <= 0: off
@@ -152,12 +164,14 @@ class Telemetry:
         self._yaw_rate_rad_s = 0.0
         self._battery_mah = 0.0
         self._battery_t = 0.0
+        self._last: dict[int, Message] = {}  # the latest message of each stream (for repeat)
 
     # --- scheduling ---------------------------------------------------------------------------------
 
     def stream(self, now_s: float, out: list[Message]) -> None:
         """Append every stream message due at ``now_s`` to ``out`` and schedule the next of each."""
         builders = self.builders
+        last = self._last
         next_due = math.inf
         for msg_id, stream in self.streams.items():
             interval = stream.interval_s
@@ -165,7 +179,9 @@ class Telemetry:
                 continue
             next_s = stream.next_s
             if now_s >= next_s:
-                out.append(builders[msg_id](now_s))
+                message = builders[msg_id](now_s)
+                out.append(message)
+                last[msg_id] = message
                 next_s += interval
                 if next_s <= now_s:
                     next_s = now_s + interval
@@ -173,6 +189,26 @@ class Telemetry:
             if next_s < next_due:  # noqa: PLR1730 - hot loop: a compare is cheaper than min()
                 next_due = next_s
         self.next_due_s = next_due
+
+    def repeat(self, now_s: float) -> list[Message]:
+        """Every active stream once more, without moving time: what a held lockstep frame repeats.
+
+        The readings (GPS, ATTITUDE, the positions, VFR_HUD) are the last ones sent, not new ones: a new
+        reading would draw sensor noise, and a held frame must leave the random draws where they are. The
+        state reports (HEARTBEAT, SYS_STATUS, MISSION_CURRENT, HOME_POSITION, ...) are built anew, so they
+        show what the ground station changed meanwhile. The schedule of the streams is not touched.
+        """
+        out: list[Message] = []
+        for msg_id, stream in self.streams.items():
+            if stream.interval_s <= 0.0:
+                continue
+            if msg_id in _READINGS:
+                message = self._last.get(msg_id)
+                if message is not None:
+                    out.append(message)
+            else:
+                out.append(self.builders[msg_id](now_s))
+        return out
 
     def _reschedule(self) -> None:
         self.next_due_s = min((s.next_s for s in self.streams.values() if s.interval_s > 0.0), default=math.inf)

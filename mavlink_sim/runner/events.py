@@ -9,6 +9,11 @@ The companion's progress STATUSTEXTs (INTERFACES D)::
 
 and the simulator's CRITICAL ``Contact: <name>``. ``MISSION_ITEM_REACHED`` from the companion (compid 191)
 is a second source for reached targets.
+
+A text longer than one STATUSTEXT (50 bytes) arrives in chunks that share an ``id`` (``chunk_seq`` 0, 1, ...;
+the last one is shorter than 50 bytes, NUL-terminated): :class:`StatusTextAssembler` puts them back together
+before they are classified, as QGroundControl does, so ``Target seq 7 skipped: no route to (40.0, 0.0)
+through the zones`` keeps the target it names.
 """
 
 from __future__ import annotations
@@ -18,11 +23,21 @@ import re
 from collections.abc import Iterable
 from dataclasses import dataclass, replace
 
-__all__ = ["EventKind", "RunEvent", "parse_statustext", "reached_order", "skipped_seqs", "with_time"]
+__all__ = [
+    "EventKind",
+    "RunEvent",
+    "StatusTextAssembler",
+    "parse_statustext",
+    "reached_order",
+    "skipped_seqs",
+    "with_time",
+]
 
 _REACHED = re.compile(r"^Target (\d+)/(\d+) reached \(seq (\d+)\)")
 _SKIPPED = re.compile(r"^Target seq (\d+) skipped(?::\s*(.*))?")
 _CONTACT = re.compile(r"^Contact: (.+)$")
+_TEXT_BYTES = 50  # STATUSTEXT.text
+_MAX_GROUPS = 32  # chunk groups waiting for their last chunk (a sender that never finishes one is forgotten)
 
 
 class EventKind(enum.Enum):
@@ -116,3 +131,42 @@ def skipped_seqs(events: Iterable[RunEvent]) -> list[int]:
 def with_time(event: RunEvent, sim_time_s: float | None) -> RunEvent:
     """The same event stamped with a simulated time."""
     return replace(event, sim_time_s=sim_time_s)
+
+
+class StatusTextAssembler:
+    """Joins chunked STATUSTEXT messages (MAVLink 2 ``id`` and ``chunk_seq``) back into one text.
+
+    Chunks are grouped by sender and ``id``; ``id`` 0 is a text of its own. A group is complete at its
+    first chunk shorter than 50 bytes (the NUL-terminated last one); a missing chunk in between shows as
+    ``...``. At most a few groups wait at once: the oldest incomplete one is dropped beyond that.
+    """
+
+    def __init__(self) -> None:
+        self._groups: dict[tuple[int, int, int], dict[int, str]] = {}
+
+    def feed(self, sender: tuple[int, int], text: str, chunk_id: int = 0, chunk_seq: int = 0) -> str | None:
+        """One STATUSTEXT; returns the whole text once it is complete, else ``None``.
+
+        Parameters
+        ----------
+        sender
+            ``(system id, component id)`` of the message.
+        text
+            Its ``text`` field (a NUL and anything after it is dropped).
+        chunk_id, chunk_seq
+            Its ``id`` and ``chunk_seq`` fields (0 and 0 for a text that fits one message).
+        """
+        text = text.split("\x00", 1)[0]
+        if chunk_id == 0:
+            return text
+        key = (sender[0], sender[1], chunk_id)
+        group = self._groups.pop(key, None)
+        if group is None or chunk_seq == 0:
+            group = {}  # a new group (a chunk 0 again starts over: the id was reused)
+        group[chunk_seq] = text
+        if len(text.encode("utf-8")) >= _TEXT_BYTES:
+            self._groups[key] = group  # more to come (moved to the newest end)
+            while len(self._groups) > _MAX_GROUPS:
+                del self._groups[next(iter(self._groups))]
+            return None
+        return "".join(group.get(seq, "...") for seq in range(max(group) + 1))

@@ -2,10 +2,16 @@
 
 It listens where a ground station listens (``udpin://127.0.0.1:PORT``, the companion's ``--gcs udpout``),
 waits for the autopilot's heartbeat (routed through the companion), imports the QGroundControl plan with
-MAVSDK's own importer, uploads mission, geofence and rally points, arms and starts the mission (MAVSDK sends
-``DO_SET_MODE(AUTO)`` then ``MAV_CMD_MISSION_START``), and turns what it hears (STATUSTEXT from any
-component, MISSION_ITEM_REACHED from the companion) into :class:`~mavlink_sim.runner.events.RunEvent`.
-MAVSDK's own log lines go to the Python logger ``mavlink_sim.runner.gcs.mavsdk``, not the console.
+MAVSDK's own importer, uploads geofence, rally points and then the mission, waits until the companion has
+the whole plan (its ``Mission: N targets, M zones``), starts the mission (MAVSDK sends ``DO_SET_MODE(AUTO)``
+then ``MAV_CMD_MISSION_START``) and arms last. In lockstep the simulator holds its time until it is armed in
+AUTO (:mod:`mavlink_sim.clock`), so in that order every step of the operator lands at the same simulated
+time, with the companion's plan complete: the same world, plan and seed fly the same mission, bit for bit.
+
+It turns what it hears (STATUSTEXT from any component, chunked ones joined, MISSION_ITEM_REACHED from the
+companion) into :class:`~mavlink_sim.runner.events.RunEvent`, and follows the autopilot's SYSTEM_TIME for the
+current simulated time (:attr:`GroundStation.sim_time_s`). MAVSDK's own log lines go to the Python logger
+``mavlink_sim.runner.gcs.mavsdk``, not the console.
 """
 
 from __future__ import annotations
@@ -14,6 +20,7 @@ import asyncio
 import contextlib
 import json
 import logging
+import re
 from collections.abc import AsyncGenerator
 from pathlib import Path
 from types import TracebackType
@@ -24,7 +31,7 @@ from mavsdk.asyncio.plugins.action import ActionAsync
 from mavsdk.asyncio.plugins.mavlink_direct import MavlinkDirectAsync
 from mavsdk.asyncio.plugins.mission_raw import MissionRawAsync
 
-from mavlink_sim.runner.events import EventKind, RunEvent, parse_statustext
+from mavlink_sim.runner.events import EventKind, RunEvent, StatusTextAssembler, parse_statustext
 
 __all__ = ["GroundStation", "GroundStationError"]
 
@@ -33,6 +40,17 @@ _mavsdk_log = logging.getLogger(__name__ + ".mavsdk")
 COMPANION_COMPID = 191
 AUTOPILOT_TYPE_WAIT_S = 3.0
 """How long to wait for MAVSDK to settle on ARDUPILOT or PX4 (autopilot heartbeats come at 1 Hz)."""
+AUTOPILOT_COMPID = 1
+TEXT_RATE_PER_S = 4.0
+TEXT_BURST = 8
+"""The companion's STATUSTEXT pacing (``companion/statustext.py``: a token bucket on its loop's clock).
+
+A text that waits for a token leaves later in wall time, and so carries a later flight-controller time in
+the tlog; the plan's sync texts at start-up empty the bucket. So the ground station arms only once the
+bucket has refilled (:meth:`GroundStation.wait_texts_paced`): the mission's own texts then leave when they
+happen (as long as they come no faster than the pacing allows).
+"""
+_PLAN_SYNCED = re.compile(r"^Mission: ([1-9]\d*) targets")
 _LEVELS = {LogLevel.DEBUG: logging.DEBUG, LogLevel.INFO: logging.INFO, LogLevel.WARN: logging.WARNING}
 
 
@@ -64,6 +82,12 @@ class GroundStation:
         self._events: asyncio.Queue[RunEvent] = asyncio.Queue()
         self.autopilot = Autopilot.UNKNOWN
         self._listeners: list[asyncio.Task[None]] = []
+        self._texts = StatusTextAssembler()
+        self._plan_synced = asyncio.Event()
+        self._text_tokens = float(TEXT_BURST)  # the companion's bucket as its texts arrive (see TEXT_BURST)
+        self._text_seen_s: float | None = None
+        self.sim_time_s: float | None = None
+        """The autopilot's time (SYSTEM_TIME ``time_boot_ms``, s): simulated time now, ``None`` before any."""
 
     async def __aenter__(self) -> GroundStation:
         log_subscribe(_route_mavsdk_log)
@@ -109,7 +133,7 @@ class GroundStation:
         self._mission = MissionRawAsync(system)
         self._action = ActionAsync(system)
         self._direct = MavlinkDirectAsync(system)
-        for name in ("STATUSTEXT", "MISSION_ITEM_REACHED"):
+        for name in ("STATUSTEXT", "MISSION_ITEM_REACHED", "SYSTEM_TIME"):
             self._listeners.append(asyncio.create_task(self._listen(name), name=f"runner.gcs.{name}"))
 
     async def _listen(self, message_name: str) -> None:
@@ -120,12 +144,33 @@ class GroundStation:
             except json.JSONDecodeError:
                 _log.warning("%s: unreadable fields %r", message_name, message.fields_json)
                 continue
-            if message_name == "STATUSTEXT":
-                event = parse_statustext(str(fields.get("text", "")))
-                _log.info("STATUSTEXT %d/%d: %s", message.system_id, message.component_id, event.text)
-                self._events.put_nowait(event)
+            if message_name == "SYSTEM_TIME":
+                if message.component_id == AUTOPILOT_COMPID:
+                    self.sim_time_s = int(fields.get("time_boot_ms", 0)) / 1000.0
+            elif message_name == "STATUSTEXT":
+                self._on_statustext(message.system_id, message.component_id, fields)
             elif message.component_id == COMPANION_COMPID:
                 self._events.put_nowait(RunEvent(EventKind.ITEM_REACHED, "", int(fields.get("seq", -1))))
+
+    def _on_statustext(self, system_id: int, component_id: int, fields: dict[str, object]) -> None:
+        if component_id == COMPANION_COMPID:
+            now = asyncio.get_running_loop().time()
+            self._text_tokens = self._tokens_at(now) - 1.0
+            self._text_seen_s = now
+        chunk_id, chunk_seq = fields.get("id", 0), fields.get("chunk_seq", 0)
+        text = self._texts.feed(
+            (system_id, component_id),
+            str(fields.get("text", "")),
+            chunk_id if isinstance(chunk_id, int) else 0,
+            chunk_seq if isinstance(chunk_seq, int) else 0,
+        )
+        if text is None:
+            return  # a chunk of a longer text: it is complete with its last chunk
+        event = parse_statustext(text, self.sim_time_s)
+        _log.info("STATUSTEXT %d/%d: %s", system_id, component_id, event.text)
+        if component_id == COMPANION_COMPID and _PLAN_SYNCED.match(event.text):
+            self._plan_synced.set()
+        self._events.put_nowait(event)
 
     async def events(self) -> AsyncGenerator[RunEvent, None]:
         """Events in arrival order, forever."""
@@ -161,14 +206,18 @@ class GroundStation:
                 f"{plan_path}: MAVSDK imported {len(data.mission_items)} mission items, expected "
                 f"{expected_mission_items} (home + plan items) for a {self.autopilot.name} vehicle"
             )
+        # The mission last: the companion re-reads the whole plan after each upload, so the first plan it
+        # reports with targets (see wait_plan_synced) already has the fence and rally points.
         steps = (
-            ("mission", self._mission.upload_mission, data.mission_items),
             ("geofence", self._mission.upload_geofence, data.geofence_items),
             ("rally points", self._mission.upload_rally_points, data.rally_items),
+            ("mission", self._mission.upload_mission, data.mission_items),
         )
         for what, upload, items in steps:
             if not items:
                 continue
+            if what == "mission":
+                self._plan_synced.clear()
             try:
                 await upload(items)
             except Exception as exc:
@@ -176,11 +225,39 @@ class GroundStation:
             _log.info("uploaded %d %s items", len(items), what)
         return len(data.mission_items), len(data.geofence_items), len(data.rally_items)
 
-    async def arm_and_start(self, attempts: int = 10, retry_s: float = 1.0) -> None:
-        """Arm, then start the mission (retried a few times: a fresh vehicle may still be getting ready)."""
+    async def wait_plan_synced(self, timeout_s: float) -> bool:
+        """Wait until the companion reports the uploaded plan (``Mission: N targets``, N > 0); ``False`` on time-out.
+
+        Starting before that would let the companion drive its first frames on an older plan (one without
+        its fence, say), and how many depends on how fast its download went: not repeatable.
+        """
+        try:
+            async with asyncio.timeout(timeout_s):
+                await self._plan_synced.wait()
+        except TimeoutError:
+            _log.warning("the companion reported no plan within %.0f s; starting anyway", timeout_s)
+            return False
+        return True
+
+    def _tokens_at(self, now_s: float) -> float:
+        if self._text_seen_s is None:
+            return self._text_tokens
+        return min(float(TEXT_BURST), self._text_tokens + (now_s - self._text_seen_s) * TEXT_RATE_PER_S)
+
+    async def wait_texts_paced(self, margin_s: float = 0.1) -> None:
+        """Wait until the companion's STATUSTEXT bucket is full again (at most ``TEXT_BURST / TEXT_RATE_PER_S``)."""
+        missing = float(TEXT_BURST) - self._tokens_at(asyncio.get_running_loop().time())
+        if missing > 0.0:
+            await asyncio.sleep(missing / TEXT_RATE_PER_S + margin_s)
+
+    async def start_and_arm(self, attempts: int = 10, retry_s: float = 1.0) -> None:
+        """Start the mission (AUTO), then arm: arming is the operator's last step (see the module docstring).
+
+        Each step is retried a few times (a fresh vehicle may still be getting ready, e.g. its GPS fix).
+        """
         assert self._action is not None
         assert self._mission is not None
-        for what, call in (("arm", self._action.arm), ("start_mission", self._mission.start_mission)):
+        for what, call in (("start_mission", self._mission.start_mission), ("arm", self._action.arm)):
             for attempt in range(1, attempts + 1):
                 try:
                     await call()

@@ -9,17 +9,22 @@ Order of events (every message crosses a real loopback socket):
 4. ``python -m companion --fc udpout:127.0.0.1:P1 --gcs udpout:127.0.0.1:P2 --tlog L --state-dir <tmp>``
    (the companion's defaults otherwise, as on a boat), wait for ``nsb-companion: ready``;
 5. MAVSDK waits for the autopilot's heartbeat through the companion, imports and uploads the plan
-   (mission, geofence, rally points), arms and starts the mission;
-6. follow the STATUSTEXTs and MISSION_ITEM_REACHED, and the truth track's tail for simulated time and
-   contacts; stop on ``Restore reached``, a contact, the simulated time-out, the wall-clock time-out, or a
-   child that exits;
+   (geofence, rally points, mission), waits for the companion to report the plan, starts the mission and
+   arms (in lockstep the simulator's time stands still until then: :mod:`mavlink_sim.runner.gcs`);
+6. follow the STATUSTEXTs and MISSION_ITEM_REACHED, the autopilot's SYSTEM_TIME for simulated time, and
+   the truth track's tail for contacts; stop on ``Restore reached``, a contact, the simulated time-out,
+   the wall-clock time-out, or a child that exits;
 7. SIGTERM the companion (neutral outputs, flushed tlog) then the simulator (flushed track), SIGKILL after
    a grace period;
-8. compute the report from the truth track, the world and the events (with flight-controller times from
-   the companion's tlog), write it, draw the figures.
+8. cut the truth track at the simulated time of the event that ended the run (``Restore reached``, the
+   first contact, the time-out): what the simulator ran on while the runner was stopping the processes is
+   wall-clock timing, not the mission; compute the report from the track, the world and the events (with
+   flight-controller times from the companion's tlog), write it, draw the figures.
 
 Times in the report are simulated: the tlog's events carry the flight controller's ``time_boot_ms``, which
-the simulator counts from its own start, the same clock as the track's ``t_s``.
+the simulator counts from its own start, the same clock as the track's ``t_s``. In lockstep the same world,
+plan and seed give the same track and report (bar the wall-clock figures: ``wall_time_s``,
+``realtime_factor``, ``realtime_factor_overall``).
 """
 
 from __future__ import annotations
@@ -32,7 +37,7 @@ import math
 import sys
 import tempfile
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -46,11 +51,11 @@ from mavlink_sim.runner.progress import ProgressBar
 from mavlink_sim.runner.report import ExitReason, JudgeInputs, RunFacts, build_report
 from mavlink_sim.runner.scenario import Scenario
 from mavlink_sim.runner.tlog_read import FlightLog, TlogError, read_tlog
-from mavlink_sim.runner.track import Track, TrackError, TrackTail, load_track
+from mavlink_sim.runner.track import Track, TrackError, TrackTail, load_track, trim_track_file
 from mavlink_sim.world import clearance_m, hull_gap
 from params.vessels import VESSELS
 
-__all__ = ["RunConfig", "RunOutcome", "fly", "judge_inputs", "run_scenario"]
+__all__ = ["RunConfig", "RunOutcome", "end_time", "fly", "judge_inputs", "run_scenario"]
 
 _log = logging.getLogger(__name__)
 
@@ -153,8 +158,16 @@ def companion_command(config: RunConfig, sim_port: int, gcs_port: int, state_dir
 class _Follower:
     """Decides when to stop, from the events and the track's tail; draws the progress bar."""
 
-    def __init__(self, config: RunConfig, targets_total: int, progress: ProgressBar, outcome: RunOutcome) -> None:
+    def __init__(
+        self,
+        config: RunConfig,
+        targets_total: int,
+        progress: ProgressBar,
+        outcome: RunOutcome,
+        sim_clock: Callable[[], float | None] = lambda: None,
+    ) -> None:
         self.config = config
+        self.sim_clock = sim_clock
         self.total = targets_total
         self.progress = progress
         self.outcome = outcome
@@ -163,15 +176,21 @@ class _Follower:
         self.wall_start = time.monotonic()
         self.first_sim: tuple[float, float] | None = None  # (wall, sim) when the track first had a time
 
+    def sim_time_s(self) -> float | None:
+        """Simulated time now: the autopilot's SYSTEM_TIME, else the track's tail (written in blocks: behind)."""
+        live = self.sim_clock()
+        return live if live is not None else self.tail.time_s
+
     def speedup(self) -> float | None:
-        if self.first_sim is None or self.tail.time_s is None:
+        now_sim = self.sim_time_s()
+        if self.first_sim is None or now_sim is None:
             return None
         wall = time.monotonic() - self.first_sim[0]
-        return (self.tail.time_s - self.first_sim[1]) / wall if wall > 0.5 else None
+        return (now_sim - self.first_sim[1]) / wall if wall > 0.5 else None
 
     def on_event(self, event: RunEvent) -> str | None:
         """Record one event; returns a stop reason when it ends the run."""
-        event = with_time(event, self.tail.time_s)
+        event = with_time(event, self.sim_time_s())
         self.outcome.events.append(event)
         if event.kind in (EventKind.REACHED, EventKind.ITEM_REACHED) and event.seq is not None:
             self.reached.add(event.seq)
@@ -189,15 +208,16 @@ class _Follower:
         """Poll the track; returns a stop reason on a contact or a time-out."""
         self.tail.poll()
         now = time.monotonic()
-        if self.first_sim is None and self.tail.time_s is not None:
-            self.first_sim = (now, self.tail.time_s)
-        self.progress.update(len(self.reached), self.total, self.tail.time_s, self.speedup())
+        now_sim = self.sim_time_s()
+        if self.first_sim is None and now_sim is not None:
+            self.first_sim = (now, now_sim)
+        self.progress.update(len(self.reached), self.total, now_sim, self.speedup())
         if self.tail.contact is not None:
             self.outcome.detail = self.tail.contact
             self.outcome.events.append(RunEvent(EventKind.CONTACT, self.tail.contact, None, self.tail.time_s))
             return ExitReason.CONTACT
-        if self.tail.time_s is not None and self.tail.time_s >= self.config.timeout_s:
-            self.outcome.detail = f"simulated time {self.tail.time_s:.1f} s >= --timeout-s {self.config.timeout_s:g}"
+        if now_sim is not None and now_sim >= self.config.timeout_s:
+            self.outcome.detail = f"simulated time {now_sim:.1f} s >= --timeout-s {self.config.timeout_s:g}"
             return ExitReason.TIMEOUT
         if now - self.wall_start >= self.config.wall_limit_s():
             self.outcome.detail = f"wall time {now - self.wall_start:.0f} s >= {self.config.wall_limit_s():.0f} s"
@@ -250,9 +270,9 @@ async def fly(config: RunConfig, scenario: Scenario, progress: ProgressBar) -> R
         companion = ChildProcess(
             "nsb-companion", companion_command(config, sim_port, gcs_port, state_dir), config.out_dir / "companion.log"
         )
-        follower = _Follower(config, len(scenario.targets), progress, outcome)
         try:
             async with GroundStation(f"udpin://127.0.0.1:{gcs_port}") as gcs:
+                follower = _Follower(config, len(scenario.targets), progress, outcome, lambda: gcs.sim_time_s)
                 progress.message(f"nsb-run: {scenario.name}: starting the simulator on udp 127.0.0.1:{sim_port}")
                 await sim.start(SIM_READY, config.startup_timeout_s)
                 outcome.sim_start_wall = time.monotonic()
@@ -262,11 +282,13 @@ async def fly(config: RunConfig, scenario: Scenario, progress: ProgressBar) -> R
                 outcome.uploaded = await gcs.upload_plan(config.plan_path, scenario.plan.mission_count)
                 m, f, r = outcome.uploaded
                 progress.message(f"nsb-run: uploaded {m} mission items, {f} fence items, {r} rally points")
-                await gcs.arm_and_start()
+                await gcs.wait_plan_synced(config.startup_timeout_s)
+                await gcs.wait_texts_paced()
+                await gcs.start_and_arm()
                 follower.tail.poll()
-                outcome.mission_start_s = follower.tail.time_s
+                outcome.mission_start_s = follower.sim_time_s()
                 outcome.mission_start_wall = time.monotonic()
-                progress.message("nsb-run: armed, mission started")
+                progress.message("nsb-run: mission started, armed")
                 for event in gcs.pending_events():
                     follower.on_event(event)
                 outcome.stop_reason = await _follow(gcs, follower, (sim, companion))
@@ -292,25 +314,55 @@ def _log_events_cover(log: FlightLog, live: Sequence[RunEvent]) -> bool:
     return reached_live <= reached_log and needed <= kinds_log
 
 
-def _read_outputs(config: RunConfig) -> tuple[Track | None, FlightLog | None, list[str]]:
-    notes: list[str] = []
-    track: Track | None = None
-    flight_log: FlightLog | None = None
+def _read_log(config: RunConfig) -> tuple[FlightLog | None, list[str]]:
     try:
-        track = load_track(config.track_path)
+        return read_tlog(config.tlog_path), []
+    except TlogError as exc:
+        return None, [f"tlog: {exc}"]
+
+
+def _read_track(config: RunConfig, notes: list[str]) -> Track | None:
+    try:
+        return load_track(config.track_path)
     except TrackError as exc:
         notes.append(f"track: {exc}")
-    try:
-        flight_log = read_tlog(config.tlog_path)
-    except TlogError as exc:
-        notes.append(f"tlog: {exc}")
-    return track, flight_log, notes
+        return None
+
+
+def end_time(outcome: RunOutcome, flight_log: FlightLog | None, config: RunConfig) -> float | None:
+    """Simulated time of the event that ended the run, where the simulation decides it; else ``None``.
+
+    ``Restore reached``: its flight-controller time in the companion's tlog; a contact: the first contact row
+    of the track; the simulated time-out: ``timeout_s``. A wall-clock time-out, a child that died or a
+    ground-station error end the run at a wall-clock moment: then the track is left whole.
+    """
+    reason = outcome.stop_reason
+    if reason == ExitReason.RESTORE_REACHED and flight_log is not None:
+        times = [e.sim_time_s for e in flight_log.events if e.kind is EventKind.RESTORE and e.sim_time_s is not None]
+        return times[0] if times else None
+    if reason == ExitReason.CONTACT:
+        try:
+            track = load_track(config.track_path)
+        except TrackError:
+            return None
+        hits = [i for i, name in enumerate(track.contact) if name]
+        return float(track["t_s"][hits[0]]) if hits else None
+    if reason == ExitReason.TIMEOUT and outcome.detail.startswith("simulated time"):
+        return config.timeout_s
+    return None
 
 
 def run_scenario(config: RunConfig, scenario: Scenario, progress: ProgressBar) -> tuple[dict[str, object], int]:
     """Fly, then report and draw; returns the report and the exit status (0 completed, 1 failed)."""
     outcome = asyncio.run(fly(config, scenario, progress))
-    track, flight_log, notes = _read_outputs(config)
+    flight_log, notes = _read_log(config)
+    end_s = end_time(outcome, flight_log, config)
+    if end_s is not None:
+        try:
+            trim_track_file(config.track_path, end_s)
+        except TrackError as exc:
+            notes.append(f"track: {exc}")
+    track = _read_track(config, notes)
     events: Sequence[RunEvent] = outcome.events
     mission_start = outcome.mission_start_s
     time_source = "track tail (live)"
@@ -328,8 +380,8 @@ def run_scenario(config: RunConfig, scenario: Scenario, progress: ProgressBar) -
         sim_elapsed = float(track["t_s"][-1] - track["t_s"][0])
         overall = round(sim_elapsed / wall, 1) if wall > 0 else None
         if mission_start is not None and outcome.mission_start_wall is not None and outcome.stop_wall is not None:
-            # the factor of the mission itself: before it starts the companion sends nothing and the
-            # lockstep clock only advances on its wall-clock time-out
+            # the factor of the mission itself: before it starts the ground station uploads and arms while
+            # the lockstep clock holds (no simulated time passes, wall time does)
             sim_elapsed = float(track["t_s"][-1]) - mission_start
             wall = outcome.stop_wall - outcome.mission_start_wall
     facts = RunFacts(

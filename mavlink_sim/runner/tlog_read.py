@@ -8,6 +8,9 @@ everything else (ATTITUDE at 32 Hz, routed traffic, ...) is skipped unparsed. py
 15 s for an Echo Park log), which is why it is not used; any byte that does not start a valid frame is
 skipped, so a truncated or partly corrupt log still yields what it holds.
 
+Chunked STATUSTEXTs (longer than 50 bytes) are joined back into one text
+(:class:`~mavlink_sim.runner.events.StatusTextAssembler`) before they become events.
+
 Times: every series is in flight-controller time (``time_boot_ms`` / 1000, seconds). Messages without their
 own time (STATUSTEXT, MISSION_ITEM_REACHED, COMMAND_ACK) get the latest flight-controller time seen before
 them in the log, so events and series share one clock whether the log comes from the simulator or a boat.
@@ -22,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-from mavlink_sim.runner.events import EventKind, RunEvent, parse_statustext
+from mavlink_sim.runner.events import EventKind, RunEvent, StatusTextAssembler, parse_statustext
 from mavlink_sim.runner.track import FloatArray
 
 __all__ = ["FlightLog", "Series", "TlogError", "read_tlog"]
@@ -127,6 +130,7 @@ class _Builder:
     fence: dict[int, tuple[int, float, float, float]] = field(default_factory=dict)
     now_s: float | None = None
     frames: int = 0
+    texts: StatusTextAssembler = field(default_factory=StatusTextAssembler)
 
 
 def _handle(b: _Builder, msg: MAVLink_message, autopilot_sysid: int) -> None:
@@ -152,7 +156,9 @@ def _handle(b: _Builder, msg: MAVLink_message, autopilot_sysid: int) -> None:
             )
         )
     elif kind == "STATUSTEXT":
-        b.events.append(parse_statustext(str(msg.text), b.now_s))
+        text = b.texts.feed((src_sys, src_comp), str(msg.text), int(msg.id), int(msg.chunk_seq))
+        if text is not None:
+            b.events.append(parse_statustext(text, b.now_s))
     elif kind == "MISSION_ITEM_REACHED" and src_comp == COMPANION_COMPID:
         b.events.append(RunEvent(EventKind.ITEM_REACHED, "", int(msg.seq), b.now_s))
     elif kind == "COMMAND_ACK" and src_comp == 1:

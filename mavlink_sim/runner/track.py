@@ -10,13 +10,23 @@ Header (exact, INTERFACES C)::
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["TRACK_COLUMNS", "FloatArray", "Track", "TrackError", "TrackTail", "load_track", "parse_track"]
+__all__ = [
+    "TRACK_COLUMNS",
+    "FloatArray",
+    "Track",
+    "TrackError",
+    "TrackTail",
+    "load_track",
+    "parse_track",
+    "trim_track_file",
+]
 
 FloatArray = NDArray[np.float64]
 
@@ -102,6 +112,46 @@ def parse_track(text: str, name: str = "<track>") -> Track:
     data = np.array(rows, dtype=np.float64).reshape(-1, numeric)
     columns = {column: data[:, i].copy() for i, column in enumerate(TRACK_COLUMNS[:numeric])}
     return Track(columns=columns, contact=tuple(contact))
+
+
+def trim_track_file(path: str | Path, end_s: float) -> int:
+    """Cut a track file after simulated time ``end_s`` (rows with ``t_s`` up to ``end_s`` + 1 ms stay).
+
+    Returns
+    -------
+    The number of rows dropped (an incomplete last line is dropped too).
+
+    Raises
+    ------
+    TrackError
+        The file cannot be read or written.
+    """
+    name = str(path)
+    try:
+        text = Path(path).read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise TrackError(f"{name}: file: cannot read: {exc}") from exc
+    lines = text.split("\n")
+    if not text.endswith("\n"):
+        lines = lines[:-1]  # the writer was stopped mid-line
+    kept = lines[:1]
+    dropped = 0
+    for line in lines[1:]:
+        if not line.strip():
+            continue
+        try:
+            t_s = float(line.split(",", 1)[0])
+        except ValueError:
+            t_s = math.inf
+        if t_s <= end_s + 1e-3 and dropped == 0:
+            kept.append(line)
+        else:
+            dropped += 1
+    try:
+        Path(path).write_text("\n".join(kept) + "\n", encoding="utf-8")
+    except OSError as exc:
+        raise TrackError(f"{name}: file: cannot write: {exc}") from exc
+    return dropped
 
 
 class TrackTail:

@@ -156,3 +156,66 @@ def test_lockstep_is_repeatable_on_a_busy_cpu_with_default_timeouts(nsb_sim_fact
     assert len(rows) >= 120
     assert float(rows[-1].split(",")[4]) > -40.0 + 2.0  # it went east under the peer's commands
     assert tracks[0] == tracks[1]
+
+
+@pytest.mark.timeout(60)
+def test_held_frames_keep_simulated_time_until_armed_in_a_companion_mode(nsb_sim_factory, tmp_path):
+    """Issue 11 item 7: while nobody drives, lockstep time does not move on the wall clock.
+
+    The peer listens for a second of wall time without answering (as a ground station uploading a plan
+    would): the telemetry keeps coming (repeated), all of it at time 0, the track has one row. Then it
+    arms and switches to GUIDED: the simulator announces it at once and from the next frame on waits for
+    the peer's answers; the boat moves only under them.
+    """
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as bound:
+        bound.bind(("127.0.0.1", 0))
+        port = bound.getsockname()[1]
+        track = tmp_path / "track.csv"
+        sim = nsb_sim_factory(lockstep=True, listen=(f"udpout:127.0.0.1:{port}",), track=track)
+        packer, parser = Packer(255, 190), Parser()
+        bound.settimeout(0.5)
+        heard: list[tuple[str, int]] = []
+        deadline = time.monotonic() + 1.0
+        addr = None
+        while time.monotonic() < deadline:
+            try:
+                data, addr = bound.recvfrom(65536)
+            except TimeoutError:
+                continue
+            for msg in parser.feed_datagram(data):
+                if msg.get_type() in ("HEARTBEAT", "GLOBAL_POSITION_INT", "ATTITUDE"):
+                    heard.append((msg.get_type(), getattr(msg, "time_boot_ms", 0)))
+        assert addr is not None
+        assert sum(1 for kind, _ in heard if kind == "HEARTBEAT") >= 3  # repeated while held
+        assert {t for kind, t in heard if kind != "HEARTBEAT"} == {0}
+        setup = packer.pack(mavlink.MAVLink_command_long_message(1, 1, 400, 0, 1, 0, 0, 0, 0, 0, 0))
+        setup += packer.pack(mavlink.MAVLink_command_long_message(1, 1, 176, 0, 1, _GUIDED, 0, 0, 0, 0, 0))
+        bound.sendto(setup, addr)
+        times: list[int] = []
+        announced = False
+        answers = 0
+        deadline = time.monotonic() + 20
+        while answers < 30 and time.monotonic() < deadline:
+            try:
+                data, addr = bound.recvfrom(65536)
+            except TimeoutError:
+                continue
+            position = False
+            for msg in parser.feed_datagram(data):
+                if msg.get_type() == "HEARTBEAT" and msg.custom_mode == _GUIDED:
+                    announced = True
+                elif msg.get_type() == "GLOBAL_POSITION_INT":
+                    times.append(msg.time_boot_ms)
+                    position = True
+            if announced and position:
+                chans = [1800, 1500, 1800] + [65535] * 15
+                bound.sendto(packer.pack(mavlink.MAVLink_rc_channels_override_message(1, 1, *chans)), addr)
+                answers += 1
+        assert answers == 30
+        stderr_done = sim.stop()
+    assert stderr_done == 0
+    moving = [t for t in times if t > 0]
+    assert moving[:5] == [100, 200, 300, 400, 500]  # one frame per answer, from the frame after the arming
+    rows = track.read_text().splitlines()
+    assert rows[1].startswith("0.000,")
+    assert rows[2].startswith("0.100,")
