@@ -1,7 +1,8 @@
 """``nsb-run``: fly a scenario through the simulator, the companion and a MAVSDK ground station.
 
 Exit status: 0 mission completed (all targets, no contact, restore point held), 1 mission failed (contact,
-time-out, target missed, a process died), 2 bad input (the message names the file and the reason). With
+time-out, target missed, a process died), 2 bad input (the message names the file and the reason, or the
+options that do not go together: an option that would be ignored is refused, never silently dropped). With
 ``--suite``: 0 only if every scenario met its goals.
 """
 
@@ -11,10 +12,12 @@ import argparse
 import logging
 import math
 import sys
+import tempfile
 from collections.abc import Sequence
 from pathlib import Path
 
 from mavlink_sim.runner.campaign import run_campaign
+from mavlink_sim.runner.cluster import ClusterError
 from mavlink_sim.runner.progress import ProgressBar
 from mavlink_sim.runner.report import JUDGE_KEYS, REPORT_KEYS
 from mavlink_sim.runner.run import RunConfig, run_scenario
@@ -69,7 +72,17 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--quiet", action="store_true", help="no progress bar, no report summary")
     parser.add_argument(
-        "--campaign", type=int, metavar="N", help="fly N seeds (seed, seed+1, ...) in parallel processes instead"
+        "--campaign",
+        type=int,
+        metavar="N",
+        help="fly N seeds (seed, seed+1, ...) in parallel processes instead: OUT/campaign/campaign.json and a "
+        "min/median/max table",
+    )
+    parser.add_argument(
+        "--scheduler",
+        metavar="ADDRESS",
+        help="campaign: run the seeds on a Dask distributed cluster, e.g. tcp://HOST:8786 (the optional extra: "
+        "pip install 'nsb-boat[cluster]'; workers need the project installed), same table and JSON",
     )
     parser.add_argument(
         "--suite",
@@ -80,7 +93,12 @@ def build_parser() -> argparse.ArgumentParser:
         help="fly every scenario folder of DIR (world.toml, mission.plan, expect.toml) in parallel processes and "
         "judge each against its goals; OUT/suite.json and a table (default DIR: the installed suite)",
     )
-    parser.add_argument("--jobs", type=int, help="campaign, suite: runs at once (default: the core count)")
+    parser.add_argument(
+        "--jobs",
+        type=int,
+        help="campaign, suite: runs at once (default: the core count; with --scheduler: every seed at once, "
+        "the workers' threads set the pace)",
+    )
     return parser
 
 
@@ -107,14 +125,48 @@ def _check_numbers(args: argparse.Namespace) -> str | None:
     return None
 
 
+def _given(args: argparse.Namespace, *names: str) -> list[str]:
+    """The options among ``names`` (dest names) that were given, as ``--option`` names."""
+    return ["--" + name.replace("_", "-") for name in names if getattr(args, name) not in (None, False)]
+
+
 def _check_modes(args: argparse.Namespace) -> str | None:
     if args.jobs is not None and args.jobs < 1:
         return f"--jobs: {args.jobs} < 1"
+    if args.no_plots and args.plots is not None:
+        return "--no-plots and --plots DIR do not go together (draw figures or not)"
     if args.suite is not None:
-        clash = [name for name, value in (("--campaign", args.campaign), ("--world", args.world),
-                                          ("--plan", args.plan)) if value is not None]  # fmt: skip
+        clash = _given(args, "campaign", "world", "plan", "scheduler", "report", "track", "tlog")
         if clash:
             return f"--suite flies the suite's own worlds and plans, one run each: not with {', '.join(clash)}"
+    elif args.campaign is not None:
+        clash = _given(args, "report", "track", "tlog", "plots")
+        if clash:
+            return (
+                f"--campaign writes each run's files to OUT/campaign/seed_S/ (no figures): not with {', '.join(clash)}"
+            )
+    else:
+        clash = _given(args, "jobs", "scheduler")
+        if clash:
+            return f"{' and '.join(clash)} only go with --campaign (or --jobs with --suite)"
+    return None
+
+
+def _check_writable(args: argparse.Namespace) -> str | None:
+    """Every output folder can be made and written to (else exit 2 naming the option, not a traceback)."""
+    folders: list[tuple[str, Path]] = [("--out", args.out)]
+    for option, name in (("--report", "report"), ("--track", "track"), ("--tlog", "tlog")):
+        if getattr(args, name) is not None:
+            folders.append((option, getattr(args, name).parent))
+    if args.plots is not None:
+        folders.append(("--plots", args.plots))
+    for option, folder in folders:
+        try:
+            folder.mkdir(parents=True, exist_ok=True)
+            with tempfile.TemporaryFile(dir=folder):
+                pass
+        except OSError as exc:
+            return f"{option} {folder}: cannot write there: {exc.strerror or exc}"
     return None
 
 
@@ -123,7 +175,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     world_path = args.world if args.world is not None else default_world()
     plan_path = args.plan if args.plan is not None else default_plan()
-    problem = _check_numbers(args) or _check_modes(args)
+    problem = _check_numbers(args) or _check_modes(args) or _check_writable(args)
     if problem is not None:
         return _fail(problem)
     if args.suite is not None:
@@ -136,17 +188,22 @@ def main(argv: Sequence[str] | None = None) -> int:
     out: Path = args.out
     if args.campaign is not None:
         seed0 = args.seed if args.seed is not None else scenario.world.seed
-        return run_campaign(
-            world_path=world_path,
-            plan_path=plan_path,
-            out_dir=out,
-            seeds=[seed0 + i for i in range(args.campaign)],
-            jobs=args.jobs,
-            timeout_s=timeout_s,
-            speedup=args.speedup,
-            quiet=args.quiet,
-            lock_timeout_s=args.lock_timeout_s,
-        )
+        try:
+            return run_campaign(
+                world_path=world_path,
+                plan_path=plan_path,
+                out_dir=out,
+                seeds=[seed0 + i for i in range(args.campaign)],
+                jobs=args.jobs,
+                timeout_s=timeout_s,
+                speedup=args.speedup,
+                quiet=args.quiet,
+                lock_timeout_s=args.lock_timeout_s,
+                scheduler=args.scheduler,
+                wall_timeout_s=args.wall_timeout_s,
+            )
+        except ClusterError as exc:
+            return _fail(str(exc))
     return _fly_one(args, world_path, plan_path, scenario, timeout_s)
 
 

@@ -2,8 +2,11 @@
 
 Each run is its own ``python -m mavlink_sim.runner --seed S --quiet --no-plots`` (so its simulator and
 companion are separate processes on their own free ports), at most ``jobs`` at once (default: the core
-count). The summary gives min / median / max of the report's numeric fields over the runs that left a
-report; ``campaign.json`` holds the summary and every report.
+count). With ``--scheduler tcp://HOST:8786`` the same runs go to a Dask distributed cluster instead
+(:mod:`mavlink_sim.runner.cluster`), one task per seed. Either way the reports land in
+``OUT/campaign/seed_S/report.json`` and one function aggregates them: the summary gives min / median / max
+of the report's numeric fields over the runs that left a report; ``campaign.json`` holds the summary and
+every report. In lockstep a seed flies the same on any machine, so both ways give the same table.
 """
 
 from __future__ import annotations
@@ -17,6 +20,7 @@ import time
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
+from mavlink_sim.runner.cluster import RemoteRun, run_on_cluster
 from mavlink_sim.runner.progress import ProgressBar
 
 __all__ = [
@@ -26,6 +30,7 @@ __all__ = [
     "format_worst",
     "run_campaign",
     "run_commands",
+    "run_options",
     "summarize",
     "worst_of",
 ]
@@ -194,6 +199,24 @@ def run_commands(
     return asyncio.run(_all(commands, workers, progress))
 
 
+def run_options(
+    seed: int,
+    timeout_s: float,
+    speedup: float | None,
+    lock_timeout_s: float | None,
+    wall_timeout_s: float | None = None,
+) -> list[str]:
+    """The ``nsb-run`` options of one campaign run (after ``--world``, ``--plan`` and ``--out``)."""
+    options = ["--seed", str(seed), "--timeout-s", repr(timeout_s)]
+    if wall_timeout_s is not None:
+        options += ["--wall-timeout-s", repr(wall_timeout_s)]
+    if speedup is not None:
+        options += ["--speedup", repr(speedup)]
+    elif lock_timeout_s is not None:
+        options += ["--lock-timeout-s", repr(lock_timeout_s)]
+    return options
+
+
 def run_campaign(
     *,
     world_path: Path,
@@ -205,39 +228,102 @@ def run_campaign(
     speedup: float | None,
     quiet: bool,
     lock_timeout_s: float | None = None,
+    scheduler: str | None = None,
+    wall_timeout_s: float | None = None,
 ) -> int:
-    """Fly every seed, write ``OUT/campaign/campaign.json``, print the table; 0 if every run completed."""
+    """Fly every seed, write ``OUT/campaign/campaign.json``, print the table; 0 if every run completed.
+
+    ``scheduler``: the address of a Dask scheduler to run on (else local processes); raises
+    :class:`~mavlink_sim.runner.cluster.ClusterError` when it cannot be used.
+    """
     base = out_dir / "campaign"
-    commands = []
-    for seed in seeds:
-        run_dir = base / f"seed_{seed}"
+    options = [run_options(seed, timeout_s, speedup, lock_timeout_s, wall_timeout_s) for seed in seeds]
+    run_dirs = [base / f"seed_{seed}" for seed in seeds]
+    for run_dir in run_dirs:
         run_dir.mkdir(parents=True, exist_ok=True)
-        argv = [sys.executable, "-m", "mavlink_sim.runner", "--world", str(world_path), "--plan", str(plan_path)]
-        argv += ["--seed", str(seed), "--quiet", "--no-plots", "--out", str(run_dir), "--timeout-s", repr(timeout_s)]
-        if speedup is not None:
-            argv += ["--speedup", repr(speedup)]
-        elif lock_timeout_s is not None:
-            argv += ["--lock-timeout-s", repr(lock_timeout_s)]
-        commands.append((seed, argv, run_dir))
-    workers = max(1, jobs if jobs is not None else (os.cpu_count() or 1))
     progress = ProgressBar(sys.stderr, enabled=not quiet)
     wall0 = time.monotonic()
-    results = run_commands([(argv, run_dir) for _, argv, run_dir in commands], workers, progress)
+    if scheduler is None:
+        workers = max(1, jobs if jobs is not None else (os.cpu_count() or 1))
+        commands = []
+        for opts, run_dir in zip(options, run_dirs, strict=True):
+            argv = [sys.executable, "-m", "mavlink_sim.runner", "--world", str(world_path), "--plan", str(plan_path)]
+            commands.append(([*argv, "--quiet", "--no-plots", "--out", str(run_dir), *opts], run_dir))
+        results = run_commands(commands, workers, progress)
+    else:
+        remote, workers = run_on_cluster(
+            scheduler=scheduler,
+            world_path=world_path,
+            plan_path=plan_path,
+            options=options,
+            jobs=jobs,
+            progress=progress,
+        )
+        results = [
+            _store_remote(run, run_dir, world_path, plan_path) for run, run_dir in zip(remote, run_dirs, strict=True)
+        ]
     progress.close()
+    return _aggregate(
+        base=base,
+        world_path=world_path,
+        plan_path=plan_path,
+        seeds=seeds,
+        run_dirs=run_dirs,
+        results=results,
+        wall0=wall0,
+        workers=workers,
+        scheduler=scheduler,
+        quiet=quiet,
+    )
+
+
+def _store_remote(
+    run: RemoteRun, run_dir: Path, world_path: Path, plan_path: Path
+) -> tuple[int, dict[str, object] | None]:
+    """Write a cluster run's report and output where a local run leaves them; returns (status, report)."""
+    (run_dir / "runner.out").write_text(f"(ran on {run.host})\n{run.output}", encoding="utf-8")
+    report = run.report
+    if report is not None:
+        # the worker's temporary files are gone: name the campaign's own files, no track or tlog
+        report = {**report, "world": str(world_path), "plan": str(plan_path), "track": None, "tlog": None}
+        (run_dir / "report.json").write_text(json.dumps(report, indent=2) + "\n", encoding="utf-8")
+    return run.status, report
+
+
+def _aggregate(
+    *,
+    base: Path,
+    world_path: Path,
+    plan_path: Path,
+    seeds: Sequence[int],
+    run_dirs: Sequence[Path],
+    results: Sequence[tuple[int, dict[str, object] | None]],
+    wall0: float,
+    workers: int,
+    scheduler: str | None,
+    quiet: bool,
+) -> int:
+    """The summary, ``campaign.json`` and the table, the same for local and cluster runs."""
     reports = []
     runs = []
-    for (seed, _, run_dir), (status, report) in zip(commands, results, strict=True):
+    for seed, run_dir, (status, report) in zip(seeds, run_dirs, results, strict=True):
         runs.append({"seed": seed, "exit_status": status, "dir": str(run_dir), "report": report})
         reports.append(report if report is not None else {"completed": False})
     summary = summarize(reports)
-    summary["worst"] = worst_of(reports, [f"seed {seed}" for seed, _, _ in commands])
+    summary["worst"] = worst_of(reports, [f"seed {seed}" for seed in seeds])
     summary["wall_time_s"] = round(time.monotonic() - wall0, 1)
     summary["jobs"] = workers
-    document = {"world": str(world_path), "plan": str(plan_path), "summary": summary, "runs": runs}
+    document = {
+        "world": str(world_path),
+        "plan": str(plan_path),
+        "scheduler": scheduler,
+        "summary": summary,
+        "runs": runs,
+    }
     base.mkdir(parents=True, exist_ok=True)
     (base / "campaign.json").write_text(json.dumps(document, indent=2) + "\n", encoding="utf-8")
     if not quiet:
-        for (seed, _, _), (status, report) in zip(commands, results, strict=True):
+        for seed, (status, report) in zip(seeds, results, strict=True):
             reason = report.get("exit_reason") if report else f"no report (exit status {status})"
             print(f"seed {seed}: {reason}", file=sys.stderr)
         print(format_table(summary), file=sys.stderr)
