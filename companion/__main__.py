@@ -185,6 +185,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (CompanionError, ParamError) as exc:
         sys.stderr.write(f"nsb-companion: {exc}\n")
         return 2
+    if config.tlog is not None:
+        try:  # a tlog that cannot be written is bad input (exit 2 naming it), not a traceback at start-up
+            with config.tlog.open("ab"):
+                pass
+        except OSError as exc:
+            sys.stderr.write(f"nsb-companion: --tlog {config.tlog}: cannot write: {exc.strerror or exc}\n")
+            return 2
     logging.basicConfig(level=level, format="%(asctime)s %(levelname)s %(name)s: %(message)s", stream=sys.stderr)
     try:
         asyncio.run(run(config, ready=_ready))

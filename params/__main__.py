@@ -1,6 +1,10 @@
-"""``python -m params``: print the default parameter set as a ``.parm`` file.
+"""``python -m params [PROGRAM]``: print the default parameters as a ``.parm`` file.
 
-``python -m params --markdown`` prints the README's parameter table instead.
+``PROGRAM`` chooses whose parameters: ``companion`` (what ``nsb-companion --params FILE`` accepts: the
+guidance and companion groups; the starting point for a boat's own file), ``sim`` (what ``nsb-sim --param``
+accepts: the simulator's ``SIM_`` group and the simulated ArduPilot's names), ``sim-px4`` (the same with PX4
+names, ``nsb-sim --autopilot px4``) or ``all`` (the default: every section, each headed by who reads it; no
+one program accepts all of it). ``python -m params --markdown`` prints the README's parameter table instead.
 """
 
 from __future__ import annotations
@@ -13,14 +17,22 @@ from params.files import format_parm
 from params.spec import ParamSpec
 from params.values import ParamValues
 
+_GUIDANCE = ("Guidance (companion, component 191): NSB_, SUP_, MAN_", GUIDANCE_SPECS)
+_COMPANION = ("Companion service (component 191): OUT_, COMP_", COMPANION_SPECS)
+_SIM = ("Simulator: SIM_", SIM_SPECS)
+_ARDUPILOT = ("Simulated autopilot, ArduPilot Rover names (nsb-sim default)", AUTOPILOT_SPECS)
+_PX4 = ("Simulated autopilot, PX4 names (nsb-sim --autopilot px4)", PX4_SPECS)
+
 #: The table in sections: who reads each group.
-SECTIONS: tuple[tuple[str, tuple[ParamSpec, ...]], ...] = (
-    ("Guidance (companion, component 191): NSB_, SUP_, MAN_", GUIDANCE_SPECS),
-    ("Companion service (component 191): OUT_, COMP_", COMPANION_SPECS),
-    ("Simulator: SIM_", SIM_SPECS),
-    ("Simulated autopilot, ArduPilot Rover names (nsb-sim default)", AUTOPILOT_SPECS),
-    ("Simulated autopilot, PX4 names (nsb-sim --autopilot px4)", PX4_SPECS),
-)
+SECTIONS: tuple[tuple[str, tuple[ParamSpec, ...]], ...] = (_GUIDANCE, _COMPANION, _SIM, _ARDUPILOT, _PX4)
+
+#: The sections each program accepts, and how it takes them.
+PROGRAMS: dict[str, tuple[str, tuple[tuple[str, tuple[ParamSpec, ...]], ...]]] = {
+    "companion": ("nsb-companion --params FILE", (_GUIDANCE, _COMPANION)),
+    "sim": ("nsb-sim --param NAME=VALUE", (_SIM, _ARDUPILOT)),
+    "sim-px4": ("nsb-sim --autopilot px4 --param NAME=VALUE", (_SIM, _PX4)),
+    "all": ("no one program: each reads its own sections (python -m params companion | sim | sim-px4)", SECTIONS),
+}
 
 
 def markdown_table() -> str:
@@ -38,18 +50,34 @@ def markdown_table() -> str:
     return "\n".join(rows)
 
 
+def parm_text(program: str = "all") -> str:
+    """The defaults of ``program`` (a key of :data:`PROGRAMS`) as ``.parm`` text, with a header naming the reader."""
+    reader, sections = PROGRAMS[program]
+    parts = [f"# Default parameters (python -m params {program}), MAVProxy .parm format: NAME VALUE\n# For: {reader}\n"]
+    for title, specs in sections:
+        parts.append(f"\n# --- {title}\n")
+        parts.append(format_parm(ParamValues(specs), specs))
+    return "".join(parts)
+
+
 def main(argv: list[str] | None = None) -> int:
     """Print the defaults; return the exit status."""
-    parser = argparse.ArgumentParser(prog="python -m params", description=__doc__)
+    parser = argparse.ArgumentParser(
+        prog="python -m params", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    parser.add_argument(
+        "program",
+        nargs="?",
+        default="all",
+        choices=tuple(PROGRAMS),
+        help="whose parameters (default all); 'companion' is the file nsb-companion --params accepts",
+    )
     parser.add_argument("--markdown", action="store_true", help="print the README table instead")
     args = parser.parse_args(argv)
     if args.markdown:
         sys.stdout.write(markdown_table())
     else:
-        sys.stdout.write("# Default parameters (python -m params), MAVProxy .parm format: NAME VALUE\n")
-        for title, specs in SECTIONS:
-            sys.stdout.write(f"\n# --- {title}\n")
-            sys.stdout.write(format_parm(ParamValues(specs), specs))
+        sys.stdout.write(parm_text(args.program))
     return 0
 
 

@@ -1,9 +1,11 @@
 """``nsb-plot FILE.tlog``: the run's figures from a flight log (real boat or simulator).
 
 Position comes from the autopilot's GLOBAL_POSITION_INT, converted to local north/east metres with pyproj
-about the world's origin (``--world``), else the log's HOME_POSITION, else its first position. Targets and
-safety zones come from ``--plan`` when given, else from the mission and fence items seen in the log (an
-upload or download passing through the companion); true obstacles and shore only with ``--world``.
+about the world's origin (``--world``), else the log's HOME_POSITION, else its first position. Targets,
+safety zones, the keep-in fence (the operator's shore line) and the restore point (first rally point, else
+home) come from ``--plan`` when given, else from the mission, fence and rally items seen in the log (an
+upload or download passing through the companion); the true obstacles and shore only with ``--world``.
+The figures go to ``FILE_plots/`` beside the log unless ``--out`` says otherwise.
 Exit status 0 figures written, 2 bad input (the message names the file and the reason).
 """
 
@@ -39,7 +41,12 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("tlog", type=Path, help="flight log (.tlog)")
     parser.add_argument("--plan", type=Path, help="QGroundControl .plan for targets and safety zones")
     parser.add_argument("--world", type=Path, help="world.toml for the true obstacles, shore and local origin")
-    parser.add_argument("--out", type=Path, default=Path("plots"), help="output directory (default ./plots)")
+    parser.add_argument(
+        "--out",
+        type=Path,
+        default=None,
+        help="output directory (default: FILE_plots beside the log, e.g. out/companion_plots)",
+    )
     return parser
 
 
@@ -47,7 +54,9 @@ def _log_layers(log: FlightLog, frame: LocalFrame) -> MapLayers:
     targets = tuple((seq, *frame.to_local(lat, lon)) for seq, lat, lon in log.targets)
     circles = tuple((*frame.to_local(lat, lon), r, inc) for lat, lon, r, inc in log.fence_circles)
     polygons = tuple((tuple(frame.to_local(a, b) for a, b in v), inc) for v, inc in log.fence_polygons)
-    return MapLayers(targets=targets, zone_circles=circles, zone_polygons=polygons)
+    restore_ll = log.rally[0] if log.rally else log.home
+    restore = frame.to_local(*restore_ll) if restore_ll is not None else None
+    return MapLayers(targets=targets, zone_circles=circles, zone_polygons=polygons, restore=restore)
 
 
 def _with_world(layers: MapLayers, world: World | None) -> MapLayers:
@@ -99,9 +108,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     else:
         t0 = min((float(s.t_s[0]) for s in log.named.values() if len(s.t_s)), default=0.0)
     try:
-        written = draw_figures(args.out, layers, path, log.named, t0_s=t0, title=args.tlog.stem)
+        out = args.out if args.out is not None else args.tlog.parent / f"{args.tlog.stem}_plots"
+        written = draw_figures(out, layers, path, log.named, t0_s=t0, title=args.tlog.stem)
     except OSError as exc:
-        print(f"nsb-plot: {args.out}: {exc}", file=sys.stderr)
+        print(f"nsb-plot: {out}: {exc}", file=sys.stderr)
         return 2
     if not written:
         print(f"nsb-plot: {args.tlog}: nothing to draw (no position, no NAMED_VALUE_FLOAT)", file=sys.stderr)

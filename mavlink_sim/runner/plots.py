@@ -2,9 +2,10 @@
 
 From Arrichiello et al. 2009: the path over the map with the targets (numbered by mission sequence), the
 safety zones (the plan's fences) and the true obstacles and shore (the world); desired vs measured speed
-(``U_NSB`` vs ``U``); desired vs measured heading (``CHI_NSB`` vs ``CHI``, the course); the heading error
-(``E_CHI``). Each for the first 300 s of the mission and for the whole mission. Everything arrives here
-already in the local frame (metres north/east) and in seconds; this module does no file reading.
+(``U_NSB`` vs ``U``); desired vs measured course (``CHI_NSB`` vs ``CHI``, what the heading autopilot steers,
+unwrapped so a course through south does not jump by 360 deg); the heading error (``E_CHI``, wrapped). Each
+for the first 300 s of the mission and for the whole mission. Everything arrives here already in the local
+frame (metres north/east) and in seconds; this module does no file reading.
 """
 
 from __future__ import annotations
@@ -20,7 +21,7 @@ from matplotlib.figure import Figure
 from mavlink_sim.runner.tlog_read import Series
 from mavlink_sim.runner.track import FloatArray
 
-__all__ = ["FIRST_WINDOW_S", "MapLayers", "PathData", "draw_figures"]
+__all__ = ["FIRST_WINDOW_S", "MapLayers", "PathData", "draw_figures", "unwrapped_deg"]
 
 FIRST_WINDOW_S = 300.0
 NorthEast = tuple[float, float]
@@ -102,17 +103,22 @@ def _draw_map(fig: Figure, layers: MapLayers, path: PathData, *, t0_s: float, sp
         ax.fill(east, north, color="dimgray", label=label)
         ax.annotate(name, (float(np.mean(east[:-1])), float(min(north))), textcoords="offset points",
                     xytext=(0, -7), fontsize=6, ha="center", color="dimgray")  # fmt: skip
-    first_zone = True
+    labelled: set[bool] = set()  # legend entries drawn: exclusion zone (False), keep-in fence (True)
+
+    def zone_label(inclusion: bool) -> str | None:
+        if inclusion in labelled:
+            return None
+        labelled.add(inclusion)
+        return "keep-in fence" if inclusion else "safety zone"
+
     for n, e, r, inclusion in layers.zone_circles:
         style = "-" if inclusion else "--"
         ax.plot(e + r * np.sin(theta), n + r * np.cos(theta), style, color="tab:red", linewidth=1.0,
-                label="safety zone" if first_zone else None)  # fmt: skip
-        first_zone = False
+                label=zone_label(inclusion))  # fmt: skip
     for vertices, inclusion in layers.zone_polygons:
         east, north = _closed(vertices)
         ax.plot(east, north, "-" if inclusion else "--", color="tab:red", linewidth=1.0,
-                label="safety zone" if first_zone else None)  # fmt: skip
-        first_zone = False
+                label=zone_label(inclusion))  # fmt: skip
     if layers.targets:
         ax.scatter([t[2] for t in layers.targets], [t[1] for t in layers.targets], marker="x", color="tab:blue",
                    zorder=5, label="target")  # fmt: skip
@@ -153,6 +159,25 @@ def _wrapped_deg(values_rad: FloatArray) -> FloatArray:
     return out
 
 
+def unwrapped_deg(
+    values_rad: FloatArray, t_s: FloatArray, reference: tuple[FloatArray, FloatArray] | None
+) -> FloatArray:
+    """Angles in degrees without the jumps at +-180 (a course through south stays continuous).
+
+    Without ``reference`` the series is unwrapped on its own. With ``reference`` (its unwrapped degrees and
+    times) each value is put on the reference's turn: ``reference + wrap(value - reference)``, so a desired
+    course is drawn next to the measured one it is compared with, never 360 deg away.
+    """
+    if reference is None:
+        return np.degrees(np.unwrap(values_rad)).astype(np.float64)
+    ref_deg, ref_t = reference
+    if not len(ref_deg):
+        return np.degrees(np.unwrap(values_rad)).astype(np.float64)
+    ref = np.interp(t_s, ref_t, ref_deg)
+    delta = np.mod(np.degrees(values_rad) - ref + 180.0, 360.0) - 180.0
+    return np.asarray(ref + delta, dtype=np.float64)
+
+
 def _draw_series(
     fig: Figure,
     curves: Sequence[tuple[Series, str, str]],
@@ -162,12 +187,26 @@ def _draw_series(
     ylabel: str,
     title: str,
     angle: bool,
+    unwrap: bool = False,
 ) -> None:
+    """One figure of time series.
+
+    ``angle``: radians drawn in degrees, wrapped to [-180, 180) with gaps at a wrap; with ``unwrap``
+    unwrapped instead, the last curve (the measured one) on its own and the others on its turns
+    (:func:`unwrapped_deg`).
+    """
     ax = fig.add_subplot(1, 1, 1)
-    for series, label, color in curves:
+    reference: tuple[FloatArray, FloatArray] | None = None
+    for series, label, color in curves[::-1] if unwrap else curves:
         mask = _window(series.t_s, t0_s, span_s)
-        values = _wrapped_deg(series.value[mask]) if angle else series.value[mask]
-        ax.plot(series.t_s[mask] - t0_s, values, color=color, linewidth=0.9, label=label)
+        t_s, raw = series.t_s[mask], series.value[mask]
+        if angle and unwrap:
+            values = unwrapped_deg(raw, t_s, reference)
+            if reference is None:
+                reference = (values, t_s)
+        else:
+            values = _wrapped_deg(raw) if angle else raw
+        ax.plot(t_s - t0_s, values, color=color, linewidth=0.9, label=label)
     ax.set_xlabel("time since mission start [s]")
     ax.set_ylabel(ylabel)
     ax.set_title(title)
@@ -241,9 +280,10 @@ def draw_figures(
                 curves,
                 t0_s=t0_s,
                 span_s=span_s,
-                ylabel="course [deg]",
-                title=f"{prefix}heading, {span_text}",
+                ylabel="course [deg] (unwrapped)",
+                title=f"{prefix}course, desired vs measured, {span_text}",
                 angle=True,
+                unwrap=True,
             )
             written.append(_save(fig, out / f"heading_{suffix}.png"))
         if "E_CHI" in named:

@@ -96,6 +96,8 @@ class FlightLog:
         ``(lat_deg, lon_deg, radius_m, inclusion)`` seen in a fence transfer.
     fence_polygons
         Polygons as tuples of ``(lat_deg, lon_deg)``, with their ``inclusion`` flag.
+    rally
+        ``(lat_deg, lon_deg)`` of the rally points seen in a rally transfer (the first is the restore point).
     frames
         Number of messages read.
     """
@@ -114,6 +116,7 @@ class FlightLog:
     targets: tuple[tuple[int, float, float], ...]
     fence_circles: tuple[tuple[float, float, float, bool], ...] = ()
     fence_polygons: tuple[tuple[tuple[tuple[float, float], ...], bool], ...] = ()
+    rally: tuple[tuple[float, float], ...] = ()
     frames: int = 0
 
 
@@ -128,6 +131,7 @@ class _Builder:
     home: tuple[float, float] | None = None
     targets: dict[int, tuple[float, float]] = field(default_factory=dict)
     fence: dict[int, tuple[int, float, float, float]] = field(default_factory=dict)
+    rally: dict[int, tuple[float, float]] = field(default_factory=dict)
     now_s: float | None = None
     frames: int = 0
     texts: StatusTextAssembler = field(default_factory=StatusTextAssembler)
@@ -182,6 +186,8 @@ def _mission_item(b: _Builder, msg: MAVLink_message) -> None:
         b.targets[int(msg.seq)] = (lat, lon)
     elif mission_type == 1 and command in (5001, 5002, 5003, 5004):
         b.fence[int(msg.seq)] = (command, lat, lon, float(msg.param1))
+    elif mission_type == 2 and command == 5100:
+        b.rally[int(msg.seq)] = (lat, lon)
 
 
 def _fences(
@@ -312,5 +318,6 @@ def read_tlog(path: str | Path, autopilot_sysid: int = 1) -> FlightLog:
         targets=tuple((seq, lat, lon) for seq, (lat, lon) in sorted(b.targets.items())),
         fence_circles=circles,
         fence_polygons=polygons,
+        rally=tuple(b.rally[k] for k in sorted(b.rally)),
         frames=seen,
     )
