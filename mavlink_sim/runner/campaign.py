@@ -200,14 +200,19 @@ def run_commands(
 
 
 def run_options(
-    seed: int,
+    seed: int | None,
     timeout_s: float,
     speedup: float | None,
     lock_timeout_s: float | None,
     wall_timeout_s: float | None = None,
 ) -> list[str]:
-    """The ``nsb-run`` options of one campaign run (after ``--world``, ``--plan`` and ``--out``)."""
-    options = ["--seed", str(seed), "--timeout-s", repr(timeout_s)]
+    """The ``nsb-run`` options of one campaign or suite run (after ``--world``, ``--plan`` and ``--out``).
+
+    ``seed`` None: the world's; ``speedup`` None: lockstep (with ``lock_timeout_s``, if given).
+    """
+    options = (
+        ["--timeout-s", repr(timeout_s)] if seed is None else ["--seed", str(seed), "--timeout-s", repr(timeout_s)]
+    )
     if wall_timeout_s is not None:
         options += ["--wall-timeout-s", repr(wall_timeout_s)]
     if speedup is not None:

@@ -30,7 +30,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
-from mavlink_sim.runner.campaign import format_worst, run_commands, worst_of
+from mavlink_sim.runner.campaign import format_worst, run_commands, run_options, worst_of
 from mavlink_sim.runner.progress import ProgressBar
 from mavlink_sim.runner.scenario import ScenarioError, load_scenario
 
@@ -346,16 +346,10 @@ def run_suite(
         (run_dir / "report.json").unlink(missing_ok=True)
         limit = timeout_s if timeout_s is not None else (scenario.expect.timeout_s or default_timeout_s)
         argv = [sys.executable, "-m", "mavlink_sim.runner", "--world", str(scenario.world)]
-        argv += ["--plan", str(scenario.plan), "--quiet", "--out", str(run_dir), "--timeout-s", repr(limit)]
+        argv += ["--plan", str(scenario.plan), "--quiet", "--out", str(run_dir)]
         if not plots:
             argv.append("--no-plots")
-        if seed is not None:
-            argv += ["--seed", str(seed)]
-        if speedup is not None:
-            argv += ["--speedup", repr(speedup)]
-        elif lock_timeout_s is not None:
-            argv += ["--lock-timeout-s", repr(lock_timeout_s)]
-        commands.append((argv, run_dir))
+        commands.append(([*argv, *run_options(seed, limit, speedup, lock_timeout_s)], run_dir))
     progress = ProgressBar(sys.stderr, enabled=not quiet)
     wall0 = time.monotonic()
     results = run_commands(commands, jobs, progress)
