@@ -255,6 +255,7 @@ class CompanionCore:
         self.frames_in = 0
         self.frames_out = 0
         self._out: list[Transmit] = []
+        self._text_clock_kind = False
         self._deferred: tuple[StepOutput, VesselState] | None = None
         self._decided_key: tuple[object, ...] | None = None
         self._decided: Directive | None = None
@@ -460,8 +461,24 @@ class CompanionCore:
             self.publications.append(Publication("event", {"kind": "statustext", "severity": severity, "text": text}))
 
     def _pump_texts(self) -> None:
-        for chunk in self.texts.take(self._now):
+        for chunk in self.texts.take(self._text_clock()):
             self._broadcast(self.encoder.statustext(chunk.severity, chunk.text, chunk.chunk_id, chunk.chunk_seq))
+
+    def _text_clock(self) -> float:
+        """The clock STATUSTEXT pacing runs on: the FC's (its last position report) while its link is up, else ``now``.
+
+        The pacing protects the radio link, whose time is the vehicle's: in real time both clocks run
+        alike, and in a lockstep simulation the texts then leave at the simulated rate, so when an event
+        is told (``Restore reached`` ends a run) never depends on the wall clock. A switch between the
+        two clocks starts the bucket's refill afresh on the new one.
+        """
+        fc_time = self.tracker.position_time_s  # steps once a position report, so pumping there is exact
+        kind = self.fc_ok and fc_time is not None
+        value = fc_time if kind and fc_time is not None else self._now
+        if kind != self._text_clock_kind:
+            self._text_clock_kind = kind
+            self.texts.rebase(value)
+        return value
 
     def _fc_target(self) -> tuple[int, int]:
         return (self.fc_system or self.encoder.system_id, AUTOPILOT_COMPONENT)
@@ -680,6 +697,8 @@ class CompanionCore:
         if state is None and not self.tracker.heading_lost:
             return  # no origin yet (or an unusable fix, counted by the tracker)
         self.last_position_s = self._now  # the position itself is fresh, with or without a heading
+        if self.texts:
+            self._pump_texts()  # waiting texts leave on the FC's clock (see _text_clock)
         if state is not None and self.publish:
             self.publications.append(Publication("state", _state_record(state, fix)))
         if not self.controller.due(fix.time_s):

@@ -88,9 +88,13 @@ class StatusTextQueue:
                 self.dropped += 1
             self._queue.append(chunk)
 
+    def rebase(self, now_s: float) -> None:
+        """The clock changed: refill from ``now_s`` on (the tokens held so far are kept)."""
+        self._last_s = now_s
+
     def take(self, now_s: float) -> list[StatusChunk]:
         """The chunks that may be sent at monotonic time ``now_s``."""
-        if self._last_s is not None:
+        if self._last_s is not None and now_s > self._last_s:  # a clock that went back refills nothing
             self._tokens = min(self._burst, self._tokens + (now_s - self._last_s) * self._rate)
         self._last_s = now_s
         out: list[StatusChunk] = []

@@ -561,3 +561,25 @@ def test_a_parameter_list_goes_only_to_the_station_that_asked():
     values = [t for t in out if t.data[7] == 22]  # PARAM_VALUE
     assert len(values) == len(COMPONENT_SPECS)
     assert {t.links for t in values} == {("gcs1",)}
+
+
+def test_texts_are_paced_on_the_fc_clock_while_its_link_is_up():
+    """STATUSTEXT pacing (8 at once, then 4 a second) follows the FC's position clock while the link is up:
+    wall time passing between two position reports refills nothing (in lockstep, when a text leaves never
+    depends on the wall clock), and every text still leaves, none lost. (With the link lost, ``now`` paces.)"""
+    pair = Pair()
+    pair.start(AUTO)
+    pair.run(20.0)
+    core = pair.core
+    mark = len(pair.gcs_received)
+    for i in range(30):
+        core.say(6, f"burst {i}")
+    for k in range(100):  # 2.5 s of wall time (under COMP_FC_TMO), the FC clock standing still
+        pair._deliver(core.tick(pair.t + 0.025 * k))
+    first = [t for t in pair.texts(mark) if t.startswith("burst")]
+    assert len(first) <= 8
+    pair.run(2.0)  # two seconds of FC time: about eight more
+    second = [t for t in pair.texts(mark) if t.startswith("burst")]
+    assert len(first) < len(second) <= len(first) + 9
+    pair.run(10.0)
+    assert [t for t in pair.texts(mark) if t.startswith("burst")] == [f"burst {i}" for i in range(30)]
