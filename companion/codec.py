@@ -9,25 +9,27 @@ metres per second and seconds.
 
 Speed (the service sits on a lockstep loop): pymavlink's parser and ``pack`` cost 10-25 us per message
 here, more than everything else the service does per message. So the :class:`Decoder` splits frames
-itself (MAVLink 1 and 2, signed or not, any split across chunks), checks each frame's CRC with the
-dialect's CRC_EXTRA, reads the target ids at their wire offsets, and decodes only the messages the
-service reads: the per-period ones (GLOBAL_POSITION_INT, ATTITUDE, HEARTBEAT, COMMAND_ACK,
-MISSION_CURRENT, GPS_RAW_INT) straight from the payload with the dialect's own ``struct`` layout, the
-rare ones through pymavlink. Everything else is forwarded as raw bytes, never decoded. The
-:class:`Encoder` frames the per-period messages (NAMED_VALUE_FLOAT, COMMAND_LONG, RC_CHANNELS_OVERRIDE)
-the same way, with the dialect's layouts; the CRC is ``fastcrc`` (a pymavlink dependency) or, if it is
-missing, ``binascii.crc_hqx`` on bit-reversed bytes (the same CRC-16/MCRF4XX). Sequence numbers count
-up per source identity.
+itself (MAVLink 1 and 2, signed or not; a datagram as a unit, a stream in any split), checks each
+frame's CRC with the dialect's CRC_EXTRA, reads the target ids at their wire offsets, and decodes only
+the messages the service reads: the per-period ones (GLOBAL_POSITION_INT, ATTITUDE, HEARTBEAT,
+COMMAND_ACK, MISSION_CURRENT, GPS_RAW_INT) straight from the payload with the dialect's own ``struct``
+layout, the rare ones through pymavlink's public ``decode``. Everything else is forwarded as raw bytes,
+never decoded. The :class:`Encoder` frames the per-period messages (NAMED_VALUE_FLOAT, COMMAND_LONG,
+RC_CHANNELS_OVERRIDE) the same way, with the dialect's layouts. The CRC (CRC-16/MCRF4XX) is
+``fastcrc``'s, a hard dependency. Sequence numbers count up per source identity.
+
+The message types themselves live in :mod:`companion.messages` and are re-exported here, so the
+service writes ``codec.Heartbeat`` and imports pymavlink nowhere else.
 """
 
 from __future__ import annotations
 
-import binascii
 import math
 import struct
 from collections.abc import Callable, Sequence
 from typing import Any, NamedTuple
 
+from fastcrc import crc16 as _fastcrc16
 from pymavlink.dialects.v20 import ardupilotmega as _mav
 
 from companion import messages
@@ -163,6 +165,17 @@ class Frame(NamedTuple):
     target_component: int
     message: Message | None
 
+    @property
+    def incompat_flags(self) -> int:
+        """The frame's MAVLink 2 incompat flags (0x01: signed; no other bit passes the decoder); 0 for MAVLink 1."""
+        raw = self.raw
+        return raw[2] if raw[0] == _MAGIC_V2 else 0
+
+    @property
+    def is_signed(self) -> bool:
+        """Whether the frame carries a MAVLink 2 signature (not checked here: the decoder holds no key)."""
+        return bool(self.incompat_flags & _SIGNED)
+
 
 def _heartbeat(m: Any) -> Heartbeat:  # noqa: ANN401 - pymavlink messages are untyped
     return Heartbeat(m.type, m.autopilot, m.base_mode, m.custom_mode, m.system_status)
@@ -216,16 +229,6 @@ _CONVERTERS: dict[int, Callable[[Any], Message]] = {
 }
 
 
-class _Layout(NamedTuple):
-    """What the decoder needs to know of a message id, from the dialect."""
-
-    crc_extra: bytes
-    wire_size: int
-    target_system: int  # byte offset in the payload, -1 if none
-    target_component: int
-    unpack: Callable[[bytes], tuple[Any, ...]]
-
-
 _TYPE_SIZES = {
     "char": 1,
     "uint8_t": 1,
@@ -239,25 +242,6 @@ _TYPE_SIZES = {
     "int64_t": 8,
     "double": 8,
 }
-
-
-def _layout(cls: Any) -> _Layout:  # noqa: ANN401 - a pymavlink message class
-    types = dict(zip(cls.fieldnames, cls.fieldtypes, strict=True))
-    offsets: dict[str, int] = {}
-    offset = 0
-    for name, count in zip(cls.ordered_fieldnames, cls.array_lengths, strict=True):
-        offsets[name] = offset
-        offset += _TYPE_SIZES[types[name]] * max(1, count)
-    return _Layout(
-        bytes((cls.crc_extra,)),
-        cls.unpacker.size,
-        offsets.get("target_system", -1),
-        offsets.get("target_component", -1),
-        cls.unpacker.unpack,
-    )
-
-
-_LAYOUTS: dict[int, _Layout] = {msg_id: _layout(cls) for msg_id, cls in _mav.mavlink_map.items()}
 
 
 def _field_index(cls: Any, name: str) -> int:  # noqa: ANN401
@@ -305,23 +289,50 @@ _FAST: dict[int, Callable[[tuple[Any, ...]], Message]] = {
     _mav.MAVLINK_MSG_ID_GPS_RAW_INT: lambda t: GpsRaw(t[_GR_FIX]),
 }
 
-try:
-    from fastcrc import crc16 as _fastcrc16
 
-    _crc16: Callable[[bytes, int], int] = _fastcrc16.mcrf4xx
-except ImportError:  # pragma: no cover - fastcrc comes with pymavlink
-    _REVERSED = bytes(int(f"{i:08b}"[::-1], 2) for i in range(256))
+class _Layout(NamedTuple):
+    """What the decoder needs to know of a message id, from the dialect (unpacked as a plain tuple)."""
 
-    def _crc16(data: bytes, crc: int) -> int:
-        """CRC-16/MCRF4XX (reflected CCITT) via the unreflected ``crc_hqx`` on bit-reversed bytes."""
-        rev = binascii.crc_hqx(data.translate(_REVERSED), (_REVERSED[crc & 0xFF] << 8) | _REVERSED[crc >> 8])
-        return (_REVERSED[rev & 0xFF] << 8) | _REVERSED[rev >> 8]
+    crc_extra: bytes
+    wire_size: int
+    target_system: int  # byte offset in the payload, -1 if none
+    target_component: int
+    unpack: Callable[[bytes], tuple[Any, ...]]
+    fast: Callable[[tuple[Any, ...]], Message] | None  # decodes the unpacked payload, or
+    convert: Callable[[Any], Message] | None  # converts pymavlink's decoding of the frame, or neither
 
+
+def _layout(cls: Any) -> _Layout:  # noqa: ANN401 - a pymavlink message class
+    types = dict(zip(cls.fieldnames, cls.fieldtypes, strict=True))
+    offsets: dict[str, int] = {}
+    offset = 0
+    for name, count in zip(cls.ordered_fieldnames, cls.array_lengths, strict=True):
+        offsets[name] = offset
+        offset += _TYPE_SIZES[types[name]] * max(1, count)
+    fast = _FAST.get(cls.id)
+    return _Layout(
+        bytes((cls.crc_extra,)),
+        cls.unpacker.size,
+        offsets.get("target_system", -1),
+        offsets.get("target_component", -1),
+        cls.unpacker.unpack,
+        fast,
+        None if fast is not None else _CONVERTERS.get(cls.id),
+    )
+
+
+_LAYOUTS: dict[int, _Layout] = {msg_id: _layout(cls) for msg_id, cls in _mav.mavlink_map.items()}
+
+_crc16 = _fastcrc16.mcrf4xx  # CRC-16/MCRF4XX, MAVLink's "X.25" checksum, in C
 
 _MAGIC_V2 = 0xFD
 _MAGIC_V1 = 0xFE
 _SIGNED = 0x01
 _SIGNATURE_LEN = 13
+#: The MAVLink 2 incompat flags this decoder understands: only SIGNED is defined. A frame with any other
+#: bit set is rejected like a bad CRC (pymavlink rejects it too: "invalid incompat_flags"); this is the
+#: one place that decides which flags pass.
+_KNOWN_INCOMPAT_FLAGS = _SIGNED
 
 
 def _next_magic(buf: bytes, start: int) -> int:
@@ -336,87 +347,134 @@ def _next_magic(buf: bytes, start: int) -> int:
 class Decoder:
     """Bytes from one link -> :class:`Frame` values (one decoder per link: parsing keeps state).
 
-    Frames with a bad CRC (or bytes that are not a frame) are dropped and counted in
-    :attr:`bad_frames`, and parsing resumes at the next start byte; messages the dialect does not know
-    are still returned (``message=None``, no CRC to check, so only when the next frame, if any, starts
-    right after) so that they can be routed.
+    Parameters
+    ----------
+    datagrams
+        The link delivers datagrams (UDP; :attr:`companion.link.Link.datagrams`): every :meth:`feed`
+        is one whole datagram, and a frame never spans two. ``False`` for a byte stream (serial, TCP),
+        where a frame may arrive in any number of pieces.
+
+    Notes
+    -----
+    The framing rule, the same in both modes, is MAVLink's: a frame starts with ``0xFD`` (MAVLink 2,
+    header 10 bytes, plus a 13-byte signature when incompat flag 0x01 is set) or ``0xFE`` (MAVLink 1,
+    header 6 bytes) and its length byte gives its size. A frame of a message id the dialect knows is
+    accepted when its CRC (with the id's CRC_EXTRA) matches; one of an id it does not know has no CRC
+    to check, so it is believed only when a start byte follows it (or the datagram ends there) and is
+    then returned with ``message=None``, to be routed. A frame with an incompat flag other than SIGNED,
+    a bad CRC, or an unknown id followed by something else is rejected: it is counted in
+    :attr:`bad_frames`, only its start byte is skipped, and parsing resumes at the next start byte
+    (which may lie inside it: a corrupt length byte must not swallow the frames behind it). Bytes
+    that are in no returned frame are counted in :attr:`dropped_bytes`.
+
+    The modes differ only at the end of the input. A stream keeps an incomplete frame (or an unknown
+    id that may still be followed by a start byte) for the next :meth:`feed`, so the frames returned
+    never depend on how the stream was split into reads. A datagram is a unit: a frame that does not
+    end inside it can never be completed and is rejected like any other bad frame, so a stray
+    fragment such as ``FD C8 00`` holds back nothing, and nothing is carried into the next datagram.
+
+    A frame whose CRC is right but that pymavlink cannot decode (a message read through pymavlink)
+    is still returned, with ``message=None``, and counted in :attr:`undecoded_frames`.
     """
 
-    def __init__(self) -> None:
-        self._mav = _mav.MAVLink(None)
-        self._mav.robust_parsing = True
+    def __init__(self, datagrams: bool = False) -> None:
+        self._mav = _mav.MAVLink(None)  # decode() only, for the messages read through pymavlink
+        self._datagrams = datagrams
         self._rest = b""
         self.bad_frames = 0
+        self.dropped_bytes = 0
+        self.undecoded_frames = 0
+
+    @property
+    def datagrams(self) -> bool:
+        """Whether every :meth:`feed` is one whole datagram."""
+        return self._datagrams
+
+    @property
+    def buffered_bytes(self) -> int:
+        """Bytes of a stream kept for the next :meth:`feed` (the start of a frame; always 0 for datagrams)."""
+        return len(self._rest)
 
     def feed(self, data: bytes) -> list[Frame]:  # noqa: PLR0912, PLR0915 - one frame-splitting loop, inlined
-        """Parse ``data`` (any number of whole or partial frames); return the complete frames."""
+        """Parse ``data`` (a datagram, or any piece of a stream); return the complete, valid frames in it."""
         buf = self._rest + data if self._rest else bytes(data)
         n = len(buf)
         i = 0
         frames: list[Frame] = []
         layouts = _LAYOUTS
+        datagrams = self._datagrams
         while i < n:
             magic = buf[i]
             if magic == _MAGIC_V2:
-                if n - i < 10:
-                    break
-                plen = buf[i + 1]
+                size = buf[i + 1] + (12 + _SIGNATURE_LEN if buf[i + 2] & _SIGNED else 12) if n - i > 2 else n + 1
                 head = 10
-                size = head + plen + 2 + (_SIGNATURE_LEN if buf[i + 2] & _SIGNED else 0)
-                if n - i < size:
-                    break
-                msg_id = buf[i + 7] | (buf[i + 8] << 8) | (buf[i + 9] << 16)
-                src_system, src_component = buf[i + 5], buf[i + 6]
             elif magic == _MAGIC_V1:
-                if n - i < 6:
-                    break
-                plen = buf[i + 1]
+                size = buf[i + 1] + 8 if n - i > 1 else n + 1  # n + 1: not all there yet
                 head = 6
-                size = head + plen + 2
-                if n - i < size:
-                    break
-                msg_id = buf[i + 5]
-                src_system, src_component = buf[i + 3], buf[i + 4]
-            else:
-                self.bad_frames += 1
-                i = _next_magic(buf, i + 1)
+            else:  # not a frame: skip to the next start byte
+                j = _next_magic(buf, i)
+                self.dropped_bytes += j - i
+                i = j
                 continue
-            layout = layouts.get(msg_id)
-            raw = buf[i : i + size]
-            if layout is None:
-                # No CRC to check: believe the frame only if the next one starts right after it.
-                if i + size < n and buf[i + size] not in (_MAGIC_V2, _MAGIC_V1):
-                    self.bad_frames += 1
-                    i = _next_magic(buf, i + 1)
-                    continue
-                frames.append(Frame(raw, msg_id, src_system, src_component, 0, 0, None))
-                i += size
-                continue
-            end = head + plen
-            crc = _crc16(layout.crc_extra, _crc16(raw[1:end], 0xFFFF))
-            if raw[end] | (raw[end + 1] << 8) != crc:
-                self.bad_frames += 1
-                i = _next_magic(buf, i + 1)
-                continue
-            i += size
-            payload = raw[head:end]
-            if plen < layout.wire_size:
-                payload += bytes(layout.wire_size - plen)  # MAVLink 2 trims trailing zeros
-            target_system = payload[layout.target_system] if layout.target_system >= 0 else 0
-            target_component = payload[layout.target_component] if layout.target_component >= 0 else 0
-            typed: Message | None = None
-            fast = _FAST.get(msg_id)
-            try:
-                if fast is not None:
-                    typed = fast(layout.unpack(payload[: layout.wire_size]))
+            if n - i >= size:
+                if head == 10:
+                    flags = buf[i + 2]
+                    msg_id = buf[i + 7] | (buf[i + 8] << 8) | (buf[i + 9] << 16)
+                    src_system, src_component = buf[i + 5], buf[i + 6]
                 else:
-                    converter = _CONVERTERS.get(msg_id)
-                    if converter is not None:
-                        typed = converter(self._mav.decode(bytearray(raw)))
-            except (AttributeError, TypeError, ValueError, struct.error, _mav.MAVError):
-                self.bad_frames += 1
-                continue
-            frames.append(Frame(raw, msg_id, src_system, src_component, target_system, target_component, typed))
+                    flags = 0
+                    msg_id = buf[i + 5]
+                    src_system, src_component = buf[i + 3], buf[i + 4]
+                layout = layouts.get(msg_id)
+                if flags & ~_KNOWN_INCOMPAT_FLAGS:
+                    pass  # rejected below
+                elif layout is not None:
+                    crc_extra, wire_size, ts_at, tc_at, unpack, fast, convert = layout
+                    raw = buf[i : i + size]
+                    end = head + buf[i + 1]
+                    if raw[end] | (raw[end + 1] << 8) == _crc16(crc_extra, _crc16(raw[1:end], 0xFFFF)):
+                        i += size
+                        payload = raw[head:end]
+                        if end - head < wire_size:
+                            payload += bytes(wire_size - end + head)  # MAVLink 2 trims trailing zeros
+                        typed: Message | None = None
+                        try:
+                            if fast is not None:
+                                typed = fast(unpack(payload[:wire_size]))
+                            elif convert is not None:
+                                typed = convert(self._mav.decode(bytearray(raw)))
+                        except (AttributeError, TypeError, ValueError, struct.error, _mav.MAVError):
+                            self.undecoded_frames += 1
+                        frames.append(
+                            Frame(
+                                raw,
+                                msg_id,
+                                src_system,
+                                src_component,
+                                payload[ts_at] if ts_at >= 0 else 0,
+                                payload[tc_at] if tc_at >= 0 else 0,
+                                typed,
+                            )
+                        )
+                        continue
+                elif i + size < n:  # an unknown id: believed only if a frame starts right after it
+                    if buf[i + size] == _MAGIC_V2 or buf[i + size] == _MAGIC_V1:
+                        frames.append(Frame(buf[i : i + size], msg_id, src_system, src_component, 0, 0, None))
+                        i += size
+                        continue
+                elif datagrams:  # ... or the datagram ends with it
+                    frames.append(Frame(buf[i : i + size], msg_id, src_system, src_component, 0, 0, None))
+                    i += size
+                    continue
+                else:
+                    break  # a stream: the next byte decides
+            elif not datagrams:
+                break  # the rest of the frame comes with the next piece of the stream
+            # Rejected (a datagram's incomplete frame too): skip its start byte only.
+            self.bad_frames += 1
+            j = _next_magic(buf, i + 1)
+            self.dropped_bytes += j - i
+            i = j
         self._rest = buf[i:] if i < n else b""
         return frames
 

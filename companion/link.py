@@ -13,7 +13,9 @@ An endpoint is written as a pymavlink connection string:
 Every :class:`Link` is an async context manager that can be reused but not re-entered. It opens the
 endpoint and starts receiving in ``__aenter__`` and closes it in ``__aexit__``. :meth:`Link.send` never
 blocks (bytes a stream cannot take yet are buffered by the transport); :meth:`Link.receive` returns the
-next chunk of bytes received, in order, none dropped (datagrams are whole frames, streams any split).
+next chunk of bytes received, in order, none dropped: for a UDP link (:attr:`Link.datagrams`) each chunk
+is one whole datagram, and a MAVLink frame never spans two, so its decoder takes each chunk as a unit
+(``codec.Decoder(datagrams=link.datagrams)``); for a stream (TCP, serial) a chunk is any piece.
 
 Sending is batched: :meth:`Link.send` queues whole frames and :meth:`Link.flush` writes them as one
 datagram (at most ``_BATCH_BYTES``; a UDP datagram may carry several MAVLink frames, as every MAVLink
@@ -43,6 +45,7 @@ __all__ = ["EndpointSpec", "Link", "open_link", "parse_endpoint"]
 _log = logging.getLogger(__name__)
 
 _KINDS = ("udpin", "udpout", "tcp", "tcpin", "serial")
+_DATAGRAM_KINDS = frozenset({"udpin", "udpout"})
 _MAX_UDP_PEERS = 8
 _RECONNECT_S = 1.0
 _UDP_BUFFER_BYTES = 1 << 20
@@ -141,6 +144,14 @@ class Link:
 
     async def _close(self) -> None:
         raise NotImplementedError
+
+    @property
+    def datagrams(self) -> bool:
+        """Whether the link carries datagrams (UDP): each received chunk is one whole datagram.
+
+        ``False`` for byte streams (TCP, serial), whose chunks split frames anywhere.
+        """
+        return self.spec.kind in _DATAGRAM_KINDS
 
     @property
     def is_connected(self) -> bool:

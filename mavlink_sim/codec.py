@@ -7,12 +7,15 @@ which keeps the wire integers of ``MISSION_ITEM_INT`` (x/y degE7) so that an upl
 back bit-identical.
 
 Messages are pymavlink message objects (``Message``); incoming ones are read by attribute
-(``msg.get_type()``, ``msg.target_system``...). MAVLink 2 framing always.
+(``msg.get_type()``, ``msg.target_system``...). MAVLink 2 framing always. :class:`Parser` splits the
+received bytes into frames itself (datagram by datagram for UDP, resynchronising for streams) and
+has pymavlink's public ``MAVLink.decode`` build each message; nothing here writes into pymavlink's
+private state.
 
 :meth:`Packer.pack` frames a message without pymavlink's ``pack`` when the message has no array or text
 fields (all the streamed telemetry): the payload comes from the message class's own ``struct`` layout
 with the field values read in wire order, the header and CRC (CRC-16/MCRF4XX with the class's
-CRC_EXTRA, computed by ``fastcrc``, which pymavlink depends on) are written here. That is about a third of
+CRC_EXTRA, computed by ``fastcrc``, a hard dependency) are written here. That is about a third of
 pymavlink's cost per message; messages with arrays still go through ``pack``. Sequence numbers count up.
 """
 
@@ -25,6 +28,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
+from fastcrc import crc16 as _fastcrc16
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from params.protocol import ParamReport
@@ -95,20 +99,7 @@ class MissionItem:
         return self.y * 1e-7
 
 
-try:
-    from fastcrc import crc16 as _fastcrc16
-
-    _mcrf4xx: Callable[[bytes, int], int] = _fastcrc16.mcrf4xx
-except ImportError:  # pragma: no cover - fastcrc is a dependency of pymavlink
-
-    def _mcrf4xx(data: bytes, crc: int) -> int:
-        for byte in data:
-            tmp = byte ^ (crc & 0xFF)
-            tmp = (tmp ^ (tmp << 4)) & 0xFF
-            crc = ((crc >> 8) ^ (tmp << 8) ^ (tmp << 3) ^ (tmp >> 4)) & 0xFFFF
-        return crc
-
-
+_mcrf4xx = _fastcrc16.mcrf4xx  # CRC-16/MCRF4XX, MAVLink's checksum, in C
 _HEADER = struct.Struct("<BBBBBBBHB")
 _CHECKSUM = struct.Struct("<H")
 #: Per message class: (msg id, CRC_EXTRA byte, payload packer, wire-order field reader), or None.
@@ -168,107 +159,132 @@ class Packer:
         return header + payload + _CHECKSUM.pack(crc)
 
 
-#: Per message id: (class, payload unpacker, wire size, constructor order, CRC_EXTRA byte), or None.
-_FAST_DECODE: dict[int, tuple[Any, Callable[[bytes], tuple[Any, ...]], int, tuple[int, ...], bytes] | None] = {}
+_START_V2 = int(mavlink.PROTOCOL_MARKER_V2)  # 0xFD
+_START_V1 = int(mavlink.PROTOCOL_MARKER_V1)  # 0xFE
+_HEADER_V2 = int(mavlink.HEADER_LEN_V2)  # 10 bytes from the start byte to the payload
+_HEADER_V1 = int(mavlink.HEADER_LEN_V1)  # 6
+_SIGNED = int(mavlink.MAVLINK_IFLAG_SIGNED)
+_SIGNATURE = int(mavlink.MAVLINK_SIGNATURE_BLOCK_LEN)  # 13 bytes after the checksum
+#: MAVLink 2 incompat flags the parser accepts: only SIGNED exists. Frames with any other bit are
+#: rejected here, in this one place (pymavlink rejects them too, "invalid incompat_flags").
+_ACCEPTED_INCOMPAT_FLAGS = _SIGNED
 
 
-def _decode_layout(msg_id: int) -> tuple[Any, Callable[[bytes], tuple[Any, ...]], int, tuple[int, ...], bytes] | None:
-    if msg_id in _FAST_DECODE:
-        return _FAST_DECODE[msg_id]
-    cls: Any = mavlink.mavlink_map.get(msg_id)
-    layout = None
-    if cls is not None:
-        types = dict(zip(cls.fieldnames, cls.fieldtypes, strict=True))
-        plain = all(
-            n == 0 and types[name] != "char" for name, n in zip(cls.ordered_fieldnames, cls.array_lengths, strict=True)
-        )
-        if plain:
-            layout = (cls, cls.unpacker.unpack, cls.unpacker.size, tuple(cls.orders), bytes((cls.crc_extra,)))
-    _FAST_DECODE[msg_id] = layout
-    return layout
+def _frame_start(buf: bytes, pos: int) -> int:
+    """Where the next frame can start: the first 0xFD or 0xFE at or after ``pos`` (``len(buf)`` if none)."""
+    starts = [k for k in (buf.find(b"\xfd", pos), buf.find(b"\xfe", pos)) if k >= 0]
+    return min(starts) if starts else len(buf)
+
+
+def _frame_length(buf: bytes, pos: int) -> int:
+    """The length of the frame starting at ``pos``, signature included, as its header claims.
+
+    0 if the header is not all there yet, -1 if ``buf[pos]`` is not a start byte.
+    """
+    start = buf[pos]
+    if start == _START_V2:
+        if len(buf) - pos < 3:
+            return 0
+        return _HEADER_V2 + buf[pos + 1] + 2 + (_SIGNATURE if buf[pos + 2] & _SIGNED else 0)
+    if start == _START_V1:
+        return _HEADER_V1 + buf[pos + 1] + 2 if len(buf) - pos > 1 else 0
+    return -1
 
 
 class Parser:
-    """Parses a byte stream into messages; garbage, bad CRCs and unknown ids are counted, never raised.
+    """Turns the bytes of one channel into messages; bad input is counted, never raised.
 
-    :meth:`feed_datagram` reads the leading run of plain MAVLink 2 frames of a datagram itself (unsigned,
-    a known message without array or text fields, good CRC: the actuator commands of every frame) and
-    builds the same message objects pymavlink's parser would; from the first frame that is anything else
-    on, the rest of the datagram goes through pymavlink's parser as before.
+    Parameters
+    ----------
+    datagrams
+        Every :meth:`feed` is one whole UDP datagram (a frame never spans two), else a piece of a byte
+        stream (TCP, serial) that may end anywhere.
+
+    Notes
+    -----
+    This is the simulator's own frame splitter; messages are built by pymavlink's public
+    ``MAVLink.decode`` from each frame's bytes, so they are exactly what pymavlink's parser returns.
+    A frame starts at 0xFD (MAVLink 2, with a 13-byte signature when incompat flag SIGNED is set) or
+    0xFE (MAVLink 1). A known message id needs its CRC (with CRC_EXTRA) to match; an id the dialect
+    does not know cannot be checked and is believed (counted in :attr:`unknown_frames`, routed byte for
+    byte) only when a frame start follows it or the datagram ends with it. A frame that fails (a bad
+    CRC, an incompat flag other than SIGNED, an unbelievable unknown id, or, in a datagram, a frame cut
+    off by the datagram's end) counts in :attr:`bad_frames`, and parsing goes on from the next start
+    byte after its first one, so a corrupt length cannot swallow the frames behind it. Every byte in
+    no returned message counts in :attr:`dropped_bytes`. A stream keeps what may still become a frame
+    for the next :meth:`feed`; a datagram keeps nothing, so a stray fragment in one datagram can never
+    hold back the frames of the next.
     """
 
-    __slots__ = ("_mav", "bad_frames", "unknown_frames")
+    __slots__ = ("_datagrams", "_mav", "_pending", "bad_frames", "dropped_bytes", "unknown_frames")
 
-    def __init__(self) -> None:
-        self._mav = mavlink.MAVLink(None)
-        self._mav.robust_parsing = True
+    def __init__(self, datagrams: bool = False) -> None:
+        self._mav = mavlink.MAVLink(None)  # used for decode() only, never fed bytes
+        self._datagrams = datagrams
+        self._pending = b""
         self.bad_frames = 0
+        self.dropped_bytes = 0
         self.unknown_frames = 0
 
-    def feed_datagram(self, data: bytes) -> list[Message]:
-        """Like :meth:`feed` for one UDP datagram: frames never span datagrams, so leftovers are dropped.
+    @property
+    def datagrams(self) -> bool:
+        """Whether every :meth:`feed` is one whole datagram."""
+        return self._datagrams
 
-        A garbage header claiming a long payload therefore cannot swallow the next datagram's frames.
-        """
-        mav = self._mav
-        if mav.buf_len():
-            mav.buf = bytearray()
-            mav.buf_index = 0
-            self.bad_frames += 1
-        out: list[Message] = []
-        i = 0
-        n = len(data)
-        while n - i >= 12 and data[i] == 0xFD and data[i + 2] == 0:
-            plen = data[i + 1]
-            size = 12 + plen
-            if n - i < size:
-                break
-            msg_id = data[i + 7] | (data[i + 8] << 8) | (data[i + 9] << 16)
-            layout = _decode_layout(msg_id)
-            if layout is None:
-                break
-            cls, unpack, wire_size, orders, crc_extra = layout
-            raw = data[i : i + size]
-            crc = raw[-2] | (raw[-1] << 8)
-            if _mcrf4xx(crc_extra, _mcrf4xx(raw[1:-2], 0xFFFF)) != crc:
-                break
-            payload = raw[10:-2]
-            if plen < wire_size:
-                payload += bytes(wire_size - plen)  # MAVLink 2 trims trailing zeros
-            values = unpack(payload[:wire_size])
-            message = cls(*[values[k] for k in orders])
-            message._signed = False
-            message._msgbuf = bytearray(raw)
-            message._payload = raw[6:-2]
-            message._crc = crc
-            message._header = mavlink.MAVLink_header(msg_id, 0, raw[3], plen, raw[4], raw[5], raw[6])
-            out.append(message)
-            i += size
-        if i < n:
-            out.extend(self.feed(data[i:] if i else data))
-        return out
+    @property
+    def buffered_bytes(self) -> int:
+        """Bytes of a stream kept for the next :meth:`feed` (always 0 for datagrams)."""
+        return len(self._pending)
 
     def feed(self, data: bytes) -> list[Message]:
-        """The complete, valid messages in ``data`` (and earlier partial input)."""
-        try:
-            messages = self._mav.parse_buffer(data)
-        except Exception:
-            self.bad_frames += 1
-            self._mav = mavlink.MAVLink(None)
-            self._mav.robust_parsing = True
-            return []
-        if not messages:
-            return []
-        good: list[Message] = []
-        for message in messages:
-            if isinstance(message, mavlink.MAVLink_bad_data):
-                self.bad_frames += 1
-            elif isinstance(message, mavlink.MAVLink_unknown):
-                self.unknown_frames += 1
-                good.append(message)  # still routed, byte for byte
+        """The complete, valid messages in ``data`` (for a stream: after what earlier calls left over)."""
+        buf = self._pending + data if self._pending else bytes(data)
+        size = len(buf)
+        out: list[Message] = []
+        pos = 0
+        while pos < size:
+            length = _frame_length(buf, pos)
+            if length < 0:  # not a frame: on to the next start byte
+                start = _frame_start(buf, pos + 1)
+                self.dropped_bytes += start - pos
+                pos = start
+                continue
+            stop = pos + length
+            if length and stop <= size:
+                message = self._decode(buf[pos:stop])
+                if isinstance(message, mavlink.MAVLink_unknown):
+                    if stop == size and not self._datagrams:
+                        break  # a stream: the byte after it decides
+                    if stop < size and buf[stop] not in (_START_V2, _START_V1):
+                        message = None
+                    else:
+                        self.unknown_frames += 1
+            elif self._datagrams:
+                message = None  # cut off by the end of the datagram
             else:
-                good.append(message)
-        return good
+                break  # the rest of the frame is still on its way
+            if message is None:
+                self.bad_frames += 1
+                self.dropped_bytes += 1
+                pos += 1
+            else:
+                out.append(message)
+                pos = stop
+        self._pending = buf[pos:] if pos < size and not self._datagrams else b""
+        return out
+
+    def _decode(self, frame: bytes) -> Message | None:
+        """The message pymavlink decodes from one whole frame, or ``None`` if the frame is not valid.
+
+        ``decode`` checks the CRC (with CRC_EXTRA) of a known id and returns a ``MAVLink_unknown`` for
+        an id the dialect does not know; the incompat flags are checked here.
+        """
+        if frame[0] == _START_V2 and frame[2] & ~_ACCEPTED_INCOMPAT_FLAGS:
+            return None
+        try:
+            return self._mav.decode(bytearray(frame))
+        except Exception:  # MAVError, or anything else pymavlink may raise: bad input must not stop the sim
+            return None
 
 
 # --- conversions -----------------------------------------------------------------------------

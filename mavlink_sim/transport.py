@@ -100,7 +100,10 @@ def parse_endpoint(text: str) -> EndpointSpec:
 
 
 class Channel:
-    """One peer stream: a UDP remote address, a TCP connection or a serial line."""
+    """One peer stream: a UDP remote address, a TCP connection or a serial line.
+
+    A UDP channel ``is_datagram``: its parser takes each datagram as a unit (a frame never spans two).
+    """
 
     __slots__ = ("_write", "closed", "is_datagram", "name", "out", "out_size", "parser")
 
@@ -108,7 +111,7 @@ class Channel:
         self.name = name
         self.is_datagram = is_datagram
         self._write = write
-        self.parser = Parser()
+        self.parser = Parser(datagrams=is_datagram)
         self.out: list[bytes] = []
         self.out_size = 0
         self.closed = False
@@ -176,8 +179,7 @@ class Router:
 
     def on_data(self, channel: Channel, data: bytes) -> None:
         """Bytes from ``channel``: parse, learn, forward, deliver."""
-        parser = channel.parser
-        messages = parser.feed_datagram(data) if channel.is_datagram else parser.feed(data)
+        messages = channel.parser.feed(data)
         if messages:
             self._deliver(channel, messages)
         if self.after_data is not None:

@@ -55,7 +55,7 @@ def bench_lockstep(seconds: float, profile: str) -> tuple[float, float]:  # noqa
         try:
             assert proc.stdout is not None
             proc.stdout.readline()
-            packer, parser = Packer(255, 190), Parser()
+            packer, parser = Packer(255, 190), Parser(datagrams=True)
             sock.settimeout(2.0)
             arm = packer.pack(mavlink.MAVLink_command_long_message(1, 1, 400, 0, 1, 0, 0, 0, 0, 0, 0))
             first_t = last_t = None
@@ -64,7 +64,7 @@ def bench_lockstep(seconds: float, profile: str) -> tuple[float, float]:  # noqa
             while True:
                 data, addr = sock.recvfrom(65536)
                 t_ms = None
-                for msg in parser.feed_datagram(data):
+                for msg in parser.feed(data):
                     if msg.get_type() == "ATTITUDE":
                         t_ms = msg.time_boot_ms
                 if t_ms is None:

@@ -69,7 +69,8 @@ def test_decoder_survives_garbage_bad_crc_mavlink1_and_any_split():
             got += decoder.feed(stream[k : k + chunk])
         assert [f.msg_id for f in got] == [33, 0, 30], chunk
         assert got[1].message == codec.Heartbeat(11, 3, 129, 10, 4)
-        assert decoder.bad_frames >= 2  # garbage and the corrupt frame
+        assert decoder.bad_frames >= 1  # the corrupt frame
+        assert decoder.dropped_bytes == 2 + len(corrupt) + 1  # and the garbage around it
     # A stray start byte whose "frame" claims an unknown id and does not end where a frame starts.
     decoder = codec.Decoder()
     got = decoder.feed(b"\xfd\x01" + frames[0] + frames[1])

@@ -315,12 +315,15 @@ def test_garbage_and_bad_crc_never_crash_the_parser():
     got = parser.feed(noise + bytes(bad) + bytes(frame) + b"\xfd" + bytes(frame))
     got += parser.feed(bytes(frame) * 30)
     assert len(got) >= 10
-    assert {m.get_type() for m in got} == {"HEARTBEAT"}
+    # An unknown id has no CRC to check: the noise's "FE FF ..." ends right where a frame starts, so it is
+    # believed (and would be routed); nothing else the noise holds passes for a message.
+    assert {m.get_type() for m in got if not isinstance(m, M.MAVLink_unknown)} == {"HEARTBEAT"}
     assert parser.bad_frames >= 1
     # a UDP datagram never spans into the next one
-    udp = Parser()
-    assert udp.feed_datagram(noise + bytes(bad)) == []
-    assert [m.get_type() for m in udp.feed_datagram(bytes(frame) * 2)] == ["HEARTBEAT", "HEARTBEAT"]
+    udp = Parser(datagrams=True)
+    assert [m.get_type() for m in udp.feed(noise + bytes(bad))] == ["UNKNOWN_3"]  # as in the stream
+    assert udp.bad_frames >= 1
+    assert [m.get_type() for m in udp.feed(bytes(frame) * 2)] == ["HEARTBEAT", "HEARTBEAT"]
 
 
 def test_reverse_thrust_is_reported_in_vfr_hud_without_crashing():

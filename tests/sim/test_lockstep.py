@@ -25,7 +25,7 @@ def _drive(sim_factory, track, seconds: float, bound: socket.socket) -> int:
         params={"SIM_LOCK_TMO": 2.0},
         extra_args=("--duration", str(seconds)),
     )
-    packer, parser = Packer(255, 190), Parser()
+    packer, parser = Packer(255, 190), Parser(datagrams=True)
     arm = packer.pack(mavlink.MAVLink_command_long_message(1, 1, 400, 0, 1, 0, 0, 0, 0, 0, 0))
     armed = False
     answers = 0
@@ -37,7 +37,7 @@ def _drive(sim_factory, track, seconds: float, bound: socket.socket) -> int:
         except TimeoutError:
             continue
         yaw = None
-        for msg in parser.feed_datagram(data):
+        for msg in parser.feed(data):
             if msg.get_type() == "ATTITUDE":
                 yaw = msg.yaw
         if yaw is None:
@@ -89,7 +89,7 @@ def _drive_like_a_companion(sim_factory, track, seconds: float, bound: socket.so
         track=track,
         extra_args=("--duration", str(seconds)),
     )
-    packer, parser = Packer(255, 190), Parser()
+    packer, parser = Packer(255, 190), Parser(datagrams=True)
     setup = packer.pack(mavlink.MAVLink_command_long_message(1, 1, 400, 0, 1, 0, 0, 0, 0, 0, 0)) + packer.pack(
         mavlink.MAVLink_command_long_message(1, 1, 176, 0, 1, _GUIDED, 0, 0, 0, 0, 0)
     )
@@ -107,7 +107,7 @@ def _drive_like_a_companion(sim_factory, track, seconds: float, bound: socket.so
             bound.sendto(setup, addr)
             sent_setup = True
         yaw = None
-        for msg in parser.feed_datagram(data):
+        for msg in parser.feed(data):
             if msg.get_type() == "HEARTBEAT" and msg.get_srcComponent() == 1:
                 driving = bool(msg.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED) and msg.custom_mode == _GUIDED
             elif msg.get_type() == "ATTITUDE":
