@@ -16,8 +16,12 @@ from __future__ import annotations
 
 import argparse
 import statistics
+import sys
 import timeit
 from collections.abc import Callable
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 

@@ -29,7 +29,7 @@ from typing import Any
 
 import pytest
 
-from companion import codec
+from companion import codec, link
 from tests import framer_streams as fs
 
 pytestmark = [pytest.mark.timeout(300)]
@@ -86,6 +86,24 @@ def test_a_stream_waits_for_the_rest_of_a_frame_and_resynchronises():
     assert [f.raw for f in got] == [fs.position(seq) for seq in range(1, 7)]
     assert decoder.bad_frames == 1
     assert decoder.dropped_bytes == 3
+
+
+@pytest.mark.parametrize(
+    ("endpoint", "datagrams"),
+    [
+        ("udpin:127.0.0.1:0", True),
+        ("udpout:127.0.0.1:14550", True),
+        ("tcp:127.0.0.1:5760", False),
+        ("tcpin:127.0.0.1:0", False),
+        ("/dev/ttyUSB0:57600", False),
+    ],
+)
+def test_a_link_says_whether_it_carries_datagrams(endpoint: str, datagrams: bool):
+    endpoint_link = link.open_link(endpoint, "fc")  # not opened: nothing is bound or connected
+    assert endpoint_link.datagrams is datagrams
+    assert codec.Decoder(datagrams=endpoint_link.datagrams).datagrams is datagrams
+    with pytest.raises(AttributeError):
+        endpoint_link.datagrams = not datagrams  # type: ignore[misc]
 
 
 @pytest.mark.parametrize("scenario", fs.scenarios(), ids=lambda s: s.name)
