@@ -405,11 +405,12 @@ class Decoder:
         datagrams = self._datagrams
         while i < n:
             magic = buf[i]
+            # size: of the whole frame, from its header (n + 1 while the length itself is not there yet)
             if magic == _MAGIC_V2:
                 size = buf[i + 1] + (12 + _SIGNATURE_LEN if buf[i + 2] & _SIGNED else 12) if n - i > 2 else n + 1
                 head = 10
             elif magic == _MAGIC_V1:
-                size = buf[i + 1] + 8 if n - i > 1 else n + 1  # n + 1: not all there yet
+                size = buf[i + 1] + 8 if n - i > 1 else n + 1
                 head = 6
             else:  # not a frame: skip to the next start byte
                 j = _next_magic(buf, i)
@@ -457,17 +458,13 @@ class Decoder:
                             )
                         )
                         continue
-                elif i + size < n:  # an unknown id: believed only if a frame starts right after it
-                    if buf[i + size] == _MAGIC_V2 or buf[i + size] == _MAGIC_V1:
-                        frames.append(Frame(buf[i : i + size], msg_id, src_system, src_component, 0, 0, None))
-                        i += size
-                        continue
-                elif datagrams:  # ... or the datagram ends with it
+                elif i + size == n and not datagrams:
+                    break  # an unknown id at the end of what a stream has sent so far: the next byte decides
+                elif i + size == n or buf[i + size] == _MAGIC_V2 or buf[i + size] == _MAGIC_V1:
+                    # An unknown id, believed as a frame starts right after it (or the datagram ends with it).
                     frames.append(Frame(buf[i : i + size], msg_id, src_system, src_component, 0, 0, None))
                     i += size
                     continue
-                else:
-                    break  # a stream: the next byte decides
             elif not datagrams:
                 break  # the rest of the frame comes with the next piece of the stream
             # Rejected (a datagram's incomplete frame too): skip its start byte only.
