@@ -333,6 +333,8 @@ _SIGNATURE_LEN = 13
 #: bit set is rejected like a bad CRC (pymavlink rejects it too: "invalid incompat_flags"); this is the
 #: one place that decides which flags pass.
 _KNOWN_INCOMPAT_FLAGS = _SIGNED
+_UNKNOWN_INCOMPAT_FLAGS = 0xFF & ~_KNOWN_INCOMPAT_FLAGS
+_V2_SIGNED_OVERHEAD = 12 + _SIGNATURE_LEN  # header, CRC and signature
 
 
 def _next_magic(buf: bytes, start: int) -> int:
@@ -405,29 +407,30 @@ class Decoder:
         datagrams = self._datagrams
         while i < n:
             magic = buf[i]
-            # size: of the whole frame, from its header (n + 1 while the length itself is not there yet)
+            left = n - i
+            # size: the whole frame's, once its header is there (n + 1 until then: more than is left)
             if magic == _MAGIC_V2:
-                size = buf[i + 1] + (12 + _SIGNATURE_LEN if buf[i + 2] & _SIGNED else 12) if n - i > 2 else n + 1
-                head = 10
+                size = buf[i + 1] + (_V2_SIGNED_OVERHEAD if buf[i + 2] & _SIGNED else 12) if left > 11 else n + 1
+                if left >= size:
+                    head = 10
+                    bad_flags = buf[i + 2] & _UNKNOWN_INCOMPAT_FLAGS
+                    msg_id = buf[i + 7] | (buf[i + 8] << 8) | (buf[i + 9] << 16)
+                    src_system, src_component = buf[i + 5], buf[i + 6]
             elif magic == _MAGIC_V1:
-                size = buf[i + 1] + 8 if n - i > 1 else n + 1
-                head = 6
+                size = buf[i + 1] + 8 if left > 7 else n + 1
+                if left >= size:
+                    head = 6
+                    bad_flags = 0
+                    msg_id = buf[i + 5]
+                    src_system, src_component = buf[i + 3], buf[i + 4]
             else:  # not a frame: skip to the next start byte
                 j = _next_magic(buf, i)
                 self.dropped_bytes += j - i
                 i = j
                 continue
-            if n - i >= size:
-                if head == 10:
-                    flags = buf[i + 2]
-                    msg_id = buf[i + 7] | (buf[i + 8] << 8) | (buf[i + 9] << 16)
-                    src_system, src_component = buf[i + 5], buf[i + 6]
-                else:
-                    flags = 0
-                    msg_id = buf[i + 5]
-                    src_system, src_component = buf[i + 3], buf[i + 4]
+            if left >= size:  # the whole frame is there
                 layout = layouts.get(msg_id)
-                if flags & ~_KNOWN_INCOMPAT_FLAGS:
+                if bad_flags:
                     pass  # rejected below
                 elif layout is not None:
                     crc_extra, wire_size, ts_at, tc_at, unpack, fast, convert = layout
