@@ -132,7 +132,7 @@ class Companion:
 
     async def rx(self, link: Link) -> None:
         """Decode and hand to the core everything a link receives (until the service stops)."""
-        decoder = codec.Decoder()
+        decoder = codec.Decoder(datagrams=link.datagrams)  # a datagram is a unit; a stream resynchronises
         name = link.name
         core = self.core
         links = tuple(self.links.values())

@@ -88,8 +88,8 @@ class Pair:
         self.store = store if store is not None else MemoryStore()
         values = ParamValues(COMPONENT_SPECS, dict(params or {}))
         self.core = CompanionCore(CoreConfig(values, (GCS,), signing=signing, unix_offset_s=UNIX_OFFSET_S), self.store)
-        self.decoder = codec.Decoder()
-        self.sim_parser = Parser()
+        self.decoder = codec.Decoder(datagrams=True)
+        self.sim_parser = Parser(datagrams=True)
         self.gcs_mav = mavlink.MAVLink(None, srcSystem=255, srcComponent=190)
         self.gcs_parser = mavlink.MAVLink(None)
         self.gcs_parser.robust_parsing = True
@@ -140,7 +140,7 @@ class Pair:
                     m for m in self.gcs_parser.parse_buffer(transmit.data) or [] if m.get_msgId() >= 0
                 )
             if FC in transmit.links:
-                for message in self.sim_parser.feed_datagram(transmit.data):
+                for message in self.sim_parser.feed(transmit.data):
                     self.fc_received.append(message)
                     self._from_fc(self.autopilot.receive(message, self.fc_time))
 

@@ -172,7 +172,7 @@ def test_held_frames_keep_simulated_time_until_armed_in_a_companion_mode(nsb_sim
         port = bound.getsockname()[1]
         track = tmp_path / "track.csv"
         sim = nsb_sim_factory(lockstep=True, listen=(f"udpout:127.0.0.1:{port}",), track=track)
-        packer, parser = Packer(255, 190), Parser()
+        packer, parser = Packer(255, 190), Parser(datagrams=True)
         bound.settimeout(0.5)
         heard: list[tuple[str, int]] = []
         deadline = time.monotonic() + 1.0
@@ -182,7 +182,7 @@ def test_held_frames_keep_simulated_time_until_armed_in_a_companion_mode(nsb_sim
                 data, addr = bound.recvfrom(65536)
             except TimeoutError:
                 continue
-            for msg in parser.feed_datagram(data):
+            for msg in parser.feed(data):
                 if msg.get_type() in ("HEARTBEAT", "GLOBAL_POSITION_INT", "ATTITUDE"):
                     heard.append((msg.get_type(), getattr(msg, "time_boot_ms", 0)))
         assert addr is not None
@@ -201,7 +201,7 @@ def test_held_frames_keep_simulated_time_until_armed_in_a_companion_mode(nsb_sim
             except TimeoutError:
                 continue
             position = False
-            for msg in parser.feed_datagram(data):
+            for msg in parser.feed(data):
                 if msg.get_type() == "HEARTBEAT" and msg.custom_mode == _GUIDED:
                     announced = True
                 elif msg.get_type() == "GLOBAL_POSITION_INT":
