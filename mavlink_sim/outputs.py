@@ -3,25 +3,40 @@
 Pure state, no I/O: the autopilot feeds it decoded actuator messages with the simulated time and
 reads back the PWM of every output and the normalised command of each physical actuator.
 
-ArduPilot flavour (``SERVOn_FUNCTION``):
+ArduPilot flavour (``SERVOn_FUNCTION``), as ``SRV_Channel::output_ch`` (SRV_Channel_aux.cpp),
+``AP_ServoRelayEvents::do_set_servo`` and ``RC_Channel::update`` / ``RC_Channels::read_input`` do it:
 
 * ``MAV_CMD_DO_SET_SERVO`` (p1 output, p2 PWM) only on outputs whose function is 0 (disabled),
   1 (RCPassThru) or 51-66 (RCIN1-16); any other function -> ``MAV_RESULT_FAILED`` and the STATUSTEXT
-  ``ServoRelayEvent: Channel N is already in use``.
-* ``RC_CHANNELS_OVERRIDE`` only from system id ``SYSID_MYGCS``; channels 1-8: 65535 = ignore (does not
-  refresh), 0 = release; channels 9-18: 0 / 65535 = ignore, 65534 = release. An override expires after
-  ``RC_OVERRIDE_TIME`` (0 disables overrides, -1 never expires). RC channel n reaches output n when
-  ``SERVOn_FUNCTION`` = 1, or output m when ``SERVOm_FUNCTION`` = 50 + n.
-* On a pass-through output the most recent of DO_SET_SERVO and RC override wins.
-* Functions 26 (steering), 70 (throttle), 73/74 (throttle left/right) are the autopilot's own mixer:
-  in MANUAL it mixes RC 1 (steering) and RC 3 (throttle), as a pilot would drive; otherwise trim.
+  ``ServoRelayEvent: Channel N is already in use``. The PWM is written as sent (no clamping to
+  SERVOn_MIN/MAX) and **never times out**: on a disabled output it holds until the next command; on a
+  pass-through output it holds until that output's RC input moves by more than the channel's dead zone
+  (``ignore_small_rcin_changes``; 30 us on the steering and throttle channels 1 and 3, 0 elsewhere, as
+  Rover's ``init_rc_in`` sets them), then the RC input wins again.
+* A pass-through output (function 1 from RC channel n = output n, 50 + n from RC channel n) follows its
+  RC input ``radio_in``. ``RC_CHANNELS_OVERRIDE`` is honoured only from system id ``SYSID_MYGCS``;
+  channels 1-8: 65535 = ignore (does not refresh), 0 = release; channels 9-18: 0 / 65535 = ignore,
+  65534 = release. An override stops counting after ``RC_OVERRIDE_TIME`` (0 disables overrides, -1 never
+  expires). What the input is then depends on the receiver (``SIM_RC_RX``): with one, the receiver's
+  value (here every stick at trim, 1500 us); **without one the input keeps the last override value**,
+  because ``RC_Channel::update`` only reads a receiver that has been seen, so a released or expired
+  override leaves the thruster where it was. Before any input the output is 0 (no pulse) without a
+  receiver.
+* Pass-through and disabled outputs do not look at arming or mode (``output_ch`` has no such check):
+  they are driven disarmed, in HOLD, LOITER, RTL and every other mode alike.
+* Functions 26 (steering), 70 (throttle), 73/74 (throttle left/right) are the autopilot's own mixer: in
+  MANUAL, armed, it mixes RC 1 (steering) and RC 3 (throttle) as a pilot would drive; in HOLD it stops
+  the motors and centres the steering (``ModeHold::update``); disarmed, trim. The simulator does not
+  steer, so in the other modes these outputs stay at trim too.
 
-PX4 flavour (``PWM_MAIN_FUNCn``): ``MAV_CMD_DO_SET_ACTUATOR`` p1..p6 set actuator-set slots 1..6
-(p7 must be 0), normalised -1..1, NaN = leave; they reach outputs whose function is 300 + slot
-("Peripheral via Actuator Set"). DO_SET_SERVO and RC override are not honoured there.
+PX4 flavour (``PWM_MAIN_FUNCn``), as ``FunctionActuatorSet`` (src/lib/mixer_module/functions) does it:
+``MAV_CMD_DO_SET_ACTUATOR`` with p7 = 0 latches p1..p6 into actuator-set slots 1..6 (all six, a NaN
+included: a NaN slot makes its output disarmed); they reach outputs whose function is 300 + slot
+("Peripheral via Actuator Set"). The values never time out. Disarmed, or with a NaN slot, an output is at
+its disarmed value ``PWM_MAIN_DISn``. DO_SET_SERVO and RC override are not honoured there.
 
-Both: outputs are live only while armed (disarmed -> trim); if an output is not refreshed by any
-actuator message for ``SIM_CMD_TMO`` it goes to trim and one STATUSTEXT says so.
+``SIM_CMD_TMO`` > 0 (a test option, off by default: neither autopilot has such a time-out) makes an
+output that no actuator message touched for that long go neutral, with one STATUSTEXT.
 PWM -> normalised: (pwm - trim) / (max - trim) above trim, (pwm - trim) / (trim - min) below, clipped
 to [-1, 1]; no pulse (0) is neutral.
 """
@@ -44,6 +59,8 @@ __all__ = [
 
 _PASS_THROUGH_FUNCTIONS = frozenset({0, 1, *range(51, 67)})
 _PX4_SET_BASE = 300
+_PX4_SLOTS = 6
+_RC_TRIM_US = 1500
 _RC_CHANNELS = 18
 _MODE_MANUAL = 0
 _NO_OVERRIDES: list[int | None] = [None] * _RC_CHANNELS
@@ -92,6 +109,7 @@ class OutputConfig:
     gcs_system_id: int
     override_timeout_s: float
     command_timeout_s: float
+    rc_receiver: bool
     left: int
     rudder: int
     right: int
@@ -142,6 +160,7 @@ def output_config(values: ParamValues, is_px4: bool) -> OutputConfig:
         gcs_system_id=gcs,
         override_timeout_s=override,
         command_timeout_s=float(values["SIM_CMD_TMO"]),
+        rc_receiver=int(values["SIM_RC_RX"]) != 0,
         left=int(values["SIM_OUT_LEFT"]),
         rudder=int(values["SIM_OUT_RUDDER"]),
         right=int(values["SIM_OUT_RIGHT"]),
@@ -160,11 +179,18 @@ class Outputs:
     def __init__(self, config: OutputConfig) -> None:
         self._config = config
         count = len(config.channels)
-        self._direct_us: list[int | None] = [None] * count  # DO_SET_SERVO / DO_SET_ACTUATOR, per output
-        self._direct_at_s: list[float] = [-math.inf] * count
-        self._override_us: list[int | None] = [None] * _RC_CHANNELS  # per RC channel
+        # ArduPilot: SRV_Channel::output_pwm, ign_small_rcin_changes, previous_radio_in per output
+        self._servo_us: list[int | None] = [None] * count
+        self._ignore_small: list[bool] = [False] * count
+        self._previous_in: list[int] = [0] * count
+        # ArduPilot: RC_Channel::override_value / last_override_time / radio_in per RC channel
+        self._override_us: list[int | None] = [None] * _RC_CHANNELS
         self._override_at_s: list[float] = [-math.inf] * _RC_CHANNELS
-        self._live: list[bool] = [False] * count  # output was driven by a command at the last update
+        self._radio_in: list[int] = [_RC_TRIM_US if config.rc_receiver else 0] * _RC_CHANNELS
+        # PX4: FunctionActuatorSet::_data
+        self._slots: list[float] = [math.nan] * _PX4_SLOTS
+        self._touched_at_s: list[float] = [-math.inf] * count  # last actuator message per output (SIM_CMD_TMO)
+        self._timed_out: list[bool] = [False] * count
         self.pwm_us: list[int] = [c.trim_us for c in config.channels]
         self._refreshed: set[int] = set()
         self._wired = frozenset((config.left, config.rudder, config.right))
@@ -186,7 +212,7 @@ class Outputs:
     # --- commands ---------------------------------------------------------------------------
 
     def set_servo(self, output: int, pwm_us: float, now_s: float) -> ServoResult:
-        """MAV_CMD_DO_SET_SERVO (ArduPilot): p1 output number, p2 PWM."""
+        """MAV_CMD_DO_SET_SERVO (ArduPilot): p1 output number, p2 PWM, held until changed."""
         if self._config.is_px4:
             return ServoResult(_UNSUPPORTED)
         if not (1 <= output <= len(self._config.channels)) or not math.isfinite(pwm_us):
@@ -194,26 +220,22 @@ class Outputs:
         channel = self._config.channels[output - 1]
         if channel.function not in _PASS_THROUGH_FUNCTIONS:
             return ServoResult(_FAILED, f"ServoRelayEvent: Channel {output} is already in use")
-        self._direct_us[output - 1] = max(channel.min_us, min(channel.max_us, round(pwm_us)))
-        self._direct_at_s[output - 1] = now_s
-        self._refreshed.add(output)
+        i = output - 1
+        self._servo_us[i] = max(0, min(65535, int(pwm_us)))  # the uint16 the command carries, unclamped
+        self._ignore_small[i] = True
+        self._touch(output, now_s)
         return ServoResult(_ACCEPTED)
 
     def set_actuator(self, values: Sequence[float], index: float, now_s: float) -> ServoResult:
-        """MAV_CMD_DO_SET_ACTUATOR (PX4): p1..p6 normalised slot values (NaN = leave), p7 set index."""
+        """MAV_CMD_DO_SET_ACTUATOR (PX4): p1..p6 latched into the slots of set p7 (only set 0 exists)."""
         if not self._config.is_px4:
             return ServoResult(_UNSUPPORTED)
-        if not math.isfinite(index) or int(index) != 0:
+        if not math.isfinite(index) or int(index + 0.5) != 0:
             return ServoResult(_DENIED)
-        for slot, value in enumerate(values[:6], start=1):
-            if not math.isfinite(value):
-                continue
-            clipped = -1.0 if value < -1.0 else (1.0 if value > 1.0 else value)
-            for number, channel in enumerate(self._config.channels, start=1):
-                if channel.function == _PX4_SET_BASE + slot:
-                    self._direct_us[number - 1] = channel.pwm(clipped)
-                    self._direct_at_s[number - 1] = now_s
-                    self._refreshed.add(number)
+        self._slots = [float(v) for v in values[:_PX4_SLOTS]]
+        for number, channel in enumerate(self._config.channels, start=1):
+            if _PX4_SET_BASE < channel.function <= _PX4_SET_BASE + _PX4_SLOTS:
+                self._touch(number, now_s)
         return ServoResult(_ACCEPTED)
 
     def rc_override(self, system_id: int, channels_us: Sequence[int], now_s: float) -> bool:
@@ -222,81 +244,112 @@ class Outputs:
         if config.is_px4 or system_id != config.gcs_system_id or config.override_timeout_s == 0.0:
             self.overrides_ignored += 1
             return False
-        for k, value in enumerate(channels_us[:_RC_CHANNELS]):
+        for k, raw in enumerate(channels_us[:_RC_CHANNELS]):
             if k < 8:
-                if value == 65535:
+                if raw == 65535:
                     continue
-                if value == 0:
-                    self._override_us[k] = None
-                    continue
-            else:
-                if value in (0, 65535):
-                    continue
-                if value == 65534:
-                    self._override_us[k] = None
-                    continue
-            self._override_us[k] = int(value)
+            elif raw in (0, 65535):
+                continue
+            value = 0 if k >= 8 and raw == 65534 else int(raw)
+            # RC_Channel::set_override: 0 is a release (has_override() is then false)
+            self._override_us[k] = value if value != 0 else None
             self._override_at_s[k] = now_s
             for number, channel in enumerate(config.channels, start=1):
                 if _rc_source(channel.function, number) == k + 1:
-                    self._refreshed.add(number)
+                    self._touch(number, now_s)
         return True
+
+    def _touch(self, number: int, now_s: float) -> None:
+        self._refreshed.add(number)
+        self._touched_at_s[number - 1] = now_s
 
     # --- the output stage --------------------------------------------------------------------
 
     def update(self, now_s: float, armed: bool, mode: int) -> str | None:
-        """Recompute every output's PWM; returns a STATUSTEXT when commands timed out."""
+        """Recompute every output's PWM; returns a STATUSTEXT when the SIM_CMD_TMO option timed one out."""
         config = self._config
-        timeout = config.command_timeout_s
-        timed_out = False
-        overrides = self._active_overrides(now_s)
-        for i, channel in enumerate(config.channels):
-            number = i + 1
-            value: int | None = None
-            at_s = -math.inf
-            function = channel.function
-            if function in _PASS_THROUGH_FUNCTIONS or function > _PX4_SET_BASE:
-                value, at_s = self._direct_us[i], self._direct_at_s[i]
-                source = _rc_source(function, number) if not config.is_px4 else 0
-                if source and overrides[source - 1] is not None and self._override_at_s[source - 1] >= at_s:
-                    value, at_s = overrides[source - 1], self._override_at_s[source - 1]
-            elif mode == _MODE_MANUAL:
-                value, at_s = self._mixer(channel, overrides)
-            if value is not None and now_s - at_s > timeout:
-                if self._live[i]:
-                    timed_out = True
-                self._direct_us[i] = None
-                value = None
-            live = value is not None and armed
-            self._live[i] = live
-            if live:
-                self.pwm_us[i] = int(value)  # type: ignore[arg-type]
+        if config.is_px4:
+            self._update_px4(armed)
+        else:
+            self._read_rc_inputs(now_s)
+            for i, channel in enumerate(config.channels):
+                self.pwm_us[i] = self._ardupilot_pwm(i, channel, armed, mode)
+        return self._command_timeout(now_s)
+
+    def _read_rc_inputs(self, now_s: float) -> None:
+        """RC_Channel::update for every channel: an active override, else the receiver, else unchanged."""
+        receiver = self._config.rc_receiver
+        if not receiver and self._override_us == _NO_OVERRIDES:
+            return  # nothing can change an input
+        limit = self._config.override_timeout_s
+        for k, value in enumerate(self._override_us):
+            if value is not None and (limit < 0.0 or now_s - self._override_at_s[k] <= limit):
+                self._radio_in[k] = value
             else:
-                self.pwm_us[i] = 0 if function == 0 and not config.is_px4 else channel.trim_us
+                if value is not None:
+                    self._override_us[k] = None  # expired: has_override() is false from now on
+                if receiver:
+                    self._radio_in[k] = _RC_TRIM_US
+
+    def _ardupilot_pwm(self, i: int, channel: ChannelConfig, armed: bool, mode: int) -> int:
+        function = channel.function
+        number = i + 1
+        if function == 0:
+            servo = self._servo_us[i]
+            return 0 if servo is None else servo
+        source = _rc_source(function, number)
+        if source:
+            radio_in = self._radio_in[source - 1]
+            if not self._ignore_small[i]:
+                self._servo_us[i] = radio_in
+                self._previous_in[i] = radio_in
+            elif abs(radio_in - self._previous_in[i]) > _dead_zone_us(source):
+                self._servo_us[i] = radio_in
+                self._ignore_small[i] = False
+            servo = self._servo_us[i]
+            return 0 if servo is None else servo
+        if armed and mode == _MODE_MANUAL:
+            mixed = self._mixer(channel)
+            if mixed is not None:
+                return mixed
+        return channel.trim_us  # HOLD: throttle 0, steering centred; disarmed; other modes (no steering)
+
+    def _update_px4(self, armed: bool) -> None:
+        for i, channel in enumerate(self._config.channels):
+            function = channel.function
+            value = math.nan
+            if armed and _PX4_SET_BASE < function <= _PX4_SET_BASE + _PX4_SLOTS:
+                value = self._slots[function - _PX4_SET_BASE - 1]
+            if math.isfinite(value):
+                self.pwm_us[i] = channel.pwm(-1.0 if value < -1.0 else (1.0 if value > 1.0 else value))
+            else:
+                self.pwm_us[i] = channel.trim_us  # PWM_MAIN_DISn
+
+    def _command_timeout(self, now_s: float) -> str | None:
+        """The SIM_CMD_TMO test option: outputs untouched for that long go neutral (off at 0)."""
+        timeout = self._config.command_timeout_s
+        if timeout <= 0.0:
+            return None
+        timed_out = False
+        for i, channel in enumerate(self._config.channels):
+            if now_s - self._touched_at_s[i] <= timeout:
+                self._timed_out[i] = False
+                continue
+            if not math.isfinite(self._touched_at_s[i]):
+                continue  # never commanded
+            if not self._timed_out[i]:
+                self._timed_out[i] = True
+                timed_out = True
+            self.pwm_us[i] = channel.trim_us
         if timed_out:
-            return f"Actuator commands lost {timeout:g}s: outputs neutral"
+            return f"SIM_CMD_TMO: outputs neutral after {timeout:g}s"
         return None
 
-    def _active_overrides(self, now_s: float) -> list[int | None]:
-        if self._override_us == _NO_OVERRIDES:
-            return self._override_us  # the common case (no RC override at all): nothing to expire
-        limit = self._config.override_timeout_s
-        if limit < 0:
-            return list(self._override_us)
-        result: list[int | None] = []
-        for k, value in enumerate(self._override_us):
-            if value is not None and now_s - self._override_at_s[k] > limit:
-                self._override_us[k] = None
-                result.append(None)
-            else:
-                result.append(value)
-        return result
-
-    def _mixer(self, channel: ChannelConfig, overrides: list[int | None]) -> tuple[int | None, float]:
+    def _mixer(self, channel: ChannelConfig) -> int | None:
+        overrides = self._override_us
         steering_us, throttle_us = overrides[0], overrides[2]
         if steering_us is None and throttle_us is None:
-            return None, -math.inf
-        at_s = max(self._override_at_s[0], self._override_at_s[2])
+            return None
         reference = self._config.channels[0]
         steering = reference.normalised(steering_us) if steering_us is not None else 0.0
         throttle = reference.normalised(throttle_us) if throttle_us is not None else 0.0
@@ -310,9 +363,9 @@ class Outputs:
         elif function == 74:
             demand = throttle - steering
         else:
-            return None, -math.inf
+            return None
         demand = -1.0 if demand < -1.0 else (1.0 if demand > 1.0 else demand)
-        return channel.pwm(demand), at_s
+        return channel.pwm(demand)
 
     # --- reading ------------------------------------------------------------------------------
 
@@ -335,9 +388,10 @@ class Outputs:
         """Start a new lockstep frame."""
         self._refreshed.clear()
 
-    def any_live(self) -> bool:
-        """Whether any output is being driven by a command."""
-        return any(self._live)
+
+def _dead_zone_us(rc_channel: int) -> int:
+    """RCn_DZ as Rover sets it (``Rover::init_rc_in``): 30 on steering (1) and throttle (3), else 0."""
+    return 30 if rc_channel in (1, 3) else 0
 
 
 def _rc_source(function: int, number: int) -> int:

@@ -31,7 +31,24 @@ SIM_SPECS: tuple[ParamSpec, ...] = (
         "s",
         "Lockstep: wall-clock wait per frame while no peer is driving (after a frame that timed out)",
     ),
-    ParamSpec("SIM_CMD_TMO", 1.0, 0.1, 60.0, "s", "Actuator command time-out: outputs go neutral"),
+    ParamSpec(
+        "SIM_CMD_TMO",
+        0.0,
+        0.0,
+        60.0,
+        "s",
+        "Test option, no autopilot has it: outputs not commanded for this long go neutral (0 off, as on ArduPilot/PX4)",
+    ),
+    ParamSpec(
+        "SIM_RC_RX",
+        0,
+        0,
+        1,
+        "enum",
+        "RC receiver: 0 none (RC inputs keep the last override), 1 present with every stick at trim",
+        ParamType.INT8,
+        {0: "no receiver", 1: "receiver, sticks at trim"},
+    ),
     ParamSpec("SIM_OUT_LEFT", 1, 1, 8, "", "Servo output wired to the left thruster", ParamType.INT8),
     ParamSpec("SIM_OUT_RUDDER", 2, 1, 8, "", "Servo output wired to the rudder", ParamType.INT8),
     ParamSpec("SIM_OUT_RIGHT", 3, 1, 8, "", "Servo output wired to the right thruster", ParamType.INT8),
@@ -59,6 +76,7 @@ class SimParams:
     lockstep_timeout_s: float = param("SIM_LOCK_TMO")
     lockstep_idle_timeout_s: float = param("SIM_LOCK_IDLE")
     command_timeout_s: float = param("SIM_CMD_TMO")
+    rc_receiver: int = param("SIM_RC_RX")
     output_left: int = param("SIM_OUT_LEFT")
     output_rudder: int = param("SIM_OUT_RUDDER")
     output_right: int = param("SIM_OUT_RIGHT")

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-import struct
 
 import pytest
 
@@ -182,78 +181,6 @@ def test_servo_function_changed_over_param_set_takes_effect():
     got = bench.send(M.MAVLink_param_set_message(1, 1, b"SERVO2_MIN", 5000.0, M.MAV_PARAM_TYPE_INT16))
     assert of_type(got, "PARAM_VALUE")[0].param_value == 1100.0
     assert texts(got)
-
-
-def test_rc_override_rules_and_timeouts():
-    bench = _armed_bench(RC_OVERRIDE_TIME=0.5, SIM_CMD_TMO=5.0)
-    chans = [65535] * 18
-    chans[0], chans[2] = 1700, 1300
-    bench.send(M.MAVLink_rc_channels_override_message(1, 1, *chans), system_id=1, component_id=191)
-    assert bench.ap.outputs.pwm_us[:3] == [1500, 1500, 1500]  # not the GCS sysid: ignored
-    bench.send(M.MAVLink_rc_channels_override_message(1, 1, *chans))
-    assert bench.ap.outputs.pwm_us[:3] == [1700, 1500, 1300]
-    left, right, rudder = bench.ap.outputs.actuators()
-    assert left == pytest.approx(0.5)
-    assert right == pytest.approx(-0.5)
-    assert rudder == 0.0
-    # 65535 neither changes nor refreshes: the override expires after RC_OVERRIDE_TIME
-    bench.advance(0.3)
-    bench.send(M.MAVLink_rc_channels_override_message(1, 1, *([65535] * 18)))
-    bench.advance(0.3)
-    assert bench.ap.outputs.pwm_us[:3] == [1500, 1500, 1500]
-    # 0 releases at once
-    bench.send(M.MAVLink_rc_channels_override_message(1, 1, *chans))
-    assert bench.ap.outputs.pwm_us[0] == 1700
-    chans[0] = 0
-    bench.send(M.MAVLink_rc_channels_override_message(1, 1, *chans))
-    assert bench.ap.outputs.pwm_us[0] == 1500
-
-
-def test_command_timeout_goes_neutral_with_statustext():
-    bench = _armed_bench()
-    bench.command(M.MAV_CMD_DO_SET_SERVO, 1, 1900)
-    bench.command(M.MAV_CMD_DO_SET_SERVO, 3, 1900)
-    got = bench.advance(0.9)
-    assert bench.ap.outputs.pwm_us[0] == 1900
-    assert not texts(got)
-    got = bench.advance(0.3)
-    assert bench.ap.outputs.pwm_us[:3] == [1500, 1500, 1500]
-    assert any("outputs neutral" in t for t in texts(got))
-    assert bench.ap.outputs.actuators() == (0.0, 0.0, 0.0)
-
-
-def test_disarmed_outputs_stay_neutral_and_disarm_neutralises():
-    bench = Bench()
-    bench.command(M.MAV_CMD_DO_SET_SERVO, 1, 1900)
-    assert bench.ap.outputs.pwm_us[0] == 1500
-    bench.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1)
-    bench.command(M.MAV_CMD_DO_SET_SERVO, 1, 1900)
-    assert bench.ap.outputs.pwm_us[0] == 1900
-    bench.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 0)
-    assert bench.ap.outputs.pwm_us[0] == 1500
-
-
-def test_px4_do_set_actuator():
-    bench = Bench(px4=True)
-    bench.advance(1.0)
-    bench.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1)
-    got = bench.command(M.MAV_CMD_DO_SET_ACTUATOR, 0.5, 0.25, -1.0, math.nan, math.nan, math.nan, 0)
-    assert ack_result(got, M.MAV_CMD_DO_SET_ACTUATOR) == M.MAV_RESULT_ACCEPTED
-    left, right, rudder = bench.ap.outputs.actuators()
-    assert (left, rudder, right) == pytest.approx((0.5, 0.25, -1.0), abs=0.003)
-    got = bench.command(M.MAV_CMD_DO_SET_ACTUATOR, math.nan, math.nan, 0.0, math.nan, math.nan, math.nan, 0)
-    assert bench.ap.outputs.actuators()[0] == pytest.approx(0.5, abs=0.003)  # NaN = leave
-    assert (
-        ack_result(bench.command(M.MAV_CMD_DO_SET_ACTUATOR, 0, 0, 0, 0, 0, 0, 1), M.MAV_CMD_DO_SET_ACTUATOR)
-        == M.MAV_RESULT_DENIED
-    )
-    assert (
-        ack_result(bench.command(M.MAV_CMD_DO_SET_SERVO, 1, 1900), M.MAV_CMD_DO_SET_SERVO) == M.MAV_RESULT_UNSUPPORTED
-    )
-    # PX4 params travel byte-wise
-    got = bench.send(M.MAVLink_param_request_read_message(1, 1, b"PWM_MAIN_FUNC1", -1))
-    (value,) = of_type(got, "PARAM_VALUE")
-    assert struct.unpack("<i", struct.pack("<f", value.param_value))[0] == 301
 
 
 def test_param_list_and_read_cast_encoding():

@@ -57,7 +57,10 @@ def last_track_row(path):
 
 
 @pytest.mark.timeout(60)
-def test_arm_mode_servo_override_and_neutral_on_silence(nsb_sim_factory, tmp_path):
+def test_arm_mode_servo_override_and_thrust_held_through_silence(nsb_sim_factory, tmp_path):
+    """Over UDP: DO_SET_SERVO holds through silence (ArduPilot has no time-out: AP_ServoRelayEvents.cpp
+    ``do_set_servo``), and an RC override from the GCS sysid takes over the pass-through outputs once it
+    moves their input (SRV_Channel_aux.cpp ``output_ch``)."""
     track = tmp_path / "track.csv"
     sim = nsb_sim_factory(speedup=4, track=track, params={"SERVO2_FUNCTION": 26})
     conn = connect(sim)
@@ -76,9 +79,14 @@ def test_arm_mode_servo_override_and_neutral_on_silence(nsb_sim_factory, tmp_pat
         time.sleep(0.1)
     servo = wait(conn, "SERVO_OUTPUT_RAW", lambda m: m.servo1_raw == 1900 and m.servo3_raw == 1900)
     assert servo.servo2_raw == 1500
-    # silence: outputs go neutral within SIM_CMD_TMO (1 s) and a STATUSTEXT says so
-    wait(conn, "STATUSTEXT", lambda m: "outputs neutral" in m.text, timeout=3)
-    wait(conn, "SERVO_OUTPUT_RAW", lambda m: m.servo1_raw == 1500 and m.servo3_raw == 1500, timeout=2)
+    # silence: the thrust stays on, as on ArduPilot (no time-out, no STATUSTEXT)
+    deadline = time.monotonic() + 2.0
+    while time.monotonic() < deadline:
+        msg = conn.recv_match(type=["SERVO_OUTPUT_RAW", "STATUSTEXT"], blocking=True, timeout=0.5)
+        if msg is not None and msg.get_type() == "STATUSTEXT":
+            assert "neutral" not in msg.text
+        elif msg is not None:
+            assert (msg.servo1_raw, msg.servo3_raw) == (1900, 1900)
     # RC override from the GCS sysid: left forward, right reverse -> the boat turns clockwise
     for _ in range(6):
         conn.mav.rc_channels_override_send(1, 1, 1800, 65535, 1200, 65535, 65535, 65535, 65535, 65535)
@@ -101,7 +109,7 @@ def test_rc_override_from_companion_sysid_is_ignored_and_params_over_mavlink(nsb
         conn.mav.rc_channels_override_send(1, 1, 1800, 65535, 1800, 65535, 65535, 65535, 65535, 65535)
         time.sleep(0.05)
     servo = wait(conn, "SERVO_OUTPUT_RAW")
-    assert (servo.servo1_raw, servo.servo3_raw) == (1500, 1500)
+    assert (servo.servo1_raw, servo.servo3_raw) == (0, 0)  # ignored: no RC input yet, no pulse
     # make sysid 1 the GCS over MAVLink: now the override reaches the outputs
     conn.mav.param_set_send(1, 1, b"SYSID_MYGCS", 1.0, M.MAV_PARAM_TYPE_INT16)
     value = wait(conn, "PARAM_VALUE", lambda m: m.param_id == "SYSID_MYGCS")
