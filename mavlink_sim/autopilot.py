@@ -59,6 +59,9 @@ _SEV_CRITICAL: int = mavlink.MAV_SEVERITY_CRITICAL
 _SEV_WARNING: int = mavlink.MAV_SEVERITY_WARNING
 
 _OUTPUT_CHECK_S = 0.05
+_MISSION_CHECK_S = 0.1  # AP_Mission::update runs in the 10 Hz+ mode update
+_MIS_DONE_ACRO, _MIS_DONE_MANUAL = 2, 3
+_ACC_IGNORE = 0b111000000  # POSITION_TARGET_TYPEMASK_AX/AY/AZ_IGNORE
 
 _FTP_OPEN_FILE_RO = 4
 _FTP_ACK, _FTP_NAK = 128, 129
@@ -109,7 +112,7 @@ class Autopilot:
         self.home_north_m = world.start_north_m
         self.home_east_m = world.start_east_m
         self.home_lat_deg, self.home_lon_deg = self.frame.to_geodetic(self.home_north_m, self.home_east_m)
-        self.missions = MissionServer(MissionConfig(home_at_zero=not px4), self._home_item)
+        self.missions = MissionServer(MissionConfig(home_at_zero=not px4), self._home_item, self.frame.to_local)
         self.armed = False
         self.mode = Mode.HOLD if px4 else Mode.MANUAL
         self.speed_m_s = float(values["CRUISE_SPEED"]) if "CRUISE_SPEED" in values else 1.0
@@ -120,6 +123,9 @@ class Autopilot:
         self.defer_outputs = False
         self._outputs_stale_at_s: float | None = None
         self._contact_reported: str | None = None
+        self._next_mission_check_s = 0.0
+        self.guided_target: tuple[float, float] | None = None
+        """The last GUIDED position target accepted (lat_deg, lon_deg); the simulator does not steer to it."""
         self._pending: list[Message] = []
         self.bad_commands = 0
         self._apply_values(values)
@@ -133,7 +139,8 @@ class Autopilot:
             _M.MAVLINK_MSG_ID_SET_MODE: self.commands.on_set_mode,
             _M.MAVLINK_MSG_ID_REQUEST_DATA_STREAM: self._on_request_data_stream,
             _M.MAVLINK_MSG_ID_MISSION_SET_CURRENT: self._on_mission_set_current,
-            _M.MAVLINK_MSG_ID_MISSION_ITEM_REACHED: self._on_item_reached,
+            _M.MAVLINK_MSG_ID_SET_POSITION_TARGET_GLOBAL_INT: self._on_position_target,
+            _M.MAVLINK_MSG_ID_SET_POSITION_TARGET_LOCAL_NED: self._on_position_target,
             _M.MAVLINK_MSG_ID_FILE_TRANSFER_PROTOCOL: self._on_ftp,
         }
         for msg_id in (
@@ -166,8 +173,8 @@ class Autopilot:
         out = self._pending
         self._pending = []
         handler(message, now_s, now_s if wall_s is None else wall_s)
-        if self.missions.current_dirty:
-            self.missions.current_dirty = False
+        if self.missions.sequencer.dirty:
+            self.missions.sequencer.dirty = False
             out.append(self.telemetry.mission_current(now_s))
         self._drain_texts(out)
         if self._pending:
@@ -187,12 +194,15 @@ class Autopilot:
             if self._pending:
                 out.extend(self._pending)
                 self._pending = []
+        if self.mode == Mode.AUTO and now_s >= self._next_mission_check_s:
+            self._next_mission_check_s = now_s + _MISSION_CHECK_S
+            self._run_mission(now_s, out)
         contact = self.boat.contact
         if contact is not None and contact != self._contact_reported:
             self._contact_reported = contact
             out.append(codec.statustext(_SEV_CRITICAL, f"Contact: {contact}"))
-        if self.missions.current_dirty:
-            self.missions.current_dirty = False
+        if self.missions.sequencer.dirty:
+            self.missions.sequencer.dirty = False
             out.append(self.telemetry.mission_current(now_s))
         out.extend(self.missions.tick(now_s if wall_s is None else wall_s))
         self._drain_texts(out)
@@ -230,8 +240,8 @@ class Autopilot:
         """
         out = self._pending
         self._pending = []
-        if self.missions.current_dirty:
-            self.missions.current_dirty = False
+        if self.missions.sequencer.dirty:
+            self.missions.sequencer.dirty = False
             out.append(self.telemetry.mission_current(now_s))
         out.extend(self.missions.tick(wall_s))
         self._drain_texts(out)
@@ -339,13 +349,52 @@ class Autopilot:
         self._pending.extend(self.missions.handle(message, wall_s))
 
     def _on_mission_set_current(self, message: Message, now_s: float, wall_s: float) -> None:
+        # GCS_MAVLINK::handle_mission_set_current: on success MISSION_CURRENT echoes the requested seq (some
+        # ground stations take it as the ACK); on failure nothing is sent.
         seq = int(message.seq)
-        if not self.missions.set_current(seq):
-            self._pending.append(codec.statustext(_SEV_WARNING, f"Mission: no item {seq}"))
-        self.missions.current_dirty = True  # always answer, so a retrying client sees the state
+        if self.missions.sequencer.set_current(seq, now_s, self.position_ne()):
+            self.missions.sequencer.dirty = False
+            self._pending.append(self.telemetry.mission_current(now_s, seq))
 
-    def _on_item_reached(self, message: Message, now_s: float, wall_s: float) -> None:
-        self.missions.reached(int(message.seq))
+    def _on_position_target(self, message: Message, now_s: float, wall_s: float) -> None:
+        """SET_POSITION_TARGET_GLOBAL_INT / _LOCAL_NED as Rover takes them (GCS_MAVLink_Rover.cpp).
+
+        Ignored outside GUIDED; refused with ``Ignoring ...; set ACC_IGNORE in mask`` unless acceleration is
+        masked out. The target is recorded, not steered to: the companion drives the pass-through outputs.
+        """
+        if self.mode != Mode.GUIDED:
+            return
+        if int(message.type_mask) & _ACC_IGNORE != _ACC_IGNORE:
+            self.statustext(mavlink.MAV_SEVERITY_INFO, f"Ignoring {message.get_type()}; set ACC_IGNORE in mask")
+            return
+        if message.get_msgId() == _M.MAVLINK_MSG_ID_SET_POSITION_TARGET_GLOBAL_INT and not int(message.type_mask) & 7:
+            lat, lon = int(message.lat_int) * 1e-7, int(message.lon_int) * 1e-7
+            if -90.0 <= lat <= 90.0 and -180.0 <= lon <= 180.0:
+                self.guided_target = (lat, lon)
+
+    def position_ne(self) -> tuple[float, float]:
+        """The autopilot's fused position (north_m, east_m) now."""
+        estimate = self.telemetry.fused(self.boat.truth)
+        return estimate.north_m, estimate.east_m
+
+    def _run_mission(self, now_s: float, out: list[Message]) -> None:
+        """AUTO: the mission advances on the autopilot's own position (see :mod:`mavlink_sim.sequencer`)."""
+        sequencer = self.missions.sequencer
+        if sequencer.state != 1:
+            return
+        radius = float(self.params.values["NAV_ACC_RAD" if self.is_px4 else "WP_RADIUS"])
+        events = sequencer.update(now_s, self.position_ne(), radius)
+        for seq in events.reached:
+            out.append(codec.mission_item_reached(seq))
+        out.extend(codec.statustext(severity, text) for severity, text in events.texts)
+        if events.speed_m_s is not None:
+            self.speed_m_s = events.speed_m_s
+        if events.completed and not self.is_px4:
+            behaviour = int(self.params.values["MIS_DONE_BEHAVE"])
+            if behaviour == _MIS_DONE_ACRO:
+                self.commands.change_mode(Mode.ACRO, now_s)
+            elif behaviour == _MIS_DONE_MANUAL:
+                self.commands.change_mode(Mode.MANUAL, now_s)
 
     def _on_ftp(self, message: Message, now_s: float, wall_s: float) -> None:
         payload = bytes(message.payload)

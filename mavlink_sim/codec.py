@@ -475,6 +475,11 @@ def mission_current(seq: int, total: int, mission_state: int, mission_mode: int)
     return mavlink.MAVLink_mission_current_message(seq, total, mission_state, mission_mode)
 
 
+def mission_item_reached(seq: int) -> Message:
+    """MISSION_ITEM_REACHED (the autopilot's own, as ``GCS::send_mission_item_reached_message``)."""
+    return mavlink.MAVLink_mission_item_reached_message(seq)
+
+
 def system_time(unix_time_us: int, time_boot_ms: int) -> Message:
     """SYSTEM_TIME."""
     return mavlink.MAVLink_system_time_message(unix_time_us, time_boot_ms & 0xFFFFFFFF)

@@ -86,9 +86,9 @@ class Commands:
         if self._ap.is_px4:
             mode = PX4_MODES.get(((custom >> 16) & 0xFF, (custom >> 24) & 0xFF))
             if mode is not None:
-                self.change_mode(mode)
+                self.change_mode(mode, now_s)
         else:
-            self.change_mode(custom)
+            self.change_mode(custom, now_s)
 
     def _command(  # noqa: PLR0917 - the decoded envelope of COMMAND_LONG / COMMAND_INT
         self,
@@ -134,38 +134,39 @@ class Commands:
         if command == _M.MAV_CMD_COMPONENT_ARM_DISARM:
             return self._arm(p[0], p[1], now_s), []
         if command == _M.MAV_CMD_DO_SET_MODE:
-            return self._set_mode_command(p), []
+            return self._set_mode_command(p, now_s), []
         if command == _M.MAV_CMD_MISSION_START:
+            # GCS_MAVLink_Rover.cpp handle_command_int_packet: first/last item must be 0, then set_mode(AUTO)
+            # (already in AUTO: nothing happens, Rover::set_mode returns early)
             if p[0] != 0.0 or p[1] != 0.0:
                 return _DENIED, []
-            if not ap.missions.has_mission:
-                ap.statustext(_SEV_WARNING, "Mission start: no mission")
-                return _FAILED, []
-            ap.mode = Mode.AUTO
-            ap.missions.start()
-            return _ACCEPTED, []
+            return (_ACCEPTED if self.change_mode(Mode.AUTO, now_s) == _ACCEPTED else _FAILED), []
         if command == _M.MAV_CMD_DO_PAUSE_CONTINUE:
+            # not confirmed in Rover's command table: modelled as stopping / resuming the mission in AUTO
             if ap.mode != Mode.AUTO:
                 return _FAILED, []
             if p[0] == 0.0:
-                ap.missions.pause(True)
+                ap.missions.sequencer.stop()
             elif p[0] == 1.0:
-                ap.missions.pause(False)
+                ap.missions.sequencer.start_or_resume(now_s, ap.position_ne())
             else:
                 return _DENIED, []
             return _ACCEPTED, []
+        if command == _M.MAV_CMD_DO_REPOSITION:
+            return self._reposition(p, is_int, now_s), []
         if command == _M.MAV_CMD_NAV_RETURN_TO_LAUNCH:
-            return self.change_mode(Mode.RTL), []
+            return self.change_mode(Mode.RTL, now_s), []
         if command == _M.MAV_CMD_DO_SET_ACTUATOR:
             outcome = ap.outputs.set_actuator(p[:6], p[6], now_s)
             if outcome.result == _ACCEPTED:
                 ap.outputs_changed(now_s)
             return outcome.result, []
         if command == _M.MAV_CMD_DO_SET_MISSION_CURRENT:
-            seq = ap.missions.current_seq if p[0] == -1.0 else int(p[0]) if math.isfinite(p[0]) else -2
-            if not ap.missions.set_current(seq, reset=p[1] == 1.0):
-                ap.statustext(_SEV_WARNING, f"Mission: no item {seq}")
-                return _DENIED, []
+            # GCS_MAVLINK::handle_command_do_set_mission_current: AP_Mission::set_current_cmd, FAILED if refused
+            sequencer = ap.missions.sequencer
+            seq = sequencer.current_seq if p[0] == -1.0 else int(p[0]) if math.isfinite(p[0]) else -2
+            if not sequencer.set_current(seq, now_s, ap.position_ne(), reset=p[1] > 0.5):
+                return _FAILED, []
             return _ACCEPTED, []
         if command == _M.MAV_CMD_DO_CHANGE_SPEED:
             if p[0] not in (0.0, 1.0):
@@ -210,29 +211,56 @@ class Commands:
         ap.apply_outputs(now_s)
         return _ACCEPTED
 
-    def _set_mode_command(self, p: tuple[float, ...]) -> int:
+    def _set_mode_command(self, p: tuple[float, ...], now_s: float) -> int:
         if not math.isfinite(p[1]):
             return _DENIED
         if self._ap.is_px4:
             mode = PX4_MODES.get((int(p[1]), int(p[2]) if math.isfinite(p[2]) else 0))
             if mode is None:
                 return _DENIED
-            return self.change_mode(mode)
-        return self.change_mode(int(p[1]))
+            return self.change_mode(mode, now_s)
+        return self.change_mode(int(p[1]), now_s)
 
-    def change_mode(self, mode: int) -> int:
-        """Switch to ``mode`` (AUTO needs a mission and starts it); returns the MAV_RESULT."""
+    def change_mode(self, mode: int, now_s: float) -> int:
+        """Switch to ``mode`` as ``Rover::set_mode`` does; returns the MAV_RESULT.
+
+        The same mode again changes nothing. Entering AUTO needs a mission (``ModeAuto::_enter``: "No
+        Mission. Can't set AUTO.") and starts or resumes it; leaving AUTO stops it (``ModeAuto::_exit``).
+        """
         ap = self._ap
         if (ap.is_px4 and mode not in PX4_ENCODE) or (not ap.is_px4 and mode not in ARDUPILOT_MODES):
             return _DENIED
+        if mode == ap.mode:
+            return _ACCEPTED
+        sequencer = ap.missions.sequencer
         if mode == Mode.AUTO:
-            if not ap.missions.has_mission:
-                ap.statustext(_SEV_WARNING, "Mode change to AUTO failed: no mission")
+            if not sequencer.has_mission:
+                ap.statustext(mavlink.MAV_SEVERITY_NOTICE, "No Mission. Can't set AUTO.")
                 return _FAILED
-            ap.missions.start()
-        if mode != ap.mode:
-            ap.mode = mode
-            ap.missions.current_dirty = True
+            sequencer.start_or_resume(now_s, ap.position_ne())
+        elif ap.mode == Mode.AUTO:
+            sequencer.stop()
+        ap.mode = mode
+        sequencer.dirty = True
+        return _ACCEPTED
+
+    def _reposition(self, p: tuple[float, ...], is_int: bool, now_s: float) -> int:
+        """MAV_CMD_DO_REPOSITION as GCS_MAVLink_Rover::handle_command_int_do_reposition takes it."""
+        ap = self._ap
+        change_mode = int(p[1]) & 1 if math.isfinite(p[1]) else 0
+        if ap.mode != Mode.GUIDED and not change_mode:
+            return _DENIED
+        scale = 1e-7 if is_int else 1.0
+        lat, lon = p[4] * scale, p[5] * scale
+        if (p[4] == 0.0 and p[5] == 0.0) or not (
+            math.isfinite(lat) and math.isfinite(lon) and -90.0 <= lat <= 90.0 and -180.0 <= lon <= 180.0
+        ):
+            return _DENIED
+        if ap.mode != Mode.GUIDED and self.change_mode(Mode.GUIDED, now_s) != _ACCEPTED:
+            return _FAILED
+        if math.isfinite(p[0]) and p[0] > 0.0:
+            ap.speed_m_s = float(p[0])
+        ap.guided_target = (lat, lon)
         return _ACCEPTED
 
     def _set_home(self, p: tuple[float, ...], is_int: bool) -> int:

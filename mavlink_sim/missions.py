@@ -22,10 +22,8 @@
 Protocol time-outs run on the time given to :meth:`MissionServer.handle` / :meth:`MissionServer.tick`
 (the autopilot passes wall-clock time there, so a lockstep run does not starve slow peers).
 
-Progress (mission type 0): current seq, started / paused / complete, items reported reached
-(``MISSION_ITEM_REACHED`` from a peer, e.g. the companion). The simulator does not steer: the mission
-is COMPLETE once every positional NAV item has been reported reached (in any order: the companion
-visits the nearest unvisited target first).
+Progress (mission type 0) is the autopilot's own: :attr:`MissionServer.sequencer`
+(:mod:`mavlink_sim.sequencer`), given every newly stored mission.
 """
 
 from __future__ import annotations
@@ -38,6 +36,7 @@ from dataclasses import dataclass
 
 from mavlink_sim import codec
 from mavlink_sim.codec import Message, MissionItem, mavlink
+from mavlink_sim.sequencer import Sequencer, ToLocal
 
 __all__ = [
     "FENCE",
@@ -235,9 +234,13 @@ class MissionServer:
         Fixed behaviour (home at seq 0, limits, retry timing).
     home_item
         Builds the home item (seq 0) for an empty ArduPilot mission from the current home.
+    to_local
+        (lat_deg, lon_deg) -> (north_m, east_m), for the sequencer's position checks.
     """
 
-    def __init__(self, config: MissionConfig, home_item: Callable[[], MissionItem]) -> None:
+    def __init__(
+        self, config: MissionConfig, home_item: Callable[[], MissionItem], to_local: ToLocal | None = None
+    ) -> None:
         self._config = config
         self._home_item = home_item
         self._stores: dict[int, tuple[MissionItem, ...]] = {MISSION: (), FENCE: (), RALLY: ()}
@@ -245,13 +248,7 @@ class MissionServer:
         self._uploads: dict[int, _Upload] = {}
         self._finished: dict[tuple[tuple[int, int], int], tuple[int, float]] = {}
         self.texts: list[tuple[int, str]] = []  # STATUSTEXTs to send (severity, text), drained by the owner
-        # progress of mission type 0
-        self.current_seq = self._first_seq()
-        self._started = False
-        self._paused = False
-        self._complete = False
-        self._reached: set[int] = set()
-        self.current_dirty = True  # MISSION_CURRENT must be sent now
+        self.sequencer = Sequencer(config.home_at_zero, to_local or (lambda lat, lon: (0.0, 0.0)))
 
     # --- stores --------------------------------------------------------------------------------
 
@@ -276,7 +273,7 @@ class MissionServer:
         self._stores[mission_type] = items
         self._ids[mission_type] = plan_id(items)
         if mission_type == MISSION:
-            self._reset_progress()
+            self.sequencer.load(items)
 
     def _download(self, mission_type: int) -> tuple[MissionItem, ...]:
         items = self._stores[mission_type]
@@ -400,100 +397,12 @@ class MissionServer:
 
     # --- progress ---------------------------------------------------------------------------------
 
-    def _first_seq(self) -> int:
-        return 1 if self._config.home_at_zero else 0
-
     @property
     def total(self) -> int:
         """Number of mission items excluding a home at seq 0."""
-        count = len(self._stores[MISSION])
-        return max(0, count - 1) if self._config.home_at_zero else count
+        return self.sequencer.total
 
     @property
     def has_mission(self) -> bool:
         """Whether there is at least one item to run."""
-        return self.total > 0
-
-    @property
-    def is_complete(self) -> bool:
-        """Whether the mission has been completed."""
-        return self._complete
-
-    @property
-    def is_paused(self) -> bool:
-        """Whether DO_PAUSE_CONTINUE paused the mission."""
-        return self._paused
-
-    def _reset_progress(self) -> None:
-        self.current_seq = self._first_seq()
-        self._started = self._started and self.has_mission
-        self._paused = False
-        self._complete = False
-        self._reached.clear()
-        self.current_dirty = True
-
-    def start(self) -> bool:
-        """Start (or resume) the mission; restarts a completed one. ``False`` if there is none."""
-        if not self.has_mission:
-            return False
-        if self._complete:
-            self._complete = False
-            self._reached.clear()
-            self.current_seq = self._first_seq()
-        self._started = True
-        self._paused = False
-        self.current_dirty = True
-        return True
-
-    def pause(self, paused: bool) -> None:
-        """DO_PAUSE_CONTINUE: pause (``True``) or continue."""
-        if self._paused != paused:
-            self._paused = paused
-            self.current_dirty = True
-
-    def set_current(self, seq: int, reset: bool = False) -> bool:
-        """Make ``seq`` the current item (ArduPilot: seq 0 means the first item). ``False`` if out of range."""
-        count = len(self._stores[MISSION])
-        if self._config.home_at_zero and seq == 0:
-            seq = 1
-        if not self._first_seq() <= seq < count:
-            return False
-        if reset or self._complete:
-            self._complete = False
-            self._reached.clear()
-        self.current_seq = seq
-        self.current_dirty = True
-        return True
-
-    def reached(self, seq: int) -> None:
-        """An item was reported reached (MISSION_ITEM_REACHED from a peer)."""
-        items = self._stores[MISSION]
-        if not 0 <= seq < len(items) or seq in self._reached:
-            return
-        self._reached.add(seq)
-        nav = {it.seq for it in items[self._first_seq() :] if it.command in _POSITIONAL_NAV}
-        if (nav and nav <= self._reached) or (not nav and seq == len(items) - 1):
-            self._complete = True
-        elif seq >= self.current_seq:
-            self.current_seq = seq + 1
-        self.current_dirty = True
-
-    def mission_state(self, in_auto: bool) -> int:
-        """MISSION_STATE for MISSION_CURRENT."""
-        if not self.has_mission:
-            return 1  # MISSION_STATE_NO_MISSION
-        if self._complete:
-            return 5  # MISSION_STATE_COMPLETE
-        if not self._started:
-            return 2  # MISSION_STATE_NOT_STARTED
-        if self._paused or not in_auto:
-            return 4  # MISSION_STATE_PAUSED
-        return 3  # MISSION_STATE_ACTIVE
-
-    def current_message(self, in_auto: bool) -> Message:
-        """MISSION_CURRENT now."""
-        total = self.total if self.has_mission else 65535
-        mode = 1 if in_auto else 2
-        return codec.mission_current(
-            self.current_seq if self.has_mission else 0, total, self.mission_state(in_auto), mode
-        )
+        return self.sequencer.has_mission

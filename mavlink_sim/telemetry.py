@@ -25,6 +25,8 @@ from typing import TYPE_CHECKING
 from mavlink_sim import codec
 from mavlink_sim.boat import Truth
 from mavlink_sim.codec import Message, mavlink
+from mavlink_sim.fence import FenceStatus, fence_status
+from mavlink_sim.missions import FENCE
 from mavlink_sim.modes import PX4_ENCODE, Mode
 from mavlink_sim.sensors import Estimate
 
@@ -72,6 +74,7 @@ _CAPABILITIES_COMMON = (
     | _M.MAV_PROTOCOL_CAPABILITY_MISSION_FENCE
     | _M.MAV_PROTOCOL_CAPABILITY_MISSION_RALLY
 )
+_GEOFENCE: int = mavlink.MAV_SYS_STATUS_GEOFENCE
 _CAP_C_CAST = 131072  # MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST
 _CAP_BYTEWISE = 16  # MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE
 
@@ -306,13 +309,34 @@ class Telemetry:
         return codec.heartbeat(mavlink.MAV_TYPE_SURFACE_BOAT, autopilot, base, self._custom_mode(), status)
 
     def _sys_status(self, now_s: float) -> Message:
-        health = _SENSORS_PRESENT
+        present = enabled = health = _SENSORS_PRESENT
         if self.gps_fix < 3:
             health &= ~mavlink.MAV_SYS_STATUS_SENSOR_GPS
         if self._ap.prearm_failure() is not None:
             health &= ~mavlink.MAV_SYS_STATUS_PREARM_CHECK
+        fence = self._fence()
+        if fence is not None:
+            present |= _GEOFENCE if fence.present else 0
+            enabled |= _GEOFENCE if fence.enabled else 0
+            health |= _GEOFENCE if fence.healthy else 0
         voltage, current, remaining = self._battery(now_s)
-        return codec.sys_status(_SENSORS_PRESENT, _SENSORS_PRESENT, health, voltage, current, remaining)
+        return codec.sys_status(present, enabled, health, voltage, current, remaining)
+
+    def _fence(self) -> FenceStatus | None:
+        """ArduPilot's AC_Fence bits (``sys_status_present/enabled/failed``); PX4 reports none here."""
+        ap = self._ap
+        if ap.is_px4:
+            return None
+        values = self._params.values
+        return fence_status(
+            self._missions.items(FENCE),
+            self._frame.to_local,
+            ap.position_ne(),
+            (ap.home_north_m, ap.home_east_m),
+            int(values["FENCE_TYPE"]),
+            float(values["FENCE_RADIUS"]),
+            values["FENCE_ENABLE"] != 0,
+        )
 
     def _battery(self, now_s: float) -> tuple[float, float, int]:
         values = self._params.values
@@ -369,9 +393,18 @@ class Telemetry:
     def _servo_output_raw(self, now_s: float) -> Message:
         return codec.servo_output_raw(round(now_s * 1e6), self._outputs.pwm_us)
 
-    def mission_current(self, now_s: float) -> Message:
-        """MISSION_CURRENT of the mission's progress."""
-        return self._missions.current_message(self._ap.mode == Mode.AUTO)
+    def mission_current(self, now_s: float, seq: int | None = None) -> Message:
+        """MISSION_CURRENT as ``GCS_MAVLINK::send_mission_current`` sends it (``seq``: echo a set-current).
+
+        total excludes home (UINT16_MAX with no mission); mission_state from the sequencer (never PAUSED);
+        mission_mode 1 in AUTO (the mode that needs the mission), else 0.
+        """
+        sequencer = self._missions.sequencer
+        has = sequencer.has_mission
+        current = sequencer.current_seq if seq is None else seq
+        total = sequencer.total if has else 65535
+        mode = 1 if self._ap.mode == Mode.AUTO else 0
+        return codec.mission_current(current if has else 0, total, sequencer.mission_state(), mode)
 
     def _vfr_hud(self, now_s: float) -> Message:
         e = self.fused(self._boat.truth)

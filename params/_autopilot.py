@@ -75,6 +75,16 @@ AUTOPILOT_SPECS: tuple[ParamSpec, ...] = (
         "RC_OVERRIDE_TIME", 3.0, -1.0, 120.0, "s", "RC override time-out (0 disables overrides, -1 never expires)"
     ),
     ParamSpec("WP_RADIUS", 2.0, 0.0, 1000.0, "m", "Waypoint acceptance radius"),
+    ParamSpec(
+        "MIS_DONE_BEHAVE",
+        0,
+        0,
+        3,
+        "enum",
+        "Mission done behaviour",
+        ParamType.INT8,
+        {0: "Hold in AUTO", 1: "Loiter in AUTO", 2: "Acro", 3: "Manual"},
+    ),
     ParamSpec("CRUISE_SPEED", 1.0, 0.0, 100.0, "m/s", "Cruise speed in auto modes"),
     ParamSpec("CRUISE_THROTTLE", 50, 0, 100, "%", "Throttle at cruise speed", ParamType.INT8),
     ParamSpec("GUID_TIMEOUT", 3.0, 0.1, 5.0, "s", "Guided-mode target time-out"),
@@ -91,6 +101,16 @@ AUTOPILOT_SPECS: tuple[ParamSpec, ...] = (
     ParamSpec("FS_TIMEOUT", 1.5, 1.0, 100.0, "s", "Failsafe time-out"),
     ParamSpec("FS_ACTION", 2, 0, 2, "enum", "Failsafe action", ParamType.INT8, {0: "Nothing", 1: "RTL", 2: "Hold"}),
     ParamSpec("FENCE_ENABLE", 0, 0, 1, "enum", "Fence enable", ParamType.INT8, {0: "Disabled", 1: "Enabled"}),
+    ParamSpec(
+        "FENCE_TYPE",
+        6,
+        0,
+        15,
+        "bitmask",
+        "Fence types (2 circle around home, 4 polygons and circles uploaded)",
+        ParamType.INT8,
+    ),
+    ParamSpec("FENCE_RADIUS", 300.0, 30.0, 10000.0, "m", "Circle fence radius around home"),
     ParamSpec("ARMING_CHECK", 1, 0, 1, "enum", "Pre-arm checks", ParamType.INT32, {0: "Disabled", 1: "All"}),
     *_servo_specs(),
 )

@@ -133,16 +133,16 @@ def test_modes_mission_start_pause_and_retry_dedup():
     (current,) = of_type(got, "MISSION_CURRENT")
     assert (current.seq, current.total, current.mission_state) == (1, 22, M.MISSION_STATE_ACTIVE)
     assert bench.ap.mode == 10
-    got = bench.command(M.MAV_CMD_DO_PAUSE_CONTINUE, 0)
-    assert of_type(got, "MISSION_CURRENT")[-1].mission_state == M.MISSION_STATE_PAUSED
+    got = bench.command(M.MAV_CMD_DO_PAUSE_CONTINUE, 0)  # ArduPilot never reports PAUSED: stopped
+    assert of_type(got, "MISSION_CURRENT")[-1].mission_state == M.MISSION_STATE_NOT_STARTED
     got = bench.command(M.MAV_CMD_DO_PAUSE_CONTINUE, 1)
     assert of_type(got, "MISSION_CURRENT")[-1].mission_state == M.MISSION_STATE_ACTIVE
-    # set current from anyone (the companion), reached reports complete the mission
+    # set current from anyone (the companion); reached reports from others change nothing
     got = bench.send(M.MAVLink_mission_set_current_message(1, 1, 7), system_id=1, component_id=191)
     assert of_type(got, "MISSION_CURRENT")[-1].seq == 7
     for seq in range(1, 23):
         got = bench.send(M.MAVLink_mission_item_reached_message(seq), system_id=1, component_id=191)
-    assert of_type(got, "MISSION_CURRENT")[-1].mission_state == M.MISSION_STATE_COMPLETE
+    assert got == []
     # a retried arm (confirmation 1, same params) is acknowledged, not executed twice
     first = bench.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1)
     again = bench.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1, confirmation=1)

@@ -248,25 +248,6 @@ def test_second_peer_is_denied_while_an_upload_runs_and_count_limits():
     assert acks(link.send(M.MAVLink_mission_count_message(1, 1, 0, FENCE))) == [M.MAV_MISSION_ACCEPTED]
 
 
-def test_progress_set_current_and_reached():
-    srv = server()
-    upload(Link(srv), [home(), wp(1), wp(2), wp(3)])
-    assert srv.mission_state(in_auto=False) == M.MISSION_STATE_NOT_STARTED
-    assert srv.start()
-    assert srv.mission_state(in_auto=True) == M.MISSION_STATE_ACTIVE
-    assert srv.mission_state(in_auto=False) == M.MISSION_STATE_PAUSED
-    assert srv.set_current(3)
-    assert srv.current_seq == 3
-    assert not srv.set_current(4)
-    srv.reached(3)
-    srv.reached(1)
-    assert srv.mission_state(True) == M.MISSION_STATE_ACTIVE
-    srv.reached(2)
-    assert srv.mission_state(True) == M.MISSION_STATE_COMPLETE
-    msg = srv.current_message(True)
-    assert (msg.total, msg.mission_mode) == (3, 1)
-
-
 def test_read_echo_park_plan():
     plan = read_plan(PLAN)
     assert len(plan.mission) == 23
