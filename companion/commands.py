@@ -90,6 +90,18 @@ class CommandQueue:
         self._attempt = 0
         return self._send(now_s)
 
+    def add(self, command: int, params: Sequence[float], target: tuple[int, int], now_s: float) -> list[bytes]:
+        """Queue one more command (unless the same command is already queued); sent at once if the queue was idle."""
+        if any(queued == command for queued, _ in self._queue):
+            return []
+        idle = not self._queue
+        self._queue.append((command, tuple(params)))
+        if not idle:
+            return []
+        self._target = target
+        self._attempt = 0
+        return self._send(now_s)
+
     def _send(self, now_s: float) -> list[bytes]:
         if not self._queue:
             self._deadline_s = math.inf

@@ -33,7 +33,7 @@ from companion import codec
 from companion.commands import CommandQueue, answer_command
 from companion.control import Controller, event_report, internals_values
 from companion.errors import MissionSyncError
-from companion.failsafe import Situation, decide, mode_meaning
+from companion.failsafe import ARDUPILOT_GUIDED, ModeMeaning, Situation, decide, mode_meaning
 from companion.mission_sync import MissionDownload, build_mission
 from companion.outputs import NEUTRAL_DEMAND, ActuatorDemand, OutputProfile, RefusalReporter, demand_from_command
 from companion.paramserver import CompanionParams
@@ -71,6 +71,7 @@ _RC_COMPONENT = 190  # MAV_COMP_ID_MISSIONPLANNER: RC overrides come "from the g
 _HEARTBEAT_S = 1.0
 _SYNC_RETRY_S = 2.0
 _SIGNING_SAVE_S = 30.0
+_TAKE_OVER_RETRY_S = 2.0
 _SETUP_SIGNING = 256
 #: Messages that command a vehicle: refused from a GCS system id other than COMP_GCS_SYSID (when set).
 _COMMANDING = frozenset(
@@ -256,6 +257,8 @@ class CompanionCore:
         self.frames_out = 0
         self._out: list[Transmit] = []
         self._text_clock_kind = False
+        self._take_over_after_s = -math.inf
+        self._took_over = False
         self._deferred: tuple[StepOutput, VesselState] | None = None
         self._decided_key: tuple[object, ...] | None = None
         self._decided: Directive | None = None
@@ -648,11 +651,35 @@ class CompanionCore:
                 self._send_fc(frame)
         if self.driving and self._directive(position_fresh=self.state is not Drive.POSITION_LOST) is None:
             self._fire(Trigger.STAND_DOWN)
+        self._take_over(heartbeat)
+
+    def _take_over(self, heartbeat: codec.Heartbeat) -> None:
+        """ArduPilot in AUTO with our plan, armed: switch it to GUIDED (see :mod:`companion.failsafe`).
+
+        Asked again at most every ``_TAKE_OVER_RETRY_S`` while the FC stays in AUTO (a refusal is told).
+        """
+        if (
+            not heartbeat.is_armed
+            or mode_meaning(heartbeat.autopilot, heartbeat.custom_mode) is not ModeMeaning.TAKE_OVER
+            or not self.controller.has_mission
+            or self._now < self._take_over_after_s
+        ):
+            return
+        self._take_over_after_s = self._now + _TAKE_OVER_RETRY_S
+        if not self._took_over:
+            self._took_over = True
+            self.say(codec.MAV_SEVERITY_INFO, "AUTO: companion takes GUIDED")
+        params = (float(codec.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED), float(ARDUPILOT_GUIDED))
+        for frame in self.commands.add(codec.MAV_CMD_DO_SET_MODE, params, self._fc_target(), self._now):
+            self._send_fc(frame)
 
     def _log_command_outcomes(self) -> None:
         for outcome in self.commands.outcomes:
             if outcome.result == codec.MAV_RESULT_ACCEPTED:
                 continue
+            if outcome.command == codec.MAV_CMD_DO_SET_MODE:
+                what = "no answer" if outcome.result is None else f"result {outcome.result}"
+                self.say(codec.MAV_SEVERITY_WARNING, f"GUIDED refused: {what}")
             what = "no answer" if outcome.result is None else f"MAV_RESULT {outcome.result}"
             level = logging.WARNING if outcome.command == codec.MAV_CMD_REQUEST_MESSAGE else logging.DEBUG
             _log.log(level, "set-up command %d: %s", outcome.command, what)

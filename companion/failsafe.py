@@ -5,14 +5,22 @@ nothing" (the flight controller is not asking for companion control):
 
 * FC link lost (no autopilot heartbeat for ``COMP_FC_TMO``) -> ``None``: commands to a flight
   controller that does not answer are pointless; neutral is sent once at the transition.
-* disarmed -> ``None``; armed and in a mode the companion does not drive (MANUAL...) -> ``None``.
-* armed in AUTO or GUIDED: position older than ``COMP_POS_TMO`` (FC time) -> ``STOP`` (neutral, kept
-  up every period); mission PAUSED -> ``HOLD``; ground-station link lost (it was there and went quiet
+* disarmed -> ``None``; armed and in a mode the companion does not drive (MANUAL, HOLD...) -> ``None``.
+* armed in GUIDED or AUTO: position older than ``COMP_POS_TMO`` (FC time) -> ``STOP`` (neutral, kept
+  up every period); mission PAUSED in AUTO -> ``HOLD``; ground-station link lost (it was there and went quiet
   for ``COMP_GCS_TMO``) -> ``COMP_GCS_ACTION`` (continue / hold / return); else ``RUN``.
-* armed in HOLD/LOITER -> ``HOLD``; in RTL/SMART_RTL -> ``RETURN`` (both still stop on a stale position).
+* armed in LOITER -> ``HOLD`` (station keeping); in RTL/SMART_RTL -> ``RETURN`` (both still stop on a
+  stale position).
 
-Mode numbers: ArduPilot Rover custom modes; for a PX4 autopilot the main/sub mode in custom_mode
-are mapped onto the same meanings (:func:`mode_meaning`).
+What each mode means follows what the real autopilot does in it (the README's mode table):
+
+* ArduPilot Rover: AUTO runs the mission by the FC's own position check (WP_RADIUS, in plan order) and
+  ends it at the last item (MIS_DONE_BEHAVE, HOLD by default), which nearest-first order reaches early:
+  so AUTO means :attr:`ModeMeaning.TAKE_OVER`, the companion drives and switches the FC to GUIDED (no
+  sequencing there; the companion reports progress). HOLD stops a Rover's motors (the boat drifts):
+  the companion lets go too. LOITER holds position: the companion station-keeps.
+* PX4: OFFBOARD and AUTO.MISSION drive, AUTO.LOITER holds, AUTO.RTL returns (main/sub mode in
+  ``custom_mode``, :func:`mode_meaning`).
 """
 
 from __future__ import annotations
@@ -23,7 +31,7 @@ from dataclasses import dataclass
 from guidance import Directive
 from params._companion import GCS_LOSS_CONTINUE, GCS_LOSS_HOLD
 
-__all__ = ["ModeMeaning", "Situation", "decide", "mode_meaning"]
+__all__ = ["ARDUPILOT_AUTO", "ARDUPILOT_GUIDED", "ModeMeaning", "Situation", "decide", "mode_meaning"]
 
 MAV_AUTOPILOT_PX4 = 12
 
@@ -31,13 +39,16 @@ MAV_AUTOPILOT_PX4 = 12
 class ModeMeaning(enum.Enum):
     """What a flight-controller mode means for the companion."""
 
-    DRIVE = "drive"  # AUTO, GUIDED: the companion flies the mission
-    HOLD = "hold"
+    DRIVE = "drive"  # GUIDED (PX4: OFFBOARD, AUTO.MISSION): the companion flies the mission
+    TAKE_OVER = "take over"  # ArduPilot AUTO: drive, and switch the FC to GUIDED (see the module docstring)
+    HOLD = "hold"  # station keeping (LOITER)
     RETURN = "return"
-    OTHER = "other"  # MANUAL and the rest: hands off
+    OTHER = "other"  # MANUAL, HOLD and the rest: hands off
 
 
-_ARDUPILOT_MODES = {10: ModeMeaning.DRIVE, 15: ModeMeaning.DRIVE, 4: ModeMeaning.HOLD, 5: ModeMeaning.HOLD}
+#: ArduPilot Rover custom modes: AUTO 10, GUIDED 15, LOITER 5, RTL 11, SMART_RTL 12 (HOLD 4, MANUAL 0...: hands off).
+ARDUPILOT_AUTO, ARDUPILOT_GUIDED = 10, 15
+_ARDUPILOT_MODES = {ARDUPILOT_AUTO: ModeMeaning.TAKE_OVER, ARDUPILOT_GUIDED: ModeMeaning.DRIVE, 5: ModeMeaning.HOLD}
 _ARDUPILOT_MODES |= {11: ModeMeaning.RETURN, 12: ModeMeaning.RETURN}
 
 
@@ -77,7 +88,8 @@ def decide(s: Situation) -> Directive | None:  # noqa: PLR0911 - one rule per li
         return Directive.HOLD
     if s.mode is ModeMeaning.RETURN:
         return Directive.RETURN
-    if s.mission_paused:
+    if s.mission_paused and s.mode is ModeMeaning.TAKE_OVER:
+        # A paused mission only means something in AUTO (ArduPilot reports PAUSED in every other mode).
         return Directive.HOLD
     if s.gcs_link_lost and s.gcs_loss_action != GCS_LOSS_CONTINUE:
         return Directive.HOLD if s.gcs_loss_action == GCS_LOSS_HOLD else Directive.RETURN

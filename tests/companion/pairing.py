@@ -41,7 +41,7 @@ from params.vessels import vessel
 Msg = Any
 SMALL = Path(__file__).resolve().parent.parent / "runner" / "data" / "small"
 GCS = "gcs0"
-AUTO, HOLD, MANUAL = Mode.AUTO, Mode.HOLD, Mode.MANUAL
+AUTO, GUIDED, HOLD, LOITER, MANUAL = Mode.AUTO, Mode.GUIDED, Mode.HOLD, Mode.LOITER, Mode.MANUAL
 #: The wall clock at simulated time 0 (signing timestamps): 2026-01-01.
 UNIX_OFFSET_S = 1_767_225_600.0
 

@@ -20,7 +20,7 @@ from companion.persistence import MemoryStore
 from companion.signing import Signing
 from guidance import Mission
 from params import ParamValues
-from tests.companion.pairing import AUTO, HOLD, MANUAL, Pair
+from tests.companion.pairing import AUTO, GUIDED, HOLD, LOITER, MANUAL, Pair
 
 TRIM = 1500
 
@@ -165,9 +165,9 @@ def test_link_flapping_during_the_stream_requests_never_stops_the_core():
     assert pair.run(3.0, until=lambda: _state(pair) is Drive.DRIVING)
 
 
-def test_manual_mode_hands_the_outputs_back_and_hold_holds_where_it_begins():
+def test_manual_mode_hands_the_outputs_back_and_loiter_holds_where_it_begins():
     pair = Pair()
-    pair.start(HOLD)
+    pair.start(LOITER)
     pair.run(3.0)
     station = pair.core.controller.memory.hold_station
     assert station is not None
@@ -175,7 +175,7 @@ def test_manual_mode_hands_the_outputs_back_and_hold_holds_where_it_begins():
     pair.run(1.5)  # the next FC heartbeat tells
     assert _state(pair) is Drive.IDLE
     assert pair.core.controller.memory.hold_station is None
-    pair.set_mode(HOLD)
+    pair.set_mode(LOITER)
     pair.run(1.5)
     assert _state(pair) is Drive.DRIVING
     assert pair.core.controller.memory.hold_station is not None
@@ -583,3 +583,28 @@ def test_texts_are_paced_on_the_fc_clock_while_its_link_is_up():
     assert len(first) < len(second) <= len(first) + 9
     pair.run(10.0)
     assert [t for t in pair.texts(mark) if t.startswith("burst")] == [f"burst {i}" for i in range(30)]
+
+
+def test_auto_on_ardupilot_is_taken_over_in_guided_and_the_whole_mission_flies_there():
+    """ArduPilot's AUTO sequences the plan by its own WP_RADIUS check and ends it at the last item
+    (MIS_DONE_BEHAVE): the companion switches the FC to GUIDED and flies its nearest-first order there."""
+    pair = Pair()
+    pair.start(AUTO)
+    assert pair.run(3.0, until=lambda: pair.autopilot.mode == GUIDED)
+    assert "AUTO: companion takes GUIDED" in pair.texts()
+    assert pair.run(2.0, until=lambda: _state(pair) is Drive.DRIVING)
+    assert pair.run(400.0, until=lambda: "Restore reached" in pair.texts())
+    assert pair.autopilot.mode == GUIDED
+    assert len(_reached(pair)) == 3
+
+
+def test_hold_on_ardupilot_stops_the_motors_and_the_boat_drifts():
+    """A Rover in HOLD stops its motors: the companion lets go (neutral, outputs released) too."""
+    pair = Pair()
+    pair.start(AUTO)
+    pair.run(5.0)
+    pair.set_mode(HOLD)
+    pair.run(1.5)
+    assert _state(pair) is Drive.IDLE
+    assert _neutral(pair)
+    assert pair.core.controller.memory.hold_station is None

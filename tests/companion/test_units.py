@@ -143,7 +143,8 @@ def _situation(**kw: object) -> Situation:
         ({"position_fresh": False}, Directive.STOP),
         ({"mode": ModeMeaning.HOLD}, Directive.HOLD),
         ({"mode": ModeMeaning.RETURN}, Directive.RETURN),
-        ({"mission_paused": True}, Directive.HOLD),
+        ({"mission_paused": True}, Directive.RUN),  # PAUSED outside AUTO is what ArduPilot always reports
+        ({"mission_paused": True, "mode": ModeMeaning.TAKE_OVER}, Directive.HOLD),
         ({"gcs_link_lost": True}, Directive.RUN),
         ({"gcs_link_lost": True, "gcs_loss_action": 1}, Directive.HOLD),
         ({"gcs_link_lost": True, "gcs_loss_action": 2}, Directive.RETURN),
@@ -154,9 +155,10 @@ def test_decide(changes, expected):
 
 
 def test_mode_meanings():
-    assert mode_meaning(3, 10) is ModeMeaning.DRIVE
+    assert mode_meaning(3, 10) is ModeMeaning.TAKE_OVER  # ArduPilot AUTO: drive, and take GUIDED
     assert mode_meaning(3, 15) is ModeMeaning.DRIVE
-    assert mode_meaning(3, 4) is ModeMeaning.HOLD
+    assert mode_meaning(3, 4) is ModeMeaning.OTHER  # HOLD stops a Rover's motors: hands off
+    assert mode_meaning(3, 5) is ModeMeaning.HOLD  # LOITER holds position: station keeping
     assert mode_meaning(3, 11) is ModeMeaning.RETURN
     assert mode_meaning(3, 0) is ModeMeaning.OTHER
     assert mode_meaning(12, (4 << 16) | (4 << 24)) is ModeMeaning.DRIVE  # PX4 AUTO.MISSION
