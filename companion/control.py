@@ -29,7 +29,6 @@ from guidance import (
     pause_memory,
     restore_memory,
     skip_target,
-    task_bitmask,
 )
 from guidance.route import RouteFollower, follow_route
 
@@ -94,7 +93,7 @@ def _finite(value: float) -> float:
 
 def internals_values(internals: Internals) -> tuple[tuple[str, float], ...]:
     """NAMED_VALUE_FLOAT names and values (INTERFACES D)."""
-    tasks = task_bitmask(internals.active_tasks)
+    tasks = internals.tasks_mask
     if internals.escape:
         tasks |= 16
     return (

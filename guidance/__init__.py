@@ -1,16 +1,7 @@
 """NSB guidance for an under-actuated boat: pure math, no I/O, no clocks, no asyncio, no pymavlink."""
 
-from guidance.step import (
-    GuidanceMemory,
-    Internals,
-    StepOutput,
-    control_step,
-    initial_memory,
-    pause_memory,
-    restore_memory,
-    skip_target,
-    task_bitmask,
-)
+from guidance.memory import GuidanceMemory, initial_memory, pause_memory, restore_memory, skip_target
+from guidance.step import Internals, StepOutput, control_step
 from guidance.types import (
     NEUTRAL,
     ActuatorCommand,
@@ -49,5 +40,4 @@ __all__ = [
     "pause_memory",
     "restore_memory",
     "skip_target",
-    "task_bitmask",
 ]

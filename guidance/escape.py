@@ -110,6 +110,17 @@ class EscapeState:
     anchor_time_s: float
     flips: int = 0
 
+    def flipped(self, north_m: float, east_m: float, time_s: float) -> EscapeState:
+        """The escape on the other side, the blocked-detection anchor moved to the vessel."""
+        return replace(
+            self,
+            side=-self.side,
+            flips=self.flips + 1,
+            anchor_north_m=north_m,
+            anchor_east_m=east_m,
+            anchor_time_s=time_s,
+        )
+
 
 @dataclass(frozen=True, slots=True)
 class EscapeDecision:
@@ -148,10 +159,9 @@ def follow_velocity(c: Constraint, side: int, max_speed_m_s: float) -> tuple[flo
 def update_escape(
     state: EscapeState | None,
     progress: Progress | None,
-    constraints: Sequence[Constraint],
     *,
     escape_constraint: Constraint | None,
-    active_names: Sequence[str],
+    active: Sequence[Constraint],
     goal_velocity_ne: tuple[float, float],
     goal_ne: tuple[float, float],
     position_ne: tuple[float, float],
@@ -169,12 +179,11 @@ def update_escape(
         Progress towards the point since avoidance first began (trigger (b)), or None. It resets
         only on progress (``NSB_ESC_DIST`` closer) or a new point: set-based tasks chatter on and
         off at an edge, and the clock must survive that.
-    constraints
-        The zone constraints at the vessel that may be active (inside their safety region).
     escape_constraint
         While escaping: the followed zone's constraint at the vessel (wherever the vessel is).
-    active_names
-        Tasks active in the nominal composition (target velocity at the bottom), highest first.
+    active
+        The zone constraints active in the nominal composition (target velocity at the bottom),
+        highest first.
     goal_velocity_ne
         The move-to-target velocity (north, east), m/s.
     goal_ne
@@ -204,14 +213,14 @@ def update_escape(
             time_s=time_s,
             params=params,
         )
-    if not any(name.startswith(("obstacle:", "keep_inside:")) for name in active_names):
+    if not active:
         # chattering at the edge leaves the zone every other period: keep the clock (the caller
         # drops it once avoidance has been off for a while)
         return EscapeDecision(None, progress)
     progress = (
         Progress(distance, time_s) if progress is None else progress.update(distance, time_s, params.escape_progress_m)
     )
-    chosen, reason = _trigger(constraints, active_names, goal_velocity_ne, progress, time_s=time_s, params=params)
+    chosen, reason = _trigger(active, goal_velocity_ne, progress, time_s=time_s, params=params)
     if chosen is None:
         return EscapeDecision(None, progress)
     gn, ge = goal_velocity_ne
@@ -221,16 +230,22 @@ def update_escape(
     else:
         _, own = _tangent_share(chosen, *velocity_ne)
         side = -1 if own < -_SIDE_EPS else 1
-    zone_name = chosen.name.split(":", 1)[-1]
     new = EscapeState(
-        chosen.zone_index, zone_name, side, distance, goal_ne[0], goal_ne[1], position_ne[0], position_ne[1], time_s
+        chosen.zone_index,
+        chosen.zone_name,
+        side,
+        distance,
+        goal_ne[0],
+        goal_ne[1],
+        position_ne[0],
+        position_ne[1],
+        time_s,
     )
     return EscapeDecision(new, None, turned_on=True, reason=reason)
 
 
 def _trigger(
-    constraints: Sequence[Constraint],
-    active_names: Sequence[str],
+    active: Sequence[Constraint],
     goal_velocity_ne: tuple[float, float],
     progress: Progress,
     *,
@@ -240,16 +255,16 @@ def _trigger(
     """The obstacle to escape round and why, or (None, "")."""
     gn, ge = goal_velocity_ne
     speed = math.hypot(gn, ge)
-    obstacles = [c for c in constraints if c.kind is ConstraintKind.OBSTACLE and c.name in active_names]
+    obstacles = [c for c in active if c.kind is ConstraintKind.OBSTACLE]
     if not obstacles or speed <= 0.0:
         return None, ""
     for c in obstacles:
         normal_part, tangent_part = _tangent_share(c, gn, ge)
         if normal_part < 0.0 and abs(tangent_part) < params.escape_tangent_ratio * speed:
-            return c, f"target behind {c.name.split(':', 1)[-1]}"
+            return c, f"target behind {c.zone_name}"
     if progress.stalled_for_s(time_s) > params.escape_time_s:
         chosen = max(obstacles, key=lambda c: c.error_m)
-        return chosen, f"no progress at {chosen.name.split(':', 1)[-1]}"
+        return chosen, f"no progress at {chosen.zone_name}"
     return None, ""
 
 
@@ -286,14 +301,7 @@ def _continue(
             state.flips,
         )
     elif time_s - state.anchor_time_s > params.escape_time_s:
-        state = replace(
-            state,
-            side=-state.side,
-            flips=state.flips + 1,
-            anchor_north_m=north_m,
-            anchor_east_m=east_m,
-            anchor_time_s=time_s,
-        )
+        state = state.flipped(north_m, east_m, time_s)
     return EscapeDecision(state, None)
 
 
@@ -386,20 +394,11 @@ def pinch_escape(
             other = around
         if _side_away(followed, other) == state.side:
             return state, False, ""
-        flipped = replace(
-            state,
-            side=-state.side,
-            flips=state.flips + 1,
-            anchor_north_m=north_m,
-            anchor_east_m=east_m,
-            anchor_time_s=time_s,
-        )
-        return flipped, False, f"passage blocked by {other.name.split(':', 1)[-1]}"
+        return state.flipped(north_m, east_m, time_s), False, f"passage blocked by {other.zone_name}"
     distance = math.hypot(goal_ne[0] - north_m, goal_ne[1] - east_m)
-    zone_name = around.name.split(":", 1)[-1]
     new = EscapeState(
         around.zone_index,
-        zone_name,
+        around.zone_name,
         _side_away(around, other),
         distance,
         goal_ne[0],
@@ -408,4 +407,4 @@ def pinch_escape(
         east_m,
         time_s,
     )
-    return new, True, f"passage blocked between {zone_name} and {other.name.split(':', 1)[-1]}"
+    return new, True, f"passage blocked between {around.zone_name} and {other.zone_name}"

@@ -30,14 +30,14 @@ Allocation keeps turning authority first: the differential D = t_l - t_r is clip
 can give (|D| <= T_fwd + T_rev), then the sum S = t_l + t_r to the interval that leaves both thrusters
 inside [-T_rev, T_fwd] for that D.
 
-:func:`step` is pure: it returns the demand and the *new* :class:`HeadingSurgeState`; nothing is
-hidden in an object, so a trajectory can be replayed exactly.
+:func:`maneuver` is pure: it returns the demand and the *new* surge integrator; nothing is hidden in
+an object, so a trajectory can be replayed exactly.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from typing import NamedTuple
 
 from guidance.geometry import wrap_angle, wrap_to_pi
 from guidance.types import ActuatorCommand
@@ -46,51 +46,51 @@ from params import ManeuveringParams
 _HALF_PI = 0.5 * math.pi
 
 __all__ = [
-    "HeadingSurgeState",
     "ManeuverOutput",
     "allocate",
     "allocate_surge_first",
     "course_over_ground",
     "maneuver",
-    "step",
 ]
 
 
-@dataclass(frozen=True, slots=True)
-class HeadingSurgeState:
-    """Controller memory: the surge integrator I (newtons of total thrust)."""
-
-    surge_integral_n: float = 0.0
-
-
-@dataclass(frozen=True, slots=True)
-class ManeuverOutput:
+class ManeuverOutput(NamedTuple):
     """One maneuvering step.
+
+    A NamedTuple rather than a frozen dataclass (the house default): one is built every control
+    period. Immutable all the same; read it by attribute name.
 
     Attributes
     ----------
-    command
-        Thrusts (N) and rudder (rad), within the limits.
-    state
-        The controller memory for the next step.
+    thrust_left_n, thrust_right_n, rudder_rad
+        The command: thrusts (N) and rudder (rad), within the limits.
+    surge_integral_n
+        The surge integrator I for the next step (the controller's only memory).
     course_rad
         chi used (course over ground, or the heading below ``MAN_COG_MIN_SPD``).
     heading_error_rad
-        e_chi = wrap(chi_NSB - chi).
+        e_chi = wrap(chi_NSB - chi) (or the long way round, see ``turn_sign``).
     speed_m_s, speed_error_m_s
         U and e_U = U_NSB - U.
     moment_n_m, surge_n
         The PD yaw-moment demand (eq. 10) and the total thrust after allocation.
     """
 
-    command: ActuatorCommand
-    state: HeadingSurgeState
+    thrust_left_n: float
+    thrust_right_n: float
+    rudder_rad: float
+    surge_integral_n: float
     course_rad: float
     heading_error_rad: float
     speed_m_s: float
     speed_error_m_s: float
     moment_n_m: float
     surge_n: float
+
+    @property
+    def command(self) -> ActuatorCommand:
+        """The thrusts and the rudder as an :class:`~guidance.types.ActuatorCommand`."""
+        return ActuatorCommand(self.thrust_left_n, self.thrust_right_n, self.rudder_rad)
 
 
 def course_over_ground(velocity_n_m_s: float, velocity_e_m_s: float, heading_rad: float, min_speed_m_s: float) -> float:
@@ -162,7 +162,7 @@ def allocate_surge_first(surge_n: float, moment_n_m: float, gains: ManeuveringPa
     return left, right, total
 
 
-def maneuver(  # noqa: PLR0917 - positional on purpose, the hot path
+def maneuver(  # noqa: PLR0917 - the control step calls it positionally (the hot path)
     surge_integral_n: float,
     velocity_n_m_s: float,
     velocity_e_m_s: float,
@@ -172,73 +172,15 @@ def maneuver(  # noqa: PLR0917 - positional on purpose, the hot path
     course_desired_rad: float,
     gains: ManeuveringParams,
     dt_s: float,
-    hold_heading: bool,
-    turn_sign: float = 0.0,
-) -> tuple[float, float, float, float, float, float, float, float, float, float]:
-    """:func:`step` in plain floats, for the control step (no objects built per period).
-
-    ``turn_sign`` (+1 starboard, -1 port, 0 the shorter way) forces the direction of a turn of more
-    than 90 deg: near a zone the shorter way round can sweep the bow, and the hull's drift, through it.
-
-    Returns
-    -------
-    tuple
-        (t_l, t_r, delta, new surge integral, chi, e_chi, U, e_U, moment, S), as :func:`step`.
-    """
-    speed = math.hypot(velocity_n_m_s, velocity_e_m_s)
-    if hold_heading or speed < gains.course_min_speed_m_s:
-        chi = wrap_angle(heading_rad)
-    else:
-        chi = math.atan2(velocity_e_m_s, velocity_n_m_s)
-    error = wrap_angle(course_desired_rad - chi)
-    if turn_sign != 0.0 and error * turn_sign < 0.0 and abs(error) > _HALF_PI:
-        error += math.tau if turn_sign > 0.0 else -math.tau  # the long way round, away from the zone
-    moment = gains.kp_diff * error - gains.kd_diff * yaw_rate_rad_s
-    rudder = gains.kp_rudder * error - gains.kd_rudder * yaw_rate_rad_s
-    rudder_max = gains.rudder_max_rad
-    rudder = max(rudder, -rudder_max)
-    rudder = min(rudder, rudder_max)
-    speed_error = speed_desired_m_s - speed
-    if hold_heading:
-        # brake: the surge P term on the velocity along the bow (a coasting 48 kg hull would
-        # otherwise glide metres past the point; against the drift it holds the boat)
-        along = velocity_n_m_s * math.cos(heading_rad) + velocity_e_m_s * math.sin(heading_rad)
-        left, right, total = allocate_surge_first(-gains.kp_surge * along, moment, gains)
-        return left, right, rudder, 0.0, chi, error, speed, speed_error, moment, total
-    dt = dt_s if dt_s > 0.0 else 0.0
-    limit = gains.integrator_limit_n
-    scale = math.cos(0.5 * error) ** 4
-    # the integrator sees the same cos^4 shaping as the demand: no wind-up while turning
-    integral = surge_integral_n + gains.ki_surge * speed_error * scale * dt
-    integral = max(integral, -limit)
-    integral = min(integral, limit)
-    wanted = (gains.kp_surge * speed_error + integral) * scale
-    left, right, total = allocate(wanted, moment, gains)
-    if (total < wanted and speed_error > 0.0) or (total > wanted and speed_error < 0.0):
-        # saturated in the direction e_U pushes: do not wind up (but respect a lowered MAN_I_MAX)
-        integral = min(max(surge_integral_n, -limit), limit)
-    return left, right, rudder, integral, chi, error, speed, speed_error, moment, total
-
-
-def step(
-    state: HeadingSurgeState,
-    *,
-    velocity_n_m_s: float,
-    velocity_e_m_s: float,
-    heading_rad: float,
-    yaw_rate_rad_s: float,
-    speed_desired_m_s: float,
-    course_desired_rad: float,
-    gains: ManeuveringParams,
-    dt_s: float,
     hold_heading: bool = False,
+    turn_sign: float = 0.0,
 ) -> ManeuverOutput:
     """One period of the heading autopilot and surge PI (eqs. 10-12) plus allocation.
 
     Parameters
     ----------
-    state
-        Controller memory from the previous period.
+    surge_integral_n
+        The surge integrator I from the previous period (0 at the start).
     velocity_n_m_s, velocity_e_m_s
         Velocity over ground.
     heading_rad, yaw_rate_rad_s
@@ -250,32 +192,48 @@ def step(
     dt_s
         Time since the previous period (>= 0; 0 on the first call: no integration).
     hold_heading
-        Station keeping: steer the *heading* to ``course_desired_rad`` with differential thrust only,
-        no surge, integrator reset.
+        Station keeping: steer the *heading* to ``course_desired_rad`` with differential thrust, the
+        surge braking the velocity along the bow, the integrator reset.
+    turn_sign
+        +1 starboard, -1 port, 0 the shorter way: forces the direction of a turn of more than 90 deg
+        (near a zone the shorter way round can sweep the bow, and the hull's drift, through it).
 
     Returns
     -------
     ManeuverOutput
+        The command, the new integrator and the quantities worth plotting.
     """
-    left, right, rudder, integral, chi, error, speed, speed_error, moment, total = maneuver(
-        state.surge_integral_n,
-        velocity_n_m_s,
-        velocity_e_m_s,
-        heading_rad,
-        yaw_rate_rad_s,
-        speed_desired_m_s,
-        course_desired_rad,
-        gains,
-        dt_s,
-        hold_heading,
-    )
-    return ManeuverOutput(
-        ActuatorCommand(left, right, rudder),
-        HeadingSurgeState(integral),
-        chi,
-        error,
-        speed,
-        speed_error,
-        moment,
-        total,
-    )
+    speed = math.hypot(velocity_n_m_s, velocity_e_m_s)
+    if hold_heading or speed < gains.course_min_speed_m_s:
+        chi = wrap_angle(heading_rad)
+    else:
+        chi = math.atan2(velocity_e_m_s, velocity_n_m_s)
+    error = wrap_angle(course_desired_rad - chi)
+    if turn_sign != 0.0 and error * turn_sign < 0.0 and abs(error) > _HALF_PI:
+        error += math.tau if turn_sign > 0.0 else -math.tau  # the long way round, away from the zone
+    moment = gains.kp_diff * error - gains.kd_diff * yaw_rate_rad_s  # eq. 10
+    rudder = _clip(gains.kp_rudder * error - gains.kd_rudder * yaw_rate_rad_s, gains.rudder_max_rad)  # eq. 11
+    speed_error = speed_desired_m_s - speed
+    if hold_heading:
+        # brake: the surge P term on the velocity along the bow (a coasting 48 kg hull would
+        # otherwise glide metres past the point; against the drift it holds the boat)
+        along = velocity_n_m_s * math.cos(heading_rad) + velocity_e_m_s * math.sin(heading_rad)
+        left, right, total = allocate_surge_first(-gains.kp_surge * along, moment, gains)
+        return ManeuverOutput(left, right, rudder, 0.0, chi, error, speed, speed_error, moment, total)
+    # eq. 12; the integrator sees the same cos^4 shaping as the demand: no wind-up while turning
+    scale = math.cos(0.5 * error) ** 4
+    limit = gains.integrator_limit_n
+    integral = _clip(surge_integral_n + gains.ki_surge * speed_error * scale * (dt_s if dt_s > 0.0 else 0.0), limit)
+    wanted = (gains.kp_surge * speed_error + integral) * scale
+    left, right, total = allocate(wanted, moment, gains)
+    if (total < wanted and speed_error > 0.0) or (total > wanted and speed_error < 0.0):
+        # saturated in the direction e_U pushes: do not wind up (but respect a lowered MAN_I_MAX)
+        integral = _clip(surge_integral_n, limit)
+    return ManeuverOutput(left, right, rudder, integral, chi, error, speed, speed_error, moment, total)
+
+
+def _clip(value: float, limit: float) -> float:
+    """``value`` clipped to [-limit, limit] (limit >= 0)."""
+    if value < -limit:
+        return -limit
+    return limit if value > limit else value

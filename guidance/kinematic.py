@@ -22,8 +22,9 @@ from dataclasses import dataclass
 from typing import Any
 
 from guidance.geometry import circle_nearest, polygon_nearest, wrap_to_pi
+from guidance.memory import GuidanceMemory, initial_memory
 from guidance.route import RouteFollower, follow_route
-from guidance.step import GuidanceMemory, control_step, initial_memory
+from guidance.step import control_step
 from guidance.types import (
     CircleZone,
     Directive,

@@ -29,7 +29,8 @@ scaled down to ``v_max``.
 Closed forms: for a 1x2 row J, J^+ = J^T / (J J^T + mu^2); for a 2x2 J, J^+ = J^T (J J^T + mu^2 I)^-1
 with the 2x2 inverse written out, and for a singular 2x2 with mu = 0 (rank 1) J^+ = J^T / |J|_F^2.
 They are exact and about a hundred times cheaper than ``np.linalg.pinv`` (kept as the test oracle).
-The hot path (:func:`compose_planar`) works on unit rows in plain floats, where N v = v - J^T (J v).
+The composition (:func:`compose`) works on unit rows in plain floats, where N v = v - J^T (J v); the
+general form over any 1x2 or 2x2 tasks is the tests' oracle (``tests/guidance/oracle.py``).
 
 References
 ----------
@@ -41,19 +42,17 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
 from guidance._arrays import FloatArray
 from guidance.geometry import GuidanceDimensionError
-from guidance.tasks import Constraint, Task
+from guidance.tasks import Constraint
 
 __all__ = [
     "NsbOutput",
     "compose",
-    "compose_planar",
-    "compose_planar_parts",
     "damped_pinv",
     "null_space_projector",
     "saturate",
@@ -169,18 +168,19 @@ def saturate(parts: Sequence[tuple[float, float]], max_speed_m_s: float) -> tupl
     return vn, ve, False
 
 
-@dataclass(frozen=True, slots=True)
-class NsbOutput:
+class NsbOutput(NamedTuple):
     """The composed NSB velocity and what went into it.
+
+    A NamedTuple rather than a frozen dataclass (the house default): the control step composes up to
+    three times a period near a zone. Immutable all the same; read it by attribute name.
 
     Attributes
     ----------
     velocity_n_m_s, velocity_e_m_s
         Commanded velocity after saturation, |v| <= v_max.
     active
-        Names of the tasks that took part, highest priority first.
-    errors
-        |sigma_d - sigma| of each active task (metres), aligned with ``active``.
+        The zone constraints that took part, highest priority first (the lowest-priority velocity
+        always takes part).
     saturated
         Whether the saturation cut anything.
     unsaturated_n_m_s, unsaturated_e_m_s
@@ -189,8 +189,7 @@ class NsbOutput:
 
     velocity_n_m_s: float
     velocity_e_m_s: float
-    active: tuple[str, ...]
-    errors: tuple[float, ...]
+    active: tuple[Constraint, ...]
     saturated: bool
     unsaturated_n_m_s: float
     unsaturated_e_m_s: float
@@ -211,19 +210,22 @@ class NsbOutput:
         return math.atan2(self.velocity_e_m_s, self.velocity_n_m_s)
 
 
-def compose(tasks: Sequence[Task], p: FloatArray, max_speed_m_s: float, damping: float = 0.0) -> NsbOutput:
-    """Compose prioritised tasks (index 0 highest) at position ``p`` and saturate to ``max_speed_m_s``.
+def compose(
+    constraints: Sequence[Constraint], lowest_n_m_s: float, lowest_e_m_s: float, max_speed_m_s: float
+) -> NsbOutput:
+    """Compose zone constraints (index 0 highest) over a lowest-priority velocity, saturated to ``max_speed_m_s``.
 
     Parameters
     ----------
-    tasks
-        Any number of tasks with 1x2 or 2x2 Jacobians.
-    p
-        (2,) array, (north_m, east_m).
+    constraints
+        Zone tasks evaluated at the vessel (:meth:`guidance.tasks.ZoneTask.constraint`), in priority
+        order. Each takes part only if :meth:`~guidance.tasks.Constraint.is_active` holds for the
+        velocity composed below it, saturated to ``max_speed_m_s`` (module notes).
+    lowest_n_m_s, lowest_e_m_s
+        The lowest-priority velocity (move to target, or boundary following while escaping), m/s:
+        the CLIK velocity of a task with J = I.
     max_speed_m_s
         v_max > 0 (``NSB_VMAX``).
-    damping
-        mu for :func:`damped_pinv` (0: exact pseudo-inverse).
 
     Returns
     -------
@@ -231,57 +233,14 @@ def compose(tasks: Sequence[Task], p: FloatArray, max_speed_m_s: float, damping:
 
     Notes
     -----
-    The general (numpy) form; the control step uses :func:`compose_planar`, which gives the same result
-    for unit-row zone tasks over a final velocity (the tests check that).
-    """
-    if p.shape != (2,):
-        msg = f"p: expected shape (2,) (north_m, east_m), got {p.shape}"
-        raise GuidanceDimensionError(msg)
-    velocity = np.zeros(2)
-    active: list[Task] = []
-    jacobians: list[FloatArray] = []
-    for task in reversed(tasks):
-        speed = float(np.linalg.norm(velocity))
-        seen = velocity * (max_speed_m_s / speed) if speed > max_speed_m_s else velocity
-        if not task.is_active(p, seen):  # a set-based task judges the velocity the boat would get
-            continue
-        jac = task.jacobian(p)
-        velocity = task.velocity(p) + null_space_projector(jac, damping) @ velocity
-        active.append(task)
-        jacobians.append(jac)
-    active.reverse()
-    jacobians.reverse()
-    parts: list[tuple[float, float]] = []
-    projector = np.eye(2)
-    for task, jac in zip(active, jacobians, strict=True):
-        part = projector @ task.velocity(p)
-        parts.append((float(part[0]), float(part[1])))
-        projector = projector @ null_space_projector(jac, damping)
-    vn, ve, cut = saturate(parts, max_speed_m_s)
-    return NsbOutput(
-        vn,
-        ve,
-        tuple(t.name for t in active),
-        tuple(float(np.linalg.norm(t.error(p))) for t in active),
-        cut,
-        float(velocity[0]),
-        float(velocity[1]),
-    )
-
-
-def compose_planar_parts(
-    constraints: Sequence[Constraint], lowest_n_m_s: float, lowest_e_m_s: float, max_speed_m_s: float
-) -> tuple[float, float, list[Constraint], bool, float, float]:
-    """:func:`compose_planar` in plain values, for the control step (no output object built).
-
-    Returns
-    -------
-    tuple
-        (v_n, v_e, active constraints highest first, saturated, unsaturated v_n, unsaturated v_e).
+    Every zone task has a unit row J, so J^+ = J^T and N v = v - J^T (J v); the composition runs in
+    plain floats. The tests check it against the general form (numpy pseudo-inverses over the
+    :class:`~guidance.tasks.Task` protocol) in ``tests/guidance/oracle.py``.
     """
     if not constraints:
         s = saturation_scale(0.0, 0.0, lowest_n_m_s, lowest_e_m_s, max_speed_m_s)
-        return s * lowest_n_m_s, s * lowest_e_m_s, [], s < 1.0, lowest_n_m_s, lowest_e_m_s
+        return NsbOutput(s * lowest_n_m_s, s * lowest_e_m_s, (), s < 1.0, lowest_n_m_s, lowest_e_m_s)
+    # from the lowest priority upwards: v <- a_c J_c^T + (I - J_c^T J_c) v where the barrier binds
     vn, ve = lowest_n_m_s, lowest_e_m_s
     active: list[Constraint] = []
     vmax2 = max_speed_m_s * max_speed_m_s
@@ -291,62 +250,24 @@ def compose_planar_parts(
         # the barrier binds (Constraint.is_active) on the velocity the boat would get, saturated
         seen = dot * max_speed_m_s / math.sqrt(speed2) if speed2 > vmax2 else dot
         if seen < c.speed_m_s:
-            # v <- v_c + (I - J^T J) v
             vn += (c.speed_m_s - dot) * c.jac_n
             ve += (c.speed_m_s - dot) * c.jac_e
             active.append(c)
     active.reverse()
+    # the parts c_i = N_1 ... N_{i-1} v_i, each N_j a rank-1 update applied in turn, then saturation
     parts: list[tuple[float, float]] = []
-    # parts: c_i = N_1 ... N_{i-1} v_i; N_j is a rank-1 update, applied to each v_i in turn
     for index, c in enumerate(active):
-        pn, pe = c.speed_m_s * c.jac_n, c.speed_m_s * c.jac_e
-        for above in reversed(active[:index]):
-            dot = above.jac_n * pn + above.jac_e * pe
-            pn -= dot * above.jac_n
-            pe -= dot * above.jac_e
-        parts.append((pn, pe))
-    pn, pe = lowest_n_m_s, lowest_e_m_s
-    for above in reversed(active):
-        dot = above.jac_n * pn + above.jac_e * pe
-        pn -= dot * above.jac_n
-        pe -= dot * above.jac_e
-    parts.append((pn, pe))
+        parts.append(_projected(active, index, c.speed_m_s * c.jac_n, c.speed_m_s * c.jac_e))
+    parts.append(_projected(active, len(active), lowest_n_m_s, lowest_e_m_s))
     sn, se, cut = saturate(parts, max_speed_m_s)
-    return sn, se, active, cut, vn, ve
+    return NsbOutput(sn, se, tuple(active), cut, vn, ve)
 
 
-def compose_planar(
-    constraints: Sequence[Constraint],
-    lowest_n_m_s: float,
-    lowest_e_m_s: float,
-    *,
-    max_speed_m_s: float,
-    lowest_name: str = "target",
-    lowest_error_m: float = 0.0,
-) -> NsbOutput:
-    """The hot path: unit-row zone constraints (index 0 highest) over a lowest-priority velocity.
-
-    Parameters
-    ----------
-    constraints
-        Zone tasks evaluated at the vessel (:meth:`guidance.tasks.ZoneTask.constraint`), in priority
-        order. Each takes part only if :meth:`Constraint.is_active` holds for the velocity composed
-        below it.
-    lowest_n_m_s, lowest_e_m_s
-        The lowest-priority velocity (move to target, or boundary following while escaping), m/s.
-    max_speed_m_s
-        v_max > 0.
-    lowest_name, lowest_error_m
-        Label and error of the lowest task, for the output (omitted when the velocity is zero).
-
-    Returns
-    -------
-    NsbOutput
-    """
-    sn, se, active, cut, vn, ve = compose_planar_parts(constraints, lowest_n_m_s, lowest_e_m_s, max_speed_m_s)
-    names = [c.name for c in active]
-    errors = [c.error_m for c in active]
-    if lowest_n_m_s != 0.0 or lowest_e_m_s != 0.0:
-        names.append(lowest_name)
-        errors.append(lowest_error_m)
-    return NsbOutput(sn, se, tuple(names), tuple(errors), cut, vn, ve)
+def _projected(active: Sequence[Constraint], level: int, part_n: float, part_e: float) -> tuple[float, float]:
+    """``part`` projected into the null spaces of ``active[:level]``: N_1 ... N_{level} part."""
+    for index in range(level - 1, -1, -1):
+        above = active[index]
+        dot = above.jac_n * part_n + above.jac_e * part_e
+        part_n -= dot * above.jac_n
+        part_e -= dot * above.jac_e
+    return part_n, part_e

@@ -44,7 +44,8 @@ from shapely.geometry.base import BaseGeometry
 from shapely.geometry.polygon import orient
 from shapely.ops import nearest_points
 
-from guidance.step import GuidanceMemory, Internals, skip_target
+from guidance.memory import GuidanceMemory, skip_target
+from guidance.step import Internals
 from guidance.types import CircleZone, GuidanceParams, Mission, Phase, PolygonZone, VesselState, Zone
 
 __all__ = [

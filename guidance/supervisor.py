@@ -213,7 +213,7 @@ def unreachable_reason(target: Target, zone_tasks: Sequence[ZoneTask], accept_m:
     A target inside an exclusion zone (deeper than ``accept_m``'s share of nothing: the zone is the
     operator's no-go area, whatever the radius) or outside an inclusion zone is unreachable. A target
     within an exclusion zone's buffer (``NSB_ZONE_BUF``) or the shore margin is reachable: guidance
-    shrinks that buffer to the target's own clearance while moving to it (``guidance.step``).
+    shrinks that buffer to the target's own clearance while moving to it (``guidance.avoidance``).
     ``accept_m`` is kept for the callers; it does not widen the zone.
     """
     del accept_m
@@ -281,11 +281,10 @@ def _target_by_seq(mission: Mission, seq: int | None) -> Target | None:
     return None
 
 
-def supervise(
+def supervise(  # noqa: PLR0917 - the control step calls it positionally (the hot path)
     memory: SupervisorMemory,
     mission: Mission,
     zone_tasks: Sequence[ZoneTask],
-    *,
     north_m: float,
     east_m: float,
     velocity_n_m_s: float,
@@ -317,27 +316,8 @@ def supervise(
     Returns
     -------
     tuple
-        (new memory, goal, phase, events).
+        (new memory, goal, phase, events). The memory is ``memory`` itself when nothing in it changed.
     """
-    return _supervise(
-        memory, mission, zone_tasks, north_m, east_m, velocity_n_m_s, velocity_e_m_s, time_s, dt_s, params, go_home
-    )
-
-
-def _supervise(  # noqa: PLR0917 - private, positional on the hot path
-    memory: SupervisorMemory,
-    mission: Mission,
-    zone_tasks: Sequence[ZoneTask],
-    north_m: float,
-    east_m: float,
-    velocity_n_m_s: float,
-    velocity_e_m_s: float,
-    time_s: float,
-    dt_s: float,
-    params: SupervisorParams,
-    go_home: bool,
-) -> tuple[SupervisorMemory, Goal, Phase, tuple[Event, ...]]:
-    """:func:`supervise` with positional arguments (the control step's call)."""
     events: list[Event] = []
     if not go_home:
         memory, goal, events = _run_targets(memory, mission, zone_tasks, north_m, east_m, time_s, params)

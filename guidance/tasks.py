@@ -63,6 +63,11 @@ from guidance.types import CircleZone, PolygonZone, Zone
 from params import NsbParams
 
 __all__ = [
+    "TASK_ESCAPE",
+    "TASK_HOLD",
+    "TASK_KEEP_INSIDE",
+    "TASK_OBSTACLE",
+    "TASK_TARGET",
     "Constraint",
     "ConstraintKind",
     "ExclusionCircleTask",
@@ -117,10 +122,18 @@ class Task(Protocol):
 
 
 class ConstraintKind(enum.Enum):
-    """Which family a 1-D task belongs to (the companion's TASKS bitmask tells them apart)."""
+    """Which family a 1-D task belongs to; with the zone's index it identifies the task."""
 
     OBSTACLE = "obstacle"
     KEEP_INSIDE = "keep_inside"
+
+
+#: The companion's TASKS bitmask (INTERFACES D): one bit per kind of task taking part.
+TASK_OBSTACLE = 1
+TASK_TARGET = 2
+TASK_KEEP_INSIDE = 4
+TASK_HOLD = 8
+TASK_ESCAPE = 16
 
 
 class Constraint(NamedTuple):
@@ -130,14 +143,16 @@ class Constraint(NamedTuple):
     period near the zones, and a 7-field frozen dataclass costs about four times as much to build
     (``scripts/bench_guidance.py``). Immutable all the same; read it by attribute name.
 
+    The task is identified by ``kind`` and ``zone_index``; ``zone_name`` is for the operator's texts.
+
     Attributes
     ----------
-    name
-        The task's label.
     kind
         Obstacle or keep-inside.
     zone_index
         Index of the zone in the mission's zone list.
+    zone_name
+        The zone's name (``zone<index>`` when the plan gives none).
     jac_n, jac_e
         The unit Jacobian row J (obstacle: outward normal; keep-inside: inward normal).
     error_m
@@ -149,13 +164,23 @@ class Constraint(NamedTuple):
         -inf outside when there is no barrier (k_b = 0: the task cannot bind there).
     """
 
-    name: str
     kind: ConstraintKind
     zone_index: int
+    zone_name: str
     jac_n: float
     jac_e: float
     error_m: float
     speed_m_s: float
+
+    @property
+    def name(self) -> str:
+        """The task's label for telemetry: ``obstacle:<zone>`` or ``keep_inside:<zone>``."""
+        return f"{self.kind.value}:{self.zone_name}"
+
+    @property
+    def bit(self) -> int:
+        """The task's bit in the TASKS bitmask."""
+        return TASK_OBSTACLE if self.kind is ConstraintKind.OBSTACLE else TASK_KEEP_INSIDE
 
     def is_active(self, lower_n_m_s: float, lower_e_m_s: float) -> bool:
         """The lower-priority velocity breaks the barrier: J v < the desired speed along J."""
@@ -249,6 +274,7 @@ class _ExclusionRow(_RowTask):
     """
 
     __slots__ = ()
+    zone_name: str
     zone_index: int
     gain: float
     buffer_m: float
@@ -272,7 +298,7 @@ class _ExclusionRow(_RowTask):
         error = self.buffer_m - near.distance_m
         closing = -(nn * velocity_n_m_s + ne * velocity_e_m_s)
         speed = barrier_speed(error, closing, self.gain, self.barrier_gain, self.lookahead_s)
-        return Constraint(self.name, ConstraintKind.OBSTACLE, self.zone_index, nn, ne, error, speed)
+        return Constraint(ConstraintKind.OBSTACLE, self.zone_index, self.zone_name, nn, ne, error, speed)
 
 
 @dataclass(frozen=True, slots=True)
@@ -403,7 +429,7 @@ class KeepInsidePolygonTask(_RowTask):
             if least >= 0.0:
                 closing = -(jn * velocity_n_m_s + je * velocity_e_m_s)
                 speed = barrier_speed(error, closing, self.gain, self.barrier_gain, self.lookahead_s)
-                return Constraint(self._name, ConstraintKind.KEEP_INSIDE, self.zone_index, jn, je, error, speed)
+                return Constraint(ConstraintKind.KEEP_INSIDE, self.zone_index, self.zone_name, jn, je, error, speed)
         c = self.constraint(north_m, east_m, velocity_n_m_s, velocity_e_m_s)
         return c if c.error_m > -self.band_m else None
 
@@ -483,7 +509,7 @@ def _keep_inside(
     error = task.margin_m + near.distance_m
     closing = -(jn * velocity_n_m_s + je * velocity_e_m_s)
     speed = barrier_speed(error, closing, task.gain, task.barrier_gain, task.lookahead_s)
-    return Constraint(task.name, ConstraintKind.KEEP_INSIDE, task.zone_index, jn, je, error, speed)
+    return Constraint(ConstraintKind.KEEP_INSIDE, task.zone_index, task.zone_name, jn, je, error, speed)
 
 
 def _inward_lines(vertices: tuple[tuple[float, float], ...]) -> tuple[tuple[float, float, float, float], ...]:

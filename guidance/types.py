@@ -185,15 +185,16 @@ class GuidanceParams:
         return cls(values.build(NsbParams), values.build(SupervisorParams), values.build(ManeuveringParams))
 
 
-# The step's output, its memory and its internals are defined in guidance/step.py; the contract for
-# them (names the companion relies on) is:
+# The step's output and its internals are defined in guidance/step.py, its memory in guidance/memory.py;
+# the contract for them (names the companion relies on) is:
 #   control_step(state: VesselState | None, mission: Mission, params: GuidanceParams,
 #                memory: GuidanceMemory, directive: Directive = Directive.RUN) -> StepOutput
 #   StepOutput.command: ActuatorCommand; .memory: GuidanceMemory; .events: tuple[Event, ...];
 #   .internals: Internals
 #   Internals: speed_desired_m_s (U_NSB), course_desired_rad (chi_NSB), speed_m_s, course_rad,
 #              heading_error_rad (chi_NSB - chi, wrapped), speed_error_m_s, active_tasks: tuple[str, ...],
-#              phase: Phase, target_seq: int | None, distance_to_target_m: float, escape: bool
+#              phase: Phase, target_seq: int | None, distance_to_target_m: float, escape: bool,
+#              tasks_mask: int (the TASKS bitmask, from the active tasks' kinds)
 #   GuidanceMemory: visited: frozenset[int], skipped: frozenset[int], target_seq: int | None
 #   initial_memory() -> GuidanceMemory
 #   restore_memory(visited: Iterable[int], skipped: Iterable[int]) -> GuidanceMemory

@@ -1,15 +1,19 @@
-"""Maneuvering: eqs. 10-12 known answers, allocation limits, anti-windup, course fallback, no NaN."""
+"""Maneuvering: eqs. 10-12 known answers, allocation limits, anti-windup, course fallback, no NaN, and
+``maneuver`` against the written-out form (``oracle.maneuver_reference``)."""
 
 from __future__ import annotations
 
 import math
 
 import pytest
-from hypothesis import given, settings
+from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
-from guidance.heading import HeadingSurgeState, allocate, allocate_surge_first, course_over_ground, step
+from guidance import ActuatorCommand
+from guidance.heading import allocate, allocate_surge_first, course_over_ground, maneuver
 from params import ManeuveringParams
+
+from .oracle import maneuver_reference
 
 GAINS = ManeuveringParams(
     kp_diff=1.2,
@@ -27,13 +31,12 @@ GAINS = ManeuveringParams(
 )
 
 
-ZERO = HeadingSurgeState()
 finite = st.floats(min_value=-1e6, max_value=1e6, allow_nan=False)
 
 
-def _step(state=ZERO, *, vn=1.0, ve=0.0, psi=0.0, r=0.0, u_d=1.0, chi_d=0.0, dt=0.1, **kw):
-    return step(
-        state,
+def _step(integral=0.0, *, vn=1.0, ve=0.0, psi=0.0, r=0.0, u_d=1.0, chi_d=0.0, dt=0.1, **kw):
+    return maneuver(
+        integral,
         velocity_n_m_s=vn,
         velocity_e_m_s=ve,
         heading_rad=psi,
@@ -57,7 +60,7 @@ def test_known_answer_small_course_error():
     assert out.command.rudder_rad == pytest.approx(0.08)
     assert out.command.thrust_left_n - out.command.thrust_right_n == pytest.approx(0.45)
     assert out.command.thrust_left_n + out.command.thrust_right_n == pytest.approx(total)
-    assert out.state.surge_integral_n == pytest.approx(0.08 * c)
+    assert out.surge_integral_n == pytest.approx(0.08 * c)
     assert out.speed_error_m_s == pytest.approx(0.2)
 
 
@@ -74,7 +77,7 @@ def test_cos4_scaling_cuts_surge_when_pointing_away():
     # the integrand is shaped too (no wind-up while turning): S = (Kp e_U + Ki e_U c dt) c
     c = math.cos(0.5) ** 4
     assert off.surge_n == pytest.approx((20.0 * 0.5 + 4.0 * 0.5 * c * 0.1) * c)
-    assert off.state.surge_integral_n == pytest.approx(4.0 * 0.5 * c * 0.1)
+    assert off.surge_integral_n == pytest.approx(4.0 * 0.5 * c * 0.1)
     # pointing backwards the surge demand vanishes; what is left is what the full turn forces
     # (t_l = T_fwd, t_r = -T_rev -> S = T_fwd - T_rev)
     back = _step(u_d=1.0, vn=0.5, chi_d=math.pi - 1e-6)
@@ -90,22 +93,21 @@ def test_course_falls_back_to_heading_below_min_speed():
 
 
 def test_anti_windup_freezes_integrator_while_saturated_and_clamps_it():
-    state = HeadingSurgeState()
+    integral = 0.0
     for _ in range(500):  # far too slow for ever: S saturates at 2*T_fwd = 20 N
-        state = _step(state, vn=0.0, psi=0.0, u_d=5.0, dt=0.1).state
-    assert state.surge_integral_n == pytest.approx(0.0)  # P alone saturates: never integrated
-    state = HeadingSurgeState()
+        integral = _step(integral, vn=0.0, psi=0.0, u_d=5.0, dt=0.1).surge_integral_n
+    assert integral == pytest.approx(0.0)  # P alone saturates: never integrated
     for _ in range(1000):  # small error (I grows 0.02 N a step), not saturated: integrates up to the clamp
-        state = _step(state, vn=0.95, u_d=1.0, dt=0.1).state
-    assert state.surge_integral_n == pytest.approx(GAINS.integrator_limit_n)
+        integral = _step(integral, vn=0.95, u_d=1.0, dt=0.1).surge_integral_n
+    assert integral == pytest.approx(GAINS.integrator_limit_n)
 
 
 def test_hold_heading_turns_in_place_and_brakes():
     # coasting ahead at 0.05 m/s: S = -Kp3 * 0.05 = -1 N brakes, D = 2 * 1.2 / 0.4 = 6 N turns to starboard
-    out = _step(vn=0.05, psi=0.0, chi_d=1.0, u_d=0.0, hold_heading=True, state=HeadingSurgeState(7.0))
+    out = _step(vn=0.05, psi=0.0, chi_d=1.0, u_d=0.0, hold_heading=True, integral=7.0)
     assert out.command.thrust_left_n + out.command.thrust_right_n == pytest.approx(-1.0)
     assert out.command.thrust_left_n - out.command.thrust_right_n == pytest.approx(6.0)
-    assert out.state.surge_integral_n == 0.0
+    assert out.surge_integral_n == 0.0
     # still, sideways velocity does not brake
     side = _step(vn=0.0, ve=0.05, psi=0.0, chi_d=1.0, u_d=0.0, hold_heading=True)
     assert side.command.thrust_left_n + side.command.thrust_right_n == pytest.approx(0.0)
@@ -158,11 +160,48 @@ def test_allocation_never_exceeds_limits(surge, moment):
     st.floats(-50.0, 50.0),
 )
 def test_step_output_within_limits_and_finite(vn, ve, psi, r, u_d, chi_d, dt, integral):  # noqa: PLR0917 - Hypothesis
-    out = _step(HeadingSurgeState(integral), vn=vn, ve=ve, psi=psi, r=r, u_d=u_d, chi_d=chi_d, dt=dt)
+    out = _step(integral, vn=vn, ve=ve, psi=psi, r=r, u_d=u_d, chi_d=chi_d, dt=dt)
     cmd = out.command
     assert all(math.isfinite(x) for x in (cmd.thrust_left_n, cmd.thrust_right_n, cmd.rudder_rad))
     assert -5.0 <= cmd.thrust_left_n <= 10.0
     assert -5.0 <= cmd.thrust_right_n <= 10.0
     assert abs(cmd.rudder_rad) <= GAINS.rudder_max_rad
     assert -math.pi <= out.heading_error_rad < math.pi
-    assert abs(out.state.surge_integral_n) <= GAINS.integrator_limit_n
+    assert abs(out.surge_integral_n) <= GAINS.integrator_limit_n
+
+
+@settings(derandomize=True, max_examples=500)
+@given(
+    st.floats(-2.0, 2.0),
+    st.floats(-2.0, 2.0),
+    st.floats(-20.0, 20.0),
+    st.floats(-3.0, 3.0),
+    st.floats(0.0, 3.0),
+    st.floats(-20.0, 20.0),
+    st.floats(0.0, 1.0),
+    st.floats(-50.0, 50.0),
+    st.booleans(),
+    st.sampled_from([0.0, 1.0, -1.0]),
+)
+def test_maneuver_equals_the_written_out_equations(  # noqa: PLR0917 - Hypothesis
+    vn, ve, psi, r, u_d, chi_d, dt, integral, hold, turn
+):
+    kw = {
+        "velocity_n_m_s": vn,
+        "velocity_e_m_s": ve,
+        "heading_rad": psi,
+        "yaw_rate_rad_s": r,
+        "speed_desired_m_s": u_d,
+        "course_desired_rad": chi_d,
+        "gains": GAINS,
+        "dt_s": dt,
+        "hold_heading": hold,
+        "turn_sign": turn,
+    }
+    fast = maneuver(integral, **kw)
+    reference = maneuver_reference(integral, **kw)
+    error = reference.heading_error_rad
+    # at a wrap (e = -pi) or the forced-turn threshold (|e| = pi/2) rounding may pick either side
+    assume(min(abs(abs(error) - math.pi), abs(abs(error) - math.pi / 2)) > 1e-9)
+    assert tuple(fast) == pytest.approx(tuple(reference), abs=1e-9)
+    assert fast.command == ActuatorCommand(fast.thrust_left_n, fast.thrust_right_n, fast.rudder_rad)

@@ -23,7 +23,6 @@ from guidance import (
     pause_memory,
     restore_memory,
     skip_target,
-    task_bitmask,
 )
 
 from .conftest import guidance_params
@@ -56,7 +55,7 @@ def test_none_and_nan_give_neutral_and_one_invalid_event():
     assert valid.command != NEUTRAL
     bad = control_step(_state(t=2.0, r=math.inf), MISSION, PARAMS, valid.memory)
     assert [e.kind for e in bad.events] == [EventKind.INVALID_STATE]
-    assert bad.memory.maneuver.surge_integral_n == 0.0
+    assert bad.memory.surge_integral_n == 0.0
 
 
 def test_first_step_selects_nearest_and_moves_towards_it():
@@ -68,7 +67,7 @@ def test_first_step_selects_nearest_and_moves_towards_it():
     assert out.internals.tasks_mask == 2
     assert out.internals.speed_desired_m_s == pytest.approx(math.hypot(0.2, 0.5))
     assert out.internals.distance_to_target_m == pytest.approx(math.hypot(2.0, 5.0))
-    assert out.memory.maneuver.surge_integral_n == 0.0  # dt = 0 on the first call
+    assert out.memory.surge_integral_n == 0.0  # dt = 0 on the first call
 
 
 def test_dt_from_consecutive_states():
@@ -76,17 +75,17 @@ def test_dt_from_consecutive_states():
     first = control_step(_state(t=10.0), MISSION, params, initial_memory())
     second = control_step(_state(t=10.5), MISSION, params, first.memory)
     error = second.internals.speed_error_m_s
-    assert second.memory.maneuver.surge_integral_n == pytest.approx(params.maneuvering.ki_surge * error * 0.5)
+    assert second.memory.surge_integral_n == pytest.approx(params.maneuvering.ki_surge * error * 0.5)
 
 
 def test_stop_is_neutral_and_resets_integrators():
     memory = control_step(_state(t=0.0), MISSION, PARAMS, initial_memory()).memory
     memory = control_step(_state(t=1.0), MISSION, PARAMS, memory).memory
-    assert memory.maneuver.surge_integral_n != 0.0
+    assert memory.surge_integral_n != 0.0
     out = control_step(_state(t=2.0), MISSION, PARAMS, memory, Directive.STOP)
     assert out.command == NEUTRAL
     assert out.internals.phase is Phase.IDLE
-    assert out.memory.maneuver.surge_integral_n == 0.0
+    assert out.memory.surge_integral_n == 0.0
     assert out.memory.target_seq == memory.target_seq
 
 
@@ -148,9 +147,22 @@ def test_avoidance_events_with_hysteresis():
     assert EventKind.AVOIDANCE_OFF in [e.kind for e in out.events]
 
 
-def test_task_bitmask():
-    assert task_bitmask(["obstacle:a", "keep_inside:shore", "target", "hold", "escape"]) == 31
-    assert task_bitmask([]) == 0
+def test_tasks_mask_comes_from_the_tasks_kinds_not_their_names():
+    # zones named like other tasks: the bitmask follows what each task is
+    zones = (
+        CircleZone(15.0, 0.0, 5.0, name="target"),
+        PolygonZone(((-60.0, -60.0), (-60.0, 60.0), (60.0, 60.0), (60.0, -60.0)), True, "obstacle:x"),
+    )
+    mission = Mission((Target(1, 30.0, 0.0),), zones, -10.0, 0.0, mission_id=3)
+    params = guidance_params(SUP_ROUTE=0)
+    inside_rock = control_step(_state(n=11.0, e=0.5), mission, params, initial_memory())
+    assert inside_rock.internals.active_tasks[0] == "obstacle:target"
+    assert inside_rock.internals.tasks_mask & 1
+    near_shore = control_step(_state(n=0.0, e=57.0, vn=0.0, ve=0.5), mission, params, initial_memory())
+    assert "keep_inside:obstacle:x" in near_shore.internals.active_tasks
+    assert near_shore.internals.tasks_mask == 4 | 2
+    open_water = control_step(_state(n=-20.0, e=-20.0), mission, params, initial_memory())
+    assert open_water.internals.tasks_mask == 2
 
 
 @settings(derandomize=True, max_examples=200)
@@ -279,6 +291,6 @@ def test_a_big_turn_near_a_zone_goes_the_side_that_turns_away_from_it():
     # maneuver's own rule: only turns of more than 90 deg are forced
     m = params.maneuvering
     small = maneuver(0.0, 1.0, 0.0, 0.0, 0.0, 1.0, math.radians(60.0), m, 0.1, False, -1.0)
-    assert small[5] == pytest.approx(math.radians(60.0))
+    assert small.heading_error_rad == pytest.approx(math.radians(60.0))
     big = maneuver(0.0, 1.0, 0.0, 0.0, 0.0, 1.0, math.radians(120.0), m, 0.1, False, -1.0)
-    assert big[5] == pytest.approx(math.radians(120.0) - 2.0 * math.pi)
+    assert big.heading_error_rad == pytest.approx(math.radians(120.0) - 2.0 * math.pi)

@@ -8,7 +8,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from guidance.geometry import GuidanceDimensionError
-from guidance.nsb import compose_planar
+from guidance.nsb import compose
 from guidance.tasks import (
     ConstraintKind,
     ExclusionCircleTask,
@@ -167,7 +167,7 @@ def test_composition_never_closes_faster_than_the_barrier_allows():
     task = ExclusionPolygonTask(SQUARE, 1.0, "dock", 0, buffer_m=2.0, barrier_gain=0.3, band_m=10.0)
     for north in (-3.0, -5.0, -8.0):
         c = task.constraint(north, 5.0)
-        out = compose_planar([c], 1.0, 0.3, max_speed_m_s=1.0)  # heading north, into the dock
+        out = compose([c], 1.0, 0.3, 1.0)  # heading north, into the dock
         closing = -(c.jac_n * out.velocity_n_m_s + c.jac_e * out.velocity_e_m_s)
         assert closing <= 0.3 * max(-north - 2.0, 0.0) + 1e-9
         assert out.velocity_e_m_s > 0.0  # the tangent part of the target velocity is kept
