@@ -21,7 +21,7 @@ Tasks are identified by their kind and zone index (:class:`guidance.tasks.Constr
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING
 
 from guidance.escape import PINCH_COS, EscapeState, blocked_pair, follow_velocity, pinch_escape, update_escape
@@ -43,6 +43,11 @@ from guidance.tasks import (
 )
 from guidance.types import Event, EventKind, VesselState, Zone
 from params import ManeuveringParams, NsbParams
+
+# Enum members read once here: on CPython 3.11 each read of a member such as ``GoalMode.TARGET`` costs about
+# 0.1 us (a plain name about 0.02 us), and the control period reads a dozen of them.
+_TARGET, _STATION, _DRIFT, _IDLE = GoalMode.TARGET, GoalMode.STATION, GoalMode.DRIFT, GoalMode.IDLE
+_OBSTACLE = ConstraintKind.OBSTACLE
 
 if TYPE_CHECKING:  # the route layer (shapely) is planned outside the control period; only its type here
     from guidance.route import Route
@@ -105,6 +110,11 @@ class ZoneCache:
     so that a target placed near a zone stays reachable while every other approach keeps the full
     buffer. ``circles`` lists the near tasks' exclusion circles as (north, east, reach^2, task) so
     the hot path rejects them without a call; ``others`` holds the remaining near tasks.
+
+    ``clear`` is a disc (north, east, radius^2) in which none of the near tasks can bind
+    (:meth:`~guidance.tasks.ExclusionCircleTask.clearance_m`): while the vessel is inside it, the
+    zones are not evaluated at all. It holds for as long as the near tasks do, and a new one is drawn
+    round the vessel when it leaves the old one in open water (radius 0 at first: no disc).
     """
 
     zones: object
@@ -114,6 +124,7 @@ class ZoneCache:
     near_tasks: tuple[ZoneTask, ...] = ()
     circles: tuple[tuple[float, float, float, ExclusionCircleTask], ...] = ()
     others: tuple[ZoneTask, ...] = ()
+    clear: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
 
 def zone_cache(zones: tuple[Zone, ...], nsb: NsbParams) -> ZoneCache:
@@ -150,6 +161,23 @@ def for_goal(cache: ZoneCache, goal_ne: tuple[float, float] | None, slack_m: flo
     return ZoneCache(cache.zones, cache.nsb, cache.tasks, goal_ne, near_tasks, circles, others)
 
 
+#: A clear disc is drawn this much smaller than the least clearance (float rounding of the distances).
+_CLEAR_MARGIN_M = 1e-6
+
+
+def _clear_disc(cache: ZoneCache, north_m: float, east_m: float) -> ZoneCache:
+    """``cache`` with a new clear disc round (north_m, east_m) (the same cache if no task leaves room)."""
+    radius = min((task.clearance_m(north_m, east_m) for task in cache.near_tasks), default=math.inf)
+    radius = min(radius, _CLEAR_DISC_MAX_M) - _CLEAR_MARGIN_M
+    if radius <= 0.0:
+        return cache
+    return replace(cache, clear=(north_m, east_m, radius * radius))
+
+
+#: The largest clear disc drawn (no zones at all: the disc is redrawn every this many metres).
+_CLEAR_DISC_MAX_M = 1000.0
+
+
 def _near(cache: ZoneCache, state: VesselState) -> list[Constraint]:
     """The zone constraints whose barrier can bind at the vessel, deepest first."""
     north_m, east_m = state.north_m, state.east_m
@@ -166,9 +194,7 @@ def _near(cache: ZoneCache, state: VesselState) -> list[Constraint]:
             error = circle.buffer_m - (rho - circle.radius_m)
             if error > -circle.band_m:
                 speed = barrier_speed(error, -(nn * vn + ne * ve), circle.gain, circle.barrier_gain, circle.lookahead_s)
-                near.append(
-                    Constraint(ConstraintKind.OBSTACLE, circle.zone_index, circle.zone_name, nn, ne, error, speed)
-                )
+                near.append(Constraint(_OBSTACLE, circle.zone_index, circle.zone_name, nn, ne, error, speed))
     for task in cache.others:
         other = task.constraint_if_near(north_m, east_m, vn, ve)
         if other is not None:
@@ -236,7 +262,7 @@ def guide(  # noqa: PLR0917 - positional on the hot path
     route: Route | None = None,
     warn_m: float = math.inf,
     routed: bool = False,
-) -> tuple[float, float, tuple[str, ...], int, bool, AvoidanceMemory, Constraint | None]:
+) -> tuple[float, float, tuple[str, ...], int, bool, AvoidanceMemory, Constraint | None, ZoneCache]:
     """NSB composition with the escape rule, and the avoidance events, for one period.
 
     Parameters
@@ -267,10 +293,18 @@ def guide(  # noqa: PLR0917 - positional on the hot path
     -------
     tuple
         (v_n, v_e, active task labels highest first, their TASKS bitmask, saturated, the new
-        avoidance memory, the deepest zone constraint at the vessel or None).
+        avoidance memory, the deepest zone constraint at the vessel or None, the zone cache with
+        its clear disc for the next period).
     """
     north, east = state.north_m, state.east_m
-    near = _near(cache, state)
+    clear_n, clear_e, clear_r2 = cache.clear
+    dn, de = north - clear_n, east - clear_e
+    if dn * dn + de * de < clear_r2:
+        near: list[Constraint] = []  # inside the clear disc: no zone task can bind
+    else:
+        near = _near(cache, state)
+        if not near:
+            cache = _clear_disc(cache, north, east)
     if route is not None and len(route.points) > 1:
         goal_n, goal_e = _via_velocity(route, north, east, nsb)
     else:
@@ -286,7 +320,7 @@ def guide(  # noqa: PLR0917 - positional on the hot path
         active: tuple[str, ...] = ()
         mask = 0
         if goal_n != 0.0 or goal_e != 0.0:
-            if goal.mode is GoalMode.TARGET:
+            if goal.mode is _TARGET:
                 active, mask = _TARGET_TASKS, TASK_TARGET
             else:
                 active, mask = _HOLD_TASKS, TASK_HOLD
@@ -299,11 +333,11 @@ def guide(  # noqa: PLR0917 - positional on the hot path
             on = False
         if progress is not avoidance.escape_progress or on is not avoidance.avoidance_on or avoidance.zone_warned:
             avoidance = AvoidanceMemory(None, progress, on, last_s)  # far from every zone: the warning re-arms
-        return s * goal_n, s * goal_e, active, mask, s < 1.0, avoidance, near[0] if near else None
+        return s * goal_n, s * goal_e, active, mask, s < 1.0, avoidance, near[0] if near else None, cache
     vn, ve, active, mask, saturated, avoidance = _guide_near(
         state, nsb, avoidance, seq, goal, cache.near_tasks, near, (goal_n, goal_e), events, warn_m, routed
     )
-    return vn, ve, active, mask, saturated, avoidance, near[0] if near else None
+    return vn, ve, active, mask, saturated, avoidance, near[0] if near else None, cache
 
 
 def _free_of(near: list[Constraint], goal_n: float, goal_e: float, nsb: NsbParams) -> bool:
@@ -311,7 +345,10 @@ def _free_of(near: list[Constraint], goal_n: float, goal_e: float, nsb: NsbParam
     speed2 = goal_n * goal_n + goal_e * goal_e
     vmax = nsb.max_speed_m_s
     scale = vmax / math.sqrt(speed2) if speed2 > vmax * vmax else 1.0
-    return all(c.error_m <= 0.0 and (c.jac_n * goal_n + c.jac_e * goal_e) * scale >= c.speed_m_s for c in near)
+    for c in near:  # noqa: SIM110 - a loop, not all() over a generator: 0.3 us less on the hot path
+        if c.error_m > 0.0 or (c.jac_n * goal_n + c.jac_e * goal_e) * scale < c.speed_m_s:
+            return False
+    return True
 
 
 def _active_tasks(
@@ -354,7 +391,7 @@ def _guide_near(  # noqa: PLR0917 - private
     else boundary following would fight the route and orbit a zone.
     """
     time_s = state.time_s
-    if goal.mode is GoalMode.TARGET:
+    if goal.mode is _TARGET:
         lowest, lowest_bit = "target", TASK_TARGET
     else:
         lowest, lowest_bit = "hold", TASK_HOLD
@@ -395,7 +432,7 @@ def _guide_near(  # noqa: PLR0917 - private
         lowest_n, lowest_e = follow_velocity(escape_constraint, escape.side, vmax)
         lowest, lowest_bit = "escape", TASK_ESCAPE
         out = compose(near, lowest_n, lowest_e, vmax)
-    if near and goal.mode in (GoalMode.TARGET, GoalMode.STATION):
+    if near and goal.mode in (_TARGET, _STATION):
         pinched = _pinch(
             state,
             nsb,
@@ -448,7 +485,7 @@ def _zone_warning(  # noqa: PLR0917 - private
     for c in near:
         task = zone_tasks[c.zone_index]
         depth = c.error_m - task.kept_m
-        where = "inside" if c.kind is ConstraintKind.OBSTACLE else "outside"
+        where = "inside" if c.kind is _OBSTACLE else "outside"
         if depth > deepest:
             deepest, detail = depth, f"{where} {task.zone_name}"
     if deepest <= 0.0:
@@ -496,7 +533,7 @@ def _update_escape(
         escape_progress = None  # a new point: the avoiding-progress clock starts again
     # with nothing near and no escape there is nothing to decide; the progress clock is kept (it
     # survives edge chattering and resets on progress)
-    if (escape is not None or near) and goal.mode in (GoalMode.TARGET, GoalMode.STATION):
+    if (escape is not None or near) and goal.mode in (_TARGET, _STATION):
         if escape is not None:
             escape_constraint = zone_tasks[escape.zone_index].constraint(north, east)
         decision = update_escape(
@@ -518,7 +555,7 @@ def _update_escape(
             events.append(Event(EventKind.ESCAPE_ON, time_s, seq, decision.reason))
         if decision.turned_off:
             events.append(Event(EventKind.ESCAPE_OFF, time_s, seq, decision.reason))
-    elif escape is not None and goal.mode not in (GoalMode.TARGET, GoalMode.STATION):
+    elif escape is not None and goal.mode not in (_TARGET, _STATION):
         events.append(Event(EventKind.ESCAPE_OFF, time_s, seq, "station keeping"))
         escape, escape_progress = None, None
     return escape, escape_progress, escape_constraint
@@ -573,11 +610,11 @@ def _pinch(
 
 def _goal_velocity(goal: Goal, north_m: float, east_m: float, nsb: NsbParams) -> tuple[float, float]:
     """The move-to-target CLIK velocity lambda2 (p_g - p), raised to the goal's speed floor."""
-    if goal.mode in (GoalMode.DRIFT, GoalMode.IDLE):
+    if goal.mode in (_DRIFT, _IDLE):
         return 0.0, 0.0
     vn = nsb.target_gain * (goal.north_m - north_m)
     ve = nsb.target_gain * (goal.east_m - east_m)
-    floor = min(goal.min_speed_m_s, nsb.max_speed_m_s)
+    floor = goal.min_speed_m_s if goal.min_speed_m_s <= nsb.max_speed_m_s else nsb.max_speed_m_s
     speed = math.hypot(vn, ve)
     if 0.0 < speed < floor:
         vn, ve = vn * floor / speed, ve * floor / speed

@@ -54,6 +54,10 @@ from guidance.supervisor import Progress
 from guidance.tasks import Constraint, ConstraintKind
 from params import NsbParams
 
+# Enum members read once here: on CPython 3.11 each read of a member such as ``ConstraintKind.OBSTACLE`` costs about
+# 0.1 us (a plain name about 0.02 us), and the control period reads a dozen of them.
+_OBSTACLE = ConstraintKind.OBSTACLE
+
 __all__ = [
     "FOLLOW_GAIN_1_M",
     "FOLLOW_STANDOFF_M",
@@ -255,7 +259,7 @@ def _trigger(
     """The obstacle to escape round and why, or (None, "")."""
     gn, ge = goal_velocity_ne
     speed = math.hypot(gn, ge)
-    obstacles = [c for c in active if c.kind is ConstraintKind.OBSTACLE]
+    obstacles = [c for c in active if c.kind is _OBSTACLE]
     if not obstacles or speed <= 0.0:
         return None, ""
     for c in obstacles:
@@ -335,7 +339,7 @@ def blocked_pair(
             b = constraints[j]
             if a.zone_index == b.zone_index:
                 continue
-            if a.kind is not ConstraintKind.OBSTACLE and b.kind is not ConstraintKind.OBSTACLE:
+            if a.kind is not _OBSTACLE and b.kind is not _OBSTACLE:
                 continue
             if a.error_m + b.error_m <= -pinch_m:
                 continue
@@ -345,7 +349,7 @@ def blocked_pair(
             closing = (a.jac_n + b.jac_n) * vn + (a.jac_e + b.jac_e) * ve < 0.0
             if not (inside_both or closing):
                 continue
-            if b.kind is ConstraintKind.OBSTACLE and (a.kind is not ConstraintKind.OBSTACLE or b.error_m > a.error_m):
+            if b.kind is _OBSTACLE and (a.kind is not _OBSTACLE or b.error_m > a.error_m):
                 a, b = b, a
             return a, b
     return None

@@ -119,23 +119,13 @@ def allocate(surge_n: float, moment_n_m: float, gains: ManeuveringParams) -> tup
     """
     fwd = gains.thrust_forward_max_n
     rev = gains.thrust_reverse_max_n
-    diff = 2.0 * moment_n_m / gains.thruster_spacing_m
     diff_max = fwd + rev
-    diff = max(diff, -diff_max)
-    diff = min(diff, diff_max)
+    diff = _clamp(2.0 * moment_n_m / gains.thruster_spacing_m, -diff_max, diff_max)
     magnitude = abs(diff)
-    low = -2.0 * rev + magnitude
-    high = 2.0 * fwd - magnitude
-    total = surge_n
-    total = max(total, low)
-    total = min(total, high)
-    left = 0.5 * (total + diff)
-    right = 0.5 * (total - diff)
+    total = _clamp(surge_n, -2.0 * rev + magnitude, 2.0 * fwd - magnitude)
     # guard the last ulp so that the limits hold exactly
-    left = max(left, -rev)
-    left = min(left, fwd)
-    right = max(right, -rev)
-    right = min(right, fwd)
+    left = _clamp(0.5 * (total + diff), -rev, fwd)
+    right = _clamp(0.5 * (total - diff), -rev, fwd)
     return left, right, total
 
 
@@ -154,11 +144,16 @@ def allocate_surge_first(surge_n: float, moment_n_m: float, gains: ManeuveringPa
     """
     fwd = gains.thrust_forward_max_n
     rev = gains.thrust_reverse_max_n
-    total = min(max(surge_n, -2.0 * rev), 2.0 * fwd)
-    room = max(min(2.0 * fwd - total, 2.0 * rev + total), 0.0)
-    diff = min(max(2.0 * moment_n_m / gains.thruster_spacing_m, -room), room)
-    left = min(max(0.5 * (total + diff), -rev), fwd)
-    right = min(max(0.5 * (total - diff), -rev), fwd)
+    total = _clamp(surge_n, -2.0 * rev, 2.0 * fwd)
+    # max(min(2 T_fwd - S, 2 T_rev + S), 0) with comparisons (see _clamp)
+    room = 2.0 * fwd - total
+    if 2.0 * rev + total < room:  # noqa: PLR1730
+        room = 2.0 * rev + total
+    if room < 0.0:  # noqa: PLR1730
+        room = 0.0
+    diff = _clamp(2.0 * moment_n_m / gains.thruster_spacing_m, -room, room)
+    left = _clamp(0.5 * (total + diff), -rev, fwd)
+    right = _clamp(0.5 * (total - diff), -rev, fwd)
     return left, right, total
 
 
@@ -212,7 +207,8 @@ def maneuver(  # noqa: PLR0917 - the control step calls it positionally (the hot
     if turn_sign != 0.0 and error * turn_sign < 0.0 and abs(error) > _HALF_PI:
         error += math.tau if turn_sign > 0.0 else -math.tau  # the long way round, away from the zone
     moment = gains.kp_diff * error - gains.kd_diff * yaw_rate_rad_s  # eq. 10
-    rudder = _clip(gains.kp_rudder * error - gains.kd_rudder * yaw_rate_rad_s, gains.rudder_max_rad)  # eq. 11
+    rudder_max = gains.rudder_max_rad
+    rudder = _clamp(gains.kp_rudder * error - gains.kd_rudder * yaw_rate_rad_s, -rudder_max, rudder_max)  # eq. 11
     speed_error = speed_desired_m_s - speed
     if hold_heading:
         # brake: the surge P term on the velocity along the bow (a coasting 48 kg hull would
@@ -223,17 +219,22 @@ def maneuver(  # noqa: PLR0917 - the control step calls it positionally (the hot
     # eq. 12; the integrator sees the same cos^4 shaping as the demand: no wind-up while turning
     scale = math.cos(0.5 * error) ** 4
     limit = gains.integrator_limit_n
-    integral = _clip(surge_integral_n + gains.ki_surge * speed_error * scale * (dt_s if dt_s > 0.0 else 0.0), limit)
+    integral = surge_integral_n + gains.ki_surge * speed_error * scale * (dt_s if dt_s > 0.0 else 0.0)
+    integral = _clamp(integral, -limit, limit)
     wanted = (gains.kp_surge * speed_error + integral) * scale
     left, right, total = allocate(wanted, moment, gains)
     if (total < wanted and speed_error > 0.0) or (total > wanted and speed_error < 0.0):
         # saturated in the direction e_U pushes: do not wind up (but respect a lowered MAN_I_MAX)
-        integral = _clip(surge_integral_n, limit)
+        integral = _clamp(surge_integral_n, -limit, limit)
     return ManeuverOutput(left, right, rudder, integral, chi, error, speed, speed_error, moment, total)
 
 
-def _clip(value: float, limit: float) -> float:
-    """``value`` clipped to [-limit, limit] (limit >= 0)."""
-    if value < -limit:
-        return -limit
-    return limit if value > limit else value
+def _clamp(value: float, low: float, high: float) -> float:
+    """``min(max(value, low), high)`` to the last bit (a NaN stays NaN), without the builtins' cost.
+
+    The builtin ``min``/``max`` cost about 0.13 us per call here, a comparison 0.02 us; allocation and
+    the controller clamp a dozen values a period.
+    """
+    if value < low:  # noqa: PLR1730 - the point is not to call max
+        value = low
+    return high if high < value else value

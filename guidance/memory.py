@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 from collections.abc import Iterable
 from dataclasses import dataclass, field, replace
+from typing import NamedTuple
 
 from guidance.avoidance import AvoidanceMemory, ZoneCache
 from guidance.escape import EscapeState
@@ -60,13 +61,14 @@ _NO_CONTEXT = Context()
 _NO_SUPERVISOR = SupervisorMemory()
 
 
-@dataclass(frozen=True, slots=True)
-class GuidanceMemory:
-    """Everything the step remembers between periods (frozen: each step returns a new one).
+class GuidanceMemory(NamedTuple):
+    """Everything the step remembers between periods (immutable: each step returns a new one).
 
     The fields are grouped by how often they change, so that a period rebuilds only the small outer
-    record and reuses the unchanged parts (a frozen dataclass costs about 0.15 us per field to build;
-    see ``scripts/bench_guidance.py``). The properties give every item by name.
+    record and reuses the unchanged parts. The outer record is a NamedTuple rather than a frozen
+    dataclass (the house default): one is built every period, and a frozen dataclass of five fields
+    costs about 1.1 us to build here against 0.3 us for the tuple (``scripts/bench_guidance.py``).
+    The properties give every item by name.
 
     Attributes
     ----------

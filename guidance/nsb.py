@@ -138,9 +138,12 @@ def saturation_scale(base_n: float, base_e: float, part_n: float, part_e: float,
         return 1.0
     ac = base_n * part_n + base_e * part_e
     room = max_speed_m_s * max_speed_m_s - (base_n * base_n + base_e * base_e)
-    disc = ac * ac + c2 * max(room, 0.0)
+    # (comparisons rather than the builtin min/max: this runs every period, and they cost 0.1 us each)
+    disc = ac * ac + c2 * (0.0 if room < 0.0 else room)
     s = (-ac + math.sqrt(disc)) / c2
-    return min(max(s, 0.0), 1.0)
+    if s < 0.0:
+        return 0.0
+    return 1.0 if s > 1.0 else s
 
 
 def saturate(parts: Sequence[tuple[float, float]], max_speed_m_s: float) -> tuple[float, float, bool]:

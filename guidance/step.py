@@ -36,8 +36,8 @@ from guidance.avoidance import GOAL_SLACK_SHARE, for_goal, guide, turn_away, zon
 from guidance.geometry import wrap_angle
 from guidance.heading import maneuver
 from guidance.memory import Context, GuidanceMemory
-from guidance.supervisor import Goal, GoalMode, StationState, SupervisorMemory, accept_radius_m, station_keep, supervise
-from guidance.tasks import TASK_HOLD, ZoneTask
+from guidance.supervisor import Goal, GoalMode, StationState, accept_radius_m, station_keep, supervise
+from guidance.tasks import TASK_HOLD
 from guidance.types import (
     NEUTRAL,
     ActuatorCommand,
@@ -49,6 +49,13 @@ from guidance.types import (
     Phase,
     VesselState,
 )
+from params import SupervisorParams
+
+# Enum members read once here: on CPython 3.11 each read of a member such as ``GoalMode.TARGET`` costs about
+# 0.1 us (a plain name about 0.02 us), and the control period reads a dozen of them.
+_TARGET, _STATION, _DRIFT, _IDLE = GoalMode.TARGET, GoalMode.STATION, GoalMode.DRIFT, GoalMode.IDLE
+_RUN, _HOLD, _RETURN, _STOP = Directive.RUN, Directive.HOLD, Directive.RETURN, Directive.STOP
+_HOLDING, _PHASE_IDLE = Phase.HOLDING, Phase.IDLE
 
 if TYPE_CHECKING:  # the route layer (shapely) is planned outside the control period; only its type here
     from guidance.route import Route
@@ -227,7 +234,7 @@ def control_step(  # noqa: PLR0912, PLR0915, PLR0917 - the period's one flow, ke
             when = memory.last_time_s if memory.last_time_s is not None else 0.0
             detail = "no vessel state" if state is None else "vessel state has NaN or infinite fields"
             events.append(Event(EventKind.INVALID_STATE, when, None, detail))
-        return _stopped(memory, events, Phase.IDLE, None, directive, replace(memory.context, invalid=True))
+        return _stopped(memory, events, _PHASE_IDLE, None, directive, replace(memory.context, invalid=True))
     time_s = state.time_s
     context = memory.context
     if context.mission_id is not None and context.mission_id != mission.mission_id:
@@ -237,33 +244,56 @@ def control_step(  # noqa: PLR0912, PLR0915, PLR0917 - the period's one flow, ke
     dt = time_s - last if last is not None and time_s > last else 0.0
     pending = context.pending
     events = [Event(kind, time_s, seq, detail) for kind, seq, detail in pending] if pending else []
-    if directive is Directive.STOP:
+    if directive is _STOP:
         context = replace(context, invalid=False, pending=(), mission_id=mission.mission_id)
-        return _stopped(memory, events, Phase.IDLE, time_s, directive, context)
+        return _stopped(memory, events, _PHASE_IDLE, time_s, directive, context)
 
     nsb = params.nsb
     cache = context.zone_cache
     if cache is None or cache.zones is not mission.zones or cache.nsb is not nsb:
         cache = zone_cache(mission.zones, nsb)
-    sup, hold_station, goal, phase = _plan(state, mission, params, memory, directive, cache.tasks, dt, events)
-    if (goal.mode is GoalMode.TARGET or goal.mode is GoalMode.STATION) and cache.goal_ne != (goal.north_m, goal.east_m):
+    # the supervisor (RUN / RETURN) or the HOLD station: where to go this period
+    sup = memory.supervisor
+    if directive is _RUN and context.last_directive is not _RUN:
+        sup = replace(sup, progress=None)  # the stall clock restarts after a pause
+    if directive is _HOLD:
+        hold_station, goal = _hold(state, context.hold_station, dt, params.supervisor)
+        phase = _HOLDING
+    else:
+        hold_station = None
+        sup, goal, phase, sup_events = supervise(
+            sup,
+            mission,
+            cache.tasks,
+            state.north_m,
+            state.east_m,
+            state.velocity_north_m_s,
+            state.velocity_east_m_s,
+            time_s,
+            dt,
+            params.supervisor,
+            directive is _RETURN,
+        )
+        if sup_events:
+            events.extend(sup_events)
+    if (goal.mode is _TARGET or goal.mode is _STATION) and cache.goal_ne != (goal.north_m, goal.east_m):
         if goal.target is not None:
             slack = GOAL_SLACK_SHARE * accept_radius_m(goal.target, params.supervisor)
         else:
             slack = GOAL_SLACK_SHARE * params.supervisor.hold_radius_m
         cache = for_goal(cache, (goal.north_m, goal.east_m), slack)
     via = None
-    if route is not None and route.goal_ne == (goal.north_m, goal.east_m) and goal.mode is not GoalMode.DRIFT:
+    if route is not None and route.goal_ne == (goal.north_m, goal.east_m) and goal.mode is not _DRIFT:
         via = route
     warn_m = params.supervisor.zone_warn_m
     # a route layer at work (even one still planning for a new point) keeps the escape rules off
     routed = route is not None
-    vn, ve, active, mask, saturated, avoidance, deepest = guide(
+    vn, ve, active, mask, saturated, avoidance, deepest, cache = guide(
         state, nsb, memory.avoidance, memory.supervisor.target_seq, goal, cache, events, via, warn_m, routed
     )
     mode = goal.mode
     heading = state.heading_rad
-    if mode is GoalMode.DRIFT:
+    if mode is _DRIFT:
         speed_d, course_d, hold_heading = 0.0, goal.heading_rad if goal.heading_rad is not None else heading, True
         active = (*active, "hold")
         mask |= TASK_HOLD
@@ -277,12 +307,12 @@ def control_step(  # noqa: PLR0912, PLR0915, PLR0917 - the period's one flow, ke
             # point, or a full spin's forward push (T_fwd - T_rev) carries it on, with any drift, a
             # turning circle towards what lies ahead
             vel_n, vel_e = state.velocity_north_m_s, state.velocity_east_m_s
-            if mode is GoalMode.STATION or vel_n * vel_n + vel_e * vel_e < TURN_IN_PLACE_SPEED_M_S**2:
+            if mode is _STATION or vel_n * vel_n + vel_e * vel_e < TURN_IN_PLACE_SPEED_M_S**2:
                 off = abs(wrap_angle(course_d - heading))
                 hold_heading = off > STATION_TURN_FIRST_RAD or (
                     # close to a zone with the bow into it: finish the turn before driving off
                     off > BOW_CLEAR_RAD
-                    and mode is GoalMode.TARGET
+                    and mode is _TARGET
                     and deepest is not None
                     and deepest.error_m > -BOW_CLEAR_BAND_M
                     and deepest.jac_n * math.cos(heading) + deepest.jac_e * math.sin(heading) < 0.0
@@ -331,8 +361,8 @@ def control_step(  # noqa: PLR0912, PLR0915, PLR0917 - the period's one flow, ke
         vn,
         ve,
         saturated,
-        goal.north_m if mode is not GoalMode.IDLE else math.nan,
-        goal.east_m if mode is not GoalMode.IDLE else math.nan,
+        goal.north_m if mode is not _IDLE else math.nan,
+        goal.east_m if mode is not _IDLE else math.nan,
         via.via_ne[0] if via is not None else math.nan,
         via.via_ne[1] if via is not None else math.nan,
         mask,
@@ -340,47 +370,18 @@ def control_step(  # noqa: PLR0912, PLR0915, PLR0917 - the period's one flow, ke
     return StepOutput(ActuatorCommand(left, right, rudder), new_memory, tuple(events) if events else (), internals)
 
 
-def _plan(  # noqa: PLR0917 - private, positional on the hot path
-    state: VesselState,
-    mission: Mission,
-    params: GuidanceParams,
-    memory: GuidanceMemory,
-    directive: Directive,
-    zone_tasks: tuple[ZoneTask, ...],
-    dt: float,
-    events: list[Event],
-) -> tuple[SupervisorMemory, StationState | None, Goal, Phase]:
-    """Supervisor (RUN / RETURN) or the HOLD station: where to go this period."""
+def _hold(
+    state: VesselState, station: StationState | None, dt: float, params: SupervisorParams
+) -> tuple[StationState, Goal]:
+    """Directive.HOLD: station keeping where the hold began (``station`` None: here)."""
     north, east = state.north_m, state.east_m
-    sup = memory.supervisor
-    if directive is Directive.RUN and memory.context.last_directive is not Directive.RUN:
-        sup = replace(sup, progress=None)  # the stall clock restarts after a pause
-    if directive is Directive.HOLD:
-        hold_station = memory.context.hold_station or StationState(north, east)
-        hold_station, goal = station_keep(
-            hold_station,
-            north_m=north,
-            east_m=east,
-            velocity_n_m_s=state.velocity_north_m_s,
-            velocity_e_m_s=state.velocity_east_m_s,
-            time_s=state.time_s,
-            dt_s=dt,
-            params=params.supervisor,
-        )
-        return sup, hold_station, goal, Phase.HOLDING
-    sup, goal, phase, sup_events = supervise(
-        sup,
-        mission,
-        zone_tasks,
-        north,
-        east,
-        state.velocity_north_m_s,
-        state.velocity_east_m_s,
-        state.time_s,
-        dt,
-        params.supervisor,
-        directive is Directive.RETURN,
+    return station_keep(
+        station or StationState(north, east),
+        north_m=north,
+        east_m=east,
+        velocity_n_m_s=state.velocity_north_m_s,
+        velocity_e_m_s=state.velocity_east_m_s,
+        time_s=state.time_s,
+        dt_s=dt,
+        params=params,
     )
-    if sup_events:
-        events.extend(sup_events)
-    return sup, None, goal, phase

@@ -88,6 +88,12 @@ class GoalMode(enum.Enum):
     DRIFT = "drift"  # station keeping: no surge, bow into the drift
 
 
+# Enum members read once here: on CPython 3.11 each read of a member such as ``GoalMode.TARGET`` costs about
+# 0.1 us (a plain name about 0.02 us), and the control period reads a dozen of them.
+_TARGET, _STATION, _DRIFT = GoalMode.TARGET, GoalMode.STATION, GoalMode.DRIFT
+_TRANSIT, _RESTORE, _HOLDING = Phase.TRANSIT, Phase.RESTORE, Phase.HOLDING
+
+
 @dataclass(frozen=True, slots=True)
 class StationState:
     """Station keeping around a point.
@@ -260,16 +266,24 @@ def station_keep(
         inside_since = None
     drift_n, drift_e = station.drift_n_m_s, station.drift_e_m_s
     if drifting and dt_s > 0.0:
-        alpha = min(dt_s / DRIFT_FILTER_TIME_S, 1.0)
+        alpha = dt_s / DRIFT_FILTER_TIME_S
+        alpha = 1.0 if alpha > 1.0 else alpha
         drift_n += alpha * (velocity_n_m_s - drift_n)
         drift_e += alpha * (velocity_e_m_s - drift_e)
-    new = StationState(
-        station.north_m, station.east_m, drifting, inside_since, station.reached_reported, drift_n, drift_e
-    )
+    if (
+        drifting is not station.drifting
+        or inside_since != station.inside_since_s
+        or drift_n != station.drift_n_m_s
+        or drift_e != station.drift_e_m_s
+    ):
+        # (driving back, nothing changes from one period to the next: the record is kept)
+        station = StationState(
+            station.north_m, station.east_m, drifting, inside_since, station.reached_reported, drift_n, drift_e
+        )
     if drifting:
         heading = math.atan2(-drift_e, -drift_n) if math.hypot(drift_n, drift_e) > 0.02 else None
-        return new, Goal(GoalMode.DRIFT, station.north_m, station.east_m, distance, heading_rad=heading)
-    return new, Goal(GoalMode.STATION, station.north_m, station.east_m, distance, min_speed_m_s=params.hold_speed_m_s)
+        return station, Goal(_DRIFT, station.north_m, station.east_m, distance, None, 0.0, heading)
+    return station, Goal(_STATION, station.north_m, station.east_m, distance, None, params.hold_speed_m_s)
 
 
 def _target_by_seq(mission: Mission, seq: int | None) -> Target | None:
@@ -320,9 +334,9 @@ def supervise(  # noqa: PLR0917 - the control step calls it positionally (the ho
     """
     events: list[Event] = []
     if not go_home:
-        memory, goal, events = _run_targets(memory, mission, zone_tasks, north_m, east_m, time_s, params)
+        memory, goal = _run_targets(memory, mission, zone_tasks, north_m, east_m, time_s, params, events)
         if goal is not None:
-            return memory, goal, Phase.TRANSIT, tuple(events) if events else ()
+            return memory, goal, _TRANSIT, tuple(events) if events else ()
     station = memory.station
     if station is None or (station.north_m, station.east_m) != (mission.restore_north_m, mission.restore_east_m):
         station = StationState(mission.restore_north_m, mission.restore_east_m)
@@ -343,18 +357,19 @@ def supervise(  # noqa: PLR0917 - the control step calls it positionally (the ho
     ):
         station = replace(station, reached_reported=True)
         events.append(Event(EventKind.RESTORE_REACHED, time_s, None, "restore point held"))
-    phase = Phase.HOLDING if station.inside_since_s is not None or station.reached_reported else Phase.RESTORE
-    new = SupervisorMemory(
-        memory.visited,
-        memory.skipped,
-        memory.target_seq,
-        memory.announced_seq,
-        memory.progress,
-        memory.all_done,
-        station,
-        memory.target,
-    )
-    return new, goal, phase, tuple(events)
+    phase = _HOLDING if station.inside_since_s is not None or station.reached_reported else _RESTORE
+    if station is not memory.station:
+        memory = SupervisorMemory(
+            memory.visited,
+            memory.skipped,
+            memory.target_seq,
+            memory.announced_seq,
+            memory.progress,
+            memory.all_done,
+            station,
+            memory.target,
+        )
+    return memory, goal, phase, tuple(events) if events else ()
 
 
 def _run_targets(  # noqa: PLR0912, PLR0917 - private, positional on the hot path; one loop of cases
@@ -365,8 +380,9 @@ def _run_targets(  # noqa: PLR0912, PLR0917 - private, positional on the hot pat
     east_m: float,
     time_s: float,
     params: SupervisorParams,
-) -> tuple[SupervisorMemory, Goal | None, list[Event]]:
-    events: list[Event] = []
+    events: list[Event],
+) -> tuple[SupervisorMemory, Goal | None]:
+    """Select, accept and skip targets (the events appended to ``events``): (memory, goal or None when done)."""
     visited, skipped = memory.visited, memory.skipped
     target = memory.target
     if target is None or target.seq != memory.target_seq:
@@ -425,7 +441,7 @@ def _run_targets(  # noqa: PLR0912, PLR0917 - private, positional on the hot pat
             new = memory  # nothing changed: no new record (the common case in transit)
         else:
             new = SupervisorMemory(visited, skipped, target.seq, announced, progress, False, memory.station, target)
-        return new, Goal(GoalMode.TARGET, target.north_m, target.east_m, distance, target), events
+        return new, Goal(_TARGET, target.north_m, target.east_m, distance, target)
     all_done = memory.all_done
     if not all_done:
         all_done = True
@@ -439,8 +455,8 @@ def _run_targets(  # noqa: PLR0912, PLR0917 - private, positional on the hot pat
         and all_done == memory.all_done
         and memory.target is None
     ):
-        return memory, None, events  # nothing changed (every period while keeping the restore point)
+        return memory, None  # nothing changed (every period while keeping the restore point)
     new = replace(
         memory, visited=visited, skipped=skipped, target_seq=None, progress=None, all_done=all_done, target=None
     )
-    return new, None, events
+    return new, None

@@ -128,6 +128,10 @@ class ConstraintKind(enum.Enum):
     KEEP_INSIDE = "keep_inside"
 
 
+# Enum members read once here: on CPython 3.11 each read of a member such as ``ConstraintKind.OBSTACLE`` costs about
+# 0.1 us (a plain name about 0.02 us), and the control period reads a dozen of them.
+_OBSTACLE, _KEEP_INSIDE = ConstraintKind.OBSTACLE, ConstraintKind.KEEP_INSIDE
+
 #: The companion's TASKS bitmask (INTERFACES D): one bit per kind of task taking part.
 TASK_OBSTACLE = 1
 TASK_TARGET = 2
@@ -180,7 +184,7 @@ class Constraint(NamedTuple):
     @property
     def bit(self) -> int:
         """The task's bit in the TASKS bitmask."""
-        return TASK_OBSTACLE if self.kind is ConstraintKind.OBSTACLE else TASK_KEEP_INSIDE
+        return TASK_OBSTACLE if self.kind is _OBSTACLE else TASK_KEEP_INSIDE
 
     def is_active(self, lower_n_m_s: float, lower_e_m_s: float) -> bool:
         """The lower-priority velocity breaks the barrier: J v < the desired speed along J."""
@@ -237,6 +241,16 @@ class _RowTask:
         """
         c = self.constraint(north_m, east_m, velocity_n_m_s, velocity_e_m_s)
         return c if c.error_m > -self.band_m else None
+
+    def clearance_m(self, north_m: float, east_m: float) -> float:
+        """How far the vessel can move from here before the barrier can bind (<= 0: it can bind here).
+
+        The task can bind only within ``band_m`` of the buffered edge (``error_m > -band_m``, which
+        :meth:`constraint_if_near` tests). ``error_m`` is the buffer minus a signed distance to the
+        boundary, and a signed distance changes by at most the distance moved, so anywhere closer
+        to here than the clearance the task is still out of reach.
+        """
+        return -self.band_m - self.constraint(north_m, east_m).error_m
 
     def _sigma(self, north_m: float, east_m: float) -> float:  # pragma: no cover - abstract
         raise NotImplementedError
@@ -298,7 +312,7 @@ class _ExclusionRow(_RowTask):
         error = self.buffer_m - near.distance_m
         closing = -(nn * velocity_n_m_s + ne * velocity_e_m_s)
         speed = barrier_speed(error, closing, self.gain, self.barrier_gain, self.lookahead_s)
-        return Constraint(ConstraintKind.OBSTACLE, self.zone_index, self.zone_name, nn, ne, error, speed)
+        return Constraint(_OBSTACLE, self.zone_index, self.zone_name, nn, ne, error, speed)
 
 
 @dataclass(frozen=True, slots=True)
@@ -429,7 +443,7 @@ class KeepInsidePolygonTask(_RowTask):
             if least >= 0.0:
                 closing = -(jn * velocity_n_m_s + je * velocity_e_m_s)
                 speed = barrier_speed(error, closing, self.gain, self.barrier_gain, self.lookahead_s)
-                return Constraint(ConstraintKind.KEEP_INSIDE, self.zone_index, self.zone_name, jn, je, error, speed)
+                return Constraint(_KEEP_INSIDE, self.zone_index, self.zone_name, jn, je, error, speed)
         c = self.constraint(north_m, east_m, velocity_n_m_s, velocity_e_m_s)
         return c if c.error_m > -self.band_m else None
 
@@ -509,7 +523,7 @@ def _keep_inside(
     error = task.margin_m + near.distance_m
     closing = -(jn * velocity_n_m_s + je * velocity_e_m_s)
     speed = barrier_speed(error, closing, task.gain, task.barrier_gain, task.lookahead_s)
-    return Constraint(ConstraintKind.KEEP_INSIDE, task.zone_index, task.zone_name, jn, je, error, speed)
+    return Constraint(_KEEP_INSIDE, task.zone_index, task.zone_name, jn, je, error, speed)
 
 
 def _inward_lines(vertices: tuple[tuple[float, float], ...]) -> tuple[tuple[float, float, float, float], ...]:
