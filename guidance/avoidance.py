@@ -21,9 +21,10 @@ Tasks are identified by their kind and zone index (:class:`guidance.tasks.Constr
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
+from guidance._records import new_record
 from guidance.escape import PINCH_COS, EscapeState, blocked_pair, follow_velocity, pinch_escape, update_escape
 from guidance.geometry import wrap_angle
 from guidance.heading import course_over_ground
@@ -167,11 +168,16 @@ _CLEAR_MARGIN_M = 1e-6
 
 def _clear_disc(cache: ZoneCache, north_m: float, east_m: float) -> ZoneCache:
     """``cache`` with a new clear disc round (north_m, east_m) (the same cache if no task leaves room)."""
-    radius = min((task.clearance_m(north_m, east_m) for task in cache.near_tasks), default=math.inf)
-    radius = min(radius, _CLEAR_DISC_MAX_M) - _CLEAR_MARGIN_M
+    radius = _CLEAR_DISC_MAX_M
+    for task in cache.near_tasks:
+        radius = min(radius, task.clearance_m(north_m, east_m))
+    radius -= _CLEAR_MARGIN_M
     if radius <= 0.0:
         return cache
-    return replace(cache, clear=(north_m, east_m, radius * radius))
+    disc = (north_m, east_m, radius * radius)
+    return ZoneCache(
+        cache.zones, cache.nsb, cache.tasks, cache.goal_ne, cache.near_tasks, cache.circles, cache.others, disc
+    )
 
 
 #: The largest clear disc drawn (no zones at all: the disc is redrawn every this many metres).
@@ -193,8 +199,10 @@ def _near(cache: ZoneCache, state: VesselState) -> list[Constraint]:
             nn, ne = (dn / rho, de / rho) if rho > 1e-12 else (1.0, 0.0)
             error = circle.buffer_m - (rho - circle.radius_m)
             if error > -circle.band_m:
-                speed = barrier_speed(error, -(nn * vn + ne * ve), circle.gain, circle.barrier_gain, circle.lookahead_s)
-                near.append(Constraint(_OBSTACLE, circle.zone_index, circle.zone_name, nn, ne, error, speed))
+                closing = -(nn * vn + ne * ve)
+                speed = barrier_speed(error, closing, circle.gain, circle.barrier_gain, circle.lookahead_s)
+                c = (_OBSTACLE, circle.zone_index, circle.zone_name, nn, ne, error, speed)
+                near.append(new_record(Constraint, c))
     for task in cache.others:
         other = task.constraint_if_near(north_m, east_m, vn, ve)
         if other is not None:
@@ -610,7 +618,7 @@ def _pinch(
 
 def _goal_velocity(goal: Goal, north_m: float, east_m: float, nsb: NsbParams) -> tuple[float, float]:
     """The move-to-target CLIK velocity lambda2 (p_g - p), raised to the goal's speed floor."""
-    if goal.mode in (_DRIFT, _IDLE):
+    if goal.mode is _DRIFT or goal.mode is _IDLE:
         return 0.0, 0.0
     vn = nsb.target_gain * (goal.north_m - north_m)
     ve = nsb.target_gain * (goal.east_m - east_m)

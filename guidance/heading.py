@@ -39,6 +39,7 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
+from guidance._records import new_record
 from guidance.geometry import wrap_angle, wrap_to_pi
 from guidance.types import ActuatorCommand
 from params import ManeuveringParams
@@ -215,7 +216,7 @@ def maneuver(  # noqa: PLR0917 - the control step calls it positionally (the hot
         # otherwise glide metres past the point; against the drift it holds the boat)
         along = velocity_n_m_s * math.cos(heading_rad) + velocity_e_m_s * math.sin(heading_rad)
         left, right, total = allocate_surge_first(-gains.kp_surge * along, moment, gains)
-        return ManeuverOutput(left, right, rudder, 0.0, chi, error, speed, speed_error, moment, total)
+        return new_record(ManeuverOutput, (left, right, rudder, 0.0, chi, error, speed, speed_error, moment, total))
     # eq. 12; the integrator sees the same cos^4 shaping as the demand: no wind-up while turning
     scale = math.cos(0.5 * error) ** 4
     limit = gains.integrator_limit_n
@@ -226,7 +227,7 @@ def maneuver(  # noqa: PLR0917 - the control step calls it positionally (the hot
     if (total < wanted and speed_error > 0.0) or (total > wanted and speed_error < 0.0):
         # saturated in the direction e_U pushes: do not wind up (but respect a lowered MAN_I_MAX)
         integral = _clamp(surge_integral_n, -limit, limit)
-    return ManeuverOutput(left, right, rudder, integral, chi, error, speed, speed_error, moment, total)
+    return new_record(ManeuverOutput, (left, right, rudder, integral, chi, error, speed, speed_error, moment, total))
 
 
 def _clamp(value: float, low: float, high: float) -> float:

@@ -47,6 +47,7 @@ from typing import NamedTuple
 import numpy as np
 
 from guidance._arrays import FloatArray
+from guidance._records import new_record
 from guidance.geometry import GuidanceDimensionError
 from guidance.tasks import Constraint
 
@@ -242,7 +243,7 @@ def compose(
     """
     if not constraints:
         s = saturation_scale(0.0, 0.0, lowest_n_m_s, lowest_e_m_s, max_speed_m_s)
-        return NsbOutput(s * lowest_n_m_s, s * lowest_e_m_s, (), s < 1.0, lowest_n_m_s, lowest_e_m_s)
+        return new_record(NsbOutput, (s * lowest_n_m_s, s * lowest_e_m_s, (), s < 1.0, lowest_n_m_s, lowest_e_m_s))
     # from the lowest priority upwards: v <- a_c J_c^T + (I - J_c^T J_c) v where the barrier binds
     vn, ve = lowest_n_m_s, lowest_e_m_s
     active: list[Constraint] = []
@@ -263,7 +264,7 @@ def compose(
         parts.append(_projected(active, index, c.speed_m_s * c.jac_n, c.speed_m_s * c.jac_e))
     parts.append(_projected(active, len(active), lowest_n_m_s, lowest_e_m_s))
     sn, se, cut = saturate(parts, max_speed_m_s)
-    return NsbOutput(sn, se, tuple(active), cut, vn, ve)
+    return new_record(NsbOutput, (sn, se, tuple(active), cut, vn, ve))
 
 
 def _projected(active: Sequence[Constraint], level: int, part_n: float, part_e: float) -> tuple[float, float]:

@@ -32,6 +32,7 @@ import math
 from dataclasses import replace
 from typing import TYPE_CHECKING, NamedTuple
 
+from guidance._records import new_record
 from guidance.avoidance import GOAL_SLACK_SHARE, for_goal, guide, turn_away, zone_cache
 from guidance.geometry import wrap_angle
 from guidance.heading import maneuver
@@ -345,29 +346,33 @@ def control_step(  # noqa: PLR0912, PLR0915, PLR0917 - the period's one flow, ke
         or context.zone_cache is not cache
     ):
         context = Context(mission_id, hold_station, False, directive, (), cache)
-    new_memory = GuidanceMemory(sup, time_s, integral, avoidance, context)
-    internals = Internals(
-        speed_d,
-        course_d,
-        speed,
-        chi,
-        error,
-        speed_error,
-        active,
-        phase,
-        sup.target_seq,
-        goal.distance_m,
-        avoidance.escape is not None,
-        vn,
-        ve,
-        saturated,
-        goal.north_m if mode is not _IDLE else math.nan,
-        goal.east_m if mode is not _IDLE else math.nan,
-        via.via_ne[0] if via is not None else math.nan,
-        via.via_ne[1] if via is not None else math.nan,
-        mask,
+    new_memory = new_record(GuidanceMemory, (sup, time_s, integral, avoidance, context))
+    internals = new_record(
+        Internals,
+        (
+            speed_d,
+            course_d,
+            speed,
+            chi,
+            error,
+            speed_error,
+            active,
+            phase,
+            sup.target_seq,
+            goal.distance_m,
+            avoidance.escape is not None,
+            vn,
+            ve,
+            saturated,
+            goal.north_m if mode is not _IDLE else math.nan,
+            goal.east_m if mode is not _IDLE else math.nan,
+            via.via_ne[0] if via is not None else math.nan,
+            via.via_ne[1] if via is not None else math.nan,
+            mask,
+        ),
     )
-    return StepOutput(ActuatorCommand(left, right, rudder), new_memory, tuple(events) if events else (), internals)
+    command = new_record(ActuatorCommand, (left, right, rudder))
+    return new_record(StepOutput, (command, new_memory, tuple(events) if events else (), internals))
 
 
 def _hold(

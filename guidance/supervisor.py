@@ -30,6 +30,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass, replace
 from typing import NamedTuple
 
+from guidance._records import new_record
 from guidance.tasks import (
     ConstraintKind,
     ExclusionCircleTask,
@@ -282,8 +283,9 @@ def station_keep(
         )
     if drifting:
         heading = math.atan2(-drift_e, -drift_n) if math.hypot(drift_n, drift_e) > 0.02 else None
-        return station, Goal(_DRIFT, station.north_m, station.east_m, distance, None, 0.0, heading)
-    return station, Goal(_STATION, station.north_m, station.east_m, distance, None, params.hold_speed_m_s)
+        return station, new_record(Goal, (_DRIFT, station.north_m, station.east_m, distance, None, 0.0, heading))
+    goal = (_STATION, station.north_m, station.east_m, distance, None, params.hold_speed_m_s, None)
+    return station, new_record(Goal, goal)
 
 
 def _target_by_seq(mission: Mission, seq: int | None) -> Target | None:
@@ -441,7 +443,7 @@ def _run_targets(  # noqa: PLR0912, PLR0917 - private, positional on the hot pat
             new = memory  # nothing changed: no new record (the common case in transit)
         else:
             new = SupervisorMemory(visited, skipped, target.seq, announced, progress, False, memory.station, target)
-        return new, Goal(_TARGET, target.north_m, target.east_m, distance, target)
+        return new, new_record(Goal, (_TARGET, target.north_m, target.east_m, distance, target, 0.0, None))
     all_done = memory.all_done
     if not all_done:
         all_done = True

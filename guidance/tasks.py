@@ -58,6 +58,7 @@ from typing import NamedTuple, Protocol, runtime_checkable
 import numpy as np
 
 from guidance._arrays import FloatArray
+from guidance._records import new_record
 from guidance.geometry import GuidanceDimensionError, Nearest, circle_nearest, polygon_nearest
 from guidance.types import CircleZone, PolygonZone, Zone
 from params import NsbParams
@@ -312,7 +313,7 @@ class _ExclusionRow(_RowTask):
         error = self.buffer_m - near.distance_m
         closing = -(nn * velocity_n_m_s + ne * velocity_e_m_s)
         speed = barrier_speed(error, closing, self.gain, self.barrier_gain, self.lookahead_s)
-        return Constraint(_OBSTACLE, self.zone_index, self.zone_name, nn, ne, error, speed)
+        return new_record(Constraint, (_OBSTACLE, self.zone_index, self.zone_name, nn, ne, error, speed))
 
 
 @dataclass(frozen=True, slots=True)
@@ -357,6 +358,10 @@ class ExclusionCircleTask(_ExclusionRow):
         c = self.constraint(north_m, east_m, velocity_n_m_s, velocity_e_m_s)
         return c if c.error_m > -self.band_m else None
 
+    def clearance_m(self, north_m: float, east_m: float) -> float:
+        """:meth:`_RowTask.clearance_m`: the distance from the centre less :attr:`reach_m`."""
+        return math.hypot(north_m - self.center_n_m, east_m - self.center_e_m) - self.reach_m
+
 
 @dataclass(frozen=True, slots=True)
 class ExclusionPolygonTask(_ExclusionRow):
@@ -391,6 +396,15 @@ class ExclusionPolygonTask(_ExclusionRow):
             return None
         c = self.constraint(north_m, east_m, velocity_n_m_s, velocity_e_m_s)
         return c if c.error_m > -self.band_m else None
+
+    def clearance_m(self, north_m: float, east_m: float) -> float:
+        """:meth:`_RowTask.clearance_m`; outside the grown bounding box, the distance to the box."""
+        n0, n1, e0, e1 = self._bbox
+        dn = n0 - north_m if north_m < n0 else north_m - n1
+        de = e0 - east_m if east_m < e0 else east_m - e1
+        if dn > 0.0 or de > 0.0:  # outside the box, where constraint_if_near rejects
+            return math.hypot(dn if dn > 0.0 else 0.0, de if de > 0.0 else 0.0)
+        return super(ExclusionPolygonTask, self).clearance_m(north_m, east_m)
 
     def nearest(self, north_m: float, east_m: float) -> Nearest:
         """Closest boundary point and outward normal of the polygon."""
@@ -443,9 +457,21 @@ class KeepInsidePolygonTask(_RowTask):
             if least >= 0.0:
                 closing = -(jn * velocity_n_m_s + je * velocity_e_m_s)
                 speed = barrier_speed(error, closing, self.gain, self.barrier_gain, self.lookahead_s)
-                return Constraint(_KEEP_INSIDE, self.zone_index, self.zone_name, jn, je, error, speed)
+                return new_record(Constraint, (_KEEP_INSIDE, self.zone_index, self.zone_name, jn, je, error, speed))
         c = self.constraint(north_m, east_m, velocity_n_m_s, velocity_e_m_s)
         return c if c.error_m > -self.band_m else None
+
+    def clearance_m(self, north_m: float, east_m: float) -> float:
+        """:meth:`_RowTask.clearance_m`; for a convex polygon from the edge lines, as :meth:`constraint_if_near`."""
+        lines = self._lines
+        if not lines:
+            return super(KeepInsidePolygonTask, self).clearance_m(north_m, east_m)
+        least = math.inf  # the least distance inside the edge lines (1-Lipschitz as well)
+        for an, ae, inn, ine in lines:
+            d = (north_m - an) * inn + (east_m - ae) * ine
+            if d < least:  # noqa: PLR1730 - as in constraint_if_near
+                least = d
+        return least - self.margin_m - self.band_m
 
     @property
     def kept_m(self) -> float:
@@ -523,7 +549,7 @@ def _keep_inside(
     error = task.margin_m + near.distance_m
     closing = -(jn * velocity_n_m_s + je * velocity_e_m_s)
     speed = barrier_speed(error, closing, task.gain, task.barrier_gain, task.lookahead_s)
-    return Constraint(_KEEP_INSIDE, task.zone_index, task.zone_name, jn, je, error, speed)
+    return new_record(Constraint, (_KEEP_INSIDE, task.zone_index, task.zone_name, jn, je, error, speed))
 
 
 def _inward_lines(vertices: tuple[tuple[float, float], ...]) -> tuple[tuple[float, float, float, float], ...]:

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import enum
 from dataclasses import dataclass
+from typing import NamedTuple
 
 from params import ManeuveringParams, NsbParams, ParamValues, SupervisorParams
 
@@ -154,13 +155,16 @@ class Event:
     detail: str = ""
 
 
-@dataclass(frozen=True, slots=True)
-class ActuatorCommand:
+class ActuatorCommand(NamedTuple):
     """What the thrusters and the rudder should do.
 
     Thrusts are in newtons along the bow (positive forward, negative reverse), each within that
     thruster's limits; the rudder angle is in radians, positive turning the bow to starboard.
     Never NaN.
+
+    A NamedTuple rather than a frozen dataclass (the house default): one is built every control
+    period, and the frozen dataclass cost 0.57 us to build here against 0.25 us for the tuple
+    (``scripts/bench_guidance.py``). Immutable all the same; read it by attribute name.
     """
 
     thrust_left_n: float

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import math
+import types
+import typing
 
 import pytest
 from hypothesis import given, settings
@@ -24,6 +26,10 @@ from guidance import (
     restore_memory,
     skip_target,
 )
+from guidance.heading import maneuver
+from guidance.nsb import compose
+from guidance.supervisor import GoalMode, StationState, SupervisorMemory, station_keep, supervise
+from guidance.tasks import tasks_for_zones
 
 from .conftest import guidance_params
 
@@ -274,8 +280,6 @@ def test_zone_entered_is_reported_once_per_entry_and_rearmed_outside():
 
 def test_a_big_turn_near_a_zone_goes_the_side_that_turns_away_from_it():
     """Heading south-west past a zone on its west side, asked to go north: turn east (port), not through it."""
-    from guidance.heading import maneuver  # noqa: PLC0415 - this test's one extra name
-
     zone = CircleZone(0.0, -11.0, 6.0, name="rock")  # its edge 5 m west of the boat
     mission = Mission((Target(1, 40.0, 0.0),), (zone,), 0.0, 0.0, mission_id=9)
     params = guidance_params(SUP_ROUTE=0)
@@ -294,3 +298,58 @@ def test_a_big_turn_near_a_zone_goes_the_side_that_turns_away_from_it():
     assert small.heading_error_rad == pytest.approx(math.radians(60.0))
     big = maneuver(0.0, 1.0, 0.0, 0.0, 0.0, 1.0, math.radians(120.0), m, 0.1, False, -1.0)
     assert big.heading_error_rad == pytest.approx(math.radians(120.0) - 2.0 * math.pi)
+
+
+def _check_record(record):
+    """Every field there and of its annotated type (guidance._records.new_record does not check them)."""
+    hints = typing.get_type_hints(type(record))
+    assert len(record) == len(hints) == len(type(record)._fields)
+    for name, value in zip(type(record)._fields, record, strict=True):
+        hint = hints[name]
+        allowed = typing.get_args(hint) if isinstance(hint, types.UnionType) else (hint,)
+        allowed = tuple(typing.get_origin(a) or a for a in allowed)
+        allowed = tuple(type(None) if a is None else a for a in allowed)
+        assert isinstance(value, allowed), (type(record).__name__, name, value, hint)
+        if isinstance(value, bool):
+            assert bool in allowed, (type(record).__name__, name, value)
+
+
+def test_the_records_built_on_the_hot_path_are_whole_and_typed():
+    params = guidance_params(SUP_ROUTE=0)
+    memory = initial_memory()
+    outs = []
+    path = [(k * 0.1, 10.5 + 0.05 * k, 0.5, Directive.RUN) for k in range(30)]  # inside the rock, escaping
+    path += [(3.0 + k * 0.1, -20.0, -20.0, Directive.RUN) for k in range(5)]  # open water
+    path += [(4.0 + k * 0.1, -20.0, -20.0 + 0.01 * k, Directive.HOLD) for k in range(40)]  # holding: drift
+    path += [(8.0 + k * 0.1, -14.0, 0.0, Directive.RETURN) for k in range(5)]  # station keeping drive-back
+    for t, n, e, directive in path:
+        out = control_step(_state(t, n, e), MISSION, params, memory, directive)
+        memory = out.memory
+        outs.append(out)
+    modes = set()
+    for out in outs:
+        for record in (out, out.command, out.memory, out.internals):
+            _check_record(record)
+        modes.add(out.internals.phase)
+    assert modes == {Phase.TRANSIT, Phase.HOLDING, Phase.RESTORE}
+    m = PARAMS.maneuvering
+    for hold in (False, True):
+        _check_record(maneuver(1.0, 0.5, 0.1, 0.2, 0.01, 0.8, 0.3, m, 0.1, hold, 0.0))
+    zone = tasks_for_zones(MISSION.zones, PARAMS.nsb)
+    for task in zone:
+        _check_record(task.constraint(14.0, 30.0, 0.3, 0.1))
+        near = task.constraint_if_near(55.0, 1.0, 0.3, 0.1) or task.constraint_if_near(11.0, 0.0, 0.3, 0.1)
+        assert near is not None
+        _check_record(near)
+        _check_record(compose([near], 0.5, 0.5, 1.0))
+    _check_record(compose([], 0.5, 0.5, 1.0))
+    sup = params.supervisor
+    _, goal, _, _ = supervise(SupervisorMemory(), MISSION, zone, 0.0, 0.0, 0.0, 0.0, 0.0, 0.1, sup)
+    _check_record(goal)
+    assert (goal.mode, goal.min_speed_m_s, goal.heading_rad) == (GoalMode.TARGET, 0.0, None)
+    station = StationState(0.0, 0.0, drifting=True, drift_n_m_s=0.1)
+    for north in (0.1, 3.0):
+        _, goal = station_keep(
+            station, north_m=north, east_m=0.0, velocity_n_m_s=0.1, velocity_e_m_s=0.0, time_s=1.0, dt_s=0.1, params=sup
+        )
+        _check_record(goal)
