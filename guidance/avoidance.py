@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, NamedTuple
 
 from guidance._records import new_record
 from guidance.escape import PINCH_COS, EscapeState, blocked_pair, follow_velocity, pinch_escape, update_escape
@@ -76,9 +76,11 @@ GOAL_SLACK_SHARE = 0.6
 TURN_AWAY_BAND_M = 3.0
 
 
-@dataclass(frozen=True, slots=True)
-class AvoidanceMemory:
+class AvoidanceMemory(NamedTuple):
     """The escape and the avoidance-event state (changes only while near a zone).
+
+    A NamedTuple rather than a frozen dataclass (the house default): one is built every period while
+    a zone task is active (the time it was last active moves on). Immutable all the same.
 
     Attributes
     ----------
@@ -340,7 +342,8 @@ def guide(  # noqa: PLR0917 - positional on the hot path
             events.append(Event(EventKind.AVOIDANCE_OFF, state.time_s, seq, ""))
             on = False
         if progress is not avoidance.escape_progress or on is not avoidance.avoidance_on or avoidance.zone_warned:
-            avoidance = AvoidanceMemory(None, progress, on, last_s)  # far from every zone: the warning re-arms
+            # far from every zone: the warning re-arms
+            avoidance = new_record(AvoidanceMemory, (None, progress, on, last_s, False))
         return s * goal_n, s * goal_e, active, mask, s < 1.0, avoidance, near[0] if near else None, cache
     vn, ve, active, mask, saturated, avoidance = _guide_near(
         state, nsb, avoidance, seq, goal, cache.near_tasks, near, (goal_n, goal_e), events, warn_m, routed
@@ -420,7 +423,7 @@ def _guide_near(  # noqa: PLR0917 - private
             or avoidance.avoidance_last_s != last_s
             or avoidance.zone_warned is not warned
         ):
-            avoidance = AvoidanceMemory(None, None, on, last_s, warned)
+            avoidance = new_record(AvoidanceMemory, (None, None, on, last_s, warned))
         return out.velocity_n_m_s, out.velocity_e_m_s, active, mask, out.saturated, avoidance
     out = compose(near, goal_n, goal_e, vmax)
     escape, escape_progress, escape_constraint = _update_escape(
@@ -469,7 +472,7 @@ def _guide_near(  # noqa: PLR0917 - private
         zones = (*zones, escape.zone_name)  # going round a zone, near it, is avoiding it
     on, last_s = _avoidance_events(avoidance, zones, time_s, seq, events)
     warned = _zone_warning(avoidance.zone_warned, near, zone_tasks, warn_m, time_s, seq, events)
-    avoidance = AvoidanceMemory(escape, escape_progress, on, last_s, warned)
+    avoidance = new_record(AvoidanceMemory, (escape, escape_progress, on, last_s, warned))
     return out.velocity_n_m_s, out.velocity_e_m_s, active, mask, out.saturated, avoidance
 
 

@@ -189,7 +189,7 @@ def skip_target(memory: GuidanceMemory, seq: int | None = None, reason: str = "o
         sup,
         memory.last_time_s,
         memory.surge_integral_n,
-        replace(memory.avoidance, escape=None, escape_progress=None),
+        memory.avoidance._replace(escape=None, escape_progress=None),
         context,
     )
 

@@ -258,20 +258,19 @@ def compose(
             ve += (c.speed_m_s - dot) * c.jac_e
             active.append(c)
     active.reverse()
-    # the parts c_i = N_1 ... N_{i-1} v_i, each N_j a rank-1 update applied in turn, then saturation
+    # the parts c_i = N_1 ... N_{i-1} v_i (the lowest velocity last), each N_j a rank-1 update
+    # v - (J_j v) J_j^T applied from j = i-1 up to 1, then saturation
     parts: list[tuple[float, float]] = []
-    for index, c in enumerate(active):
-        parts.append(_projected(active, index, c.speed_m_s * c.jac_n, c.speed_m_s * c.jac_e))
-    parts.append(_projected(active, len(active), lowest_n_m_s, lowest_e_m_s))
+    for index in range(len(active) + 1):
+        if index < len(active):
+            c = active[index]
+            pn, pe = c.speed_m_s * c.jac_n, c.speed_m_s * c.jac_e
+        else:
+            pn, pe = lowest_n_m_s, lowest_e_m_s
+        for above in reversed(active[:index]):
+            dot = above.jac_n * pn + above.jac_e * pe
+            pn -= dot * above.jac_n
+            pe -= dot * above.jac_e
+        parts.append((pn, pe))
     sn, se, cut = saturate(parts, max_speed_m_s)
     return new_record(NsbOutput, (sn, se, tuple(active), cut, vn, ve))
-
-
-def _projected(active: Sequence[Constraint], level: int, part_n: float, part_e: float) -> tuple[float, float]:
-    """``part`` projected into the null spaces of ``active[:level]``: N_1 ... N_{level} part."""
-    for index in range(level - 1, -1, -1):
-        above = active[index]
-        dot = above.jac_n * part_n + above.jac_e * part_e
-        part_n -= dot * above.jac_n
-        part_e -= dot * above.jac_e
-    return part_n, part_e

@@ -33,7 +33,7 @@ from dataclasses import replace
 from typing import TYPE_CHECKING, NamedTuple
 
 from guidance._records import new_record
-from guidance.avoidance import GOAL_SLACK_SHARE, for_goal, guide, turn_away, zone_cache
+from guidance.avoidance import GOAL_SLACK_SHARE, TURN_AWAY_BAND_M, for_goal, guide, turn_away, zone_cache
 from guidance.geometry import wrap_angle
 from guidance.heading import maneuver
 from guidance.memory import Context, GuidanceMemory
@@ -77,6 +77,7 @@ STATION_TURN_FIRST_RAD = math.radians(60.0)
 
 #: Below this speed over ground a turn of more than STATION_TURN_FIRST_RAD is made in place.
 TURN_IN_PLACE_SPEED_M_S = 0.5
+_TURN_IN_PLACE_SPEED2 = TURN_IN_PLACE_SPEED_M_S * TURN_IN_PLACE_SPEED_M_S
 
 #: ... and, within this of a zone's buffered edge with the bow pointing into the zone, of more than
 #: BOW_CLEAR_RAD: driving off with the bow still into the zone carried the hull a turning circle into it.
@@ -186,7 +187,7 @@ def _stopped(  # noqa: PLR0917 - private
         memory.supervisor,
         time_s if time_s is not None else memory.last_time_s,
         0.0,
-        replace(memory.avoidance, escape=None, escape_progress=None),
+        memory.avoidance._replace(escape=None, escape_progress=None),
         replace(context, last_directive=directive),
     )
     return StepOutput(NEUTRAL, new, tuple(events), _idle_internals(phase, new))
@@ -308,7 +309,7 @@ def control_step(  # noqa: PLR0912, PLR0915, PLR0917 - the period's one flow, ke
             # point, or a full spin's forward push (T_fwd - T_rev) carries it on, with any drift, a
             # turning circle towards what lies ahead
             vel_n, vel_e = state.velocity_north_m_s, state.velocity_east_m_s
-            if mode is _STATION or vel_n * vel_n + vel_e * vel_e < TURN_IN_PLACE_SPEED_M_S**2:
+            if mode is _STATION or vel_n * vel_n + vel_e * vel_e < _TURN_IN_PLACE_SPEED2:
                 off = abs(wrap_angle(course_d - heading))
                 hold_heading = off > STATION_TURN_FIRST_RAD or (
                     # close to a zone with the bow into it: finish the turn before driving off
@@ -318,11 +319,9 @@ def control_step(  # noqa: PLR0912, PLR0915, PLR0917 - the period's one flow, ke
                     and deepest.error_m > -BOW_CLEAR_BAND_M
                     and deepest.jac_n * math.cos(heading) + deepest.jac_e * math.sin(heading) < 0.0
                 )
-    turn = (
-        0.0
-        if hold_heading or speed_d <= 0.0 or deepest is None
-        else turn_away(state, course_d, deepest, params.maneuvering)
-    )
+    turn = 0.0
+    if not hold_heading and speed_d > 0.0 and deepest is not None and deepest.error_m > -TURN_AWAY_BAND_M:
+        turn = turn_away(state, course_d, deepest, params.maneuvering)
     left, right, rudder, integral, chi, error, speed, speed_error, _, _ = maneuver(
         memory.surge_integral_n,
         state.velocity_north_m_s,

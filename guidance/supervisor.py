@@ -27,7 +27,7 @@ from __future__ import annotations
 import enum
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from typing import NamedTuple
 
 from guidance._records import new_record
@@ -175,6 +175,10 @@ class SupervisorMemory:
     target
         The current target item itself (saves a search by seq; trusted only while its seq is
         ``target_seq``, and the control step drops the memory when the mission changes).
+    done_for
+        The mission's targets (the tuple itself) for which the selection last found none left: while
+        ``all_done`` holds with these sets for the same targets, there is nothing to select (a cache,
+        not compared: every change to the sets clears ``all_done``).
     """
 
     visited: frozenset[int] = frozenset()
@@ -185,6 +189,7 @@ class SupervisorMemory:
     all_done: bool = False
     station: StationState | None = None
     target: Target | None = None
+    done_for: tuple[Target, ...] | None = field(default=None, repr=False, compare=False)
 
 
 def accept_radius_m(target: Target, params: SupervisorParams) -> float:
@@ -370,6 +375,7 @@ def supervise(  # noqa: PLR0917 - the control step calls it positionally (the ho
             memory.all_done,
             station,
             memory.target,
+            memory.done_for,
         )
     return memory, goal, phase, tuple(events) if events else ()
 
@@ -385,6 +391,8 @@ def _run_targets(  # noqa: PLR0912, PLR0917 - private, positional on the hot pat
     events: list[Event],
 ) -> tuple[SupervisorMemory, Goal | None]:
     """Select, accept and skip targets (the events appended to ``events``): (memory, goal or None when done)."""
+    if memory.all_done and memory.target_seq is None and memory.done_for is mission.targets:
+        return memory, None  # as the last period found, with the same sets: nothing left (keeping the restore)
     visited, skipped = memory.visited, memory.skipped
     target = memory.target
     if target is None or target.seq != memory.target_seq:
@@ -456,9 +464,17 @@ def _run_targets(  # noqa: PLR0912, PLR0917 - private, positional on the hot pat
         and memory.progress is None
         and all_done == memory.all_done
         and memory.target is None
+        and memory.done_for is mission.targets
     ):
-        return memory, None  # nothing changed (every period while keeping the restore point)
+        return memory, None  # nothing changed
     new = replace(
-        memory, visited=visited, skipped=skipped, target_seq=None, progress=None, all_done=all_done, target=None
+        memory,
+        visited=visited,
+        skipped=skipped,
+        target_seq=None,
+        progress=None,
+        all_done=all_done,
+        target=None,
+        done_for=mission.targets,
     )
     return new, None

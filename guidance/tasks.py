@@ -180,7 +180,7 @@ class Constraint(NamedTuple):
     @property
     def name(self) -> str:
         """The task's label for telemetry: ``obstacle:<zone>`` or ``keep_inside:<zone>``."""
-        return f"{self.kind.value}:{self.zone_name}"
+        return ("obstacle:" if self.kind is _OBSTACLE else "keep_inside:") + self.zone_name
 
     @property
     def bit(self) -> int:

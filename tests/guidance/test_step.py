@@ -328,7 +328,7 @@ def test_the_records_built_on_the_hot_path_are_whole_and_typed():
         outs.append(out)
     modes = set()
     for out in outs:
-        for record in (out, out.command, out.memory, out.internals):
+        for record in (out, out.command, out.memory, out.internals, out.memory.avoidance):
             _check_record(record)
         modes.add(out.internals.phase)
     assert modes == {Phase.TRANSIT, Phase.HOLDING, Phase.RESTORE}

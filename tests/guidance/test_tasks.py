@@ -171,3 +171,37 @@ def test_composition_never_closes_faster_than_the_barrier_allows():
         closing = -(c.jac_n * out.velocity_n_m_s + c.jac_e * out.velocity_e_m_s)
         assert closing <= 0.3 * max(-north - 2.0, 0.0) + 1e-9
         assert out.velocity_e_m_s > 0.0  # the tangent part of the target velocity is kept
+
+
+BANDED: list[ZoneTask] = [
+    ExclusionCircleTask(1.0, 2.0, 4.0, 1.0, "rock", 0, buffer_m=2.0, band_m=3.0),
+    ExclusionPolygonTask(SQUARE, 1.0, "dock", 1, buffer_m=2.0, band_m=3.0),
+    ExclusionPolygonTask(U_SHAPE, 1.0, "pier", 2, buffer_m=1.0, band_m=2.0),
+    KeepInsidePolygonTask(
+        ((-30.0, -30.0), (-30.0, 40.0), (40.0, 40.0), (40.0, -30.0)), 3.0, 1.0, "shore", 3, band_m=4.0
+    ),
+    KeepInsidePolygonTask(U_SHAPE, 1.0, 1.0, "u_lake", 4, band_m=2.0),
+    KeepInsideCircleTask(0.0, 0.0, 30.0, 3.0, 1.0, "pond", 5, band_m=4.0),
+]
+
+
+@settings(derandomize=True, max_examples=300)
+@given(
+    st.floats(-35.0, 45.0),
+    st.floats(-35.0, 45.0),
+    st.floats(0.0, 1.0),
+    st.floats(-np.pi, np.pi),
+)
+def test_no_task_can_bind_within_its_clearance(north, east, fraction, angle):
+    """The clear disc's premise (guidance.avoidance): closer than clearance_m, constraint_if_near is None."""
+    for task in BANDED:
+        clearance = task.clearance_m(north, east)
+        if clearance <= 1e-6:
+            continue
+        reach = fraction * (clearance - 1e-6)
+        qn, qe = north + reach * np.cos(angle), east + reach * np.sin(angle)
+        assert task.constraint_if_near(float(qn), float(qe), 0.7, -0.3) is None, (task.name, clearance, reach)
+    # and a task that can bind here has no clearance
+    for task in BANDED:
+        if task.constraint_if_near(north, east) is not None:
+            assert task.clearance_m(north, east) <= 1e-9
