@@ -167,6 +167,9 @@ def for_goal(cache: ZoneCache, goal_ne: tuple[float, float] | None, slack_m: flo
 #: A clear disc is drawn this much smaller than the least clearance (float rounding of the distances).
 _CLEAR_MARGIN_M = 1e-6
 
+#: The largest clear disc drawn (no zones at all: the disc is redrawn every this many metres).
+_CLEAR_DISC_MAX_M = 1000.0
+
 
 def _clear_disc(cache: ZoneCache, north_m: float, east_m: float) -> ZoneCache:
     """``cache`` with a new clear disc round (north_m, east_m) (the same cache if no task leaves room)."""
@@ -180,10 +183,6 @@ def _clear_disc(cache: ZoneCache, north_m: float, east_m: float) -> ZoneCache:
     return ZoneCache(
         cache.zones, cache.nsb, cache.tasks, cache.goal_ne, cache.near_tasks, cache.circles, cache.others, disc
     )
-
-
-#: The largest clear disc drawn (no zones at all: the disc is redrawn every this many metres).
-_CLEAR_DISC_MAX_M = 1000.0
 
 
 def _near(cache: ZoneCache, state: VesselState) -> list[Constraint]:

@@ -148,8 +148,8 @@ def test_allocation_never_exceeds_limits(surge, moment):
         assert -GAINS.thrust_reverse_max_n <= thrust <= GAINS.thrust_forward_max_n
 
 
-@settings(derandomize=True, max_examples=300)
-@given(
+# (vn, ve, psi, r, u_d, chi_d, dt, integral) for the maneuvering step
+STEP_INPUTS = (
     st.floats(-5.0, 5.0),
     st.floats(-5.0, 5.0),
     st.floats(-20.0, 20.0),
@@ -159,6 +159,10 @@ def test_allocation_never_exceeds_limits(surge, moment):
     st.floats(0.0, 1.0),
     st.floats(-50.0, 50.0),
 )
+
+
+@settings(derandomize=True, max_examples=300)
+@given(*STEP_INPUTS)
 def test_step_output_within_limits_and_finite(vn, ve, psi, r, u_d, chi_d, dt, integral):  # noqa: PLR0917 - Hypothesis
     out = _step(integral, vn=vn, ve=ve, psi=psi, r=r, u_d=u_d, chi_d=chi_d, dt=dt)
     cmd = out.command
@@ -171,18 +175,7 @@ def test_step_output_within_limits_and_finite(vn, ve, psi, r, u_d, chi_d, dt, in
 
 
 @settings(derandomize=True, max_examples=500)
-@given(
-    st.floats(-2.0, 2.0),
-    st.floats(-2.0, 2.0),
-    st.floats(-20.0, 20.0),
-    st.floats(-3.0, 3.0),
-    st.floats(0.0, 3.0),
-    st.floats(-20.0, 20.0),
-    st.floats(0.0, 1.0),
-    st.floats(-50.0, 50.0),
-    st.booleans(),
-    st.sampled_from([0.0, 1.0, -1.0]),
-)
+@given(*STEP_INPUTS, st.booleans(), st.sampled_from([0.0, 1.0, -1.0]))
 def test_maneuver_equals_the_written_out_equations(  # noqa: PLR0917 - Hypothesis
     vn, ve, psi, r, u_d, chi_d, dt, integral, hold, turn
 ):
