@@ -58,11 +58,17 @@ from typing import NamedTuple, Protocol, runtime_checkable
 import numpy as np
 
 from guidance._arrays import FloatArray
+from guidance._records import new_record
 from guidance.geometry import GuidanceDimensionError, Nearest, circle_nearest, polygon_nearest
 from guidance.types import CircleZone, PolygonZone, Zone
 from params import NsbParams
 
 __all__ = [
+    "TASK_ESCAPE",
+    "TASK_HOLD",
+    "TASK_KEEP_INSIDE",
+    "TASK_OBSTACLE",
+    "TASK_TARGET",
     "Constraint",
     "ConstraintKind",
     "ExclusionCircleTask",
@@ -117,10 +123,22 @@ class Task(Protocol):
 
 
 class ConstraintKind(enum.Enum):
-    """Which family a 1-D task belongs to (the companion's TASKS bitmask tells them apart)."""
+    """Which family a 1-D task belongs to; with the zone's index it identifies the task."""
 
     OBSTACLE = "obstacle"
     KEEP_INSIDE = "keep_inside"
+
+
+# Enum members read once here: on CPython 3.11 each read of a member such as ``ConstraintKind.OBSTACLE`` costs about
+# 0.1 us (a plain name about 0.02 us), and the control period reads a dozen of them.
+_OBSTACLE, _KEEP_INSIDE = ConstraintKind.OBSTACLE, ConstraintKind.KEEP_INSIDE
+
+#: The companion's TASKS bitmask (INTERFACES D): one bit per kind of task taking part.
+TASK_OBSTACLE = 1
+TASK_TARGET = 2
+TASK_KEEP_INSIDE = 4
+TASK_HOLD = 8
+TASK_ESCAPE = 16
 
 
 class Constraint(NamedTuple):
@@ -130,14 +148,16 @@ class Constraint(NamedTuple):
     period near the zones, and a 7-field frozen dataclass costs about four times as much to build
     (``scripts/bench_guidance.py``). Immutable all the same; read it by attribute name.
 
+    The task is identified by ``kind`` and ``zone_index``; ``zone_name`` is for the operator's texts.
+
     Attributes
     ----------
-    name
-        The task's label.
     kind
         Obstacle or keep-inside.
     zone_index
         Index of the zone in the mission's zone list.
+    zone_name
+        The zone's name (``zone<index>`` when the plan gives none).
     jac_n, jac_e
         The unit Jacobian row J (obstacle: outward normal; keep-inside: inward normal).
     error_m
@@ -149,13 +169,23 @@ class Constraint(NamedTuple):
         -inf outside when there is no barrier (k_b = 0: the task cannot bind there).
     """
 
-    name: str
     kind: ConstraintKind
     zone_index: int
+    zone_name: str
     jac_n: float
     jac_e: float
     error_m: float
     speed_m_s: float
+
+    @property
+    def name(self) -> str:
+        """The task's label for telemetry: ``obstacle:<zone>`` or ``keep_inside:<zone>``."""
+        return ("obstacle:" if self.kind is _OBSTACLE else "keep_inside:") + self.zone_name
+
+    @property
+    def bit(self) -> int:
+        """The task's bit in the TASKS bitmask."""
+        return TASK_OBSTACLE if self.kind is _OBSTACLE else TASK_KEEP_INSIDE
 
     def is_active(self, lower_n_m_s: float, lower_e_m_s: float) -> bool:
         """The lower-priority velocity breaks the barrier: J v < the desired speed along J."""
@@ -213,6 +243,16 @@ class _RowTask:
         c = self.constraint(north_m, east_m, velocity_n_m_s, velocity_e_m_s)
         return c if c.error_m > -self.band_m else None
 
+    def clearance_m(self, north_m: float, east_m: float) -> float:
+        """How far the vessel can move from here before the barrier can bind (<= 0: it can bind here).
+
+        The task can bind only within ``band_m`` of the buffered edge (``error_m > -band_m``, which
+        :meth:`constraint_if_near` tests). ``error_m`` is the buffer minus a signed distance to the
+        boundary, and a signed distance changes by at most the distance moved, so anywhere closer
+        to here than the clearance the task is still out of reach.
+        """
+        return -self.band_m - self.constraint(north_m, east_m).error_m
+
     def _sigma(self, north_m: float, east_m: float) -> float:  # pragma: no cover - abstract
         raise NotImplementedError
 
@@ -249,6 +289,7 @@ class _ExclusionRow(_RowTask):
     """
 
     __slots__ = ()
+    zone_name: str
     zone_index: int
     gain: float
     buffer_m: float
@@ -272,7 +313,7 @@ class _ExclusionRow(_RowTask):
         error = self.buffer_m - near.distance_m
         closing = -(nn * velocity_n_m_s + ne * velocity_e_m_s)
         speed = barrier_speed(error, closing, self.gain, self.barrier_gain, self.lookahead_s)
-        return Constraint(self.name, ConstraintKind.OBSTACLE, self.zone_index, nn, ne, error, speed)
+        return new_record(Constraint, (_OBSTACLE, self.zone_index, self.zone_name, nn, ne, error, speed))
 
 
 @dataclass(frozen=True, slots=True)
@@ -317,6 +358,10 @@ class ExclusionCircleTask(_ExclusionRow):
         c = self.constraint(north_m, east_m, velocity_n_m_s, velocity_e_m_s)
         return c if c.error_m > -self.band_m else None
 
+    def clearance_m(self, north_m: float, east_m: float) -> float:
+        """:meth:`_RowTask.clearance_m`: the distance from the centre less :attr:`reach_m`."""
+        return math.hypot(north_m - self.center_n_m, east_m - self.center_e_m) - self.reach_m
+
 
 @dataclass(frozen=True, slots=True)
 class ExclusionPolygonTask(_ExclusionRow):
@@ -351,6 +396,15 @@ class ExclusionPolygonTask(_ExclusionRow):
             return None
         c = self.constraint(north_m, east_m, velocity_n_m_s, velocity_e_m_s)
         return c if c.error_m > -self.band_m else None
+
+    def clearance_m(self, north_m: float, east_m: float) -> float:
+        """:meth:`_RowTask.clearance_m`; outside the grown bounding box, the distance to the box."""
+        n0, n1, e0, e1 = self._bbox
+        dn = n0 - north_m if north_m < n0 else north_m - n1
+        de = e0 - east_m if east_m < e0 else east_m - e1
+        if dn > 0.0 or de > 0.0:  # outside the box, where constraint_if_near rejects
+            return math.hypot(dn if dn > 0.0 else 0.0, de if de > 0.0 else 0.0)
+        return super(ExclusionPolygonTask, self).clearance_m(north_m, east_m)
 
     def nearest(self, north_m: float, east_m: float) -> Nearest:
         """Closest boundary point and outward normal of the polygon."""
@@ -403,9 +457,21 @@ class KeepInsidePolygonTask(_RowTask):
             if least >= 0.0:
                 closing = -(jn * velocity_n_m_s + je * velocity_e_m_s)
                 speed = barrier_speed(error, closing, self.gain, self.barrier_gain, self.lookahead_s)
-                return Constraint(self._name, ConstraintKind.KEEP_INSIDE, self.zone_index, jn, je, error, speed)
+                return new_record(Constraint, (_KEEP_INSIDE, self.zone_index, self.zone_name, jn, je, error, speed))
         c = self.constraint(north_m, east_m, velocity_n_m_s, velocity_e_m_s)
         return c if c.error_m > -self.band_m else None
+
+    def clearance_m(self, north_m: float, east_m: float) -> float:
+        """:meth:`_RowTask.clearance_m`; for a convex polygon from the edge lines, as :meth:`constraint_if_near`."""
+        lines = self._lines
+        if not lines:
+            return super(KeepInsidePolygonTask, self).clearance_m(north_m, east_m)
+        least = math.inf  # the least distance inside the edge lines (1-Lipschitz as well)
+        for an, ae, inn, ine in lines:
+            d = (north_m - an) * inn + (east_m - ae) * ine
+            if d < least:  # noqa: PLR1730 - as in constraint_if_near
+                least = d
+        return least - self.margin_m - self.band_m
 
     @property
     def kept_m(self) -> float:
@@ -483,7 +549,7 @@ def _keep_inside(
     error = task.margin_m + near.distance_m
     closing = -(jn * velocity_n_m_s + je * velocity_e_m_s)
     speed = barrier_speed(error, closing, task.gain, task.barrier_gain, task.lookahead_s)
-    return Constraint(task.name, ConstraintKind.KEEP_INSIDE, task.zone_index, jn, je, error, speed)
+    return new_record(Constraint, (_KEEP_INSIDE, task.zone_index, task.zone_name, jn, je, error, speed))
 
 
 def _inward_lines(vertices: tuple[tuple[float, float], ...]) -> tuple[tuple[float, float, float, float], ...]:

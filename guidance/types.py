@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import enum
 from dataclasses import dataclass
+from typing import NamedTuple
 
 from params import ManeuveringParams, NsbParams, ParamValues, SupervisorParams
 
@@ -154,13 +155,16 @@ class Event:
     detail: str = ""
 
 
-@dataclass(frozen=True, slots=True)
-class ActuatorCommand:
+class ActuatorCommand(NamedTuple):
     """What the thrusters and the rudder should do.
 
     Thrusts are in newtons along the bow (positive forward, negative reverse), each within that
     thruster's limits; the rudder angle is in radians, positive turning the bow to starboard.
     Never NaN.
+
+    A NamedTuple rather than a frozen dataclass (the house default): one is built every control
+    period, and the frozen dataclass cost 0.57 us to build here against 0.25 us for the tuple
+    (``scripts/bench_guidance.py``). Immutable all the same; read it by attribute name.
     """
 
     thrust_left_n: float
@@ -185,15 +189,16 @@ class GuidanceParams:
         return cls(values.build(NsbParams), values.build(SupervisorParams), values.build(ManeuveringParams))
 
 
-# The step's output, its memory and its internals are defined in guidance/step.py; the contract for
-# them (names the companion relies on) is:
+# The step's output and its internals are defined in guidance/step.py, its memory in guidance/memory.py;
+# the contract for them (names the companion relies on) is:
 #   control_step(state: VesselState | None, mission: Mission, params: GuidanceParams,
 #                memory: GuidanceMemory, directive: Directive = Directive.RUN) -> StepOutput
 #   StepOutput.command: ActuatorCommand; .memory: GuidanceMemory; .events: tuple[Event, ...];
 #   .internals: Internals
 #   Internals: speed_desired_m_s (U_NSB), course_desired_rad (chi_NSB), speed_m_s, course_rad,
 #              heading_error_rad (chi_NSB - chi, wrapped), speed_error_m_s, active_tasks: tuple[str, ...],
-#              phase: Phase, target_seq: int | None, distance_to_target_m: float, escape: bool
+#              phase: Phase, target_seq: int | None, distance_to_target_m: float, escape: bool,
+#              tasks_mask: int (the TASKS bitmask, from the active tasks' kinds)
 #   GuidanceMemory: visited: frozenset[int], skipped: frozenset[int], target_seq: int | None
 #   initial_memory() -> GuidanceMemory
 #   restore_memory(visited: Iterable[int], skipped: Iterable[int]) -> GuidanceMemory

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import math
+import types
+import typing
 
 import pytest
 from hypothesis import given, settings
@@ -23,8 +25,11 @@ from guidance import (
     pause_memory,
     restore_memory,
     skip_target,
-    task_bitmask,
 )
+from guidance.heading import maneuver
+from guidance.nsb import compose
+from guidance.supervisor import GoalMode, StationState, SupervisorMemory, station_keep, supervise
+from guidance.tasks import tasks_for_zones
 
 from .conftest import guidance_params
 
@@ -56,7 +61,7 @@ def test_none_and_nan_give_neutral_and_one_invalid_event():
     assert valid.command != NEUTRAL
     bad = control_step(_state(t=2.0, r=math.inf), MISSION, PARAMS, valid.memory)
     assert [e.kind for e in bad.events] == [EventKind.INVALID_STATE]
-    assert bad.memory.maneuver.surge_integral_n == 0.0
+    assert bad.memory.surge_integral_n == 0.0
 
 
 def test_first_step_selects_nearest_and_moves_towards_it():
@@ -68,7 +73,7 @@ def test_first_step_selects_nearest_and_moves_towards_it():
     assert out.internals.tasks_mask == 2
     assert out.internals.speed_desired_m_s == pytest.approx(math.hypot(0.2, 0.5))
     assert out.internals.distance_to_target_m == pytest.approx(math.hypot(2.0, 5.0))
-    assert out.memory.maneuver.surge_integral_n == 0.0  # dt = 0 on the first call
+    assert out.memory.surge_integral_n == 0.0  # dt = 0 on the first call
 
 
 def test_dt_from_consecutive_states():
@@ -76,17 +81,17 @@ def test_dt_from_consecutive_states():
     first = control_step(_state(t=10.0), MISSION, params, initial_memory())
     second = control_step(_state(t=10.5), MISSION, params, first.memory)
     error = second.internals.speed_error_m_s
-    assert second.memory.maneuver.surge_integral_n == pytest.approx(params.maneuvering.ki_surge * error * 0.5)
+    assert second.memory.surge_integral_n == pytest.approx(params.maneuvering.ki_surge * error * 0.5)
 
 
 def test_stop_is_neutral_and_resets_integrators():
     memory = control_step(_state(t=0.0), MISSION, PARAMS, initial_memory()).memory
     memory = control_step(_state(t=1.0), MISSION, PARAMS, memory).memory
-    assert memory.maneuver.surge_integral_n != 0.0
+    assert memory.surge_integral_n != 0.0
     out = control_step(_state(t=2.0), MISSION, PARAMS, memory, Directive.STOP)
     assert out.command == NEUTRAL
     assert out.internals.phase is Phase.IDLE
-    assert out.memory.maneuver.surge_integral_n == 0.0
+    assert out.memory.surge_integral_n == 0.0
     assert out.memory.target_seq == memory.target_seq
 
 
@@ -148,9 +153,22 @@ def test_avoidance_events_with_hysteresis():
     assert EventKind.AVOIDANCE_OFF in [e.kind for e in out.events]
 
 
-def test_task_bitmask():
-    assert task_bitmask(["obstacle:a", "keep_inside:shore", "target", "hold", "escape"]) == 31
-    assert task_bitmask([]) == 0
+def test_tasks_mask_comes_from_the_tasks_kinds_not_their_names():
+    # zones named like other tasks: the bitmask follows what each task is
+    zones = (
+        CircleZone(15.0, 0.0, 5.0, name="target"),
+        PolygonZone(((-60.0, -60.0), (-60.0, 60.0), (60.0, 60.0), (60.0, -60.0)), True, "obstacle:x"),
+    )
+    mission = Mission((Target(1, 30.0, 0.0),), zones, -10.0, 0.0, mission_id=3)
+    params = guidance_params(SUP_ROUTE=0)
+    inside_rock = control_step(_state(n=11.0, e=0.5), mission, params, initial_memory())
+    assert inside_rock.internals.active_tasks[0] == "obstacle:target"
+    assert inside_rock.internals.tasks_mask & 1
+    near_shore = control_step(_state(n=0.0, e=57.0, vn=0.0, ve=0.5), mission, params, initial_memory())
+    assert "keep_inside:obstacle:x" in near_shore.internals.active_tasks
+    assert near_shore.internals.tasks_mask == 4 | 2
+    open_water = control_step(_state(n=-20.0, e=-20.0), mission, params, initial_memory())
+    assert open_water.internals.tasks_mask == 2
 
 
 @settings(derandomize=True, max_examples=200)
@@ -262,8 +280,6 @@ def test_zone_entered_is_reported_once_per_entry_and_rearmed_outside():
 
 def test_a_big_turn_near_a_zone_goes_the_side_that_turns_away_from_it():
     """Heading south-west past a zone on its west side, asked to go north: turn east (port), not through it."""
-    from guidance.heading import maneuver  # noqa: PLC0415 - this test's one extra name
-
     zone = CircleZone(0.0, -11.0, 6.0, name="rock")  # its edge 5 m west of the boat
     mission = Mission((Target(1, 40.0, 0.0),), (zone,), 0.0, 0.0, mission_id=9)
     params = guidance_params(SUP_ROUTE=0)
@@ -279,6 +295,61 @@ def test_a_big_turn_near_a_zone_goes_the_side_that_turns_away_from_it():
     # maneuver's own rule: only turns of more than 90 deg are forced
     m = params.maneuvering
     small = maneuver(0.0, 1.0, 0.0, 0.0, 0.0, 1.0, math.radians(60.0), m, 0.1, False, -1.0)
-    assert small[5] == pytest.approx(math.radians(60.0))
+    assert small.heading_error_rad == pytest.approx(math.radians(60.0))
     big = maneuver(0.0, 1.0, 0.0, 0.0, 0.0, 1.0, math.radians(120.0), m, 0.1, False, -1.0)
-    assert big[5] == pytest.approx(math.radians(120.0) - 2.0 * math.pi)
+    assert big.heading_error_rad == pytest.approx(math.radians(120.0) - 2.0 * math.pi)
+
+
+def _check_record(record):
+    """Every field there and of its annotated type (guidance._records.new_record does not check them)."""
+    hints = typing.get_type_hints(type(record))
+    assert len(record) == len(hints) == len(type(record)._fields)
+    for name, value in zip(type(record)._fields, record, strict=True):
+        hint = hints[name]
+        allowed = typing.get_args(hint) if isinstance(hint, types.UnionType) else (hint,)
+        allowed = tuple(typing.get_origin(a) or a for a in allowed)
+        allowed = tuple(type(None) if a is None else a for a in allowed)
+        assert isinstance(value, allowed), (type(record).__name__, name, value, hint)
+        if isinstance(value, bool):
+            assert bool in allowed, (type(record).__name__, name, value)
+
+
+def test_the_records_built_on_the_hot_path_are_whole_and_typed():
+    params = guidance_params(SUP_ROUTE=0)
+    memory = initial_memory()
+    outs = []
+    path = [(k * 0.1, 10.5 + 0.05 * k, 0.5, Directive.RUN) for k in range(30)]  # inside the rock, escaping
+    path += [(3.0 + k * 0.1, -20.0, -20.0, Directive.RUN) for k in range(5)]  # open water
+    path += [(4.0 + k * 0.1, -20.0, -20.0 + 0.01 * k, Directive.HOLD) for k in range(40)]  # holding: drift
+    path += [(8.0 + k * 0.1, -14.0, 0.0, Directive.RETURN) for k in range(5)]  # station keeping drive-back
+    for t, n, e, directive in path:
+        out = control_step(_state(t, n, e), MISSION, params, memory, directive)
+        memory = out.memory
+        outs.append(out)
+    modes = set()
+    for out in outs:
+        for record in (out, out.command, out.memory, out.internals, out.memory.avoidance):
+            _check_record(record)
+        modes.add(out.internals.phase)
+    assert modes == {Phase.TRANSIT, Phase.HOLDING, Phase.RESTORE}
+    m = PARAMS.maneuvering
+    for hold in (False, True):
+        _check_record(maneuver(1.0, 0.5, 0.1, 0.2, 0.01, 0.8, 0.3, m, 0.1, hold, 0.0))
+    zone = tasks_for_zones(MISSION.zones, PARAMS.nsb)
+    for task in zone:
+        _check_record(task.constraint(14.0, 30.0, 0.3, 0.1))
+        near = task.constraint_if_near(55.0, 1.0, 0.3, 0.1) or task.constraint_if_near(11.0, 0.0, 0.3, 0.1)
+        assert near is not None
+        _check_record(near)
+        _check_record(compose([near], 0.5, 0.5, 1.0))
+    _check_record(compose([], 0.5, 0.5, 1.0))
+    sup = params.supervisor
+    _, goal, _, _ = supervise(SupervisorMemory(), MISSION, zone, 0.0, 0.0, 0.0, 0.0, 0.0, 0.1, sup)
+    _check_record(goal)
+    assert (goal.mode, goal.min_speed_m_s, goal.heading_rad) == (GoalMode.TARGET, 0.0, None)
+    station = StationState(0.0, 0.0, drifting=True, drift_n_m_s=0.1)
+    for north in (0.1, 3.0):
+        _, goal = station_keep(
+            station, north_m=north, east_m=0.0, velocity_n_m_s=0.1, velocity_e_m_s=0.0, time_s=1.0, dt_s=0.1, params=sup
+        )
+        _check_record(goal)
