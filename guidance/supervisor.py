@@ -27,9 +27,10 @@ from __future__ import annotations
 import enum
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from typing import NamedTuple
 
+from guidance._records import new_record
 from guidance.tasks import (
     ConstraintKind,
     ExclusionCircleTask,
@@ -86,6 +87,12 @@ class GoalMode(enum.Enum):
     TARGET = "target"  # move to a target
     STATION = "station"  # station keeping: drive back towards the point
     DRIFT = "drift"  # station keeping: no surge, bow into the drift
+
+
+# Enum members read once here: on CPython 3.11 each read of a member such as ``GoalMode.TARGET`` costs about
+# 0.1 us (a plain name about 0.02 us), and the control period reads a dozen of them.
+_TARGET, _STATION, _DRIFT = GoalMode.TARGET, GoalMode.STATION, GoalMode.DRIFT
+_TRANSIT, _RESTORE, _HOLDING = Phase.TRANSIT, Phase.RESTORE, Phase.HOLDING
 
 
 @dataclass(frozen=True, slots=True)
@@ -168,6 +175,10 @@ class SupervisorMemory:
     target
         The current target item itself (saves a search by seq; trusted only while its seq is
         ``target_seq``, and the control step drops the memory when the mission changes).
+    done_for
+        The mission's targets (the tuple itself) for which the selection last found none left: while
+        ``all_done`` holds with these sets for the same targets, there is nothing to select (a cache,
+        not compared: every change to the sets clears ``all_done``).
     """
 
     visited: frozenset[int] = frozenset()
@@ -178,6 +189,7 @@ class SupervisorMemory:
     all_done: bool = False
     station: StationState | None = None
     target: Target | None = None
+    done_for: tuple[Target, ...] | None = field(default=None, repr=False, compare=False)
 
 
 def accept_radius_m(target: Target, params: SupervisorParams) -> float:
@@ -213,7 +225,7 @@ def unreachable_reason(target: Target, zone_tasks: Sequence[ZoneTask], accept_m:
     A target inside an exclusion zone (deeper than ``accept_m``'s share of nothing: the zone is the
     operator's no-go area, whatever the radius) or outside an inclusion zone is unreachable. A target
     within an exclusion zone's buffer (``NSB_ZONE_BUF``) or the shore margin is reachable: guidance
-    shrinks that buffer to the target's own clearance while moving to it (``guidance.step``).
+    shrinks that buffer to the target's own clearance while moving to it (``guidance.avoidance``).
     ``accept_m`` is kept for the callers; it does not widen the zone.
     """
     del accept_m
@@ -260,16 +272,25 @@ def station_keep(
         inside_since = None
     drift_n, drift_e = station.drift_n_m_s, station.drift_e_m_s
     if drifting and dt_s > 0.0:
-        alpha = min(dt_s / DRIFT_FILTER_TIME_S, 1.0)
+        alpha = dt_s / DRIFT_FILTER_TIME_S
+        alpha = 1.0 if alpha > 1.0 else alpha
         drift_n += alpha * (velocity_n_m_s - drift_n)
         drift_e += alpha * (velocity_e_m_s - drift_e)
-    new = StationState(
-        station.north_m, station.east_m, drifting, inside_since, station.reached_reported, drift_n, drift_e
-    )
+    if (
+        drifting is not station.drifting
+        or inside_since != station.inside_since_s
+        or drift_n != station.drift_n_m_s
+        or drift_e != station.drift_e_m_s
+    ):
+        # (driving back, nothing changes from one period to the next: the record is kept)
+        station = StationState(
+            station.north_m, station.east_m, drifting, inside_since, station.reached_reported, drift_n, drift_e
+        )
     if drifting:
         heading = math.atan2(-drift_e, -drift_n) if math.hypot(drift_n, drift_e) > 0.02 else None
-        return new, Goal(GoalMode.DRIFT, station.north_m, station.east_m, distance, heading_rad=heading)
-    return new, Goal(GoalMode.STATION, station.north_m, station.east_m, distance, min_speed_m_s=params.hold_speed_m_s)
+        return station, new_record(Goal, (_DRIFT, station.north_m, station.east_m, distance, None, 0.0, heading))
+    goal = (_STATION, station.north_m, station.east_m, distance, None, params.hold_speed_m_s, None)
+    return station, new_record(Goal, goal)
 
 
 def _target_by_seq(mission: Mission, seq: int | None) -> Target | None:
@@ -281,11 +302,10 @@ def _target_by_seq(mission: Mission, seq: int | None) -> Target | None:
     return None
 
 
-def supervise(
+def supervise(  # noqa: PLR0917 - the control step calls it positionally (the hot path)
     memory: SupervisorMemory,
     mission: Mission,
     zone_tasks: Sequence[ZoneTask],
-    *,
     north_m: float,
     east_m: float,
     velocity_n_m_s: float,
@@ -317,32 +337,13 @@ def supervise(
     Returns
     -------
     tuple
-        (new memory, goal, phase, events).
+        (new memory, goal, phase, events). The memory is ``memory`` itself when nothing in it changed.
     """
-    return _supervise(
-        memory, mission, zone_tasks, north_m, east_m, velocity_n_m_s, velocity_e_m_s, time_s, dt_s, params, go_home
-    )
-
-
-def _supervise(  # noqa: PLR0917 - private, positional on the hot path
-    memory: SupervisorMemory,
-    mission: Mission,
-    zone_tasks: Sequence[ZoneTask],
-    north_m: float,
-    east_m: float,
-    velocity_n_m_s: float,
-    velocity_e_m_s: float,
-    time_s: float,
-    dt_s: float,
-    params: SupervisorParams,
-    go_home: bool,
-) -> tuple[SupervisorMemory, Goal, Phase, tuple[Event, ...]]:
-    """:func:`supervise` with positional arguments (the control step's call)."""
     events: list[Event] = []
     if not go_home:
-        memory, goal, events = _run_targets(memory, mission, zone_tasks, north_m, east_m, time_s, params)
+        memory, goal = _run_targets(memory, mission, zone_tasks, north_m, east_m, time_s, params, events)
         if goal is not None:
-            return memory, goal, Phase.TRANSIT, tuple(events) if events else ()
+            return memory, goal, _TRANSIT, tuple(events) if events else ()
     station = memory.station
     if station is None or (station.north_m, station.east_m) != (mission.restore_north_m, mission.restore_east_m):
         station = StationState(mission.restore_north_m, mission.restore_east_m)
@@ -363,18 +364,20 @@ def _supervise(  # noqa: PLR0917 - private, positional on the hot path
     ):
         station = replace(station, reached_reported=True)
         events.append(Event(EventKind.RESTORE_REACHED, time_s, None, "restore point held"))
-    phase = Phase.HOLDING if station.inside_since_s is not None or station.reached_reported else Phase.RESTORE
-    new = SupervisorMemory(
-        memory.visited,
-        memory.skipped,
-        memory.target_seq,
-        memory.announced_seq,
-        memory.progress,
-        memory.all_done,
-        station,
-        memory.target,
-    )
-    return new, goal, phase, tuple(events)
+    phase = _HOLDING if station.inside_since_s is not None or station.reached_reported else _RESTORE
+    if station is not memory.station:
+        memory = SupervisorMemory(
+            memory.visited,
+            memory.skipped,
+            memory.target_seq,
+            memory.announced_seq,
+            memory.progress,
+            memory.all_done,
+            station,
+            memory.target,
+            memory.done_for,
+        )
+    return memory, goal, phase, tuple(events) if events else ()
 
 
 def _run_targets(  # noqa: PLR0912, PLR0917 - private, positional on the hot path; one loop of cases
@@ -385,8 +388,11 @@ def _run_targets(  # noqa: PLR0912, PLR0917 - private, positional on the hot pat
     east_m: float,
     time_s: float,
     params: SupervisorParams,
-) -> tuple[SupervisorMemory, Goal | None, list[Event]]:
-    events: list[Event] = []
+    events: list[Event],
+) -> tuple[SupervisorMemory, Goal | None]:
+    """Select, accept and skip targets (the events appended to ``events``): (memory, goal or None when done)."""
+    if memory.all_done and memory.target_seq is None and memory.done_for is mission.targets:
+        return memory, None  # as the last period found, with the same sets: nothing left (keeping the restore)
     visited, skipped = memory.visited, memory.skipped
     target = memory.target
     if target is None or target.seq != memory.target_seq:
@@ -445,7 +451,7 @@ def _run_targets(  # noqa: PLR0912, PLR0917 - private, positional on the hot pat
             new = memory  # nothing changed: no new record (the common case in transit)
         else:
             new = SupervisorMemory(visited, skipped, target.seq, announced, progress, False, memory.station, target)
-        return new, Goal(GoalMode.TARGET, target.north_m, target.east_m, distance, target), events
+        return new, new_record(Goal, (_TARGET, target.north_m, target.east_m, distance, target, 0.0, None))
     all_done = memory.all_done
     if not all_done:
         all_done = True
@@ -458,9 +464,17 @@ def _run_targets(  # noqa: PLR0912, PLR0917 - private, positional on the hot pat
         and memory.progress is None
         and all_done == memory.all_done
         and memory.target is None
+        and memory.done_for is mission.targets
     ):
-        return memory, None, events  # nothing changed (every period while keeping the restore point)
+        return memory, None  # nothing changed
     new = replace(
-        memory, visited=visited, skipped=skipped, target_seq=None, progress=None, all_done=all_done, target=None
+        memory,
+        visited=visited,
+        skipped=skipped,
+        target_seq=None,
+        progress=None,
+        all_done=all_done,
+        target=None,
+        done_for=mission.targets,
     )
-    return new, None, events
+    return new, None
