@@ -53,6 +53,7 @@ _TRACK_PERIOD_S = 0.1
 _MAX_SETTLE = 10
 _EPS = 1e-6
 _GC_GEN0_THRESHOLD = 20000
+_ADVANCE_BUDGET_S = 0.2  # wall time one advance_to may spend building telemetry
 
 
 def default_world_path() -> str:
@@ -111,6 +112,7 @@ class Simulation:
         self.packer = Packer(self.autopilot.system_id, 1)
         self.autopilot.on_system_id = self._on_system_id
         self.router = Router(self.packer, self._on_local)
+        self.router.on_removed = self.autopilot.telemetry.forget_link
         self.links: list[Link] = []
         self.track = TrackWriter(config.track_path) if config.track_path else None
         self._t = 0.0
@@ -125,6 +127,7 @@ class Simulation:
         self._deadline = 0.0
         self._timer: asyncio.TimerHandle | None = None
         self.frames = 0
+        self.streams_skipped = 0  # advance_to calls that dropped stream slots (behind the clock)
         # Lockstep, driven from the datagram callback (see _next_frame_now): set while a frame waits for
         # its answer, the loop, the stop event and the duration it needs; what ended the wait.
         self._direct: tuple[asyncio.AbstractEventLoop, asyncio.Event, float | None] | None = None
@@ -166,7 +169,7 @@ class Simulation:
 
     def _on_local(self, message: Message, channel: Channel) -> None:
         autopilot = self.autopilot
-        replies = autopilot.receive(message, self._t, time.monotonic())
+        replies = autopilot.receive(message, self._t, time.monotonic(), channel)
         if replies:
             self.router.send(replies)
         waiter = self._waiter
@@ -250,6 +253,12 @@ class Simulation:
                 boat.advance(due - self._t)
                 self._t = due
             send(autopilot.tick(self._t, wall))
+            if time.monotonic() - wall > _ADVANCE_BUDGET_S:
+                # Behind the clock (streams asked for more than this machine can build): drop the stream
+                # slots up to t_s instead of spiralling, so the loop returns to the event loop (and a
+                # SIGTERM) at once.
+                autopilot.telemetry.skip_to(t_s)
+                self.streams_skipped += 1
         if t_s > self._t:
             boat.advance(t_s - self._t)
             self._t = t_s

@@ -23,7 +23,9 @@ Identity and conventions (see the project's MAVLink notes):
   attitude targets are ignored) and no FTP bit.
 * Telemetry streamed unprompted at default rates (GPS_RAW_INT at the world's GPS rate, GLOBAL_POSITION_INT
   and LOCAL_POSITION_NED 10 Hz from the fused estimate, ATTITUDE at the compass rate from compass + gyro,
-  ...), changed by SET_MESSAGE_INTERVAL and REQUEST_DATA_STREAM (rates are global, not per link).
+  ...), changed by SET_MESSAGE_INTERVAL and REQUEST_DATA_STREAM per link (``receive(..., link=)``: the
+  link a request came on; messages for some links only carry :data:`mavlink_sim.telemetry.LINKS_ATTR` /
+  :data:`~mavlink_sim.telemetry.EXCEPT_ATTR` for the router).
   GPS_RAW_INT never goes faster than the receiver. The streams and the message builders are
   :mod:`mavlink_sim.telemetry`.
 * The simulator does not steer in AUTO: it keeps the mission state (MISSION_CURRENT, set-current from
@@ -124,6 +126,8 @@ class Autopilot:
         self._outputs_stale_at_s: float | None = None
         self._contact_reported: str | None = None
         self._next_mission_check_s = 0.0
+        self.link: object | None = None
+        """The link of the message being handled (``None``: the shared link of a sans-I/O test)."""
         self.guided_target: tuple[float, float] | None = None
         """The last GUIDED position target accepted (lat_deg, lon_deg); the simulator does not steer to it."""
         self._pending: list[Message] = []
@@ -157,8 +161,10 @@ class Autopilot:
 
     # --- public API ----------------------------------------------------------------------------
 
-    def receive(self, message: Message, now_s: float, wall_s: float | None = None) -> list[Message]:
-        """Handle one decoded message from a peer; returns the messages to send."""
+    def receive(
+        self, message: Message, now_s: float, wall_s: float | None = None, link: object | None = None
+    ) -> list[Message]:
+        """Handle one decoded message from a peer (that came on ``link``); returns the messages to send."""
         handler = self._handlers.get(message.get_msgId())
         if handler is None:
             return []
@@ -172,6 +178,7 @@ class Autopilot:
             return []  # our own echo
         out = self._pending
         self._pending = []
+        self.link = link
         handler(message, now_s, now_s if wall_s is None else wall_s)
         if self.missions.sequencer.dirty:
             self.missions.sequencer.dirty = False
@@ -341,8 +348,10 @@ class Autopilot:
     # --- streams, missions, FTP -------------------------------------------------------------------
 
     def _on_request_data_stream(self, message: Message, now_s: float, wall_s: float) -> None:
+        if int(message.start_stop) not in (0, 1):
+            return  # GCS_MAVLINK::handle_request_data_stream ignores other values
         self.telemetry.request_data_stream(
-            int(message.req_stream_id), float(message.req_message_rate), int(message.start_stop) != 0
+            int(message.req_stream_id), float(message.req_message_rate), int(message.start_stop) == 1, self.link
         )
 
     def _on_mission(self, message: Message, now_s: float, wall_s: float) -> None:

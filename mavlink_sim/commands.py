@@ -178,10 +178,10 @@ class Commands:
             return self._set_home(p, is_int), []
         telemetry = ap.telemetry
         if command == _M.MAV_CMD_SET_MESSAGE_INTERVAL:
-            return (_ACCEPTED if telemetry.set_interval(p[0], p[1]) else _DENIED), []
+            return (_ACCEPTED if telemetry.set_interval(p[0], p[1], ap.link) else _DENIED), []
         if command == _M.MAV_CMD_GET_MESSAGE_INTERVAL:
             msg_id = int(p[0]) if math.isfinite(p[0]) else -1
-            return _ACCEPTED, [codec.message_interval(max(0, msg_id), telemetry.interval_us(msg_id))]
+            return _ACCEPTED, [codec.message_interval(max(0, msg_id), telemetry.interval_us(msg_id, ap.link))]
         if command == _M.MAV_CMD_REQUEST_MESSAGE:
             reply = telemetry.message(int(p[0]) if math.isfinite(p[0]) else -1, now_s)
             return (_UNSUPPORTED, []) if reply is None else (_ACCEPTED, [reply])

@@ -2,8 +2,11 @@
 
 :class:`Telemetry` is part of :class:`mavlink_sim.autopilot.Autopilot` (sans-I/O, time is an argument). It
 keeps one stream per message with its interval (defaults below; GPS_RAW_INT at the world's GPS rate and
-ATTITUDE at the compass rate), changed by SET_MESSAGE_INTERVAL and REQUEST_DATA_STREAM (rates are global,
-not per link; GPS_RAW_INT never goes faster than the receiver), and builds each message from the
+ATTITUDE at the compass rate), changed by SET_MESSAGE_INTERVAL and REQUEST_DATA_STREAM on the link the request
+came on (ArduPilot's SRn_ rates and message intervals are per channel; a link that never asked gets the
+defaults), capped as ArduPilot caps them (no faster than 80 % of the 400 Hz main loop; REQUEST_DATA_STREAM
+above 1000 Hz stops the stream, its interval being 0 ms); GPS_RAW_INT never goes faster than the
+receiver. It builds each message from the
 autopilot's state and the sensors' readings of the truth:
 
 * GLOBAL_POSITION_INT, LOCAL_POSITION_NED and VFR_HUD from the fused estimate (one estimate per truth
@@ -33,7 +36,13 @@ from mavlink_sim.sensors import Estimate
 if TYPE_CHECKING:
     from mavlink_sim.autopilot import Autopilot
 
-__all__ = ["STREAM_GROUPS", "Telemetry"]
+__all__ = ["EXCEPT_ATTR", "LINKS_ATTR", "STREAM_GROUPS", "Telemetry"]
+
+#: Attribute set on a stream message due on some links only: the links (a tuple) it is for.
+LINKS_ATTR = "_sim_links"
+#: Attribute set on a stream message of the shared table: the links (a frozenset) it is not for.
+EXCEPT_ATTR = "_sim_except"
+_LOOP_PERIOD_US = 2500  # SCHED_LOOP_RATE 400 Hz (Rover)
 
 _M = mavlink
 #: Default stream rates in Hz (0 = off); GPS and ATTITUDE follow the world's sensor rates.
@@ -113,6 +122,31 @@ def _interval(rate_hz: float) -> float:
     return 1.0 / rate_hz if rate_hz > 0.0 else 0.0
 
 
+def _advance(stream: _Stream, now_s: float) -> tuple[bool, float]:
+    """Whether ``stream`` is due at ``now_s`` (its next time moved on if so), and its next time."""
+    interval = stream.interval_s
+    if interval <= 0.0:
+        return False, math.inf
+    next_s = stream.next_s
+    if now_s < next_s:
+        return False, next_s
+    next_s += interval
+    if next_s <= now_s:
+        next_s = now_s + interval
+    stream.next_s = next_s
+    return True, next_s
+
+
+def _capped_ms(interval_ms: int) -> int:
+    """``GCS_MAVLINK::set_ap_message_interval``: no faster than 80 % of the main loop (Rover: 400 Hz).
+
+    ``interval_ms * 800 < loop_period_us`` -> ``loop_period_us / 800`` = 3 ms, about 333 Hz at most.
+    """
+    if interval_ms != 0 and interval_ms * 800 < _LOOP_PERIOD_US:
+        return int(_LOOP_PERIOD_US / 800)
+    return interval_ms
+
+
 class Telemetry:
     """The streams of one autopilot and their message builders.
 
@@ -168,11 +202,20 @@ class Telemetry:
         self._battery_mah = 0.0
         self._battery_t = 0.0
         self._last: dict[int, Message] = {}  # the latest message of each stream (for repeat)
+        self._own: dict[object, dict[int, _Stream]] = {}  # links that asked for rates of their own
 
     # --- scheduling ---------------------------------------------------------------------------------
 
     def stream(self, now_s: float, out: list[Message]) -> None:
-        """Append every stream message due at ``now_s`` to ``out`` and schedule the next of each."""
+        """Append every stream message due at ``now_s`` to ``out`` and schedule the next of each.
+
+        With per-link tables (a link asked for its own rates) a message is built once and addressed to the
+        links it is due on: :data:`LINKS_ATTR` (only these links) or :data:`EXCEPT_ATTR` (every link but
+        these, for the shared table).
+        """
+        if self._own:
+            self._stream_per_link(now_s, out)
+            return
         builders = self.builders
         last = self._last
         next_due = math.inf
@@ -193,13 +236,38 @@ class Telemetry:
                 next_due = next_s
         self.next_due_s = next_due
 
+    def _stream_per_link(self, now_s: float, out: list[Message]) -> None:
+        """:meth:`stream` when some links have tables of their own: one build per message and time."""
+        own = self._own
+        next_due = math.inf
+        for msg_id, stream in self.streams.items():
+            shared_due, next_s = _advance(stream, now_s)
+            next_due = min(next_due, next_s)
+            due_links: list[object] = []
+            for link, table in own.items():
+                link_due, link_next = _advance(table[msg_id], now_s)
+                if link_due:
+                    due_links.append(link)
+                next_due = min(next_due, link_next)
+            if not shared_due and not due_links:
+                continue
+            message = self.builders[msg_id](now_s)
+            self._last[msg_id] = message
+            if shared_due:
+                setattr(message, EXCEPT_ATTR, frozenset(link for link in own if link not in due_links))
+            else:
+                setattr(message, LINKS_ATTR, tuple(due_links))
+            out.append(message)
+        self.next_due_s = next_due
+
     def repeat(self, now_s: float) -> list[Message]:
         """Every active stream once more, without moving time: what a held lockstep frame repeats.
 
         The readings (GPS, ATTITUDE, the positions, VFR_HUD) are the last ones sent, not new ones: a new
         reading would draw sensor noise, and a held frame must leave the random draws where they are. The
         state reports (HEARTBEAT, SYS_STATUS, MISSION_CURRENT, HOME_POSITION, ...) are built anew, so they
-        show what the ground station changed meanwhile. The schedule of the streams is not touched.
+        show what the ground station changed meanwhile. The schedule of the streams is not touched (the
+        shared table's streams, to every link).
         """
         out: list[Message] = []
         for msg_id, stream in self.streams.items():
@@ -214,30 +282,62 @@ class Telemetry:
         return out
 
     def _reschedule(self) -> None:
-        self.next_due_s = min((s.next_s for s in self.streams.values() if s.interval_s > 0.0), default=math.inf)
+        tables = [self.streams, *self._own.values()]
+        self.next_due_s = min(
+            (s.next_s for table in tables for s in table.values() if s.interval_s > 0.0), default=math.inf
+        )
 
-    def set_interval(self, msg_id_value: float, interval_us: float) -> bool:
-        """MAV_CMD_SET_MESSAGE_INTERVAL: ``-1`` off, ``0`` default, else the interval; ``False`` if refused."""
+    def skip_to(self, t_s: float) -> None:
+        """Drop every stream slot before ``t_s`` (the run loop fell behind the clock)."""
+        for table in (self.streams, *self._own.values()):
+            for stream in table.values():
+                stream.next_s = max(stream.next_s, t_s + 1e-6)
+        self._reschedule()
+
+    def _table(self, link: object | None) -> dict[int, _Stream]:
+        """The stream table of ``link`` (``None``: the shared one); a link's own is made at its first request."""
+        if link is None:
+            return self.streams
+        table = self._own.get(link)
+        if table is None:
+            table = {k: _Stream(v.interval_s, v.default_interval_s, v.next_s) for k, v in self.streams.items()}
+            self._own[link] = table
+        return table
+
+    def forget_link(self, link: object) -> None:
+        """A link went away (its connection closed): drop its own rates."""
+        if self._own.pop(link, None) is not None:
+            self._reschedule()
+
+    def set_interval(self, msg_id_value: float, interval_us: float, link: object | None = None) -> bool:
+        """MAV_CMD_SET_MESSAGE_INTERVAL on the link it came on: ``-1`` off, ``0`` default, else the interval.
+
+        As ``GCS_MAVLINK::set_message_interval``: below 1 ms it is 1 ms, above 60 s it is 60 s, then the
+        main-loop cap (:func:`_capped_ms`). ``False`` for a message this autopilot does not stream.
+        """
         if not (math.isfinite(msg_id_value) and math.isfinite(interval_us)):
             return False
-        stream = self.streams.get(int(msg_id_value))
-        if stream is None:
+        msg_id = int(msg_id_value)
+        if msg_id not in self.streams:
             return False
-        if interval_us < 0:
+        stream = self._table(link)[msg_id]
+        if interval_us == -1 or interval_us < 0:
             stream.interval_s = 0.0
         elif interval_us == 0:
             stream.interval_s = stream.default_interval_s
         else:
-            stream.interval_s = self._cap_interval(int(msg_id_value), interval_us * 1e-6)
+            interval_ms = 1 if interval_us < 1000 else min(60000, int(interval_us // 1000))
+            stream.interval_s = self._cap_interval(msg_id, _capped_ms(interval_ms) * 1e-3)
         stream.next_s = 0.0
         self._reschedule()
         return True
 
-    def interval_us(self, msg_id: int) -> int:
+    def interval_us(self, msg_id: int, link: object | None = None) -> int:
         """MAV_CMD_GET_MESSAGE_INTERVAL's answer: 0 for an unknown message, -1 for a stream that is off."""
-        stream = self.streams.get(msg_id)
-        if stream is None:
+        if msg_id not in self.streams:
             return 0
+        table = self._own.get(link, self.streams) if link is not None else self.streams
+        stream = table[msg_id]
         return -1 if stream.interval_s <= 0.0 else round(stream.interval_s * 1e6)
 
     def _cap_interval(self, msg_id: int, interval_s: float) -> float:
@@ -245,13 +345,22 @@ class Telemetry:
             return max(interval_s, 1.0 / self._world.sensors.gps_hz)
         return interval_s
 
-    def request_data_stream(self, stream_id: int, rate_hz: float, start: bool) -> None:
-        """REQUEST_DATA_STREAM: set (or stop) every message of one group, or of all (MAV_DATA_STREAM_ALL)."""
+    def request_data_stream(self, stream_id: int, rate_hz: float, start: bool, link: object | None = None) -> None:
+        """REQUEST_DATA_STREAM on the link it came on: one group's rate (or all, MAV_DATA_STREAM_ALL).
+
+        As ``GCS_MAVLINK::handle_request_data_stream`` and ``get_interval_for_stream``: the rate is an
+        integer number of Hz, the interval ``1000 / rate`` whole milliseconds, so above 1000 Hz the
+        interval is 0 and the stream stops; then the main-loop cap (:func:`_capped_ms`).
+        """
+        table = self._table(link)
         groups = list(STREAM_GROUPS) if stream_id == _M.MAV_DATA_STREAM_ALL else [stream_id]
+        rate = int(rate_hz) if start and math.isfinite(rate_hz) else 0
+        rate = ((rate + 32768) % 65536) - 32768  # the SRn_ parameter is an int16
+        interval_ms = 0 if rate <= 0 else min(60000, 1000 // rate)
         for group in groups:
             for msg_id in STREAM_GROUPS.get(group, ()):
-                stream = self.streams[msg_id]
-                stream.interval_s = self._cap_interval(msg_id, 1.0 / rate_hz) if start and rate_hz > 0 else 0.0
+                stream = table[msg_id]
+                stream.interval_s = self._cap_interval(msg_id, _capped_ms(interval_ms) * 1e-3) if interval_ms else 0.0
                 stream.next_s = 0.0
         self._reschedule()
 

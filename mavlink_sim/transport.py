@@ -15,7 +15,9 @@ Endpoints (``--listen``, repeatable):
 :class:`Router` parses each channel's bytes with its own parser, learns which (system, component) ids
 live behind which channel, forwards every message unmodified to the other channels (broadcasts to
 all, addressed messages only where their target has been seen), and hands messages addressed to the
-local component (or broadcast) to a callback. Outgoing messages are batched: :meth:`Router.send` queues
+local component (or broadcast) to a callback. A message of the local component that carries ``_sim_links``
+goes to those channels only, one with ``_sim_except`` to every channel but those (per-link stream rates).
+Outgoing messages are batched: :meth:`Router.send` queues
 frames per channel and :meth:`Router.flush` writes each channel's queue as few datagrams as possible.
 """
 
@@ -35,6 +37,8 @@ from mavlink_sim.codec import Message, Packer, Parser
 __all__ = ["Channel", "EndpointError", "EndpointSpec", "Link", "Router", "open_link", "parse_endpoint"]
 
 _MAX_DATAGRAM = 1400
+_LINKS_ATTR = "_sim_links"  # mavlink_sim.telemetry.LINKS_ATTR (the router does not import the autopilot)
+_EXCEPT_ATTR = "_sim_except"  # mavlink_sim.telemetry.EXCEPT_ATTR
 _Address = tuple[str, int]  # a socket address (host, port[, flow, scope])
 
 
@@ -158,6 +162,8 @@ class Router:
         self.hold_flush = False
         """While set, :meth:`on_data` leaves replies queued for the caller's next :meth:`flush` (lockstep:
         the answers to a frame's commands leave with the next frame's telemetry, one datagram)."""
+        self.on_removed: Callable[[Channel], None] | None = None
+        """Called with a channel that went away (its per-link state can go)."""
         self.after_data: Callable[[], None] | None = None
         """Called at the end of every :meth:`on_data` (lockstep: start the next frame once a datagram that
         answered the current one has been handled completely)."""
@@ -168,6 +174,8 @@ class Router:
 
     def remove(self, channel: Channel) -> None:
         """Forget ``channel`` (connection closed)."""
+        if self.on_removed is not None:
+            self.on_removed(channel)
         channel.closed = True
         if channel in self.channels:
             self.channels.remove(channel)
@@ -227,6 +235,13 @@ class Router:
             frame = pack(message)
             target_system = getattr(message, "target_system", 0) or 0
             chans: Iterable[Channel] = channels
+            links = getattr(message, _LINKS_ATTR, None)  # a stream due on some links only (per-link rates)
+            if links is not None:
+                chans = links
+            else:
+                skipped = getattr(message, _EXCEPT_ATTR, None)
+                if skipped:
+                    chans = [c for c in channels if c not in skipped]
             if target_system:
                 known = self._systems.get(target_system)
                 if known:
