@@ -2,14 +2,20 @@
 
 :class:`MissionServer` answers the MAVLink mission service as the simulated autopilot:
 
-* **Upload** (the ground station sends ``MISSION_COUNT``): the server drives the transfer with
-  ``MISSION_REQUEST_INT`` (never legacy ``MISSION_REQUEST``), re-requests the expected item after
-  ``retry_s`` (up to ``max_retries`` times, then ``MISSION_ACK(OPERATION_CANCELLED)`` + STATUSTEXT),
-  ignores duplicate or out-of-order items (re-requesting the expected one, never ``INVALID_SEQUENCE``),
-  validates each item (an error ACK names the problem and a STATUSTEXT explains it), and swaps the new
-  list in atomically on the final ``MISSION_ACK(ACCEPTED)``: a failed upload leaves the old plan intact.
-  A repeated last item after the final ACK (the ACK was lost) is re-ACKed. A second peer starting an
-  upload of the same type while one runs gets ``DENIED``. ``count == 0`` clears at once.
+* **Upload** (the ground station sends ``MISSION_COUNT``), timed as ArduPilot's ``MissionItemProtocol``
+  (libraries/GCS_MAVLink/MissionItemProtocol.cpp): the server drives the transfer with
+  ``MISSION_REQUEST_INT`` (never legacy ``MISSION_REQUEST``), asking for the next item as soon as one
+  arrives; while no item comes it asks again every ``retry_s`` (1 s, ``wp_recv_timeout_ms``); with no
+  item for ``upload_timeout_s`` (8 s, ``upload_timeout_ms``) it gives up with
+  ``MISSION_ACK(OPERATION_CANCELLED)`` + STATUSTEXT. An item that is not the one requested (a duplicate, one
+  out of order) is answered ``MISSION_ACK(INVALID_SEQUENCE)`` and changes nothing (``handle_mission_item``):
+  the transfer goes on. Each item is validated (an error ACK names the problem and a STATUSTEXT explains it)
+  and the new list is swapped in on the final ``MISSION_ACK(ACCEPTED)``: a failed upload leaves the old
+  plan intact (atomic, as ArduPilot's fence upload; its mission upload is not). An item after the
+  transfer ended is ``MISSION_ACK(ERROR)`` (GCS_Common.cpp ``handle_mission_item``: not receiving), so a
+  ground station whose final ACK was lost learns nothing more. A second peer starting an upload of the
+  same type while one runs gets ``DENIED``, as do downloads of that type meanwhile; the same peer's new
+  ``MISSION_COUNT`` restarts. ``count == 0`` clears at once.
 * **Download**: ``MISSION_REQUEST_LIST`` -> ``MISSION_COUNT``; any ``MISSION_REQUEST_INT`` /
   ``MISSION_REQUEST`` for seq < count, any order, any number of times -> ``MISSION_ITEM_INT``; seq >=
   count -> ``INVALID_SEQUENCE``. The final ACK is accepted but not required.
@@ -81,6 +87,13 @@ _FENCE_RETURN = 5000
 _RALLY_POINT = 5100
 
 _SEVERITY_WARNING: int = mavlink.MAV_SEVERITY_WARNING
+_DOWNLOAD_IDS = frozenset(
+    {
+        mavlink.MAVLINK_MSG_ID_MISSION_REQUEST_LIST,
+        mavlink.MAVLINK_MSG_ID_MISSION_REQUEST_INT,
+        mavlink.MAVLINK_MSG_ID_MISSION_REQUEST,
+    }
+)
 
 
 class PlanError(ValueError):
@@ -93,9 +106,8 @@ class MissionConfig:
 
     home_at_zero: bool = True
     max_items: int = 1000
-    retry_s: float = 0.4
-    max_retries: int = 5
-    final_ack_memory_s: float = 5.0
+    retry_s: float = 1.0  # MissionItemProtocol::update: wp_recv_timeout_ms = 1000 (+ stream slow-down)
+    upload_timeout_s: float = 8.0  # MissionItemProtocol.h: upload_timeout_ms
 
 
 def validate_item(item: MissionItem, mission_type: int) -> tuple[int, str | None]:  # noqa: PLR0911, PLR0912 - one rule per line
@@ -221,8 +233,8 @@ class _Upload:
     mission_type: int
     count: int
     items: list[MissionItem]
-    deadline_s: float
-    retries: int = 0
+    last_receive_s: float  # the count, then each accepted item (timelast_receive_ms)
+    last_request_s: float  # the last MISSION_REQUEST_INT sent (timelast_request_ms)
 
 
 class MissionServer:
@@ -246,7 +258,6 @@ class MissionServer:
         self._stores: dict[int, tuple[MissionItem, ...]] = {MISSION: (), FENCE: (), RALLY: ()}
         self._ids: dict[int, int] = {MISSION: 0, FENCE: 0, RALLY: 0}
         self._uploads: dict[int, _Upload] = {}
-        self._finished: dict[tuple[tuple[int, int], int], tuple[int, float]] = {}
         self.texts: list[tuple[int, str]] = []  # STATUSTEXTs to send (severity, text), drained by the owner
         self.sequencer = Sequencer(config.home_at_zero, to_local or (lambda lat, lon: (0.0, 0.0)))
 
@@ -292,6 +303,8 @@ class MissionServer:
             return self._on_count(peer, mission_type, int(message.count), now_s)
         if msg_id in (mavlink.MAVLINK_MSG_ID_MISSION_ITEM_INT, mavlink.MAVLINK_MSG_ID_MISSION_ITEM):
             return self._on_item(peer, codec.mission_item_from_message(message), now_s)
+        if msg_id in _DOWNLOAD_IDS and mission_type in self._uploads:
+            return [codec.mission_ack(*peer, _DENIED, mission_type)]  # someone is uploading this type
         if msg_id == mavlink.MAVLINK_MSG_ID_MISSION_REQUEST_LIST:
             if mission_type not in self._stores:
                 return [codec.mission_ack(*peer, _UNSUPPORTED, mission_type)]
@@ -314,15 +327,13 @@ class MissionServer:
         return []
 
     def tick(self, now_s: float) -> list[Message]:
-        """Re-request overdue items; cancel uploads that ran out of retries."""
+        """Re-request the awaited item every ``retry_s``; cancel an upload silent for ``upload_timeout_s``."""
         if not self._uploads:
             return []
         out: list[Message] = []
+        config = self._config
         for mission_type, upload in list(self._uploads.items()):
-            if now_s < upload.deadline_s:
-                continue
-            upload.retries += 1
-            if upload.retries > self._config.max_retries:
+            if now_s - upload.last_receive_s > config.upload_timeout_s:
                 del self._uploads[mission_type]
                 out.append(codec.mission_ack(*upload.peer, _CANCELLED, mission_type))
                 name = _TYPE_NAMES[mission_type]
@@ -330,8 +341,9 @@ class MissionServer:
                     (_SEVERITY_WARNING, f"{name.capitalize()} upload timed out at item {len(upload.items)}")
                 )
                 continue
-            upload.deadline_s = now_s + self._config.retry_s
-            out.append(codec.mission_request_int(*upload.peer, len(upload.items), mission_type))
+            if now_s - upload.last_request_s > config.retry_s:
+                upload.last_request_s = now_s
+                out.append(codec.mission_request_int(*upload.peer, len(upload.items), mission_type))
         return out
 
     def _on_count(self, peer: tuple[int, int], mission_type: int, count: int, now_s: float) -> list[Message]:
@@ -349,22 +361,18 @@ class MissionServer:
             self._uploads.pop(mission_type, None)
             self._swap(mission_type, ())
             return [codec.mission_ack(*peer, _ACCEPTED, mission_type)]
-        self._finished.pop((peer, mission_type), None)
-        self._uploads[mission_type] = _Upload(peer, mission_type, count, [], now_s + self._config.retry_s)
+        self._uploads[mission_type] = _Upload(peer, mission_type, count, [], now_s, now_s)
         return [codec.mission_request_int(*peer, 0, mission_type)]
 
     def _on_item(self, peer: tuple[int, int], item: MissionItem, now_s: float) -> list[Message]:
         mission_type = item.mission_type
         upload = self._uploads.get(mission_type)
-        if upload is None or upload.peer != peer:
-            finished = self._finished.get((peer, mission_type))
-            if finished is not None and item.seq == finished[0] - 1 and now_s <= finished[1]:
-                return [codec.mission_ack(*peer, _ACCEPTED, mission_type)]  # the final ACK was lost
-            return []
-        expected = len(upload.items)
-        if item.seq != expected:  # duplicate or out of order: ask again for the one we need
-            upload.deadline_s = now_s + self._config.retry_s
-            return [codec.mission_request_int(*peer, expected, mission_type)]
+        if upload is None:
+            return [codec.mission_ack(*peer, _ERROR, mission_type)]  # not receiving (a late or repeated item)
+        if item.seq != len(upload.items):  # a duplicate or out of order: said so, nothing changes
+            return [codec.mission_ack(*peer, _INVALID_SEQUENCE, mission_type)]
+        if upload.peer != peer:
+            return [codec.mission_ack(*peer, _DENIED, mission_type)]
         result, reason = validate_item(item, mission_type)
         if result == _ACCEPTED:
             result, _, reason = validate_items(
@@ -376,16 +384,17 @@ class MissionServer:
             self.texts.append((_SEVERITY_WARNING, f"{name} item {item.seq} rejected: {reason}"))
             return [codec.mission_ack(*peer, result, mission_type)]
         upload.items.append(item)
+        upload.last_receive_s = now_s
         if len(upload.items) < upload.count:
-            upload.retries = 0
-            upload.deadline_s = now_s + self._config.retry_s
+            upload.last_request_s = now_s
             return [codec.mission_request_int(*peer, len(upload.items), mission_type)]
         del self._uploads[mission_type]
         self._swap(mission_type, tuple(upload.items))
-        self._finished[(peer, mission_type)] = (upload.count, now_s + self._config.final_ack_memory_s)
         return [codec.mission_ack(*peer, _ACCEPTED, mission_type)]
 
     def _on_clear(self, peer: tuple[int, int], mission_type: int) -> list[Message]:
+        if self._uploads and (mission_type == _ALL_TYPES or mission_type in self._uploads):
+            return [codec.mission_ack(*peer, _ERROR, mission_type)]  # handle_mission_clear_all: not while receiving
         if mission_type == _ALL_TYPES:
             for kind in self._stores:
                 self._swap(kind, ())

@@ -132,58 +132,69 @@ def test_empty_ardupilot_mission_downloads_home_and_clear():
     assert not srv.has_mission
 
 
-def test_dropped_item_is_re_requested_and_upload_completes():
-    srv = server(retry_s=0.4)
+def test_dropped_item_is_re_requested_after_a_second_and_upload_completes():
+    """MissionItemProtocol::update: the awaited item is asked for again once no request left for 1 s."""
+    srv = server()
     link = Link(srv)
     items = [home(), wp(1), wp(2)]
     assert requested(link.send(M.MAVLink_mission_count_message(1, 1, 3, 0))) == [0]
     assert requested(link.send(item_msg(items[0]))) == [1]
-    # item 1 is lost on the way; nothing before the retry time
-    link.t = 0.3
+    # item 1 is lost on the way; nothing before the re-request interval
+    link.t = 0.9
     assert srv.tick(link.t) == []
-    link.t = 0.45
+    link.t = 1.05
     assert requested(srv.tick(link.t)) == [1]
+    link.t = 1.5
+    assert srv.tick(link.t) == []
     assert requested(link.send(item_msg(items[1]))) == [2]
     assert acks(link.send(item_msg(items[2]))) == [M.MAV_MISSION_ACCEPTED]
 
 
-def test_duplicate_item_and_duplicate_request_answered_idempotently():
+def test_duplicate_or_out_of_order_item_is_answered_invalid_sequence_and_the_upload_goes_on():
+    """MissionItemProtocol::handle_mission_item: seq != request_i -> MISSION_ACK(INVALID_SEQUENCE), no change."""
     srv = server()
     link = Link(srv)
     items = [home(), wp(1), wp(2)]
     link.send(M.MAVLink_mission_count_message(1, 1, 3, 0))
     link.send(item_msg(items[0]))
-    # the ground station answered a duplicated request twice: the duplicate re-requests the expected seq
-    replies = link.send(item_msg(items[0]))
-    assert requested(replies) == [1]
-    assert not acks(replies)
-    link.send(item_msg(items[1]))
+    replies = link.send(item_msg(items[0]))  # the ground station answered a duplicated request twice
+    assert acks(replies) == [M.MAV_MISSION_INVALID_SEQUENCE]
+    assert requested(replies) == []
+    assert acks(link.send(item_msg(items[2]))) == [M.MAV_MISSION_INVALID_SEQUENCE]
+    assert requested(link.send(item_msg(items[1]))) == [2]
     assert acks(link.send(item_msg(items[2]))) == [M.MAV_MISSION_ACCEPTED]
     assert len(srv.items(MISSION)) == 3
 
 
-def test_lost_final_ack_is_re_sent_for_a_repeated_last_item():
+def test_item_after_the_transfer_is_an_error_and_downloads_wait_for_an_upload():
+    """GCS_Common.cpp handle_mission_item: not receiving -> MISSION_ACK(ERROR) (a repeated last item whose
+    final ACK was lost learns nothing more); handle_mission_request_list / _int while receiving -> DENIED;
+    handle_mission_clear_all while receiving -> ERROR."""
     srv = server()
     link = Link(srv)
     items = [home(), wp(1)]
     upload(link, items)
     link.t = 1.0
-    assert acks(link.send(item_msg(items[1]))) == [M.MAV_MISSION_ACCEPTED]
-    other = Link(srv, OTHER)
-    assert other.send(item_msg(items[1])) == []  # not the peer that uploaded
+    assert acks(link.send(item_msg(items[1]))) == [M.MAV_MISSION_ERROR]
+    link.send(M.MAVLink_mission_count_message(1, 1, 2, 0))
+    assert acks(link.send(M.MAVLink_mission_request_list_message(1, 1, 0))) == [M.MAV_MISSION_DENIED]
+    assert acks(link.send(M.MAVLink_mission_request_int_message(1, 1, 0, 0))) == [M.MAV_MISSION_DENIED]
+    assert [m.get_type() for m in link.send(M.MAVLink_mission_request_list_message(1, 1, FENCE))] == ["MISSION_COUNT"]
+    assert acks(link.send(M.MAVLink_mission_clear_all_message(1, 1, 0))) == [M.MAV_MISSION_ERROR]
 
 
-def test_upload_times_out_after_retries_and_keeps_old_plan():
-    srv = server(retry_s=0.4, max_retries=5)
+def test_upload_times_out_after_8_s_without_an_item_and_keeps_old_plan():
+    """MissionItemProtocol::update: re-requests every second, OPERATION_CANCELLED after upload_timeout_ms."""
+    srv = server()
     link = Link(srv)
     upload(link, [home(), wp(1)])
     before = srv.items(MISSION)
     link.send(M.MAVLink_mission_count_message(1, 1, 3, 0))
     replies = []
-    for k in range(1, 8):
-        link.t = 0.41 * k
+    for k in range(1, 100):
+        link.t = 0.1 * k
         replies += srv.tick(link.t)
-    assert requested(replies) == [0] * 5
+    assert requested(replies) == [0] * 7
     assert acks(replies) == [M.MAV_MISSION_OPERATION_CANCELLED]
     assert srv.items(MISSION) == before
     assert srv.texts

@@ -165,9 +165,11 @@ def test_lossy_upload_garbage_and_bad_crc_over_udp(nsb_sim):
         raise AssertionError("upload never finished")
     assert msg.type == M.MAV_MISSION_ACCEPTED
     assert dropped
-    # the final ACK "was lost": re-sending the last item gets it again
+    # the duplicate of the last item, and a re-sent last item (its final ACK "was lost"), arrive after the
+    # transfer: MISSION_ACK(ERROR), as ArduPilot answers an item when not receiving (GCS_Common.cpp
+    # handle_mission_item)
     conn.mav.send(items[2])
-    assert wait(conn, "MISSION_ACK").type == M.MAV_MISSION_ACCEPTED
+    assert wait(conn, "MISSION_ACK").type == M.MAV_MISSION_ERROR
     # download it back
     conn.mav.mission_request_list_send(1, 1, 0)
     assert wait(conn, "MISSION_COUNT").count == 3

@@ -1,0 +1,335 @@
+"""A lossy radio between a ground station and the simulator, and a pymavlink plan uploader to drive through it.
+
+:class:`LossyProxy` is a small asyncio UDP relay run in its own thread: the ground station talks to
+``127.0.0.1:proxy.port``, the proxy talks to the simulator's ``udpin`` port. Each direction has its own
+:class:`Impairment` (drop, duplicate and reorder probabilities per datagram, a fixed delay plus jitter) and
+its own seeded random generator, so a run is repeatable in what it drops (not in wall-clock timing).
+
+:func:`upload_plan` uploads mission, fence and rally with pymavlink's message classes the way MAVProxy's
+and QGC's uploaders do: MISSION_COUNT (sent again while no request came, at most 5 times, 1.5 s apart),
+every MISSION_REQUEST(_INT) answered with its item at once, MISSION_ACK ACCEPTED ends it, any other ACK but
+INVALID_SEQUENCE fails it, no request for 10 s fails it.
+
+``python -m tests.sim.lossy [N] [LOSS] [DELAY_S]`` runs N plan uploads (default 20 at 30 % loss each way
+and 200 ms delay) against a fresh simulator and prints how many completed and, for each failure, what
+plan the vehicle kept.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import dataclasses
+import os
+import random
+import socket
+import sys
+import threading
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+os.environ["MAVLINK20"] = "1"
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from mavlink_sim.codec import MissionItem
+from mavlink_sim.plan import read_plan
+
+M = mavlink
+ECHO_PARK = Path(__file__).resolve().parents[2] / "mavlink_sim" / "scenarios" / "echo_park" / "mission.plan"
+
+
+@dataclass(frozen=True, slots=True)
+class Impairment:
+    """What one direction of the radio does to each datagram."""
+
+    drop: float = 0.0
+    duplicate: float = 0.0
+    reorder: float = 0.0  # held back and sent after the next datagram
+    delay_s: float = 0.0
+    jitter_s: float = 0.0
+
+
+class _Relay(asyncio.DatagramProtocol):
+    def __init__(self, proxy: LossyProxy, upstream: bool) -> None:
+        self.proxy = proxy
+        self.upstream = upstream  # True: ground station -> simulator
+        self.transport: asyncio.DatagramTransport | None = None
+
+    def connection_made(self, transport: asyncio.BaseTransport) -> None:
+        self.transport = transport  # type: ignore[assignment]
+
+    def datagram_received(self, data: bytes, addr: tuple[str, int]) -> None:
+        if self.upstream:
+            self.proxy.gcs_address = addr
+        self.proxy.relay(data, self.upstream)
+
+
+class LossyProxy:
+    """A UDP relay with seeded, per-direction impairments, running in a thread of its own.
+
+    Parameters
+    ----------
+    sim_port
+        The simulator's ``udpin`` port on 127.0.0.1.
+    up, down
+        Impairments towards the simulator and towards the ground station.
+    seed
+        Seed of the two generators (``seed`` up, ``seed + 1`` down).
+    """
+
+    def __init__(self, sim_port: int, up: Impairment, down: Impairment, seed: int = 0) -> None:
+        self.sim_address = ("127.0.0.1", sim_port)
+        self.impairments = {True: up, False: down}
+        self.rngs = {True: random.Random(seed), False: random.Random(seed + 1)}
+        self.held: dict[bool, bytes | None] = {True: None, False: None}
+        self.counts = {"up": 0, "down": 0, "dropped": 0, "duplicated": 0, "reordered": 0}
+        self.gcs_address: tuple[str, int] | None = None
+        self.port = 0
+        self._loop = asyncio.new_event_loop()
+        self._gcs_side: _Relay | None = None
+        self._sim_side: _Relay | None = None
+        self._ready = threading.Event()
+        self._thread = threading.Thread(target=self._run, name="lossy-proxy", daemon=True)
+
+    def __enter__(self) -> LossyProxy:
+        self._thread.start()
+        if not self._ready.wait(5.0):
+            msg = "lossy proxy did not start"
+            raise RuntimeError(msg)
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self._loop.call_soon_threadsafe(self._loop.stop)
+        self._thread.join(5.0)
+
+    def _run(self) -> None:
+        asyncio.set_event_loop(self._loop)
+        loop = self._loop
+        gcs_transport, gcs_side = loop.run_until_complete(
+            loop.create_datagram_endpoint(lambda: _Relay(self, True), local_addr=("127.0.0.1", 0))
+        )
+        sim_transport, sim_side = loop.run_until_complete(
+            loop.create_datagram_endpoint(lambda: _Relay(self, False), remote_addr=self.sim_address)
+        )
+        self._gcs_side, self._sim_side = gcs_side, sim_side
+        self.port = gcs_transport.get_extra_info("sockname")[1]
+        self._ready.set()
+        try:
+            loop.run_forever()
+        finally:
+            gcs_transport.close()
+            sim_transport.close()
+            loop.run_until_complete(asyncio.sleep(0))
+            loop.close()
+
+    def relay(self, data: bytes, upstream: bool) -> None:
+        """One datagram in: dropped, delayed, duplicated or held back per the direction's impairment."""
+        self.counts["up" if upstream else "down"] += 1
+        impairment, rng = self.impairments[upstream], self.rngs[upstream]
+        if rng.random() < impairment.drop:
+            self.counts["dropped"] += 1
+            return
+        copies = 2 if rng.random() < impairment.duplicate else 1
+        self.counts["duplicated"] += copies - 1
+        held = self.held[upstream]
+        if held is None and rng.random() < impairment.reorder:
+            self.held[upstream] = data
+            self.counts["reordered"] += 1
+            return
+        self.held[upstream] = None
+        batch = [data] * copies + ([held] if held is not None else [])
+        for k, datagram in enumerate(batch):
+            delay = impairment.delay_s + rng.uniform(0.0, impairment.jitter_s) + 1e-4 * k
+            self._loop.call_later(delay, self._deliver, datagram, upstream)
+
+    def _deliver(self, data: bytes, upstream: bool) -> None:
+        if upstream:
+            if self._sim_side is not None and self._sim_side.transport is not None:
+                self._sim_side.transport.sendto(data)
+        elif self._gcs_side is not None and self._gcs_side.transport is not None and self.gcs_address:
+            with contextlib.suppress(OSError):
+                self._gcs_side.transport.sendto(data, self.gcs_address)
+
+
+# --- the ground station ----------------------------------------------------------------------------------
+
+
+class Station:
+    """A pymavlink ground station (255/190) on a plain UDP socket to ``port``."""
+
+    def __init__(self, port: int, system_id: int = 255) -> None:
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.settimeout(0.05)
+        self.address = ("127.0.0.1", port)
+        self.mav = M.MAVLink(None, srcSystem=system_id, srcComponent=190)
+        self.mav.robust_parsing = True
+
+    def close(self) -> None:
+        """Close the socket."""
+        self.sock.close()
+
+    def send(self, message: M.MAVLink_message) -> None:
+        """Send one message."""
+        with contextlib.suppress(OSError):
+            self.sock.sendto(message.pack(self.mav), self.address)
+
+    def receive(self, timeout_s: float) -> list[M.MAVLink_message]:
+        """Everything that arrives within ``timeout_s`` (at least one read)."""
+        out: list[M.MAVLink_message] = []
+        deadline = time.monotonic() + timeout_s
+        while True:
+            try:
+                data = self.sock.recv(65536)
+            except (TimeoutError, OSError):
+                data = b""
+            if data:
+                out += [m for m in self.mav.parse_buffer(data) or [] if m.get_msgId() >= 0]
+            if time.monotonic() >= deadline:
+                return out
+
+
+def _item_message(item: MissionItem) -> M.MAVLink_mission_item_int_message:
+    return M.MAVLink_mission_item_int_message(
+        1,
+        1,
+        item.seq,
+        item.frame,
+        item.command,
+        item.current,
+        item.autocontinue,
+        item.param1,
+        item.param2,
+        item.param3,
+        item.param4,
+        item.x,
+        item.y,
+        item.z,
+        item.mission_type,
+    )
+
+
+def upload_items(station: Station, items: Sequence[MissionItem], mission_type: int) -> str:
+    """Upload one list; returns ``"accepted"`` or why it failed."""
+    station.send(M.MAVLink_mission_count_message(1, 1, len(items), mission_type))
+    counts_sent, requested, last_heard = 1, False, time.monotonic()
+    while True:
+        for msg in station.receive(0.05):
+            if getattr(msg, "mission_type", 0) != mission_type:
+                continue
+            kind = msg.get_type()
+            if kind in ("MISSION_REQUEST_INT", "MISSION_REQUEST") and 0 <= msg.seq < len(items):
+                requested, last_heard = True, time.monotonic()
+                station.send(_item_message(items[msg.seq]))
+            elif kind == "MISSION_ACK":
+                if msg.type == M.MAV_MISSION_ACCEPTED:
+                    return "accepted"
+                if msg.type != M.MAV_MISSION_INVALID_SEQUENCE:
+                    return f"ack {msg.type}"
+        silent = time.monotonic() - last_heard
+        if not requested and silent > 1.5:
+            if counts_sent >= 5:
+                return "no request"
+            station.send(M.MAVLink_mission_count_message(1, 1, len(items), mission_type))
+            counts_sent, last_heard = counts_sent + 1, time.monotonic()
+        elif requested and silent > 10.0:
+            return "stalled"
+
+
+def download_items(station: Station, mission_type: int, timeout_s: float = 5.0) -> list[tuple[int, int, int]]:
+    """(command, x, y) of every stored item, over a clean link."""
+    station.send(M.MAVLink_mission_request_list_message(1, 1, mission_type))
+    deadline = time.monotonic() + timeout_s
+    count = None
+    got: dict[int, tuple[int, int, int]] = {}
+    while time.monotonic() < deadline:
+        for msg in station.receive(0.05):
+            if getattr(msg, "mission_type", -1) != mission_type:
+                continue
+            if msg.get_type() == "MISSION_COUNT":
+                count = msg.count
+                for seq in range(count):
+                    station.send(M.MAVLink_mission_request_int_message(1, 1, seq, mission_type))
+            elif msg.get_type() == "MISSION_ITEM_INT":
+                got[msg.seq] = (msg.command, msg.x, msg.y)
+        if count is not None and len(got) == count:
+            return [got[k] for k in range(count)]
+    msg = f"download of type {mission_type} did not finish"
+    raise AssertionError(msg)
+
+
+def plan_lists(variant: int, path: Path = ECHO_PARK) -> dict[int, list[MissionItem]]:
+    """Mission, fence and rally of a plan; ``variant`` shifts every position by ``variant`` x 1e-7 deg."""
+    plan = read_plan(path)
+    return {
+        kind: [dataclasses.replace(it, x=it.x + variant) for it in items]
+        for kind, items in ((0, plan.mission), (1, plan.fence), (2, plan.rally))
+    }
+
+
+def _signature(items: Sequence[MissionItem]) -> list[tuple[int, int, int]]:
+    return [(it.command, it.x, it.y) for it in items]
+
+
+def upload_through(
+    sim_port: int, radio: Impairment, seed: int, wanted: dict[int, list[MissionItem]], kinds: Sequence[int] = (0, 1, 2)
+) -> dict[int, str]:
+    """Upload ``wanted`` (the lists of ``kinds``) through a fresh proxy; the station's result per kind."""
+    with LossyProxy(sim_port, radio, radio, seed=seed) as proxy:
+        station = Station(proxy.port)
+        try:
+            return {kind: upload_items(station, wanted[kind], kind) for kind in kinds}
+        finally:
+            station.close()
+
+
+def outcome(
+    result: str, on_vehicle: list[tuple[int, int, int]], wanted: Sequence[MissionItem], before: Sequence[MissionItem]
+) -> str:
+    """Classify one upload: what the station said against what the vehicle stores now."""
+    if result == "accepted":
+        return "completed" if on_vehicle == _signature(wanted) else "ACCEPTED BUT NOT STORED"
+    if on_vehicle == _signature(before):
+        return f"failed cleanly ({result}), previous kept"
+    if on_vehicle == _signature(wanted):
+        return f"failed at the station ({result}) but stored"
+    return f"BROKEN ({result})"
+
+
+def measure(runs: int, loss: float, delay_s: float, seed: int = 1) -> dict[str, int]:
+    """``runs`` plan uploads through the proxy; counts of outcomes (see the module docstring)."""
+    from mavlink_sim.pytest_plugin import start_simulator  # noqa: PLC0415 - only for the measurement
+
+    sim = start_simulator()
+    outcomes: dict[str, int] = {}
+    try:
+        clean = Station(sim.port, system_id=250)
+        stored = plan_lists(0)
+        radio = Impairment(drop=loss, delay_s=delay_s)
+        for run in range(runs):
+            wanted = plan_lists(run + 1)
+            results = upload_through(sim.port, radio, seed + 2 * run, wanted)
+            time.sleep(8.5)  # let a transfer the station gave up on time out on the vehicle
+            for kind in (0, 1, 2):
+                what = outcome(results[kind], download_items(clean, kind), wanted[kind], stored[kind])
+                if "stored" in what or what == "completed":
+                    stored[kind] = wanted[kind]
+                key = f"{('mission', 'fence', 'rally')[kind]}: {what}"
+                outcomes[key] = outcomes.get(key, 0) + 1
+            complete = all(results[kind] == "accepted" for kind in (0, 1, 2))
+            outcomes["plans complete"] = outcomes.get("plans complete", 0) + complete
+            print(f"run {run + 1}: {results}", flush=True)
+        clean.close()
+    finally:
+        sim.stop()
+    return outcomes
+
+
+if __name__ == "__main__":
+    args = sys.argv[1:]
+    n = int(args[0]) if args else 20
+    loss_arg = float(args[1]) if len(args) > 1 else 0.3
+    delay_arg = float(args[2]) if len(args) > 2 else 0.2
+    for name, value in sorted(measure(n, loss_arg, delay_arg).items()):
+        print(f"{name}: {value}")
