@@ -29,6 +29,7 @@ import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 os.environ["MAVLINK20"] = "1"
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
@@ -37,6 +38,7 @@ from mavlink_sim.codec import MissionItem
 from mavlink_sim.plan import read_plan
 
 M = mavlink
+Msg = Any  # a pymavlink message (pymavlink is untyped)
 ECHO_PARK = Path(__file__).resolve().parents[2] / "mavlink_sim" / "scenarios" / "echo_park" / "mission.plan"
 
 
@@ -170,14 +172,14 @@ class Station:
         """Close the socket."""
         self.sock.close()
 
-    def send(self, message: M.MAVLink_message) -> None:
+    def send(self, message: Msg) -> None:
         """Send one message."""
         with contextlib.suppress(OSError):
             self.sock.sendto(message.pack(self.mav), self.address)
 
-    def receive(self, timeout_s: float) -> list[M.MAVLink_message]:
+    def receive(self, timeout_s: float) -> list[Msg]:
         """Everything that arrives within ``timeout_s`` (at least one read)."""
-        out: list[M.MAVLink_message] = []
+        out: list[Msg] = []
         deadline = time.monotonic() + timeout_s
         while True:
             try:
@@ -190,7 +192,7 @@ class Station:
                 return out
 
 
-def _item_message(item: MissionItem) -> M.MAVLink_mission_item_int_message:
+def _item_message(item: MissionItem) -> Msg:
     return M.MAVLink_mission_item_int_message(
         1,
         1,
