@@ -1,7 +1,8 @@
 """The ``nsb-sim`` command: a world, the boat, the autopilot, endpoints and the run loop.
 
 ``nsb-sim --world FILE [--plan FILE] [--speedup N | --lockstep] [--track FILE] [--listen EP]...
-[--autopilot ardupilot|px4] [--seed N] [--param NAME=VALUE]... [--duration S]``
+[--autopilot ardupilot|px4] [--seed N] [--param NAME=VALUE]... [--duration S] [--signing-key FILE]
+[--allow-unsigned EP]...`` (signing: :mod:`mavlink_sim.signing`)
 
 ``nsb-sim response ...`` is handed to :func:`mavlink_sim.response.main_response`.
 
@@ -37,6 +38,7 @@ from mavlink_sim.codec import Message, Packer
 from mavlink_sim.missions import FENCE, MISSION, RALLY, PlanError
 from mavlink_sim.plan import PlanFileError, read_plan
 from mavlink_sim.sensors import Sensors
+from mavlink_sim.signing import SimSigning, key_from_file, timestamp_of
 from mavlink_sim.track import TrackWriter
 from mavlink_sim.transport import Channel, EndpointError, Link, Router, open_link, parse_endpoint
 from mavlink_sim.world import World, WorldError, load_world
@@ -75,6 +77,8 @@ class SimConfig:
     seed: int | None = None
     params: tuple[tuple[str, float], ...] = ()
     duration_s: float | None = None
+    signing_key_path: str | None = None
+    allow_unsigned: tuple[str, ...] = ()
 
 
 class Simulation:
@@ -111,7 +115,12 @@ class Simulation:
                     raise PlanError(msg) from None
         self.packer = Packer(self.autopilot.system_id, 1)
         self.autopilot.on_system_id = self._on_system_id
-        self.router = Router(self.packer, self._on_local)
+        self.signing = SimSigning()
+        if config.signing_key_path is not None:
+            self.signing.setup(key_from_file(config.signing_key_path), timestamp_of(time.time()))
+        self.packer.signer = self.signing
+        self.autopilot.on_setup_signing = self._on_setup_signing
+        self.router = Router(self.packer, self._on_local, self.signing)
         self.router.on_removed = self.autopilot.telemetry.forget_link
         self.links: list[Link] = []
         self.track = TrackWriter(config.track_path) if config.track_path else None
@@ -141,10 +150,15 @@ class Simulation:
     def _on_system_id(self, system_id: int) -> None:
         self.packer.system_id = system_id
 
+    def _on_setup_signing(self, secret_key: bytes, initial_timestamp: int) -> None:
+        self.signing.setup(secret_key, initial_timestamp)
+
     async def open(self) -> list[str]:
         """Open every endpoint; returns their descriptions."""
+        unsigned = {parse_endpoint(text) for text in self.config.allow_unsigned}
         for text in self.config.listen:
-            self.links.append(await open_link(parse_endpoint(text), self.router))
+            spec = parse_endpoint(text)
+            self.links.append(await open_link(spec, self.router, allow_unsigned=spec in unsigned))
         return [link.description for link in self.links]
 
     def close(self) -> None:
@@ -244,6 +258,8 @@ class Simulation:
         send = self.router.send
         wall = time.monotonic()
         autopilot.settle_outputs()
+        if self.signing.active:
+            self.signing.follow_clock(time.time())  # as the vehicle's GPS time moves its timestamp on
         while True:
             due = autopilot.next_due_s()
             if due > t_s + _EPS:
@@ -473,6 +489,23 @@ def build_parser() -> argparse.ArgumentParser:
         "--param", action="append", default=[], metavar="NAME=VALUE", help="set a parameter at start, repeatable"
     )
     parser.add_argument("--duration", type=float, default=None, help="stop after this many simulated seconds")
+    parser.add_argument(
+        "--signing-key",
+        default=None,
+        metavar="FILE",
+        help=(
+            "MAVLink 2 signing from the start: FILE holds a passphrase whose SHA-256 is the key (MAVProxy's "
+            "convention); unsigned frames are then refused (RADIO_STATUS/RADIO excepted). SETUP_SIGNING also "
+            "sets or clears it at run time"
+        ),
+    )
+    parser.add_argument(
+        "--allow-unsigned",
+        action="append",
+        default=[],
+        metavar="EP",
+        help="a --listen endpoint that accepts unsigned frames while signing is on (e.g. for MAVSDK), repeatable",
+    )
     return parser
 
 
@@ -493,17 +526,27 @@ def config_from_args(args: argparse.Namespace) -> SimConfig:
     if not args.speedup > 0.0:
         msg = f"--speedup: {args.speedup!r} must be > 0"
         raise ParamError(msg)
+    listen = tuple(args.listen) if args.listen else (DEFAULT_LISTEN,)
+    specs = {parse_endpoint(text) for text in listen}
+    for text in args.allow_unsigned:
+        if parse_endpoint(text) not in specs:
+            msg = f"--allow-unsigned: {text!r} is not one of the --listen endpoints"
+            raise EndpointError(msg)
+    if args.signing_key is not None:
+        key_from_file(args.signing_key)  # unreadable or empty: exit 2 before anything opens
     return SimConfig(
         world_path=args.world or default_world_path(),
         plan_path=args.plan,
         speedup=args.speedup,
         lockstep=args.lockstep,
         track_path=args.track,
-        listen=tuple(args.listen) if args.listen else (DEFAULT_LISTEN,),
+        listen=listen,
         px4=args.autopilot == "px4",
         seed=args.seed,
         params=tuple(_parse_param(p) for p in args.param),
         duration_s=args.duration,
+        signing_key_path=args.signing_key,
+        allow_unsigned=tuple(args.allow_unsigned),
     )
 
 
@@ -564,7 +607,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             msg = f"{config.plan_path}: file: not found"
             raise PlanFileError(msg)
         sim = Simulation(config)
-    except (WorldError, PlanFileError, PlanError, ParamError, EndpointError, OSError) as exc:
+    except (WorldError, PlanFileError, PlanError, ParamError, EndpointError, OSError, ValueError) as exc:
         print(f"nsb-sim: {exc}", file=sys.stderr)
         return 2
     try:

@@ -126,6 +126,8 @@ class Autopilot:
         self._outputs_stale_at_s: float | None = None
         self._contact_reported: str | None = None
         self._next_mission_check_s = 0.0
+        self.on_setup_signing: Callable[[bytes, int], None] | None = None
+        """Called with (secret key, initial timestamp) of a SETUP_SIGNING (the run loop owns signing)."""
         self.link: object | None = None
         """The link of the message being handled (``None``: the shared link of a sans-I/O test)."""
         self.guided_target: tuple[float, float] | None = None
@@ -146,6 +148,7 @@ class Autopilot:
             _M.MAVLINK_MSG_ID_SET_POSITION_TARGET_GLOBAL_INT: self._on_position_target,
             _M.MAVLINK_MSG_ID_SET_POSITION_TARGET_LOCAL_NED: self._on_position_target,
             _M.MAVLINK_MSG_ID_FILE_TRANSFER_PROTOCOL: self._on_ftp,
+            _M.MAVLINK_MSG_ID_SETUP_SIGNING: self._on_setup_signing,
         }
         for msg_id in (
             _M.MAVLINK_MSG_ID_MISSION_COUNT,
@@ -404,6 +407,11 @@ class Autopilot:
                 self.commands.change_mode(Mode.ACRO, now_s)
             elif behaviour == _MIS_DONE_MANUAL:
                 self.commands.change_mode(Mode.MANUAL, now_s)
+
+    def _on_setup_signing(self, message: Message, now_s: float, wall_s: float) -> None:
+        # GCS_MAVLINK::handle_setup_signing: no reply; the key applies to every link at once
+        if self.on_setup_signing is not None:
+            self.on_setup_signing(bytes(message.secret_key), int(message.initial_timestamp))
 
     def _on_ftp(self, message: Message, now_s: float, wall_s: float) -> None:
         payload = bytes(message.payload)

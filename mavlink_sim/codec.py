@@ -123,12 +123,17 @@ def _fast_layout(cls: type) -> tuple[int, bytes, Callable[..., bytes], Callable[
 
 
 class Packer:
-    """Frames messages from one (system id, component id) as MAVLink 2."""
+    """Frames messages from one (system id, component id) as MAVLink 2.
 
-    __slots__ = ("_mav",)
+    With :attr:`signer` set (an object with ``active`` and ``sign(frame, crc_extra)``, see
+    :class:`mavlink_sim.signing.SimSigning`) every frame is signed while it is active.
+    """
+
+    __slots__ = ("_mav", "signer")
 
     def __init__(self, system_id: int, component_id: int) -> None:
         self._mav = mavlink.MAVLink(None, srcSystem=system_id, srcComponent=component_id)
+        self.signer: Any = None
 
     @property
     def system_id(self) -> int:
@@ -145,10 +150,13 @@ class Packer:
         layout = _fast_layout(type(message))
         seq = mav.seq
         mav.seq = (seq + 1) & 0xFF
+        signer = self.signer
         if layout is None:
             mav.seq = seq
             frame = bytes(message.pack(mav))
             mav.seq = (seq + 1) & 0xFF
+            if signer is not None and signer.active:
+                return bytes(signer.sign(frame, int(message.crc_extra)))
             return frame
         msg_id, crc_extra, pack_payload, fields = layout
         payload = pack_payload(*fields(message)).rstrip(b"\0") or b"\0"
@@ -156,7 +164,10 @@ class Packer:
             0xFD, len(payload), 0, 0, seq, mav.srcSystem, mav.srcComponent, msg_id & 0xFFFF, msg_id >> 16
         )
         crc = _mcrf4xx(crc_extra, _mcrf4xx(header[1:] + payload, 0xFFFF))
-        return header + payload + _CHECKSUM.pack(crc)
+        frame = header + payload + _CHECKSUM.pack(crc)
+        if signer is not None and signer.active:
+            return bytes(signer.sign(frame, crc_extra[0]))
+        return frame
 
 
 _START_V2 = int(mavlink.PROTOCOL_MARKER_V2)  # 0xFD

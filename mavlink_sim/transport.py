@@ -33,10 +33,12 @@ from dataclasses import dataclass
 from typing import cast
 
 from mavlink_sim.codec import Message, Packer, Parser
+from mavlink_sim.signing import SimSigning
 
 __all__ = ["Channel", "EndpointError", "EndpointSpec", "Link", "Router", "open_link", "parse_endpoint"]
 
 _MAX_DATAGRAM = 1400
+_SETUP_SIGNING = 256
 _LINKS_ATTR = "_sim_links"  # mavlink_sim.telemetry.LINKS_ATTR (the router does not import the autopilot)
 _EXCEPT_ATTR = "_sim_except"  # mavlink_sim.telemetry.EXCEPT_ATTR
 _Address = tuple[str, int]  # a socket address (host, port[, flow, scope])
@@ -109,10 +111,14 @@ class Channel:
     A UDP channel ``is_datagram``: its parser takes each datagram as a unit (a frame never spans two).
     """
 
-    __slots__ = ("_write", "closed", "is_datagram", "name", "out", "out_size", "parser")
+    __slots__ = ("_write", "allow_unsigned", "closed", "is_datagram", "name", "out", "out_size", "parser")
 
-    def __init__(self, name: str, write: Callable[[bytes], None], is_datagram: bool = False) -> None:
+    def __init__(
+        self, name: str, write: Callable[[bytes], None], is_datagram: bool = False, allow_unsigned: bool = False
+    ) -> None:
         self.name = name
+        self.allow_unsigned = allow_unsigned
+        """With signing on, accept unsigned frames on this channel (ArduPilot's channel 0; MAVSDK)."""
         self.is_datagram = is_datagram
         self._write = write
         self.parser = Parser(datagrams=is_datagram)
@@ -150,8 +156,12 @@ class Router:
         Called with each message addressed to the local component (or broadcast) and its channel.
     """
 
-    def __init__(self, packer: Packer, on_local: Callable[[Message, Channel], None]) -> None:
+    def __init__(
+        self, packer: Packer, on_local: Callable[[Message, Channel], None], signing: SimSigning | None = None
+    ) -> None:
         self.packer = packer
+        self.signing = signing
+        """Checks every received frame while active (a refused one is neither routed nor delivered)."""
         self.local_component = 1
         self._on_local = on_local
         self.channels: list[Channel] = []
@@ -196,10 +206,15 @@ class Router:
     def _deliver(self, channel: Channel, messages: list[Message]) -> None:
         own_system = self.packer.system_id
         single = len(self.channels) == 1
+        signing = self.signing
         for message in messages:
             src = (message.get_srcSystem(), message.get_srcComponent())
             if src[0] == own_system and src[1] == self.local_component:
                 continue  # our own frames looped back
+            if signing is not None and signing.active:
+                verdict = signing.check(bytes(message.get_msgbuf()), message.get_msgId(), channel.allow_unsigned)
+                if not verdict.accepted:
+                    continue
             if self._routes.get(src) is not channel:
                 self._routes[src] = channel
                 self._systems.setdefault(src[0], set()).add(channel)
@@ -213,6 +228,8 @@ class Router:
             self.flush()
 
     def _forward(self, message: Message, source: Channel, target_system: int, target_component: int) -> None:
+        if message.get_msgId() == _SETUP_SIGNING:
+            return  # a key is never passed on to another link
         frame = bytes(message.get_msgbuf())
         if target_system == 0:
             targets: Iterable[Channel] = self.channels
@@ -261,10 +278,14 @@ class Router:
 
 
 class Link:
-    """An open endpoint; :attr:`description` is its connection string with the actual port."""
+    """An open endpoint; :attr:`description` is its connection string with the actual port.
 
-    def __init__(self, spec: EndpointSpec, description: str) -> None:
+    ``allow_unsigned``: its channels accept unsigned frames while signing is on.
+    """
+
+    def __init__(self, spec: EndpointSpec, description: str, allow_unsigned: bool = False) -> None:
         self.spec = spec
+        self.allow_unsigned = allow_unsigned
         self.description = description
         self.dropped_bytes = 0
         self._closers: list[Callable[[], None]] = []
@@ -302,7 +323,12 @@ class _UdpProtocol(asyncio.DatagramProtocol):
                 def write(data: bytes, _addr: _Address = addr) -> None:
                     transport.sendto(data, _addr)
 
-            channel = Channel(f"{self.link.description} <-> {addr[0]}:{addr[1]}", write, is_datagram=True)
+            channel = Channel(
+                f"{self.link.description} <-> {addr[0]}:{addr[1]}",
+                write,
+                is_datagram=True,
+                allow_unsigned=self.link.allow_unsigned,
+            )
             self.by_addr[addr] = channel
             self.router.add(channel)
         return channel
@@ -327,7 +353,9 @@ class _TcpProtocol(asyncio.Protocol):
     def connection_made(self, transport: asyncio.BaseTransport) -> None:
         stream = cast(asyncio.Transport, transport)
         peer = stream.get_extra_info("peername")
-        self.channel = Channel(f"{self.link.description} <-> {peer}", stream.write)
+        self.channel = Channel(
+            f"{self.link.description} <-> {peer}", stream.write, allow_unsigned=self.link.allow_unsigned
+        )
         self.router.add(self.channel)
         self.link._closers.append(stream.close)
 
@@ -343,12 +371,15 @@ class _TcpProtocol(asyncio.Protocol):
             self.on_lost()
 
 
-async def open_link(spec: EndpointSpec, router: Router) -> Link:
-    """Open one endpoint and attach it to ``router``; :class:`EndpointError` if it cannot be opened."""
+async def open_link(spec: EndpointSpec, router: Router, allow_unsigned: bool = False) -> Link:
+    """Open one endpoint and attach it to ``router``; :class:`EndpointError` if it cannot be opened.
+
+    ``allow_unsigned``: the endpoint's channels accept unsigned frames while signing is on.
+    """
     loop = asyncio.get_running_loop()
     try:
         if spec.kind == "udpin":
-            link = Link(spec, str(spec))
+            link = Link(spec, str(spec), allow_unsigned)
             transport, _ = await loop.create_datagram_endpoint(
                 lambda: _UdpProtocol(router, link, None), local_addr=(spec.host, spec.port)
             )
@@ -357,23 +388,23 @@ async def open_link(spec: EndpointSpec, router: Router) -> Link:
             link._closers.append(transport.close)
             return link
         if spec.kind == "udpout":
-            link = Link(spec, str(spec))
+            link = Link(spec, str(spec), allow_unsigned)
             transport, _ = await loop.create_datagram_endpoint(
                 lambda: _UdpProtocol(router, link, (spec.host, spec.port)), remote_addr=(spec.host, spec.port)
             )
             link._closers.append(transport.close)
             return link
         if spec.kind == "tcpin":
-            link = Link(spec, str(spec))
+            link = Link(spec, str(spec), allow_unsigned)
             server = await loop.create_server(lambda: _TcpProtocol(router, link), spec.host, spec.port)
             host, port = server.sockets[0].getsockname()[:2]
             link.description = f"tcpin:{host}:{port}"
             link._closers.append(server.close)
             return link
         if spec.kind == "tcp":
-            return _start_tcp_client(spec, router)
+            return _start_tcp_client(spec, router, allow_unsigned)
         if spec.kind == "serial":
-            return _open_serial(spec, router)
+            return _open_serial(spec, router, allow_unsigned)
     except OSError as exc:
         msg = f"{spec}: cannot open: {exc.strerror or exc}"
         raise EndpointError(msg) from None
@@ -381,8 +412,8 @@ async def open_link(spec: EndpointSpec, router: Router) -> Link:
     raise EndpointError(msg)
 
 
-def _start_tcp_client(spec: EndpointSpec, router: Router) -> Link:
-    link = Link(spec, str(spec))
+def _start_tcp_client(spec: EndpointSpec, router: Router, allow_unsigned: bool) -> Link:
+    link = Link(spec, str(spec), allow_unsigned)
     loop = asyncio.get_running_loop()
     lost = asyncio.Event()
 
@@ -402,7 +433,7 @@ def _start_tcp_client(spec: EndpointSpec, router: Router) -> Link:
     return link
 
 
-def _open_serial(spec: EndpointSpec, router: Router) -> Link:
+def _open_serial(spec: EndpointSpec, router: Router, allow_unsigned: bool) -> Link:
     fd = os.open(spec.device, os.O_RDWR | os.O_NOCTTY | os.O_NONBLOCK)
     try:
         attrs = termios.tcgetattr(fd)
@@ -418,7 +449,7 @@ def _open_serial(spec: EndpointSpec, router: Router) -> Link:
         os.close(fd)
         msg = f"{spec}: not a usable serial device: {exc}"
         raise EndpointError(msg) from None
-    link = Link(spec, str(spec))
+    link = Link(spec, str(spec), allow_unsigned)
 
     def write(data: bytes) -> None:
         try:
@@ -427,7 +458,7 @@ def _open_serial(spec: EndpointSpec, router: Router) -> Link:
             written = 0
         link.dropped_bytes += len(data) - written
 
-    channel = Channel(str(spec), write)
+    channel = Channel(str(spec), write, allow_unsigned=link.allow_unsigned)
     router.add(channel)
     loop = asyncio.get_running_loop()
 

@@ -20,6 +20,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import dataclasses
+import math
 import os
 import random
 import socket
@@ -239,25 +240,34 @@ def upload_items(station: Station, items: Sequence[MissionItem], mission_type: i
             return "stalled"
 
 
-def download_items(station: Station, mission_type: int, timeout_s: float = 5.0) -> list[tuple[int, int, int]]:
-    """(command, x, y) of every stored item, over a clean link."""
-    station.send(M.MAVLink_mission_request_list_message(1, 1, mission_type))
+def download_items(station: Station, mission_type: int, timeout_s: float = 10.0) -> list[tuple[int, int, int]]:
+    """(command, x, y) of every stored item, over a clean link (asking again for what did not come)."""
     deadline = time.monotonic() + timeout_s
-    count = None
+    count: int | None = None
     got: dict[int, tuple[int, int, int]] = {}
+    denied = 0
+    asked_s = -math.inf
     while time.monotonic() < deadline:
+        if time.monotonic() - asked_s > 1.0:
+            asked_s = time.monotonic()
+            if count is None:
+                station.send(M.MAVLink_mission_request_list_message(1, 1, mission_type))
+            for seq in range(count or 0):
+                if seq not in got:
+                    station.send(M.MAVLink_mission_request_int_message(1, 1, seq, mission_type))
         for msg in station.receive(0.05):
             if getattr(msg, "mission_type", -1) != mission_type:
                 continue
-            if msg.get_type() == "MISSION_COUNT":
+            if msg.get_type() == "MISSION_COUNT" and count is None:
                 count = msg.count
-                for seq in range(count):
-                    station.send(M.MAVLink_mission_request_int_message(1, 1, seq, mission_type))
+                asked_s = -math.inf
             elif msg.get_type() == "MISSION_ITEM_INT":
                 got[msg.seq] = (msg.command, msg.x, msg.y)
-        if count is not None and len(got) == count:
+            elif msg.get_type() == "MISSION_ACK" and msg.type == M.MAV_MISSION_DENIED:
+                denied += 1
+        if count is not None and len(got) >= count:
             return [got[k] for k in range(count)]
-    msg = f"download of type {mission_type} did not finish"
+    msg = f"download of type {mission_type} did not finish (count {count}, {len(got)} items, {denied} denied)"
     raise AssertionError(msg)
 
 
