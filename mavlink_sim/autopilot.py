@@ -19,8 +19,9 @@ Identity and conventions (see the project's MAVLink notes):
   ``px4=True``: autopilot PX4, PX4 main/sub modes in ``custom_mode`` (``main << 16 | sub << 24``), byte-wise
   parameters, no home item.
 * AUTOPILOT_VERSION capabilities: MISSION_INT, COMMAND_INT, MAVLINK2, MISSION_FENCE, MISSION_RALLY and the
-  parameter-encoding bit; no SET_* target bits (the simulator does not steer in GUIDED: position and
-  attitude targets are ignored) and no FTP bit.
+  parameter-encoding bit; the ArduPilot flavour also SET_POSITION_TARGET_LOCAL_NED / _GLOBAL_INT and
+  SET_ATTITUDE_TARGET as Rover advertises them (GCS_MAVLINK_Rover::capabilities; the targets are taken in
+  GUIDED with Rover's checks but not steered to: the companion drives the outputs); no FTP bit.
 * Telemetry streamed unprompted at default rates (GPS_RAW_INT at the world's GPS rate, GLOBAL_POSITION_INT
   and LOCAL_POSITION_NED 10 Hz from the fused estimate, ATTITUDE at the compass rate from compass + gyro,
   ...), changed by SET_MESSAGE_INTERVAL and REQUEST_DATA_STREAM per link (``receive(..., link=)``: the

@@ -85,6 +85,7 @@ _CAPABILITIES_COMMON = (
 )
 _GEOFENCE: int = mavlink.MAV_SYS_STATUS_GEOFENCE
 _CAP_C_CAST = 131072  # MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST
+_CAP_ROVER_TARGETS = 64 | 128 | 256  # SET_ATTITUDE_TARGET, SET_POSITION_TARGET_LOCAL_NED, _GLOBAL_INT
 _CAP_BYTEWISE = 16  # MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE
 
 _SENSORS_PRESENT = (
@@ -377,7 +378,7 @@ class Telemetry:
             caps = _CAPABILITIES_COMMON | _CAP_BYTEWISE
             version = (1 << 24) | (15 << 16) | (0 << 8) | 255
         else:
-            caps = _CAPABILITIES_COMMON | _CAP_C_CAST
+            caps = _CAPABILITIES_COMMON | _CAP_C_CAST | _CAP_ROVER_TARGETS
             version = (4 << 24) | (5 << 16) | (0 << 8) | 255
         return codec.autopilot_version(caps, version, b"nsbsim01", 0x4E5342)
 

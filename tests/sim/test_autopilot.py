@@ -80,7 +80,7 @@ def test_request_message_and_intervals():
     got = bench.command(M.MAV_CMD_REQUEST_MESSAGE, M.MAVLINK_MSG_ID_AUTOPILOT_VERSION)
     assert ack_result(got, M.MAV_CMD_REQUEST_MESSAGE) == M.MAV_RESULT_ACCEPTED
     (version,) = of_type(got, "AUTOPILOT_VERSION")
-    assert version.capabilities == 188428
+    assert version.capabilities == 188876  # with Rover's SET_* target bits (GCS_MAVLINK_Rover::capabilities)
     assert (
         ack_result(bench.command(M.MAV_CMD_REQUEST_MESSAGE, 397), M.MAV_CMD_REQUEST_MESSAGE) == M.MAV_RESULT_UNSUPPORTED
     )
