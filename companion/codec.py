@@ -53,6 +53,7 @@ from companion.messages import (
     ParamRequestList,
     ParamRequestRead,
     ParamSet,
+    RequestDataStream,
     StatusText,
 )
 
@@ -80,6 +81,7 @@ __all__ = [
     "ParamRequestList",
     "ParamRequestRead",
     "ParamSet",
+    "RequestDataStream",
     "StatusText",
 ]
 
@@ -228,6 +230,9 @@ _CONVERTERS: dict[int, Callable[[Any], Message]] = {
     _mav.MAVLINK_MSG_ID_PARAM_REQUEST_READ: lambda m: ParamRequestRead(m.param_id, m.param_index),
     _mav.MAVLINK_MSG_ID_PARAM_SET: lambda m: ParamSet(m.param_id, m.param_value, m.param_type),
     _mav.MAVLINK_MSG_ID_STATUSTEXT: lambda m: StatusText(m.severity, m.text),
+    _mav.MAVLINK_MSG_ID_REQUEST_DATA_STREAM: lambda m: RequestDataStream(
+        m.req_stream_id, m.req_message_rate, m.start_stop
+    ),
 }
 
 

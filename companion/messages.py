@@ -33,6 +33,7 @@ __all__ = [
     "ParamRequestList",
     "ParamRequestRead",
     "ParamSet",
+    "RequestDataStream",
     "StatusText",
 ]
 
@@ -216,6 +217,15 @@ class ParamSet:
 
 
 @dataclass(frozen=True, slots=True)
+class RequestDataStream:
+    """REQUEST_DATA_STREAM (66): a stream group at a rate (ArduPilot: for the link it came on)."""
+
+    stream_id: int
+    rate_hz: int
+    start: int
+
+
+@dataclass(frozen=True, slots=True)
 class StatusText:
     """STATUSTEXT (253)."""
 
@@ -242,5 +252,6 @@ Message = (
     | ParamRequestList
     | ParamRequestRead
     | ParamSet
+    | RequestDataStream
     | StatusText
 )
