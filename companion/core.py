@@ -235,7 +235,7 @@ class CompanionCore:
         self.fc_seen_s: float | None = None
         self.fc_ok = False
         self.fc_system: int | None = None
-        self.mission_state = 0
+        self.mission_state = 0  # MISSION_CURRENT's, for the record (not a driving input: see companion.failsafe)
         self.home: tuple[float, float] | None = None
         self.gps_fix_ok = True
         # Mission sync.
@@ -699,7 +699,6 @@ class CompanionCore:
             hb.custom_mode,
             hb.is_armed,
             self.fc_ok,
-            self.mission_state,
             position_fresh and self.gps_fix_ok,
             self.gcs_lost,
             self.failsafe.gcs_loss_action,
@@ -710,7 +709,6 @@ class CompanionCore:
             fc_link_ok=self.fc_ok,
             armed=hb.is_armed,
             mode=mode_meaning(hb.autopilot, hb.custom_mode),
-            mission_paused=self.mission_state == codec.MISSION_STATE_PAUSED,
             position_fresh=position_fresh and self.gps_fix_ok,
             gcs_link_lost=self.gcs_lost,
             gcs_loss_action=self.failsafe.gcs_loss_action,

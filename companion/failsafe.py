@@ -7,7 +7,7 @@ nothing" (the flight controller is not asking for companion control):
   controller that does not answer are pointless; neutral is sent once at the transition.
 * disarmed -> ``None``; armed and in a mode the companion does not drive (MANUAL, HOLD...) -> ``None``.
 * armed in GUIDED or AUTO: position older than ``COMP_POS_TMO`` (FC time) -> ``STOP`` (neutral, kept
-  up every period); mission PAUSED in AUTO -> ``HOLD``; ground-station link lost (it was there and went quiet
+  up every period); ground-station link lost (it was there and went quiet
   for ``COMP_GCS_TMO``) -> ``COMP_GCS_ACTION`` (continue / hold / return); else ``RUN``.
 * armed in LOITER -> ``HOLD`` (station keeping); in RTL/SMART_RTL -> ``RETURN`` (both still stop on a
   stale position).
@@ -17,7 +17,9 @@ What each mode means follows what the real autopilot does in it (the README's mo
 * ArduPilot Rover: AUTO runs the mission by the FC's own position check (WP_RADIUS, in plan order) and
   ends it at the last item (MIS_DONE_BEHAVE, HOLD by default), which nearest-first order reaches early:
   so AUTO means :attr:`ModeMeaning.TAKE_OVER`, the companion drives and switches the FC to GUIDED (no
-  sequencing there; the companion reports progress). HOLD stops a Rover's motors (the boat drifts):
+  sequencing there; the companion reports progress). MISSION_CURRENT's mission state is therefore not
+  read: outside AUTO ArduPilot reports every mission PAUSED, and the operator pauses with HOLD or
+  LOITER. HOLD stops a Rover's motors (the boat drifts):
   the companion lets go too. LOITER holds position: the companion station-keeps.
 * PX4: OFFBOARD and AUTO.MISSION drive, AUTO.LOITER holds, AUTO.RTL returns (main/sub mode in
   ``custom_mode``, :func:`mode_meaning`).
@@ -72,13 +74,12 @@ class Situation:
     fc_link_ok: bool
     armed: bool
     mode: ModeMeaning
-    mission_paused: bool
     position_fresh: bool
     gcs_link_lost: bool
     gcs_loss_action: int
 
 
-def decide(s: Situation) -> Directive | None:  # noqa: PLR0911 - one rule per line reads best
+def decide(s: Situation) -> Directive | None:
     """The directive for guidance, or ``None`` to stay idle (send nothing)."""
     if not s.fc_link_ok or not s.armed or s.mode is ModeMeaning.OTHER:
         return None
@@ -88,9 +89,6 @@ def decide(s: Situation) -> Directive | None:  # noqa: PLR0911 - one rule per li
         return Directive.HOLD
     if s.mode is ModeMeaning.RETURN:
         return Directive.RETURN
-    if s.mission_paused and s.mode is ModeMeaning.TAKE_OVER:
-        # A paused mission only means something in AUTO (ArduPilot reports PAUSED in every other mode).
-        return Directive.HOLD
     if s.gcs_link_lost and s.gcs_loss_action != GCS_LOSS_CONTINUE:
         return Directive.HOLD if s.gcs_loss_action == GCS_LOSS_HOLD else Directive.RETURN
     return Directive.RUN

@@ -128,7 +128,7 @@ def test_statustext_chunks_and_rate_limit():
 
 # --- failsafe decision ----------------------------------------------------------------------------
 def _situation(**kw: object) -> Situation:
-    base: dict[str, Any] = {"fc_link_ok": True, "armed": True, "mode": ModeMeaning.DRIVE, "mission_paused": False,
+    base: dict[str, Any] = {"fc_link_ok": True, "armed": True, "mode": ModeMeaning.DRIVE,
             "position_fresh": True, "gcs_link_lost": False, "gcs_loss_action": 0}  # fmt: skip
     return Situation(**(base | kw))
 
@@ -143,8 +143,7 @@ def _situation(**kw: object) -> Situation:
         ({"position_fresh": False}, Directive.STOP),
         ({"mode": ModeMeaning.HOLD}, Directive.HOLD),
         ({"mode": ModeMeaning.RETURN}, Directive.RETURN),
-        ({"mission_paused": True}, Directive.RUN),  # PAUSED outside AUTO is what ArduPilot always reports
-        ({"mission_paused": True, "mode": ModeMeaning.TAKE_OVER}, Directive.HOLD),
+        ({"mode": ModeMeaning.TAKE_OVER}, Directive.RUN),  # ArduPilot AUTO: drive (and take GUIDED)
         ({"gcs_link_lost": True}, Directive.RUN),
         ({"gcs_link_lost": True, "gcs_loss_action": 1}, Directive.HOLD),
         ({"gcs_link_lost": True, "gcs_loss_action": 2}, Directive.RETURN),
