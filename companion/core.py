@@ -72,6 +72,9 @@ _HEARTBEAT_S = 1.0
 _SYNC_RETRY_S = 2.0
 _SIGNING_SAVE_S = 30.0
 _TAKE_OVER_RETRY_S = 2.0
+#: REQUEST_DATA_STREAM groups holding what the control loop needs (ArduPilot's stream lists: ALL 0,
+#: POSITION 6 with GLOBAL_POSITION_INT, EXTRA1 10 with ATTITUDE).
+_NEEDED_IN_STREAM = {0: (33, 30), 6: (33,), 10: (30,)}
 _SETUP_SIGNING = 256
 #: Messages that command a vehicle: refused from a GCS system id other than COMP_GCS_SYSID (when set).
 _COMMANDING = frozenset(
@@ -262,6 +265,15 @@ class CompanionCore:
         self._deferred: tuple[StepOutput, VesselState] | None = None
         self._decided_key: tuple[object, ...] | None = None
         self._decided: Directive | None = None
+        self._keep = False  # the frame being handled is answered here and not forwarded
+        #: Control periods per second of FC time, measured (sent as NAMED_VALUE_FLOAT CTRL_HZ).
+        self.control_rate_hz = 0.0
+        self._rate_start_s: float | None = None
+        self._rate_steps = 0
+        self._rate_told = False
+        #: Per ground-station link: the intervals it asked for messages we keep faster on the FC link.
+        self._gcs_intervals: dict[str, dict[int, float]] = {}
+        self._forwarded_s: dict[tuple[str, int], float] = {}
         #: Unexpected exceptions caught by the supervisor, by "where: type" (each told to the operator once).
         self.faults: dict[str, int] = {}
         self._tick_jobs: tuple[Callable[[float], None], ...] = (
@@ -304,15 +316,56 @@ class CompanionCore:
                     self._from_gcs(link, frame, message, for_us)
             except Exception as exc:  # one bad frame must not stop the service; it is still forwarded
                 self._fault(type(message).__name__, exc)
-        if not for_us:
+        if self._keep:
+            self._keep = False  # answered here, not forwarded (a ground station's request that would slow our streams)
+        elif not for_us:
             destinations = tuple(
                 name
                 for name in self.router.destinations(link, frame.target_system, frame.target_component)
                 if name != _LOCAL
             )
+            if self._gcs_intervals and link == FC:
+                destinations = self._paced(destinations, frame.msg_id)
             if destinations:
                 self._out.append(Transmit(destinations, frame.raw))
         return self._take()
+
+    def _paced(self, destinations: tuple[str, ...], msg_id: int) -> tuple[str, ...]:
+        """Leave out the ground stations that asked for ``msg_id`` slower than the FC link carries it."""
+        kept = []
+        for name in destinations:
+            interval = self._gcs_intervals.get(name, {}).get(msg_id)
+            if interval is not None:
+                key = (name, msg_id)
+                if self._now - self._forwarded_s.get(key, -math.inf) < 0.95 * interval:
+                    continue
+                self._forwarded_s[key] = self._now
+            kept.append(name)
+        return tuple(kept)
+
+    def _protect_stream(self, link: str, frame: codec.Frame, msg_ids: tuple[int, ...], interval_s: float) -> bool:
+        """A ground station asks for streams the control loop needs (at ``interval_s``, inf = stop).
+
+        ArduPilot applies stream requests per link, and the companion's link is the one the FC streams
+        GLOBAL_POSITION_INT and ATTITUDE on: a request slower than the control rate is not forwarded
+        (it would slow the control loop to the ground station's rate); that station gets those messages
+        at the rate it asked for instead. Returns whether the request was kept back.
+        """
+        if interval_s <= self.controller.period_s + 1e-9:
+            return False  # as fast as ours or faster: the FC may have it
+        rates = self._gcs_intervals.setdefault(link, {})
+        for msg_id in msg_ids:
+            rates[msg_id] = interval_s
+        self.refused["slower stream request"] = self.refused.get("slower stream request", 0) + 1
+        self._keep = True
+        _log.info(
+            "stream request from %d/%d kept back: %s at %.3g s",
+            frame.src_system,
+            frame.src_component,
+            msg_ids,
+            interval_s,
+        )
+        return True
 
     def tick(self, now: float) -> list[Transmit]:
         """Everything that happens with time: heartbeat, failsafes, refreshes, time-outs."""
@@ -604,9 +657,16 @@ class CompanionCore:
                         self._params_changed()
                     if answer.error:
                         self.say(codec.MAV_SEVERITY_WARNING, answer.error)
+            case codec.RequestDataStream():
+                needed = _NEEDED_IN_STREAM.get(message.stream_id)
+                if needed and to_our_autopilot:
+                    rate = message.rate_hz if message.start else 0
+                    self._protect_stream(link, frame, needed, 1.0 / rate if rate > 0 else math.inf)
             case codec.Command():
                 if for_us:
                     self._answer(frame, message)
+                elif message.command == codec.MAV_CMD_SET_MESSAGE_INTERVAL and to_our_autopilot:
+                    self._on_interval_request(link, frame, message)
                 elif message.command == codec.MAV_CMD_DO_SET_MISSION_CURRENT and to_our_autopilot:
                     seq = message.params[0]
                     if math.isfinite(seq) and 0 <= seq <= 0xFFFF:
@@ -616,6 +676,19 @@ class CompanionCore:
                     self._operator_set_current(message.seq)
             case _:
                 pass
+
+    def _on_interval_request(self, link: str, frame: codec.Frame, command: codec.Command) -> None:
+        """SET_MESSAGE_INTERVAL for a message the control loop needs: kept back if slower, and acknowledged."""
+        msg_id, interval_us = command.params[0], command.params[1]
+        if msg_id not in (codec.MSG_ID_GLOBAL_POSITION_INT, codec.MSG_ID_ATTITUDE) or not math.isfinite(interval_us):
+            return
+        # -1 stops the message, 0 restores the FC's default rate (slower than ours, the reason we asked).
+        interval_s = math.inf if interval_us < 0 else (interval_us * 1e-6 if interval_us > 0 else 1.0)
+        if self._protect_stream(link, frame, (int(msg_id),), interval_s):
+            ack = self.encoder.command_ack(
+                frame.src_system, frame.src_component, command.command, codec.MAV_RESULT_ACCEPTED
+            )
+            self._out.append(Transmit((link,), self._sign(ack) if self.signing else ack))
 
     def _answer(self, frame: codec.Frame, command: codec.Command) -> None:
         answer = answer_command(command)
@@ -748,9 +821,30 @@ class CompanionCore:
         if out is None:
             return
         self._fire(Trigger.RUN)
+        self._count_rate(state.time_s)
         self.control_error = None
         self._send_demand(demand_from_command(out.command, self.output_params))
         self._deferred = (out, state)  # reports and planning: after the outputs have left (after_outputs)
+
+    def _count_rate(self, time_s: float) -> None:
+        """The control rate actually achieved, per second of FC time (``CTRL_HZ``; told when it falls short)."""
+        start = self._rate_start_s
+        if start is None or time_s < start:
+            self._rate_start_s, self._rate_steps = time_s, 0
+            return
+        self._rate_steps += 1
+        elapsed = time_s - start
+        if elapsed < 1.0:
+            return
+        self.control_rate_hz = self._rate_steps / elapsed
+        self._rate_start_s, self._rate_steps = time_s, 0
+        wanted = self.service.control_rate_hz
+        slow = self.control_rate_hz < 0.8 * wanted
+        if slow and not self._rate_told:
+            self.say(
+                codec.MAV_SEVERITY_WARNING, f"Control rate {self.control_rate_hz:.1f} Hz < COMP_CTRL_HZ {wanted:g}"
+            )
+        self._rate_told = slow
 
     def _finish_period(self) -> None:
         assert self._deferred is not None
@@ -860,7 +954,7 @@ class CompanionCore:
         if state is None or rate <= 0.0 or state.time_s - self.last_internals_s < 1.0 / rate - 0.002:
             return
         self.last_internals_s = state.time_s
-        values = internals_values(out.internals)
+        values = (*internals_values(out.internals), ("CTRL_HZ", self.control_rate_hz))
         for name, value in values:  # to the ground stations (and the tlog), not to the FC
             self._send_gcs(self.encoder.named_value_float(state.time_s, name, value))
         if self.publish:

@@ -608,3 +608,60 @@ def test_hold_on_ardupilot_stops_the_motors_and_the_boat_drifts():
     assert _state(pair) is Drive.IDLE
     assert _neutral(pair)
     assert pair.core.controller.memory.hold_station is None
+
+
+# --- the companion keeps its own telemetry rates ---------------------------------------------------
+def _gps_per_s(pair: Pair, seconds: float) -> tuple[float, float]:
+    """GLOBAL_POSITION_INT per second reaching the companion, and reaching the ground station."""
+    gcs_mark = len(pair.gcs_received)
+    steps = pair.core.controller.steps
+    pair.run(seconds)
+    at_gcs = sum(1 for m in pair.gcs_received[gcs_mark:] if m.get_type() == "GLOBAL_POSITION_INT")
+    return (pair.core.controller.steps - steps) / seconds, at_gcs / seconds
+
+
+def test_a_slow_stream_request_from_a_gcs_keeps_the_control_rate_and_is_served_slower():
+    """MAVProxy asks REQUEST_DATA_STREAM ALL at 4 Hz every 15 s; ArduPilot would apply it to the link the
+    companion's telemetry comes on (per-link rates) and slow its control loop to 4 Hz."""
+    pair = Pair(params={"COMP_CTRL_HZ": 10.0})
+    pair.start(AUTO)
+    pair.run(3.0)
+    pair.gcs_send(mavlink.MAVLink_request_data_stream_message(1, 0, 0, 4, 1))
+    pair.gcs_command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, 33.0, 500_000.0)  # 2 Hz
+    mark = len(pair.fc_received)
+    control_hz, gcs_hz = _gps_per_s(pair, 10.0)
+    assert not [m for m in pair.fc_received[mark:] if m.get_type() == "REQUEST_DATA_STREAM"]
+    assert not [m for m in pair.of_type("COMMAND_LONG", mark) if m.command == 511 and m.param1 == 33.0]
+    assert control_hz == pytest.approx(10.0, abs=0.5)
+    assert gcs_hz == pytest.approx(2.0, abs=0.3)  # what that station asked for
+    assert pair.core.control_rate_hz == pytest.approx(10.0, abs=0.5)
+    values = [m for m in pair.gcs_received if m.get_type() == "NAMED_VALUE_FLOAT" and m.name == "CTRL_HZ"]
+    assert values
+    assert values[-1].value == pytest.approx(10.0, abs=0.5)
+
+
+def test_a_faster_stream_request_passes_to_the_fc():
+    pair = Pair(params={"COMP_CTRL_HZ": 10.0})
+    pair.start(AUTO)
+    pair.run(2.0)
+    mark = len(pair.fc_received)
+    pair.gcs_command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, 33.0, 50_000.0)  # 20 Hz
+    assert [m for m in pair.of_type("COMMAND_LONG", mark) if m.command == 511 and m.param1 == 33.0]
+
+
+def test_a_control_rate_below_the_parameter_is_told():
+    pair = Pair(params={"COMP_CTRL_HZ": 10.0})
+    pair.start(AUTO)
+    pair.run(3.0)
+    count = {"n": 0}
+
+    def three_of_four_lost(m):
+        if m.get_type() != "GLOBAL_POSITION_INT":
+            return False
+        count["n"] += 1
+        return count["n"] % 4 != 0
+
+    pair.drop_fc = three_of_four_lost
+    pair.run(4.0)
+    assert pair.core.control_rate_hz < 5.0
+    assert any(t.startswith("Control rate ") and t.endswith("< COMP_CTRL_HZ 10") for t in pair.texts())
