@@ -37,6 +37,8 @@ from companion.messages import (
     Attitude,
     Command,
     CommandAck,
+    EstimatorStatus,
+    FileTransfer,
     GlobalPosition,
     GpsRaw,
     Heartbeat,
@@ -64,6 +66,8 @@ __all__ = [
     "CommandAck",
     "Decoder",
     "Encoder",
+    "EstimatorStatus",
+    "FileTransfer",
     "Frame",
     "GlobalPosition",
     "GpsRaw",
@@ -126,6 +130,7 @@ MSG_ID_HOME_POSITION = _mav.MAVLINK_MSG_ID_HOME_POSITION
 MSG_ID_HEARTBEAT = _mav.MAVLINK_MSG_ID_HEARTBEAT
 MSG_ID_GLOBAL_POSITION_INT = _mav.MAVLINK_MSG_ID_GLOBAL_POSITION_INT
 MSG_ID_ATTITUDE = _mav.MAVLINK_MSG_ID_ATTITUDE
+MSG_ID_EKF_STATUS_REPORT = _mav.MAVLINK_MSG_ID_EKF_STATUS_REPORT
 MAV_SEVERITY_CRITICAL = _mav.MAV_SEVERITY_CRITICAL
 MAV_SEVERITY_ERROR = _mav.MAV_SEVERITY_ERROR
 MAV_SEVERITY_WARNING = _mav.MAV_SEVERITY_WARNING
@@ -230,6 +235,9 @@ _CONVERTERS: dict[int, Callable[[Any], Message]] = {
     _mav.MAVLINK_MSG_ID_PARAM_REQUEST_READ: lambda m: ParamRequestRead(m.param_id, m.param_index),
     _mav.MAVLINK_MSG_ID_PARAM_SET: lambda m: ParamSet(m.param_id, m.param_value, m.param_type),
     _mav.MAVLINK_MSG_ID_STATUSTEXT: lambda m: StatusText(m.severity, m.text),
+    _mav.MAVLINK_MSG_ID_FILE_TRANSFER_PROTOCOL: lambda m: FileTransfer(bytes(m.payload)),
+    _mav.MAVLINK_MSG_ID_EKF_STATUS_REPORT: lambda m: EstimatorStatus(m.flags, px4=False),
+    _mav.MAVLINK_MSG_ID_ESTIMATOR_STATUS: lambda m: EstimatorStatus(m.flags, px4=True),
     _mav.MAVLINK_MSG_ID_REQUEST_DATA_STREAM: lambda m: RequestDataStream(
         m.req_stream_id, m.req_message_rate, m.start_stop
     ),
@@ -598,6 +606,11 @@ class Encoder:
     def param_value(self, name: str, value: float, param_type: int, count: int, index: int) -> bytes:
         """PARAM_VALUE."""
         return self._pack(_mav.MAVLink_param_value_message(_text(name, 16), value, param_type, count, index))
+
+    def file_transfer(self, target_system: int, target_component: int, payload: bytes) -> bytes:
+        """FILE_TRANSFER_PROTOCOL with ``payload`` (at most 251 bytes, zero-padded)."""
+        data = list(payload[:251]) + [0] * (251 - min(len(payload), 251))
+        return self._pack(_mav.MAVLink_file_transfer_protocol_message(0, target_system, target_component, data))
 
     def rc_channels_override(self, target_system: int, target_component: int, channels: Sequence[int]) -> bytes:
         """RC_CHANNELS_OVERRIDE with 18 channel values (0/65535 conventions are the caller's)."""

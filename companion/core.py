@@ -72,6 +72,14 @@ _HEARTBEAT_S = 1.0
 _SYNC_RETRY_S = 2.0
 _SIGNING_SAVE_S = 30.0
 _TAKE_OVER_RETRY_S = 2.0
+#: MAVLink FTP: opcodes and the error code of the NAK (the FTP specification).
+_FTP_TERMINATE_SESSION, _FTP_RESET_SESSIONS, _FTP_ACK, _FTP_NAK, _FTP_FILE_NOT_FOUND = 1, 2, 128, 129, 10
+#: Estimator flags: a horizontal velocity and an absolute horizontal position are needed (bits 2, 16, the
+#: same in EKF_STATUS_REPORT and ESTIMATOR_STATUS); constant-position mode (128) means no position;
+#: ArduPilot's uninitialised (1024) and GPS glitching (32768), PX4's GPS glitch (1024) and accel error (2048).
+_ESTIMATE_NEEDED = 2 | 16
+_ARDUPILOT_ESTIMATE_BAD = 128 | 1024 | 32768
+_PX4_ESTIMATE_BAD = 128 | 1024 | 2048
 #: REQUEST_DATA_STREAM groups holding what the control loop needs (ArduPilot's stream lists: ALL 0,
 #: POSITION 6 with GLOBAL_POSITION_INT, EXTRA1 10 with ATTITUDE).
 _NEEDED_IN_STREAM = {0: (33, 30), 6: (33,), 10: (30,)}
@@ -176,6 +184,8 @@ class _FcSetupCommands:
             (codec.MAV_CMD_SET_MESSAGE_INTERVAL, (codec.MSG_ID_GLOBAL_POSITION_INT, interval_us)),
             (codec.MAV_CMD_SET_MESSAGE_INTERVAL, (codec.MSG_ID_ATTITUDE, interval_us)),
         ]
+        estimator = codec.MSG_ID_EKF_STATUS_REPORT if autopilot == codec.MAV_AUTOPILOT_ARDUPILOTMEGA else 230
+        commands.append((codec.MAV_CMD_SET_MESSAGE_INTERVAL, (estimator, 500_000.0)))  # ESTIMATOR_STATUS on PX4
         if autopilot != codec.MAV_AUTOPILOT_ARDUPILOTMEGA:
             commands.append((codec.MAV_CMD_REQUEST_MESSAGE, (codec.MSG_ID_HOME_POSITION,)))
         return commands
@@ -241,6 +251,7 @@ class CompanionCore:
         self.mission_state = 0  # MISSION_CURRENT's, for the record (not a driving input: see companion.failsafe)
         self.home: tuple[float, float] | None = None
         self.gps_fix_ok = True
+        self.estimate_ok = True  # until an EKF_STATUS_REPORT / ESTIMATOR_STATUS says otherwise
         # Mission sync.
         self.sync_needed = False
         self.download: MissionDownload | None = None
@@ -589,6 +600,9 @@ class CompanionCore:
                     self._on_fc_heartbeat(frame.src_system, message)
             case codec.GpsRaw():
                 self.gps_fix_ok = message.fix_type >= 3
+            case codec.EstimatorStatus():
+                if from_autopilot:
+                    self._on_estimate(message)
             case codec.HomePosition():
                 if self.home != (message.lat_deg, message.lon_deg):
                     self.home = (message.lat_deg, message.lon_deg)
@@ -657,6 +671,9 @@ class CompanionCore:
                         self._params_changed()
                     if answer.error:
                         self.say(codec.MAV_SEVERITY_WARNING, answer.error)
+            case codec.FileTransfer():
+                if for_us and len(message.payload) >= 6:
+                    self._answer_ftp(link, frame, message)
             case codec.RequestDataStream():
                 needed = _NEEDED_IN_STREAM.get(message.stream_id)
                 if needed and to_our_autopilot:
@@ -676,6 +693,33 @@ class CompanionCore:
                     self._operator_set_current(message.seq)
             case _:
                 pass
+
+    def _answer_ftp(self, link: str, frame: codec.Frame, request: codec.FileTransfer) -> None:
+        """MAVLink FTP to component 191: there are no files here, and saying so at once matters.
+
+        MAVProxy tries ``@PARAM/param.pck`` by FTP first and waits 11 s for an answer before it falls
+        back to PARAM_REQUEST_LIST. Session resets are acknowledged; everything else is a NAK
+        ``FileNotFound`` (the request's seq + 1, its session, ``req_opcode`` = its opcode).
+        """
+        opcode = request.opcode
+        reply = _FTP_ACK if opcode in (_FTP_TERMINATE_SESSION, _FTP_RESET_SESSIONS) else _FTP_NAK
+        seq = (request.seq + 1) & 0xFFFF
+        size, data = (0, b"") if reply == _FTP_ACK else (1, bytes((_FTP_FILE_NOT_FOUND,)))
+        header = bytes((seq & 0xFF, seq >> 8, request.session, reply, size, opcode, 0, 0, 0, 0, 0, 0))
+        answer = self.encoder.file_transfer(frame.src_system, frame.src_component, header + data)
+        self._out.append(Transmit((link,), self._sign(answer) if self.signing else answer))
+
+    def _on_estimate(self, status: codec.EstimatorStatus) -> None:
+        """The FC's estimator health: a horizontal position and velocity it trusts, or no driving."""
+        flags = status.flags
+        bad_bits = _PX4_ESTIMATE_BAD if status.px4 else _ARDUPILOT_ESTIMATE_BAD
+        ok = flags & _ESTIMATE_NEEDED == _ESTIMATE_NEEDED and not flags & bad_bits
+        if ok != self.estimate_ok:
+            self.estimate_ok = ok
+            if ok:
+                self.say(codec.MAV_SEVERITY_INFO, "Estimate good")
+            else:
+                self.say(codec.MAV_SEVERITY_CRITICAL, f"Estimate bad (flags 0x{flags:04x}): outputs neutral")
 
     def _on_interval_request(self, link: str, frame: codec.Frame, command: codec.Command) -> None:
         """SET_MESSAGE_INTERVAL for a message the control loop needs: kept back if slower, and acknowledged."""
@@ -772,7 +816,7 @@ class CompanionCore:
             hb.custom_mode,
             hb.is_armed,
             self.fc_ok,
-            position_fresh and self.gps_fix_ok,
+            position_fresh and self.gps_fix_ok and self.estimate_ok,
             self.gcs_lost,
             self.failsafe.gcs_loss_action,
         )
@@ -782,7 +826,7 @@ class CompanionCore:
             fc_link_ok=self.fc_ok,
             armed=hb.is_armed,
             mode=mode_meaning(hb.autopilot, hb.custom_mode),
-            position_fresh=position_fresh and self.gps_fix_ok,
+            position_fresh=position_fresh and self.gps_fix_ok and self.estimate_ok,
             gcs_link_lost=self.gcs_lost,
             gcs_loss_action=self.failsafe.gcs_loss_action,
         )
@@ -1047,6 +1091,7 @@ class CompanionCore:
         age_fc = self.tracker.position_age_s()
         stale = (
             not self.gps_fix_ok
+            or not self.estimate_ok
             or self.last_position_s is None
             or now - self.last_position_s > timeout
             or (age_fc is not None and age_fc > timeout)

@@ -17,6 +17,8 @@ __all__ = [
     "Attitude",
     "Command",
     "CommandAck",
+    "EstimatorStatus",
+    "FileTransfer",
     "GlobalPosition",
     "GpsRaw",
     "Heartbeat",
@@ -226,6 +228,36 @@ class RequestDataStream:
 
 
 @dataclass(frozen=True, slots=True)
+class FileTransfer:
+    """FILE_TRANSFER_PROTOCOL (110): the FTP payload (seq, session, opcode, size, req_opcode, ...)."""
+
+    payload: bytes
+
+    @property
+    def seq(self) -> int:
+        """The request's sequence number."""
+        return self.payload[0] | (self.payload[1] << 8)
+
+    @property
+    def session(self) -> int:
+        """The session id."""
+        return self.payload[2]
+
+    @property
+    def opcode(self) -> int:
+        """The FTP opcode."""
+        return self.payload[3]
+
+
+@dataclass(frozen=True, slots=True)
+class EstimatorStatus:
+    """EKF_STATUS_REPORT (193, ArduPilot) or ESTIMATOR_STATUS (230, PX4): the estimate's health flags."""
+
+    flags: int
+    px4: bool
+
+
+@dataclass(frozen=True, slots=True)
 class StatusText:
     """STATUSTEXT (253)."""
 
@@ -253,5 +285,7 @@ Message = (
     | ParamRequestRead
     | ParamSet
     | RequestDataStream
+    | FileTransfer
+    | EstimatorStatus
     | StatusText
 )

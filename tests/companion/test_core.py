@@ -665,3 +665,35 @@ def test_a_control_rate_below_the_parameter_is_told():
     pair.run(4.0)
     assert pair.core.control_rate_hz < 5.0
     assert any(t.startswith("Control rate ") and t.endswith("< COMP_CTRL_HZ 10") for t in pair.texts())
+
+
+def test_ftp_to_the_companion_is_refused_at_once():
+    """MAVProxy fetches parameters by FTP first (OpenFileRO @PARAM/param.pck) and waits 11 s for an answer."""
+    pair = Pair()
+    pair.run(1.0)
+    mark = len(pair.gcs_received)
+    request = bytes((7, 0, 0, 4, 16, 0, 0, 0, 0, 0, 0, 0)) + b"@PARAM/param.pck"  # seq 7, OpenFileRO
+    pair.gcs_send(mavlink.MAVLink_file_transfer_protocol_message(0, 1, 191, list(request) + [0] * (251 - len(request))))
+    (reply,) = [m for m in pair.gcs_received[mark:] if m.get_type() == "FILE_TRANSFER_PROTOCOL"]
+    payload = bytes(reply.payload)
+    assert reply.get_srcComponent() == 191
+    assert (payload[0] | payload[1] << 8, payload[3], payload[4], payload[5], payload[12]) == (8, 129, 1, 4, 10)
+
+
+def test_a_bad_estimate_from_the_fc_goes_neutral_and_a_good_one_resumes():
+    pair = Pair()
+    pair.start(AUTO)
+    pair.run(3.0)
+    assert _state(pair) is Drive.DRIVING
+
+    def ekf(flags: int) -> None:
+        pair._from_fc([mavlink.MAVLink_ekf_status_report_message(flags, 0.1, 0.1, 0.1, 0.1, 0.1)])
+
+    ekf(1 | 2 | 16 | 32768)  # GPS glitching
+    pair.run(0.5)
+    assert _state(pair) is Drive.POSITION_LOST
+    assert _neutral(pair)
+    assert any(t.startswith("Estimate bad (flags 0x8013)") for t in pair.texts())
+    ekf(1 | 2 | 16)
+    assert pair.run(1.0, until=lambda: _state(pair) is Drive.DRIVING)
+    assert "Estimate good" in pair.texts()
