@@ -31,13 +31,23 @@ COMPANION_SPECS: tuple[ParamSpec, ...] = (
     # --- actuator output -------------------------------------------------------------------------
     ParamSpec(
         "OUT_PROFILE",
-        0,
+        1,
         0,
         2,
         "enum",
         "Actuator output profile",
         ParamType.INT8,
         {0: "ardupilot DO_SET_SERVO", 1: "ardupilot RC_CHANNELS_OVERRIDE", 2: "px4 DO_SET_ACTUATOR"},
+    ),
+    ParamSpec(
+        "OUT_NOSTOP_OK",
+        0,
+        0,
+        1,
+        "enum",
+        "Accept an output profile the FC does not stop if the companion dies (0 and 2: thrusters keep running)",
+        ParamType.INT8,
+        {0: "refuse", 1: "accepted"},
     ),
     ParamSpec(
         "OUT_CH_LEFT", 1, 1, 16, "", "Output (servo/RC channel/actuator slot) of the left thruster", ParamType.INT8
@@ -100,6 +110,12 @@ COMPANION_RULES: tuple[ParamRule, ...] = (
         ("OUT_PWM_MIN", "OUT_PWM_TRIM", "OUT_PWM_MAX"),
         lambda low, trim, high: low < trim < high,
         "OUT_PWM_MIN < OUT_PWM_TRIM < OUT_PWM_MAX",
+    ),
+    ParamRule(
+        ("OUT_PROFILE", "OUT_NOSTOP_OK"),
+        lambda profile, accepted: profile == PROFILE_RC_OVERRIDE or accepted == 1,
+        "OUT_PROFILE 0 (DO_SET_SERVO) and 2 (DO_SET_ACTUATOR) hold the last thrust on the FC if the companion "
+        "dies; set OUT_NOSTOP_OK 1 to accept that, or use OUT_PROFILE 1 (RC override, stopped by RC_OVERRIDE_TIME)",
     ),
     ParamRule(
         ("OUT_CH_LEFT", "OUT_CH_RUDDER", "OUT_CH_RIGHT"),

@@ -64,7 +64,7 @@ def main() -> int:  # noqa: PLR0912, PLR0915 - one straight-line measurement loo
     mav = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
     parser_mav = mavlink.MAVLink(None)
     tmp = Path(tempfile.mkdtemp(prefix="bench-companion-"))
-    (tmp / "bench.parm").write_text(f"COMP_CTRL_HZ {args.ctrl_hz}\nOUT_PROFILE {args.profile}\n")
+    (tmp / "bench.parm").write_text(f"COMP_CTRL_HZ {args.ctrl_hz}\nOUT_PROFILE {args.profile}\nOUT_NOSTOP_OK 1\n")
     cmd = [
         sys.executable, *(["-m", "cProfile", "-o", args.cprofile] if args.cprofile else []), "-m", "companion",
         "--fc", f"udpout:127.0.0.1:{fc.getsockname()[1]}",

@@ -47,7 +47,9 @@ async def companion_rig(
     gcs = GroundStation()
     fc_port = await fc.start()
     gcs_port = await gcs.open()
-    values = ParamValues(COMPONENT_SPECS, dict(params or {}))
+    # These loopback tests read the DO_SET_SERVO commands (profile 0, accepted without an FC-side stop)
+    # unless a test picks another profile; the default profile (RC override) is flown by nsb-run's tests.
+    values = ParamValues(COMPONENT_SPECS, {"OUT_PROFILE": 0, "OUT_NOSTOP_OK": 1} | dict(params or {}))
     config = CompanionConfig(
         fc=f"udpout:127.0.0.1:{fc_port}",
         gcs=(f"udpout:127.0.0.1:{gcs_port}",),

@@ -240,7 +240,7 @@ async def test_rc_override_profile_from_gcs_sysid(tmp_path):
 
 
 async def test_px4_actuator_profile_is_normalised(tmp_path):
-    async with companion_rig(tmp_path, {"OUT_PROFILE": 2}) as rig:
+    async with companion_rig(tmp_path, {"OUT_PROFILE": 2, "OUT_NOSTOP_OK": 1}) as rig:
         _mission(rig.fc)
         rig.fc.armed, rig.fc.mode = True, 10
         await wait_synced(rig)

@@ -145,7 +145,8 @@ def test_fc_link_lost_goes_idle_and_a_reconnect_syncs_again():
     assert pair.run(pair.core.failsafe.fc_timeout_s + 1.5, until=lambda: not pair.core.fc_ok)
     assert _state(pair) is Drive.IDLE
     assert "FC link lost: outputs neutral" in pair.texts()
-    assert pair.of_type("COMMAND_LONG")[-1].param2 == TRIM  # neutral was sent at the transition
+    (override,) = pair.of_type("RC_CHANNELS_OVERRIDE")[-1:]  # the default profile: RC override
+    assert override.chan1_raw == 0  # released at the transition (the FC's RC input again)
     syncs = pair.texts().count("Mission: 3 targets, 1 zones")
     pair.drop_fc = lambda m: False
     assert pair.run(5.0, until=lambda: pair.texts().count("Mission: 3 targets, 1 zones") > syncs)
@@ -697,3 +698,17 @@ def test_a_bad_estimate_from_the_fc_goes_neutral_and_a_good_one_resumes():
     ekf(1 | 2 | 16)
     assert pair.run(1.0, until=lambda: _state(pair) is Drive.DRIVING)
     assert "Estimate good" in pair.texts()
+
+
+def test_a_profile_without_an_fc_side_stop_needs_the_acknowledgement():
+    """DO_SET_SERVO (and PX4's actuator set) hold on the FC when the companion dies; RC override times out."""
+    pair = Pair()
+    assert pair.core.output_params.profile == 1  # the default: RC override, stopped by RC_OVERRIDE_TIME
+    pair.run(1.0)
+    mark = len(pair.gcs_received)
+    pair.gcs_send(mavlink.MAVLink_param_set_message(1, 191, b"OUT_PROFILE", 0.0, 2))
+    assert pair.core.output_params.profile == 1
+    assert any("OUT_NOSTOP_OK" in t for t in pair.texts(mark))
+    pair.gcs_send(mavlink.MAVLink_param_set_message(1, 191, b"OUT_NOSTOP_OK", 1.0, 2))
+    pair.gcs_send(mavlink.MAVLink_param_set_message(1, 191, b"OUT_PROFILE", 0.0, 2))
+    assert pair.core.output_params.profile == 0

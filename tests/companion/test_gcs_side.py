@@ -217,3 +217,17 @@ def test_cli_signing_key_errors_exit_2(tmp_path):
         assert done.returncode == 2
         assert str(path) in done.stderr
         assert "Traceback" not in done.stderr
+
+
+def test_cli_refuses_a_profile_without_an_fc_side_stop_unless_accepted(tmp_path):
+    parm = tmp_path / "boat.parm"
+    parm.write_text("OUT_PROFILE 0\n")
+    done = subprocess.run(
+        [sys.executable, "-m", "companion", "--params", str(parm)],
+        check=False,
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert done.returncode == 2
+    assert "OUT_NOSTOP_OK" in done.stderr

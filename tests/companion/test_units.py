@@ -34,7 +34,7 @@ from params import OutputParams, ParamValues, read_parm
 from params.definitions import PARAMS
 
 VALUES = ParamValues(COMPONENT_SPECS)
-OUT = VALUES.build(OutputParams)
+OUT = ParamValues(COMPONENT_SPECS, {"OUT_PROFILE": 0, "OUT_NOSTOP_OK": 1}).build(OutputParams)  # the servo profile
 
 
 # --- outputs ------------------------------------------------------------------------------------
