@@ -115,8 +115,8 @@ COMPANION_RULES: tuple[ParamRule, ...] = (
         ("OUT_PROFILE", "OUT_NOSTOP_OK"),
         lambda profile, accepted: profile == PROFILE_RC_OVERRIDE or accepted == 1,
         "OUT_PROFILE 0 (DO_SET_SERVO) and 2 (DO_SET_ACTUATOR) hold the last thrust on the FC if the companion "
-        "dies; set OUT_NOSTOP_OK 1 to accept that, or use OUT_PROFILE 1 (RC override: it expires after RC_OVERRIDE_TIME, "
-        "and an RC receiver at neutral then stops the thrusters)",
+        "dies; set OUT_NOSTOP_OK 1 to accept that, or use OUT_PROFILE 1 (RC override: it expires after "
+        "RC_OVERRIDE_TIME, and an RC receiver at neutral then stops the thrusters)",
     ),
     ParamRule(
         ("OUT_CH_LEFT", "OUT_CH_RUDDER", "OUT_CH_RIGHT"),
