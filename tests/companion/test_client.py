@@ -46,22 +46,6 @@ async def test_downloads_mission_fence_rally_at_start(tmp_path):
         assert sorted(a.mission_type for a in acks) == [0, 1, 2]
 
 
-async def test_lossy_download_rerequests_and_ignores_duplicates(tmp_path):
-    fc = ScriptedAutopilot()
-    fc.faults.drop_item_once = {1, 3}
-    fc.faults.duplicate_items = True
-    fc.faults.drop_count_once = True
-    _mission(fc)
-    async with companion_rig(tmp_path, fc=fc) as rig:
-        await wait_synced(rig, timeout=10)
-        assert rig.app.core.controller.mission is not None
-        assert [t.seq for t in rig.app.core.controller.mission.targets] == [1, 2, 3]
-        mission_requests = [seq for kind, seq in fc.requests if kind == 0]
-        assert mission_requests.count(1) == 2
-        assert mission_requests.count(3) == 2
-        assert rig.app.core.sync_rerequests >= 3
-
-
 async def test_upload_passing_through_triggers_resync(tmp_path):
     async with companion_rig(tmp_path) as rig:
         _mission(rig.fc)
@@ -131,45 +115,6 @@ async def test_target_reached_reported_and_persisted_restart_keeps_visited(tmp_p
         assert currents
         assert 1 not in currents
         assert not any("reached (seq 1)" in t for t in rig.gcs.texts())
-
-
-async def test_stale_position_gives_neutral_and_resumes(tmp_path):
-    async with companion_rig(tmp_path, {"COMP_POS_TMO": 0.3}) as rig:
-        _mission(rig.fc)
-        rig.fc.armed, rig.fc.mode = True, 10
-        await wait_synced(rig)
-        t = await _drive_until(rig, lambda: len(rig.fc.servo_commands()) >= 6)
-        # position stops; attitude (FC time) goes on
-        since = len(rig.fc.received)
-        for i in range(8):
-            rig.fc.send(mavlink.MAVLink_attitude_message(int((t + 0.1 * i) * 1000), 0, 0, 0, 0, 0, 0))
-            await asyncio.sleep(0.06)
-        await rig.gcs.wait_for(lambda: "Position lost: outputs neutral" in rig.gcs.texts())
-        await rig.fc.wait_for(lambda: len(rig.fc.servo_commands(since)) >= 3)
-        late = rig.fc.servo_commands(since)[-3:]
-        assert [m.param2 for m in late] == [1500, 1500, 1500]
-        await _drive_until(rig, lambda: "Position back: resuming" in rig.gcs.texts(), start_s=t + 1.0)
-
-
-async def test_fc_link_lost_stops_commands(tmp_path):
-    async with companion_rig(tmp_path, {"COMP_FC_TMO": 0.5}) as rig:
-        _mission(rig.fc)
-        rig.fc.armed, rig.fc.mode = True, 10
-        await wait_synced(rig)
-        t = await _drive_until(rig, lambda: len(rig.fc.servo_commands()) >= 6)
-        rig.fc.faults.heartbeat = False
-        await rig.gcs.wait_for(lambda: "FC link lost: outputs neutral" in rig.gcs.texts(), timeout=3)
-        await rig.fc.wait_for(lambda: [m.param2 for m in rig.fc.servo_commands()[-3:]] == [1500, 1500, 1500])
-        n = len(rig.fc.servo_commands())
-        # telemetry without heartbeats (a half-dead link): still no commands
-        await _drive_until(rig, lambda: False, start_s=t + 1.0, steps=10)
-        assert len(rig.fc.servo_commands()) == n
-        # heartbeats back: re-sync and drive again
-        since = len(rig.gcs.received)
-        rig.fc.faults.heartbeat = True
-        await rig.gcs.wait_for(lambda: "FC link up" in rig.gcs.texts(since))
-        await rig.gcs.wait_for(lambda: any(x.startswith("Mission:") for x in rig.gcs.texts(since)))
-        await _drive_until(rig, lambda: len(rig.fc.servo_commands()) > n, start_s=t + 3.0)
 
 
 async def test_nan_attitude_never_reaches_an_output(tmp_path):

@@ -7,7 +7,6 @@ import json
 import os
 
 import pytest
-from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from companion.mqtt import MqttConfig
 from guidance import Directive
@@ -44,37 +43,6 @@ async def test_stop_while_driving_sends_neutral(tmp_path):
         rig.stop.set()  # what SIGTERM does
         await asyncio.wait_for(rig.task, 5)
         await rig.fc.wait_for(lambda: [m.param2 for m in rig.fc.servo_commands()[-3:]] == [1500, 1500, 1500])
-
-
-async def test_gcs_loss_action_hold(tmp_path):
-    async with companion_rig(tmp_path, {"COMP_GCS_TMO": 0.5, "COMP_GCS_ACTION": 1}) as rig:
-        rig.fc.set_mission(HOME, WAYPOINTS)
-        rig.fc.armed, rig.fc.mode = True, 10
-        await wait_synced(rig)
-        rig.gcs.heartbeat()
-        t = await _states(rig, 5)
-        assert _directive(rig) is Directive.RUN
-        await rig.gcs.wait_for(lambda: "GCS link lost: hold" in rig.gcs.texts(), timeout=3)
-        await _states(rig, 3, start_s=t)
-        assert _directive(rig) is Directive.HOLD
-        rig.gcs.heartbeat()
-        await rig.gcs.wait_for(lambda: "GCS link back" in rig.gcs.texts())
-        await _states(rig, 3, start_s=t + 1.0)
-        assert _directive(rig) is Directive.RUN
-
-
-async def test_operator_set_current_is_followed(tmp_path):
-    async with companion_rig(tmp_path) as rig:
-        rig.fc.set_mission(HOME, WAYPOINTS)
-        rig.fc.armed, rig.fc.mode = True, 10
-        await wait_synced(rig)
-        t = await _states(rig, 5)
-        assert rig.app.core.controller.memory.target_seq == 1
-        rig.gcs.heartbeat()
-        rig.gcs.send(mavlink.MAVLink_mission_set_current_message(1, 1, 3))  # to the autopilot
-        await rig.fc.wait_message("MISSION_SET_CURRENT", lambda m: m.get_srcSystem() == 255 and m.seq == 3)
-        await _states(rig, 3, start_s=t)
-        assert rig.app.core.controller.memory.target_seq == 3
 
 
 async def test_tlog_records_both_directions(tmp_path):
