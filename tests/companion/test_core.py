@@ -145,7 +145,8 @@ def test_fc_link_lost_goes_idle_and_a_reconnect_syncs_again():
     assert pair.run(pair.core.failsafe.fc_timeout_s + 1.5, until=lambda: not pair.core.fc_ok)
     assert _state(pair) is Drive.IDLE
     assert "FC link lost: outputs neutral" in pair.texts()
-    assert pair.of_type("COMMAND_LONG")[-1].param2 == TRIM  # neutral was sent at the transition
+    (override,) = pair.of_type("RC_CHANNELS_OVERRIDE")[-1:]  # the default profile: RC override
+    assert override.chan1_raw == 0  # released at the transition (the FC's RC input again)
     syncs = pair.texts().count("Mission: 3 targets, 1 zones")
     pair.drop_fc = lambda m: False
     assert pair.run(5.0, until=lambda: pair.texts().count("Mission: 3 targets, 1 zones") > syncs)
@@ -608,3 +609,106 @@ def test_hold_on_ardupilot_stops_the_motors_and_the_boat_drifts():
     assert _state(pair) is Drive.IDLE
     assert _neutral(pair)
     assert pair.core.controller.memory.hold_station is None
+
+
+# --- the companion keeps its own telemetry rates ---------------------------------------------------
+def _gps_per_s(pair: Pair, seconds: float) -> tuple[float, float]:
+    """GLOBAL_POSITION_INT per second reaching the companion, and reaching the ground station."""
+    gcs_mark = len(pair.gcs_received)
+    steps = pair.core.controller.steps
+    pair.run(seconds)
+    at_gcs = sum(1 for m in pair.gcs_received[gcs_mark:] if m.get_type() == "GLOBAL_POSITION_INT")
+    return (pair.core.controller.steps - steps) / seconds, at_gcs / seconds
+
+
+def test_a_slow_stream_request_from_a_gcs_keeps_the_control_rate_and_is_served_slower():
+    """MAVProxy asks REQUEST_DATA_STREAM ALL at 4 Hz every 15 s; ArduPilot would apply it to the link the
+    companion's telemetry comes on (per-link rates) and slow its control loop to 4 Hz."""
+    pair = Pair(params={"COMP_CTRL_HZ": 10.0})
+    pair.start(AUTO)
+    pair.run(3.0)
+    pair.gcs_send(mavlink.MAVLink_request_data_stream_message(1, 0, 0, 4, 1))
+    pair.gcs_command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, 33.0, 500_000.0)  # 2 Hz
+    mark = len(pair.fc_received)
+    control_hz, gcs_hz = _gps_per_s(pair, 10.0)
+    assert not [m for m in pair.fc_received[mark:] if m.get_type() == "REQUEST_DATA_STREAM"]
+    assert not [m for m in pair.of_type("COMMAND_LONG", mark) if m.command == 511 and m.param1 == 33.0]
+    assert control_hz == pytest.approx(10.0, abs=0.5)
+    assert gcs_hz == pytest.approx(2.0, abs=0.3)  # what that station asked for
+    assert pair.core.control_rate_hz == pytest.approx(10.0, abs=0.5)
+    values = [m for m in pair.gcs_received if m.get_type() == "NAMED_VALUE_FLOAT" and m.name == "CTRL_HZ"]
+    assert values
+    assert values[-1].value == pytest.approx(10.0, abs=0.5)
+
+
+def test_a_faster_stream_request_passes_to_the_fc():
+    pair = Pair(params={"COMP_CTRL_HZ": 10.0})
+    pair.start(AUTO)
+    pair.run(2.0)
+    mark = len(pair.fc_received)
+    pair.gcs_command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, 33.0, 50_000.0)  # 20 Hz
+    assert [m for m in pair.of_type("COMMAND_LONG", mark) if m.command == 511 and m.param1 == 33.0]
+
+
+def test_a_control_rate_below_the_parameter_is_told():
+    pair = Pair(params={"COMP_CTRL_HZ": 10.0})
+    pair.start(AUTO)
+    pair.run(3.0)
+    count = {"n": 0}
+
+    def three_of_four_lost(m):
+        if m.get_type() != "GLOBAL_POSITION_INT":
+            return False
+        count["n"] += 1
+        return count["n"] % 4 != 0
+
+    pair.drop_fc = three_of_four_lost
+    pair.run(4.0)
+    assert pair.core.control_rate_hz < 5.0
+    assert any(t.startswith("Control rate ") and t.endswith("< COMP_CTRL_HZ 10") for t in pair.texts())
+
+
+def test_ftp_to_the_companion_is_refused_at_once():
+    """MAVProxy fetches parameters by FTP first (OpenFileRO @PARAM/param.pck) and waits 11 s for an answer."""
+    pair = Pair()
+    pair.run(1.0)
+    mark = len(pair.gcs_received)
+    request = bytes((7, 0, 0, 4, 16, 0, 0, 0, 0, 0, 0, 0)) + b"@PARAM/param.pck"  # seq 7, OpenFileRO
+    pair.gcs_send(mavlink.MAVLink_file_transfer_protocol_message(0, 1, 191, list(request) + [0] * (251 - len(request))))
+    (reply,) = [m for m in pair.gcs_received[mark:] if m.get_type() == "FILE_TRANSFER_PROTOCOL"]
+    payload = bytes(reply.payload)
+    assert reply.get_srcComponent() == 191
+    assert (payload[0] | payload[1] << 8, payload[3], payload[4], payload[5], payload[12]) == (8, 129, 1, 4, 10)
+
+
+def test_a_bad_estimate_from_the_fc_goes_neutral_and_a_good_one_resumes():
+    pair = Pair()
+    pair.start(AUTO)
+    pair.run(3.0)
+    assert _state(pair) is Drive.DRIVING
+
+    def ekf(flags: int) -> None:
+        pair._from_fc([mavlink.MAVLink_ekf_status_report_message(flags, 0.1, 0.1, 0.1, 0.1, 0.1)])
+
+    ekf(1 | 2 | 16 | 32768)  # GPS glitching
+    pair.run(0.5)
+    assert _state(pair) is Drive.POSITION_LOST
+    assert _neutral(pair)
+    assert any(t.startswith("Estimate bad (flags 0x8013)") for t in pair.texts())
+    ekf(1 | 2 | 16)
+    assert pair.run(1.0, until=lambda: _state(pair) is Drive.DRIVING)
+    assert "Estimate good" in pair.texts()
+
+
+def test_a_profile_without_an_fc_side_stop_needs_the_acknowledgement():
+    """DO_SET_SERVO (and PX4's actuator set) hold on the FC when the companion dies; RC override times out."""
+    pair = Pair()
+    assert pair.core.output_params.profile == 1  # the default: RC override, stopped by RC_OVERRIDE_TIME
+    pair.run(1.0)
+    mark = len(pair.gcs_received)
+    pair.gcs_send(mavlink.MAVLink_param_set_message(1, 191, b"OUT_PROFILE", 0.0, 2))
+    assert pair.core.output_params.profile == 1
+    assert any("OUT_NOSTOP_OK" in t for t in pair.texts(mark))
+    pair.gcs_send(mavlink.MAVLink_param_set_message(1, 191, b"OUT_NOSTOP_OK", 1.0, 2))
+    pair.gcs_send(mavlink.MAVLink_param_set_message(1, 191, b"OUT_PROFILE", 0.0, 2))
+    assert pair.core.output_params.profile == 0
