@@ -35,6 +35,7 @@ from typing import Any
 os.environ["MAVLINK20"] = "1"
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
+from mavlink_sim import codec
 from mavlink_sim.codec import MissionItem
 from mavlink_sim.plan import read_plan
 
@@ -194,23 +195,7 @@ class Station:
 
 
 def _item_message(item: MissionItem) -> Msg:
-    return M.MAVLink_mission_item_int_message(
-        1,
-        1,
-        item.seq,
-        item.frame,
-        item.command,
-        item.current,
-        item.autocontinue,
-        item.param1,
-        item.param2,
-        item.param3,
-        item.param4,
-        item.x,
-        item.y,
-        item.z,
-        item.mission_type,
-    )
+    return codec.mission_item_int(1, 1, item)
 
 
 def upload_items(station: Station, items: Sequence[MissionItem], mission_type: int) -> str:
