@@ -228,3 +228,27 @@ def test_sim_cmd_tmo_is_an_explicit_option_off_by_default():
     assert bench.ap.outputs.pwm_us[:3] == [1500, 0, 1500]
     assert [t for t in texts(got) if "neutral" in t] == ["SIM_CMD_TMO: outputs neutral after 1s"]
     assert bench.ap.outputs.actuators() == (0.0, 0.0, 0.0)
+
+
+# --- HOLD and the other autopilot modes ---------------------------------------------------------------
+
+
+def test_hold_stops_the_mixer_outputs_but_not_pass_through():
+    """HOLD: throttle 0 and steering centred on the motor functions; RCPassThru keeps following its input.
+
+    ArduPilot/ardupilot: Rover/mode_hold.cpp ``ModeHold::update`` (``g2.motors.set_throttle(0)``,
+    ``set_steering(0)``) acts on AP_MotorsUGV's functions (73/74 throttle left/right, 26 steering) only;
+    SRV_Channel_aux.cpp ``output_ch`` passes RC input through on function 1 in every mode.
+    """
+    bench = _armed(SERVO1_FUNCTION=73, SERVO2_FUNCTION=26, SERVO3_FUNCTION=74, SERVO4_FUNCTION=1)
+    _override(bench, ch1=1700, ch3=1800, ch4=1650)
+    bench.advance(0.1)
+    assert bench.ap.outputs.pwm_us[:4] == [1900, 1700, 1600, 1650]  # MANUAL: the pilot's mix (0.75 +- 0.5)
+    bench.command(M.MAV_CMD_DO_SET_MODE, 1, Mode.HOLD)
+    _override(bench, ch1=1700, ch3=1800, ch4=1650)
+    bench.advance(0.1)
+    assert bench.ap.outputs.pwm_us[:4] == [1500, 1500, 1500, 1650]
+    for mode in (Mode.LOITER, Mode.RTL):  # the simulator does not steer: its own motor outputs stay at trim
+        bench.command(M.MAV_CMD_DO_SET_MODE, 1, mode)
+        bench.advance(0.1)
+        assert bench.ap.outputs.pwm_us[3] == 1650, mode
