@@ -29,9 +29,14 @@ Identity and conventions (see the project's MAVLink notes):
   :data:`~mavlink_sim.telemetry.EXCEPT_ATTR` for the router).
   GPS_RAW_INT never goes faster than the receiver. The streams and the message builders are
   :mod:`mavlink_sim.telemetry`.
-* The simulator does not steer in AUTO: it keeps the mission state (MISSION_CURRENT, set-current from
-  anyone, ACTIVE / PAUSED / COMPLETE from MISSION_ITEM_REACHED reports) and passes actuator commands through
-  (see :mod:`mavlink_sim.outputs`).
+* The simulator does not steer (in AUTO, GUIDED, LOITER, RTL its own motor outputs stay at trim), but it
+  sequences the mission as Rover does, in AUTO only, on its own fused position
+  (:mod:`mavlink_sim.sequencer`: WP_RADIUS, MISSION_ITEM_REACHED of its own, COMPLETE and MIS_DONE_BEHAVE;
+  reports from others are not acted on), and passes actuator commands through as ArduPilot's output
+  stage does (:mod:`mavlink_sim.outputs`: no time-out on DO_SET_SERVO, pass-through in every mode).
+* SYS_STATUS carries the geofence bits as ``AC_Fence`` reports them (:mod:`mavlink_sim.fence`).
+* Signing (:mod:`mavlink_sim.signing`) is the run loop's: SETUP_SIGNING is handed to
+  :attr:`Autopilot.on_setup_signing`.
 * Commands (:mod:`mavlink_sim.commands`): retried with a higher ``confirmation`` and the same parameters
   within 3 s they are ACKed again with the first result, not executed twice.
 * A contact latched by the physics: STATUSTEXT CRITICAL ``Contact: <name>`` once.
