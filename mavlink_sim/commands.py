@@ -9,7 +9,10 @@ MESSAGE_INTERVAL or AUTOPILOT_VERSION); what is not supported is ACKed UNSUPPORT
   result, not executed twice (arming, mode changes, mission start, servo and actuator commands, ...).
 * Arming runs the pre-arm checks (a GPS fix, the hull clear of obstacles; ArduPilot ``ARMING_CHECK`` 0 skips
   them, as does the force-arm magic 21196) and reports a failure as STATUSTEXT ``PreArm: <reason>``.
-* AUTO (by mode change or MAV_CMD_MISSION_START) needs a mission and (re)starts it.
+* Mode changes as ``Rover::set_mode``: the same mode again changes nothing (so MISSION_START in AUTO does not
+  restart the mission); AUTO (by mode change or MAV_CMD_MISSION_START) needs a mission and starts or resumes
+  it; leaving AUTO stops it. DO_REPOSITION as Rover's ``handle_command_int_do_reposition`` (GUIDED, or its
+  change-mode flag), DO_SET_MISSION_CURRENT FAILED when ``AP_Mission::set_current_cmd`` refuses.
 """
 
 from __future__ import annotations
