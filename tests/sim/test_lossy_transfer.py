@@ -20,8 +20,9 @@ SMALL = Path(__file__).resolve().parents[1] / "runner" / "data" / "small" / "mis
 
 @pytest.mark.timeout(90)
 def test_fence_and_rally_upload_complete_over_a_slow_radio(nsb_sim):
-    """Regression (issue 9): with 200 ms each way and no loss the fence upload failed (requests re-sent
-    every 0.4 s crossed the answers); now every item is asked for once."""
+    """Issue 9 reported a fence upload failing with 200 ms each way and no loss. This station did not
+    reproduce that against the old simulator (0.4 s re-requests); the test keeps the slow, lossless case
+    working with ArduPilot's 1 s re-request, under which an answer 0.4 s away is never asked for twice."""
     wanted = plan_lists(3)
     results = upload_through(nsb_sim.port, Impairment(delay_s=0.2), 0, wanted, kinds=(1, 2))
     assert results == {1: "accepted", 2: "accepted"}
