@@ -760,6 +760,7 @@ class CompanionCore:
         self.fc_seen_s = self._now
         if not self.fc_ok:
             self.fc_ok = True
+            self.estimate_ok = self.gps_fix_ok = True  # until its own reports say otherwise
             self.controller.pause()  # whatever happened while the link was down, start afresh
             self.say(codec.MAV_SEVERITY_INFO, "FC link up")
             self.sync_needed = True
@@ -965,6 +966,8 @@ class CompanionCore:
             return
         self._reboots_seen = self.tracker.reboots
         self.say(codec.MAV_SEVERITY_WARNING, "FC rebooted: guidance restarts")
+        self.sync_needed = True  # what it holds now is its own word: download the plan again
+        self.estimate_ok = self.gps_fix_ok = True  # until the new FC's own reports say otherwise
         if self.driving:
             self._fire(Trigger.STAND_DOWN)
         else:
