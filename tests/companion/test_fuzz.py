@@ -49,7 +49,7 @@ def _value(rng: random.Random, kind: str) -> Any:
 
 
 def _message(rng: random.Random, cls: Any) -> Any:
-    values = []
+    values: list[Any] = []
     for name, kind, length in zip(cls.fieldnames, cls.fieldtypes, cls.array_lengths, strict=True):
         if name == "target_system":
             values.append(rng.choice((1, 1, 1, 0, 7)))
