@@ -81,7 +81,9 @@ class Station:
             self.poll(0.05)
 
 
-def _fly_and_kill(tmp_path: Path, profile: int, sim_params: list[str], px4: bool = False) -> tuple[tuple[int, ...], ...]:
+def _fly_and_kill(
+    tmp_path: Path, profile: int, sim_params: list[str], px4: bool = False
+) -> tuple[tuple[int, ...], ...]:
     """Drive, kill -9 the companion; the thruster PWMs at the kill, 1 s and 6 s (simulated) after it."""
     flavour = ["--autopilot", "px4"] if px4 else []
     sim = subprocess.Popen(
@@ -91,6 +93,7 @@ def _fly_and_kill(tmp_path: Path, profile: int, sim_params: list[str], px4: bool
         stdout=subprocess.PIPE, text=True,
     )  # fmt: skip
     companion = None
+    station = None
     try:
         fc_endpoint, watch_endpoint = _ready_endpoints(sim, "nsb-sim: ready ")[:2]
         parm = tmp_path / "c.parm"
@@ -124,10 +127,15 @@ def _fly_and_kill(tmp_path: Path, profile: int, sim_params: list[str], px4: bool
         assert at_kill is not None and after_1 is not None and after_6 is not None
         return at_kill, after_1, after_6
     finally:
+        if station is not None:
+            station.sock.close()
         for proc in (companion, sim):
-            if proc is not None and proc.poll() is None:
-                proc.send_signal(signal.SIGTERM)
-                proc.wait(10)
+            if proc is not None:
+                if proc.poll() is None:
+                    proc.send_signal(signal.SIGTERM)
+                    proc.wait(10)
+                if proc.stdout is not None:
+                    proc.stdout.close()
 
 
 def _stopped(pwm: tuple[int, ...]) -> bool:
@@ -148,4 +156,9 @@ def test_rc_override_stops_with_a_receiver_at_neutral_after_rc_override_time(tmp
 
 def test_rc_override_without_a_receiver_holds_the_last_thrust(tmp_path: Path) -> None:
     _, _, after_6 = _fly_and_kill(tmp_path, 1, ["SIM_RC_RX=0"])
+    assert not _stopped(after_6)
+
+
+def test_px4_actuator_set_holds_the_last_thrust(tmp_path: Path) -> None:
+    _, _, after_6 = _fly_and_kill(tmp_path, 2, [], px4=True)
     assert not _stopped(after_6)
