@@ -124,7 +124,9 @@ def _fly_and_kill(
         after_1 = station.servo
         station.wait_sim(5.0)
         after_6 = station.servo
-        assert at_kill is not None and after_1 is not None and after_6 is not None
+        assert at_kill is not None
+        assert after_1 is not None
+        assert after_6 is not None
         return at_kill, after_1, after_6
     finally:
         if station is not None:
