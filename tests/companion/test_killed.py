@@ -24,7 +24,7 @@ from pathlib import Path
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-pytestmark = [pytest.mark.integration, pytest.mark.slow, pytest.mark.timeout(120)]
+pytestmark = [pytest.mark.integration, pytest.mark.slow, pytest.mark.serial, pytest.mark.timeout(120)]
 
 DATA = Path(__file__).resolve().parent.parent / "runner" / "data" / "small"
 TRIM = 1500

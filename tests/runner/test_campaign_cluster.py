@@ -15,6 +15,7 @@ import pytest
 from mavlink_sim.runner.__main__ import main
 
 distributed = pytest.importorskip("distributed")
+pytestmark = pytest.mark.serial  # a cluster of its own: not beside another worker's runs
 
 DATA = Path(__file__).parent / "data" / "small"
 WALL_CLOCK = {"wall_time_s", "realtime_factor"}

@@ -25,6 +25,7 @@ def _argv(out: Path) -> list[str]:
 
 
 @pytest.mark.integration
+@pytest.mark.serial
 @pytest.mark.timeout(150)
 def test_same_seed_same_track_and_report(tmp_path: Path) -> None:
     outs = [tmp_path / "a", tmp_path / "b"]
