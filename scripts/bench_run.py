@@ -1,13 +1,24 @@
 #!/usr/bin/env python3
-"""Benchmark: Echo Park end to end in lockstep (nsb-run), realtime factor and wall time.
+"""Benchmark: Echo Park end to end in lockstep (nsb-run), the whole command and its parts.
 
-Usage: .venv/bin/python scripts/bench_run.py [--runs N] [--world FILE --plan FILE] [--keep DIR]
+Usage: .venv/bin/python scripts/bench_run.py [--runs N] [--plots] [--compare DIR] [--seed N]
+[--world FILE --plan FILE] [--keep DIR]
 
-Runs ``python -m mavlink_sim.runner --lockstep --quiet --no-plots`` (simulator, companion and the MAVSDK
-ground station as three processes, every message over loopback UDP), N times (default 1), and prints the
-report's realtime factor (simulated mission time over wall time, from mission start to stop), the wall time
-and the outcome. Target: >= 100x on a 2-core machine (aim 200x). While it runs, the CPU time of each process
-is sampled from /proc/<pid>/stat, and a breakdown is printed so a slow run shows where the time went.
+Runs ``python -m mavlink_sim.runner --lockstep --quiet --no-plots`` (with ``--plots``: with the figures,
+the command as a user runs it) N times (default 1): simulator, companion and the MAVSDK ground station,
+every message over loopback UDP. For each run it prints
+
+* the whole command's wall time (start to exit) and its factor: simulated seconds (the truth track's
+  length) over that wall time; the report's in-mission factor (mission start to stop);
+* the CPU seconds of every process, sampled from ``/proc/<pid>/stat`` (user + system) while it runs; the
+  runner's own process is split into its Python main thread (``runner``) and the threads MAVSDK runs in
+  (``MAVSDK GCS``);
+* the runner's timeline (``runner.log``: when each step of the run was reached, from the command's start).
+
+``--compare DIR`` runs another checkout of the project (its top folder, put first on ``PYTHONPATH``)
+interleaved with this one, A B A B ..., and prints the medians of both: on a shared machine the load
+changes from minute to minute, so judge a change by CPU seconds per process over interleaved pairs, not
+by one wall-clock figure. The load average before each run is printed.
 """
 
 from __future__ import annotations
@@ -15,6 +26,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import re
 import statistics
 import subprocess
 import sys
@@ -23,26 +35,30 @@ import time
 from pathlib import Path
 
 TICK = os.sysconf("SC_CLK_TCK")
+HERE = Path(__file__).resolve().parent.parent
+_NAMES = {"mavlink_sim": "simulator", "companion": "companion"}
+_TIMELINE = re.compile(r"timeline: ([^:]+) at (\d+\.\d+) s \(CPU s: this thread (\d+\.\d+), process (\d+\.\d+)\)$")
 
 
-def _cpu_s(pid: int) -> float | None:
+def _stat_cpu_s(path: Path) -> float | None:
     try:
-        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-    except OSError:
+        fields = path.read_text().rsplit(")", 1)[1].split()
+    except (OSError, IndexError):
         return None
     return (int(fields[11]) + int(fields[12])) / TICK  # utime + stime
 
 
 def _children(pid: int) -> list[int]:
-    out = []
-    for entry in Path("/proc").iterdir():
-        if entry.name.isdigit():
-            try:
-                ppid = int((entry / "stat").read_text().rsplit(")", 1)[1].split()[1])
-            except (OSError, IndexError, ValueError):
-                continue
-            if ppid == pid:
-                out.append(int(entry.name))
+    out: list[int] = []
+    try:
+        tasks = list(Path(f"/proc/{pid}/task").iterdir())
+    except OSError:
+        return out
+    for task in tasks:
+        try:
+            out += [int(c) for c in (task / "children").read_text().split()]
+        except (OSError, ValueError):
+            continue
     return out
 
 
@@ -53,66 +69,157 @@ def _name(pid: int) -> str:
         return str(pid)
     for i, arg in enumerate(argv):
         if arg == b"-m" and i + 1 < len(argv):
-            return argv[i + 1].decode()
+            module = argv[i + 1].decode()
+            return _NAMES.get(module, module)
     return argv[0].decode() if argv else str(pid)
 
 
-def one_run(world: str | None, plan: str | None, out: Path) -> tuple[dict[str, object], dict[str, float], float]:
-    argv = [sys.executable, "-m", "mavlink_sim.runner", "--lockstep", "--quiet", "--no-plots", "--out", str(out)]
-    if world:
-        argv += ["--world", world]
-    if plan:
-        argv += ["--plan", plan]
+def _threads_cpu_s(pid: int) -> tuple[float, float]:
+    """(main thread, all other threads, exited ones included) CPU seconds of a process."""
+    main = _stat_cpu_s(Path(f"/proc/{pid}/task/{pid}/stat"))
+    total = _stat_cpu_s(Path(f"/proc/{pid}/stat"))
+    if main is None or total is None:
+        return 0.0, 0.0
+    return main, total - main
+
+
+def _track_seconds(path: Path) -> float | None:
+    try:
+        lines = path.read_text().strip().split("\n")
+        return float(lines[-1].split(",", 1)[0]) - float(lines[1].split(",", 1)[0])
+    except (OSError, IndexError, ValueError):
+        return None
+
+
+def _timeline(path: Path) -> list[tuple[str, float, float, float]]:
+    """The runner's steps: (what, wall s since start, CPU s of its Python thread, of its process)."""
+    out = []
+    try:
+        text = path.read_text()
+    except OSError:
+        return out
+    for line in text.splitlines():
+        match = _TIMELINE.search(line)
+        if match:
+            out.append((match.group(1), float(match.group(2)), float(match.group(3)), float(match.group(4))))
+    return out
+
+
+def one_run(args: argparse.Namespace, tree: Path | None, out: Path) -> dict[str, object]:
+    out = out.resolve()
+    argv = [sys.executable, "-m", "mavlink_sim.runner", "--lockstep", "--quiet", "--out", str(out)]
+    if not args.plots:
+        argv.append("--no-plots")
+    for option in ("world", "plan", "seed"):
+        if getattr(args, option) is not None:
+            argv += [f"--{option}", str(getattr(args, option))]
+    env = dict(os.environ)
+    if tree is not None:
+        env["PYTHONPATH"] = os.pathsep.join([str(tree), *filter(None, [env.get("PYTHONPATH")])])
+    load = Path("/proc/loadavg").read_text().split()[0]
     wall0 = time.monotonic()
-    runner = subprocess.Popen(argv)
+    # the checkout's own folder as the working directory: ``python -m`` puts it first on sys.path
+    runner = subprocess.Popen(argv, env=env, cwd=tree)
     cpu: dict[int, float] = {}
-    names: dict[int, str] = {runner.pid: "runner (MAVSDK GCS)"}
+    names: dict[int, str] = {}
+    threads = (0.0, 0.0)
+    known: set[int] = set()
     while runner.poll() is None:
-        for pid in [runner.pid, *_children(runner.pid)]:
+        sample = _threads_cpu_s(runner.pid)
+        if sample != (0.0, 0.0):
+            threads = sample
+        for pid in _children(runner.pid):
+            known.add(pid)
+        for pid in list(known):
             names.setdefault(pid, _name(pid))
-            value = _cpu_s(pid)
-            if value is not None:
+            value = _stat_cpu_s(Path(f"/proc/{pid}/stat"))
+            if value is None:
+                known.discard(pid)
+            else:
                 cpu[pid] = value
-        time.sleep(0.25)
+        time.sleep(0.05)
     wall = time.monotonic() - wall0
+    by_name: dict[str, float] = {"runner": threads[0], "MAVSDK GCS": threads[1]}
+    for pid, seconds in cpu.items():
+        by_name[names[pid]] = by_name.get(names[pid], 0.0) + seconds
     report = json.loads((out / "report.json").read_text())
-    return report, {names[pid]: seconds for pid, seconds in cpu.items()}, wall
+    simulated = _track_seconds(out / "track.csv")
+    return {
+        "report": report,
+        "cpu": by_name,
+        "wall": wall,
+        "simulated": simulated,
+        "whole_factor": None if simulated is None else simulated / wall,
+        "load": load,
+        "timeline": _timeline(out / "runner.log"),
+    }
+
+
+def _print_run(label: str, i: int, run: dict[str, object]) -> None:
+    report = run["report"]
+    assert isinstance(report, dict)
+    cpu = run["cpu"]
+    assert isinstance(cpu, dict)
+    whole = run["whole_factor"]
+    print(
+        f"{label}run {i} (load {run['load']}): {report['exit_reason']}, targets {report['targets_reached']}/"
+        f"{report['targets_total']}, collisions {report['collisions']}; whole command {run['wall']:.2f} s wall for "
+        f"{run['simulated']} s simulated = {whole if whole is None else round(whole)}x; in-mission "
+        f"{report.get('realtime_factor')}x"
+    )
+    print("  CPU s: " + ", ".join(f"{k} {v:.2f}" for k, v in cpu.items()) + f"; all {sum(cpu.values()):.2f}")
+    timeline = run["timeline"]
+    assert isinstance(timeline, list)
+    if timeline:
+        print("  timeline (wall s, runner thread / process CPU s): "
+              + ", ".join(f"{what} {t:.2f} ({main:.2f}/{proc:.2f})" for what, t, main, proc in timeline))  # fmt: skip
+
+
+def _summary(label: str, runs: list[dict[str, object]]) -> None:
+    def med(values: list[float]) -> str:
+        return f"{statistics.median(values):.2f} ({min(values):.2f}-{max(values):.2f})" if values else "-"
+
+    walls = [float(r["wall"]) for r in runs]  # type: ignore[arg-type]
+    whole = [float(r["whole_factor"]) for r in runs if r["whole_factor"] is not None]  # type: ignore[arg-type]
+    mission = [
+        float(r["report"]["realtime_factor"])  # type: ignore[index]
+        for r in runs
+        if isinstance(r["report"].get("realtime_factor"), int | float)  # type: ignore[attr-defined]
+    ]
+    print(f"{label}median (min-max) over {len(runs)} run(s): whole command {med(walls)} s wall, {med(whole)}x; "
+          f"in-mission {med(mission)}x")  # fmt: skip
+    names: list[str] = []
+    for r in runs:
+        names += [n for n in r["cpu"] if n not in names]  # type: ignore[attr-defined]
+    parts = [f"{n} {med([float(r['cpu'].get(n, 0.0)) for r in runs])}" for n in names]  # type: ignore[attr-defined]
+    total = [sum(r["cpu"].values()) for r in runs]  # type: ignore[attr-defined]
+    print(f"{label}  CPU s: " + ", ".join(parts) + f"; all {med(total)}")
 
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--runs", type=int, default=1)
+    parser.add_argument("--runs", type=int, default=1, help="runs (with --compare: pairs)")
+    parser.add_argument("--plots", action="store_true", help="draw the figures (the whole command as a user runs it)")
+    parser.add_argument("--compare", type=Path, help="another checkout of the project: A/B runs interleaved")
+    parser.add_argument("--seed", type=int)
     parser.add_argument("--world")
     parser.add_argument("--plan")
     parser.add_argument("--keep", type=Path, help="keep the outputs here instead of a temporary directory")
     args = parser.parse_args()
-    factors, walls = [], []
+    variants: list[tuple[str, Path | None]] = [("", None)]
+    if args.compare is not None:
+        variants = [("A ", args.compare.resolve()), ("B ", HERE)]
+        print(f"A = {variants[0][1]}, B = {HERE}")
+    results: dict[str, list[dict[str, object]]] = {label: [] for label, _ in variants}
     with tempfile.TemporaryDirectory() as tmp:
         for i in range(args.runs):
-            out = (args.keep or Path(tmp)) / f"run{i}"
-            report, cpu, wall = one_run(args.world, args.plan, out)
-            factor = report.get("realtime_factor")
-            print(
-                f"run {i}: {report['exit_reason']}, targets {report['targets_reached']}/{report['targets_total']}, "
-                f"collisions {report['collisions']}, mission {report['mission_time_s']} s simulated, "
-                f"realtime factor {factor}x (mission phase), overall {report.get('realtime_factor_overall')}x, "
-                f"nsb-run wall {wall:.1f} s"
-            )
-            if isinstance(factor, int | float):
-                factors.append(float(factor))
-            walls.append(wall)
-            total = sum(cpu.values())
-            print("  CPU seconds by process: " + ", ".join(f"{k} {v:.1f}" for k, v in sorted(cpu.items())))
-            if not isinstance(factor, int | float) or factor < 100.0:
-                busiest = max(cpu, key=lambda k: cpu[k]) if cpu else "?"
-                print(
-                    f"  hint: below 100x; {total:.1f} CPU s over {wall:.1f} s wall on {os.cpu_count()} cores; "
-                    f"the busiest process is {busiest}"
-                )
-    if factors:
-        median = statistics.median(factors)
-        print(f"realtime factor median {median:.0f}x over {len(factors)} run(s) (target >= 100x, aim 200x)")
-    print(f"wall time median {statistics.median(walls):.1f} s")
+            for label, tree in variants:
+                out = (args.keep or Path(tmp)) / f"run{i}{label.strip()}"
+                run = one_run(args, tree, out)
+                results[label].append(run)
+                _print_run(label, i, run)
+    for label, runs in results.items():
+        _summary(label, runs)
     return 0
 
 

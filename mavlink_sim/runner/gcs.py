@@ -7,6 +7,11 @@ the whole plan (its ``Mission: N targets, M zones``), starts the mission (MAVSDK
 then ``MAV_CMD_MISSION_START``) and arms last. In lockstep the simulator holds its time until it is armed in
 AUTO (:mod:`mavlink_sim.clock`), so in that order every step of the operator lands at the same simulated
 time, with the companion's plan complete: the same world, plan and seed fly the same mission, bit for bit.
+Before arming it waits only for the companion's plan and for one position report the companion has
+handled with it (at most one repeat of the held frame, :meth:`GroundStation.wait_plan_synced`). An earlier
+version also waited ~1.8 s for the companion's STATUSTEXT pacing bucket to refill; the companion paces its
+texts on the flight controller's clock now, which stands still while the frame is held, so that wait
+bought nothing but the position report it happened to let through.
 
 It turns what it hears (STATUSTEXT from any component, chunked ones joined, MISSION_ITEM_REACHED from the
 companion) into :class:`~mavlink_sim.runner.events.RunEvent`, and follows the autopilot's SYSTEM_TIME for the
@@ -41,15 +46,6 @@ COMPANION_COMPID = 191
 AUTOPILOT_TYPE_WAIT_S = 3.0
 """How long to wait for MAVSDK to settle on ARDUPILOT or PX4 (autopilot heartbeats come at 1 Hz)."""
 AUTOPILOT_COMPID = 1
-TEXT_RATE_PER_S = 4.0
-TEXT_BURST = 8
-"""The companion's STATUSTEXT pacing (``companion/statustext.py``: a token bucket on its loop's clock).
-
-A text that waits for a token leaves later in wall time, and so carries a later flight-controller time in
-the tlog; the plan's sync texts at start-up empty the bucket. So the ground station arms only once the
-bucket has refilled (:meth:`GroundStation.wait_texts_paced`): the mission's own texts then leave when they
-happen (as long as they come no faster than the pacing allows).
-"""
 _PLAN_SYNCED = re.compile(r"^Mission: ([1-9]\d*) targets")
 _LEVELS = {LogLevel.DEBUG: logging.DEBUG, LogLevel.INFO: logging.INFO, LogLevel.WARN: logging.WARNING}
 
@@ -84,8 +80,6 @@ class GroundStation:
         self._listeners: list[asyncio.Task[None]] = []
         self._texts = StatusTextAssembler()
         self._plan_synced = asyncio.Event()
-        self._text_tokens = float(TEXT_BURST)  # the companion's bucket as its texts arrive (see TEXT_BURST)
-        self._text_seen_s: float | None = None
         self.sim_time_s: float | None = None
         """The autopilot's time (SYSTEM_TIME ``time_boot_ms``, s): simulated time now, ``None`` before any."""
 
@@ -153,10 +147,6 @@ class GroundStation:
                 self._events.put_nowait(RunEvent(EventKind.ITEM_REACHED, "", int(fields.get("seq", -1))))
 
     def _on_statustext(self, system_id: int, component_id: int, fields: dict[str, object]) -> None:
-        if component_id == COMPANION_COMPID:
-            now = asyncio.get_running_loop().time()
-            self._text_tokens = self._tokens_at(now) - 1.0
-            self._text_seen_s = now
         chunk_id, chunk_seq = fields.get("id", 0), fields.get("chunk_seq", 0)
         text = self._texts.feed(
             (system_id, component_id),
@@ -226,29 +216,33 @@ class GroundStation:
         return len(data.mission_items), len(data.geofence_items), len(data.rally_items)
 
     async def wait_plan_synced(self, timeout_s: float) -> bool:
-        """Wait until the companion reports the uploaded plan (``Mission: N targets``, N > 0); ``False`` on time-out.
+        """Wait until the companion has the uploaded plan and has handled a position with it; ``False`` on time-out.
 
-        Starting before that would let the companion drive its first frames on an older plan (one without
-        its fence, say), and how many depends on how fast its download went: not repeatable.
+        The plan: the companion reports it (``Mission: N targets``, N > 0). Starting before that would let
+        the companion drive its first frames on an older plan (one without its fence, say), and how many
+        depends on how fast its download went: not repeatable.
+
+        The position report: the companion's control clock takes the held frame's time as its first control
+        period at the first position report it handles with a mission origin (the held frame's telemetry is
+        repeated every :data:`~mavlink_sim.clock.HOLD_REPEAT_S` of wall time); if that report came only after
+        arming, the first control step would be a frame earlier. Waiting for one position report forwarded
+        after the plan text (at most one repeat) makes that the same in every run.
         """
+        assert self._direct is not None
         try:
             async with asyncio.timeout(timeout_s):
                 await self._plan_synced.wait()
+                positions = self._direct.subscribe_message("GLOBAL_POSITION_INT")  # subscribed from here on
+                try:
+                    async for message in positions:
+                        if message.component_id == AUTOPILOT_COMPID:
+                            break
+                finally:
+                    await positions.aclose()
         except TimeoutError:
             _log.warning("the companion reported no plan within %.0f s; starting anyway", timeout_s)
             return False
         return True
-
-    def _tokens_at(self, now_s: float) -> float:
-        if self._text_seen_s is None:
-            return self._text_tokens
-        return min(float(TEXT_BURST), self._text_tokens + (now_s - self._text_seen_s) * TEXT_RATE_PER_S)
-
-    async def wait_texts_paced(self, margin_s: float = 0.1) -> None:
-        """Wait until the companion's STATUSTEXT bucket is full again (at most ``TEXT_BURST / TEXT_RATE_PER_S``)."""
-        missing = float(TEXT_BURST) - self._tokens_at(asyncio.get_running_loop().time())
-        if missing > 0.0:
-            await asyncio.sleep(missing / TEXT_RATE_PER_S + margin_s)
 
     async def start_and_arm(self, attempts: int = 10, retry_s: float = 1.0) -> None:
         """Start the mission (AUTO), then arm: arming is the operator's last step (see the module docstring).

@@ -44,6 +44,7 @@ class ChildProcess:
         self._drain: asyncio.Task[None] | None = None
         self._ready: asyncio.Future[str] | None = None
         self._tail: deque[str] = deque(maxlen=20)
+        self._ready_prefix = ""
 
     @property
     def pid(self) -> int | None:
@@ -60,15 +61,21 @@ class ChildProcess:
         return "\n".join(self._tail)
 
     async def start(self, ready_prefix: str, timeout_s: float) -> str:
-        """Start the child and wait for its ready line; returns that line.
+        """Start the child and wait for its ready line; returns that line (:meth:`spawn`, :meth:`wait_ready`).
 
         Raises
         ------
         ProcessFailedError
             The child exited, or printed no ready line within ``timeout_s``.
         """
+        await self.spawn(ready_prefix)
+        return await self.wait_ready(timeout_s)
+
+    async def spawn(self, ready_prefix: str) -> None:
+        """Start the child (its output copied to the log, its ready line watched for); does not wait for it."""
         env = dict(os.environ, PYTHONUNBUFFERED="1")
         self.log_path.parent.mkdir(parents=True, exist_ok=True)
+        self._ready_prefix = ready_prefix
         self._process = await asyncio.create_subprocess_exec(
             *self.argv,
             stdin=asyncio.subprocess.DEVNULL,
@@ -76,9 +83,21 @@ class ChildProcess:
             stderr=asyncio.subprocess.STDOUT,
             env=env,
         )
-        ready: asyncio.Future[str] = asyncio.get_running_loop().create_future()
-        self._ready = ready
+        self._ready = asyncio.get_running_loop().create_future()
         self._drain = asyncio.create_task(self._copy_output(ready_prefix), name=f"runner.drain.{self.name}")
+
+    async def wait_ready(self, timeout_s: float) -> str:
+        """Wait for the ready line of a child started with :meth:`spawn`; returns that line.
+
+        Raises
+        ------
+        ProcessFailedError
+            The child exited, or printed no ready line within ``timeout_s``.
+        """
+        assert self._process is not None
+        assert self._ready is not None
+        assert self._drain is not None
+        ready = self._ready
         waiter: asyncio.Future[int] = asyncio.ensure_future(self._process.wait())
         futures: list[asyncio.Future[Any]] = [ready, waiter]
         try:
@@ -96,7 +115,7 @@ class ChildProcess:
                 f"(log {self.log_path}):\n{self.tail()}"
             )
         raise ProcessFailedError(
-            f"{self.name} printed no {ready_prefix!r} line within {timeout_s:.0f} s (log {self.log_path}):\n"
+            f"{self.name} printed no {self._ready_prefix!r} line within {timeout_s:.0f} s (log {self.log_path}):\n"
             f"{self.tail()}"
         )
 

@@ -3,20 +3,21 @@
 Order of events (every message crosses a real loopback socket):
 
 1. pick free loopback UDP ports P1 (simulator) and P2 (ground station);
-2. MAVSDK starts listening on ``udpin://127.0.0.1:P2``, where QGroundControl would listen;
-3. ``python -m mavlink_sim --world W --lockstep --track T --listen udpin:127.0.0.1:P1 [--seed N]``, wait for
-   ``nsb-sim: ready``;
-4. ``python -m companion --fc udpout:127.0.0.1:P1 --gcs udpout:127.0.0.1:P2 --tlog L --state-dir <tmp>``
-   (the companion's defaults otherwise, as on a boat), wait for ``nsb-companion: ready``;
-5. MAVSDK waits for the autopilot's heartbeat through the companion, imports and uploads the plan
-   (geofence, rally points, mission), waits for the companion to report the plan, starts the mission and
-   arms (in lockstep the simulator's time stands still until then: :mod:`mavlink_sim.runner.gcs`);
-6. follow the STATUSTEXTs and MISSION_ITEM_REACHED, the autopilot's SYSTEM_TIME for simulated time, and
+2. start, at the same time, ``python -m mavlink_sim --world W --lockstep --track T --listen
+   udpin:127.0.0.1:P1 [--seed N]`` and ``python -m companion --fc udpout:127.0.0.1:P1 --gcs
+   udpout:127.0.0.1:P2 --tlog L --state-dir <tmp>`` (the companion's defaults otherwise, as on a boat), and
+   MAVSDK listening on ``udpin://127.0.0.1:P2``, where QGroundControl would listen; wait for
+   ``nsb-sim: ready`` and ``nsb-companion: ready``;
+3. MAVSDK waits for the autopilot's heartbeat through the companion, imports and uploads the plan
+   (geofence, rally points, mission), waits for the companion to report the plan (and to handle a position
+   report with it), starts the mission and arms (in lockstep the simulator's time stands still until then:
+   :mod:`mavlink_sim.runner.gcs`);
+4. follow the STATUSTEXTs and MISSION_ITEM_REACHED, the autopilot's SYSTEM_TIME for simulated time, and
    the truth track's tail for contacts; stop on ``Restore reached``, a contact, the simulated time-out,
    the wall-clock time-out, or a child that exits;
-7. SIGTERM the companion (neutral outputs, flushed tlog) then the simulator (flushed track), SIGKILL after
+5. SIGTERM the companion (neutral outputs, flushed tlog) and the simulator (flushed track), SIGKILL after
    a grace period;
-8. cut the truth track at the simulated time of the event that ended the run (``Restore reached``, the
+6. cut the truth track at the simulated time of the event that ended the run (``Restore reached``, the
    first contact, the time-out): what the simulator ran on while the runner was stopping the processes is
    wall-clock timing, not the mission; compute the report from the track, the world and the events (with
    flight-controller times from the companion's tlog), write it, draw the figures.
@@ -50,6 +51,7 @@ from mavlink_sim.runner.processes import ChildProcess, ProcessFailedError
 from mavlink_sim.runner.progress import ProgressBar
 from mavlink_sim.runner.report import ExitReason, JudgeInputs, RunFacts, build_report
 from mavlink_sim.runner.scenario import Scenario
+from mavlink_sim.runner.timeline import mark
 from mavlink_sim.runner.tlog_read import FlightLog, TlogError, read_tlog
 from mavlink_sim.runner.track import Track, TrackError, TrackTail, load_track, trim_track_file
 from mavlink_sim.world import clearance_m, hull_gap
@@ -257,8 +259,30 @@ async def _follow(
         await events.aclose()
 
 
+async def _wait_ready(sim: ChildProcess, companion: ChildProcess, config: RunConfig, outcome: RunOutcome) -> None:
+    """Both children's ready lines, waited for together (the first failure is raised)."""
+
+    async def sim_ready() -> None:
+        await sim.wait_ready(config.startup_timeout_s)
+        outcome.sim_start_wall = time.monotonic()
+        mark("simulator ready")
+
+    async def companion_ready() -> None:
+        await companion.wait_ready(config.startup_timeout_s)
+        mark("companion ready")
+
+    for result in await asyncio.gather(sim_ready(), companion_ready(), return_exceptions=True):
+        if isinstance(result, BaseException):
+            raise result
+
+
 async def fly(config: RunConfig, scenario: Scenario, progress: ProgressBar) -> RunOutcome:
-    """Run the processes and the ground station until the mission ends one way or another."""
+    """Run the processes and the ground station until the mission ends one way or another.
+
+    The simulator, the companion and MAVSDK start at the same time (each takes a good part of a second,
+    mostly imports); the simulator is started first, so it has usually bound its port by the time the
+    companion sends its first heartbeat there (else the companion's next one, a second later, finds it).
+    """
     outcome = RunOutcome()
     sim_port, gcs_port = free_udp_ports(2)
     for path in (config.track_path, config.tlog_path):
@@ -271,23 +295,27 @@ async def fly(config: RunConfig, scenario: Scenario, progress: ProgressBar) -> R
             "nsb-companion", companion_command(config, sim_port, gcs_port, state_dir), config.out_dir / "companion.log"
         )
         try:
+            progress.message(f"nsb-run: {scenario.name}: starting the simulator on udp 127.0.0.1:{sim_port}")
+            await sim.spawn(SIM_READY)
+            await companion.spawn(COMPANION_READY)
             async with GroundStation(f"udpin://127.0.0.1:{gcs_port}") as gcs:
+                mark("ground station listening")
                 follower = _Follower(config, len(scenario.targets), progress, outcome, lambda: gcs.sim_time_s)
-                progress.message(f"nsb-run: {scenario.name}: starting the simulator on udp 127.0.0.1:{sim_port}")
-                await sim.start(SIM_READY, config.startup_timeout_s)
-                outcome.sim_start_wall = time.monotonic()
-                await companion.start(COMPANION_READY, config.startup_timeout_s)
+                await _wait_ready(sim, companion, config, outcome)
                 progress.message(f"nsb-run: companion up, ground station (MAVSDK) on udp 127.0.0.1:{gcs_port}")
                 await gcs.connect(config.startup_timeout_s)
+                mark("autopilot found")
                 outcome.uploaded = await gcs.upload_plan(config.plan_path, scenario.plan.mission_count)
                 m, f, r = outcome.uploaded
                 progress.message(f"nsb-run: uploaded {m} mission items, {f} fence items, {r} rally points")
+                mark("plan uploaded")
                 await gcs.wait_plan_synced(config.startup_timeout_s)
-                await gcs.wait_texts_paced()
+                mark("plan synced")
                 await gcs.start_and_arm()
                 follower.tail.poll()
                 outcome.mission_start_s = follower.sim_time_s()
                 outcome.mission_start_wall = time.monotonic()
+                mark("armed")
                 progress.message("nsb-run: mission started, armed")
                 for event in gcs.pending_events():
                     follower.on_event(event)
@@ -297,9 +325,10 @@ async def fly(config: RunConfig, scenario: Scenario, progress: ProgressBar) -> R
             outcome.detail = str(exc)
         finally:
             outcome.stop_wall = time.monotonic()
+            mark("stop")
             progress.close()
-            await companion.stop()
-            await sim.stop()
+            await asyncio.gather(companion.stop(), sim.stop())
+            mark("processes stopped")
             start = outcome.sim_start_wall if outcome.sim_start_wall is not None else wall0
             outcome.wall_time_s = outcome.stop_wall - start
     return outcome
@@ -355,7 +384,9 @@ def end_time(outcome: RunOutcome, flight_log: FlightLog | None, config: RunConfi
 def run_scenario(config: RunConfig, scenario: Scenario, progress: ProgressBar) -> tuple[dict[str, object], int]:
     """Fly, then report and draw; returns the report and the exit status (0 completed, 1 failed)."""
     outcome = asyncio.run(fly(config, scenario, progress))
+    mark("ground station closed")
     flight_log, notes = _read_log(config)
+    mark("tlog read")
     end_s = end_time(outcome, flight_log, config)
     if end_s is not None:
         try:
@@ -363,6 +394,7 @@ def run_scenario(config: RunConfig, scenario: Scenario, progress: ProgressBar) -
         except TrackError as exc:
             notes.append(f"track: {exc}")
     track = _read_track(config, notes)
+    mark("track read")
     events: Sequence[RunEvent] = outcome.events
     mission_start = outcome.mission_start_s
     time_source = "track tail (live)"
@@ -411,11 +443,14 @@ def run_scenario(config: RunConfig, scenario: Scenario, progress: ProgressBar) -
     )
     clearance = functools.partial(clearance_m, scenario.world)
     report = build_report(facts, track, clearance, judge_inputs(scenario))
+    mark("report built")
     if config.plots_dir is not None:
         figures = _figures(config, scenario, track, flight_log, mission_start, deepest=deepest_entry(report))
         report["figures"] = [str(p) for p in figures]
+        mark("figures drawn")
     config.report_path.parent.mkdir(parents=True, exist_ok=True)
     config.report_path.write_text(json.dumps(report, indent=2, allow_nan=False) + "\n", encoding="utf-8")
+    mark("report written")
     return report, 0 if report["completed"] else 1
 
 
