@@ -14,12 +14,15 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
-from matplotlib.figure import Figure
 
 from mavlink_sim.runner.tlog_read import Series
 from mavlink_sim.runner.track import FloatArray
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
 
 __all__ = ["FIRST_WINDOW_S", "MapLayers", "PathData", "draw_figures", "unwrapped_deg"]
 
@@ -247,6 +250,8 @@ def draw_figures(
     title
         Prefix for the figure titles (the scenario name).
     """
+    from matplotlib.figure import Figure  # noqa: PLC0415 - matplotlib (~0.5 s to import) only where something is drawn
+
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     written: list[Path] = []

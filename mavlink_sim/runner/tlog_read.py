@@ -1,9 +1,11 @@
 """Read a flight log (``.tlog``) into arrays for the report and the figures.
 
 A ``.tlog`` is the standard MAVLink telemetry log: each frame is preceded by 8 bytes of big-endian
-microseconds since the Unix epoch. Frames are located from their MAVLink 1/2 headers and only the message
-ids the runner uses are decoded, with pymavlink's generated dialect (``MAVLink.decode``, CRC checked);
-everything else (ATTITUDE at 32 Hz, routed traffic, ...) is skipped unparsed. pymavlink's
+microseconds since the Unix epoch. Frames are located from their MAVLink 1/2 headers in one pass and only
+the message ids the runner uses are read: the high-rate ones (NAMED_VALUE_FLOAT, GLOBAL_POSITION_INT,
+SYSTEM_TIME, and of COMMAND_ACK and HEARTBEAT the fields that say whether one matters) unpacked in place,
+the rest with pymavlink's generated dialect (``MAVLink.decode``, CRC checked); everything else (ATTITUDE,
+routed traffic, ...) is skipped unparsed. pymavlink's
 ``mavutil.mavlink_connection`` reads the same files but decodes every frame (about 65 us each here, some
 15 s for an Echo Park log), which is why it is not used; any byte that does not start a valid frame is
 skipped, so a truncated or partly corrupt log still yields what it holds.
@@ -52,11 +54,10 @@ _WANTED = frozenset(
 )
 _STAMP = 8
 _V2, _V1 = 0xFD, 0xFE
-# The two high-rate messages are unpacked directly (no CRC check: ~20x faster than MAVLink.decode);
-# MAVLink 2 drops trailing zero bytes of a payload, so it is padded back to the full length first.
+# The high-rate messages are unpacked directly (see _scan); MAVLink 2 drops trailing zero bytes of a
+# payload, so it is padded back to the full length first.
 _NVF = struct.Struct("<If10s")
 _GPI = struct.Struct("<IiiiihhhH")
-_FAST = {mavlink.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT: _NVF, mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: _GPI}
 
 
 class TlogError(ValueError):
@@ -210,9 +211,39 @@ def _fences(
     return tuple(circles), tuple(polygons)
 
 
-def _frames(data: bytes) -> tuple[list[bytes], int]:
-    """The wanted frames of a tlog's bytes, and the number of valid frames seen in all."""
-    wanted: list[bytes] = []
+_SYSTEM_TIME = struct.Struct("<QI")
+_ACK_HEAD = struct.Struct("<HB")  # command, result
+_HEARTBEAT_HEAD = struct.Struct("<IBBB")  # custom_mode, type, autopilot, base_mode
+_ID_NVF = mavlink.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT
+_ID_GPI = mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT
+_ID_SYSTEM_TIME = mavlink.MAVLINK_MSG_ID_SYSTEM_TIME
+_ID_ACK = mavlink.MAVLINK_MSG_ID_COMMAND_ACK
+_ID_HEARTBEAT = mavlink.MAVLINK_MSG_ID_HEARTBEAT
+_ID_HOME = mavlink.MAVLINK_MSG_ID_HOME_POSITION
+
+
+def _payload(data: bytes, at: int, length: int, size: int) -> bytes:
+    """A MAVLink 2 payload of ``length`` bytes at ``at``, padded back to ``size`` (trailing zeros are trimmed)."""
+    payload = data[at : at + length]
+    return payload + bytes(size - length) if length < size else payload[:size]
+
+
+def _scan(data: bytes, b: _Builder, autopilot_sysid: int) -> int:  # noqa: PLR0912, PLR0915 - one frame walk, inlined
+    """Walk the tlog's records once, filling ``b``; returns the number of frames seen.
+
+    The high-rate messages of MAVLink 2 frames are unpacked in place (no CRC check: ~20x faster than
+    ``MAVLink.decode``): NAMED_VALUE_FLOAT, GLOBAL_POSITION_INT and SYSTEM_TIME always; COMMAND_ACK and
+    HEARTBEAT only as far as telling whether one can matter (a MISSION_START accepted, the first armed AUTO),
+    and such a candidate is then decoded with its CRC checked. HOME_POSITION is skipped once home is known.
+    Everything else wanted goes through pymavlink's ``decode`` (CRC checked).
+    """
+    codec = mavlink.MAVLink(None)
+    codec.robust_parsing = True
+    wanted = _WANTED
+    names: dict[bytes, str] = {}
+    named_t, named_v, position = b.named_t, b.named_v, b.position
+    nvf_size, gpi_size = _NVF.size, _GPI.size
+    nan = math.nan
     seen = 0
     i, n = 0, len(data)
     while i + _STAMP + 8 <= n:
@@ -232,39 +263,70 @@ def _frames(data: bytes) -> tuple[list[bytes], int]:
         if start + size > n:
             break  # truncated last frame
         seen += 1
-        if msgid in _WANTED:
-            wanted.append(data[start : start + size])
         i = start + size
-    return wanted, seen
-
-
-def _fast(b: _Builder, frame: bytes, autopilot_sysid: int) -> bool:
-    """Unpack NAMED_VALUE_FLOAT / GLOBAL_POSITION_INT of a MAVLink 2 frame directly; False if not one."""
-    if frame[0] != _V2:
-        return False
-    msgid = frame[7] | (frame[8] << 8) | (frame[9] << 16)
-    layout = _FAST.get(msgid)
-    if layout is None:
-        return False
-    length = frame[1]
-    payload = frame[10 : 10 + length].ljust(layout.size, b"\0")[: layout.size]
-    if msgid == mavlink.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT:
-        time_ms, value, raw_name = _NVF.unpack(payload)
-        name = raw_name.split(b"\0", 1)[0].decode("ascii", "replace")
-        b.named_t.setdefault(name, []).append(time_ms / 1000.0)
-        b.named_v.setdefault(name, []).append(float(value))
-        if frame[5] == autopilot_sysid:
-            b.now_s = time_ms / 1000.0
-        return True
-    if frame[6] != 1:  # GLOBAL_POSITION_INT of another component: not the autopilot's estimate
-        return True
-    time_ms, lat, lon, _alt, _rel, vx, vy, _vz, hdg = _GPI.unpack(payload)
-    if frame[5] == autopilot_sysid:
-        b.now_s = time_ms / 1000.0
-    b.position.append(
-        (time_ms / 1000.0, lat / 1e7, lon / 1e7, math.nan if hdg == 65535 else hdg / 100.0, vx / 100.0, vy / 100.0)
-    )
-    return True
+        if msgid not in wanted:
+            continue
+        if magic == _V2:
+            at = start + 10
+            if msgid == _ID_NVF:
+                time_ms, value, raw_name = _NVF.unpack(_payload(data, at, length, nvf_size))
+                name = names.get(raw_name)
+                if name is None:
+                    name = names[raw_name] = raw_name.split(b"\0", 1)[0].decode("ascii", "replace")
+                    named_t.setdefault(name, [])
+                    named_v.setdefault(name, [])
+                named_t[name].append(time_ms / 1000.0)
+                named_v[name].append(float(value))
+                if data[start + 5] == autopilot_sysid:
+                    b.now_s = time_ms / 1000.0
+                b.frames += 1
+                continue
+            if msgid == _ID_GPI:
+                b.frames += 1
+                if data[start + 6] != 1:  # another component's GLOBAL_POSITION_INT: not the autopilot's estimate
+                    continue
+                time_ms, lat, lon, _alt, _rel, vx, vy, _vz, hdg = _GPI.unpack(_payload(data, at, length, gpi_size))
+                if data[start + 5] == autopilot_sysid:
+                    b.now_s = time_ms / 1000.0
+                position.append(
+                    (
+                        time_ms / 1000.0,
+                        lat / 1e7,
+                        lon / 1e7,
+                        nan if hdg == 65535 else hdg / 100.0,
+                        vx / 100.0,
+                        vy / 100.0,
+                    )
+                )
+                continue
+            if msgid == _ID_SYSTEM_TIME:
+                b.frames += 1
+                if data[start + 5] == autopilot_sysid:
+                    b.now_s = _SYSTEM_TIME.unpack(_payload(data, at, length, _SYSTEM_TIME.size))[1] / 1000.0
+                continue
+            if msgid == _ID_ACK:
+                command, _result = _ACK_HEAD.unpack(_payload(data, at, length, _ACK_HEAD.size))
+                if data[start + 6] != 1 or b.mission_start_s is not None or command != MAV_CMD_MISSION_START:
+                    b.frames += 1
+                    continue  # nothing _handle would act on
+            elif msgid == _ID_HEARTBEAT:
+                custom_mode, _type, _autopilot, base_mode = _HEARTBEAT_HEAD.unpack(
+                    _payload(data, at, length, _HEARTBEAT_HEAD.size)
+                )
+                armed_auto = base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED and custom_mode == 10
+                if data[start + 6] != 1 or b.armed_auto_s is not None or not armed_auto:
+                    b.frames += 1
+                    continue
+            elif msgid == _ID_HOME and b.home is not None:
+                b.frames += 1
+                continue
+        try:
+            msg = codec.decode(bytearray(data[start:i]))
+        except mavlink.MAVError:
+            continue  # bad CRC or a frame boundary found by chance
+        b.frames += 1
+        _handle(b, msg, autopilot_sysid)
+    return seen
 
 
 def read_tlog(path: str | Path, autopilot_sysid: int = 1) -> FlightLog:
@@ -282,20 +344,8 @@ def read_tlog(path: str | Path, autopilot_sysid: int = 1) -> FlightLog:
         raise TlogError(f"{name}: not found") from None
     except OSError as exc:
         raise TlogError(f"{name}: cannot read: {exc}") from exc
-    frames, seen = _frames(data)
     b = _Builder()
-    codec = mavlink.MAVLink(None)
-    codec.robust_parsing = True
-    for frame in frames:
-        if _fast(b, frame, autopilot_sysid):
-            b.frames += 1
-            continue
-        try:
-            msg = codec.decode(bytearray(frame))
-        except mavlink.MAVError:
-            continue  # bad CRC or a frame boundary found by chance
-        b.frames += 1
-        _handle(b, msg, autopilot_sysid)
+    seen = _scan(data, b, autopilot_sysid)
     if b.frames == 0 and seen == 0:
         raise TlogError(f"{name}: no MAVLink messages in the file (is it a .tlog?)")
     position = np.array(b.position, dtype=np.float64).reshape(-1, 6)
