@@ -441,7 +441,8 @@ def run_scenario(config: RunConfig, scenario: Scenario, progress: ProgressBar) -
             "notes": notes,
         },
     )
-    clearance = functools.partial(clearance_m, scenario.world)
+    # the report asks twice for every row (its own minimum, then the hull search's bounds): once each
+    clearance = functools.cache(functools.partial(clearance_m, scenario.world))
     report = build_report(facts, track, clearance, judge_inputs(scenario))
     mark("report built")
     if config.plots_dir is not None:
