@@ -12,7 +12,7 @@ every message over loopback UDP. For each run it prints
   length) over that wall time; the report's in-mission factor (mission start to stop);
 * the CPU seconds of every process, sampled from ``/proc/<pid>/stat`` (user + system) while it runs; the
   runner's own process is split into its Python main thread (``runner``) and the threads MAVSDK runs in
-  (``MAVSDK GCS``);
+  (``MAVSDK GCS``); ``figures`` is the figure process with the child it forks;
 * the runner's timeline (``runner.log``: when each step of the run was reached, from the command's start).
 
 ``--compare DIR`` runs another checkout of the project (its top folder, put first on ``PYTHONPATH``)
@@ -36,7 +36,7 @@ from pathlib import Path
 
 TICK = os.sysconf("SC_CLK_TCK")
 HERE = Path(__file__).resolve().parent.parent
-_NAMES = {"mavlink_sim": "simulator", "companion": "companion"}
+_NAMES = {"mavlink_sim": "simulator", "companion": "companion", "mavlink_sim.runner.figures": "figures"}
 _TIMELINE = re.compile(r"timeline: ([^:]+) at (\d+\.\d+) s \(CPU s: this thread (\d+\.\d+), process (\d+\.\d+)\)$")
 
 
@@ -128,8 +128,11 @@ def one_run(args: argparse.Namespace, tree: Path | None, out: Path) -> dict[str,
         sample = _threads_cpu_s(runner.pid)
         if sample != (0.0, 0.0):
             threads = sample
-        for pid in _children(runner.pid):
+        todo = _children(runner.pid)
+        while todo:  # every descendant (the figure process forks one)
+            pid = todo.pop()
             known.add(pid)
+            todo += _children(pid)
         for pid in list(known):
             names.setdefault(pid, _name(pid))
             value = _stat_cpu_s(Path(f"/proc/{pid}/stat"))

@@ -11,7 +11,7 @@ frame (metres north/east) and in seconds; this module does no file reading.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Collection, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -24,7 +24,7 @@ from mavlink_sim.runner.track import FloatArray
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
-__all__ = ["FIRST_WINDOW_S", "MapLayers", "PathData", "draw_figures", "unwrapped_deg"]
+__all__ = ["FIGURES", "FIRST_WINDOW_S", "MapLayers", "PathData", "draw_figures", "unwrapped_deg"]
 
 FIRST_WINDOW_S = 300.0
 NorthEast = tuple[float, float]
@@ -223,6 +223,12 @@ def _save(fig: Figure, path: Path) -> Path:
     return path
 
 
+#: Every figure, in the order :func:`draw_figures` writes them (file name without ``.png``).
+FIGURES = tuple(
+    f"{kind}_{suffix}" for suffix in ("300s", "full") for kind in ("path", "speed", "heading", "heading_error")
+)
+
+
 def draw_figures(
     out_dir: str | Path,
     layers: MapLayers,
@@ -231,6 +237,7 @@ def draw_figures(
     *,
     t0_s: float,
     title: str = "",
+    only: Collection[str] | None = None,
 ) -> list[Path]:
     """Write the figures; returns the files written.
 
@@ -249,6 +256,8 @@ def draw_figures(
         Mission start on the series' clock; the time axes start there.
     title
         Prefix for the figure titles (the scenario name).
+    only
+        Draw only these of :data:`FIGURES` (None: all); the files come back in :data:`FIGURES` order.
     """
     from matplotlib.figure import Figure  # noqa: PLC0415 - matplotlib (~0.5 s to import) only where something is drawn
 
@@ -256,12 +265,13 @@ def draw_figures(
     out.mkdir(parents=True, exist_ok=True)
     written: list[Path] = []
     prefix = f"{title}: " if title else ""
+    wanted = set(FIGURES if only is None else only)
     for span_s, suffix, span_text in ((FIRST_WINDOW_S, "300s", "first 300 s"), (None, "full", "whole mission")):
-        if path is not None and len(path.t_s):
+        if f"path_{suffix}" in wanted and path is not None and len(path.t_s):
             fig = Figure(figsize=(6.4, 7.2))
             _draw_map(fig, layers, path, t0_s=t0_s, span_s=span_s, title=f"{prefix}path, {span_text}")
             written.append(_save(fig, out / f"path_{suffix}.png"))
-        if "U_NSB" in named and "U" in named:
+        if f"speed_{suffix}" in wanted and "U_NSB" in named and "U" in named:
             fig = Figure(figsize=(8.0, 3.6))
             curves = [(named["U_NSB"], "desired $U_{NSB}$", "tab:red"), (named["U"], "measured $U$", "tab:blue")]
             _draw_series(
@@ -274,7 +284,7 @@ def draw_figures(
                 angle=False,
             )
             written.append(_save(fig, out / f"speed_{suffix}.png"))
-        if "CHI_NSB" in named and "CHI" in named:
+        if f"heading_{suffix}" in wanted and "CHI_NSB" in named and "CHI" in named:
             fig = Figure(figsize=(8.0, 3.6))
             curves = [
                 (named["CHI_NSB"], "desired $\\chi_{NSB}$", "tab:red"),
@@ -291,7 +301,7 @@ def draw_figures(
                 unwrap=True,
             )
             written.append(_save(fig, out / f"heading_{suffix}.png"))
-        if "E_CHI" in named:
+        if f"heading_error_{suffix}" in wanted and "E_CHI" in named:
             fig = Figure(figsize=(8.0, 3.6))
             curves = [(named["E_CHI"], "$\\chi_{NSB} - \\chi$", "tab:purple")]
             _draw_series(

@@ -44,8 +44,9 @@ from pathlib import Path
 from typing import Any
 
 from mavlink_sim.runner.events import EventKind, RunEvent, reached_order, with_time
+from mavlink_sim.runner.figures import FigureJob, FigureWorker
 from mavlink_sim.runner.gcs import GroundStation, GroundStationError
-from mavlink_sim.runner.plots import PathData, draw_figures
+from mavlink_sim.runner.plots import FIGURES, PathData
 from mavlink_sim.runner.ports import free_udp_ports
 from mavlink_sim.runner.processes import ChildProcess, ProcessFailedError
 from mavlink_sim.runner.progress import ProgressBar
@@ -276,8 +277,12 @@ async def _wait_ready(sim: ChildProcess, companion: ChildProcess, config: RunCon
             raise result
 
 
-async def fly(config: RunConfig, scenario: Scenario, progress: ProgressBar) -> RunOutcome:
+async def fly(
+    config: RunConfig, scenario: Scenario, progress: ProgressBar, on_armed: Callable[[], None] | None = None
+) -> RunOutcome:
     """Run the processes and the ground station until the mission ends one way or another.
+
+    ``on_armed`` is called once the mission has started (the runner starts its figure process then).
 
     The simulator, the companion and MAVSDK start at the same time (each takes a good part of a second,
     mostly imports); the simulator is started first, so it has usually bound its port by the time the
@@ -317,6 +322,8 @@ async def fly(config: RunConfig, scenario: Scenario, progress: ProgressBar) -> R
                 outcome.mission_start_wall = time.monotonic()
                 mark("armed")
                 progress.message("nsb-run: mission started, armed")
+                if on_armed is not None:
+                    on_armed()
                 for event in gcs.pending_events():
                     follower.on_event(event)
                 outcome.stop_reason = await _follow(gcs, follower, (sim, companion))
@@ -382,8 +389,22 @@ def end_time(outcome: RunOutcome, flight_log: FlightLog | None, config: RunConfi
 
 
 def run_scenario(config: RunConfig, scenario: Scenario, progress: ProgressBar) -> tuple[dict[str, object], int]:
-    """Fly, then report and draw; returns the report and the exit status (0 completed, 1 failed)."""
-    outcome = asyncio.run(fly(config, scenario, progress))
+    """Fly, then report and draw; returns the report and the exit status (0 completed, 1 failed).
+
+    The figures are drawn by a process of their own (:mod:`mavlink_sim.runner.figures`), started when the
+    mission starts, while this one computes the report.
+    """
+    figures = _Figures(config, scenario)
+    try:
+        return _run_and_report(config, scenario, progress, figures)
+    finally:
+        figures.close()
+
+
+def _run_and_report(
+    config: RunConfig, scenario: Scenario, progress: ProgressBar, figures: _Figures
+) -> tuple[dict[str, object], int]:
+    outcome = asyncio.run(fly(config, scenario, progress, on_armed=figures.start))
     mark("ground station closed")
     flight_log, notes = _read_log(config)
     mark("tlog read")
@@ -405,6 +426,7 @@ def run_scenario(config: RunConfig, scenario: Scenario, progress: ProgressBar) -
         if flight_log.mission_start_s is not None:
             mission_start = flight_log.mission_start_s
         time_source = "tlog (flight-controller time)"
+    figures.draw_series(track, flight_log, mission_start)
     sim_elapsed = None
     wall = outcome.wall_time_s
     overall = None
@@ -446,8 +468,8 @@ def run_scenario(config: RunConfig, scenario: Scenario, progress: ProgressBar) -
     report = build_report(facts, track, clearance, judge_inputs(scenario))
     mark("report built")
     if config.plots_dir is not None:
-        figures = _figures(config, scenario, track, flight_log, mission_start, deepest=deepest_entry(report))
-        report["figures"] = [str(p) for p in figures]
+        figures.draw_maps(deepest_entry(report))
+        report["figures"] = [str(p) for p in figures.results()]
         mark("figures drawn")
     config.report_path.parent.mkdir(parents=True, exist_ok=True)
     config.report_path.write_text(json.dumps(report, indent=2, allow_nan=False) + "\n", encoding="utf-8")
@@ -477,28 +499,60 @@ def judge_inputs(scenario: Scenario) -> JudgeInputs:
     )
 
 
-def _figures(
-    config: RunConfig,
-    scenario: Scenario,
-    track: Track | None,
-    flight_log: FlightLog | None,
-    mission_start_s: float | None,
-    *,
-    deepest: tuple[float, float, str] | None = None,
-) -> list[Path]:
-    assert config.plots_dir is not None
-    path = None
-    if track is not None and len(track):
-        contacts = tuple(
-            (float(track["north_m"][i]), float(track["east_m"][i])) for i, name in enumerate(track.contact) if name
-        )[:1]
-        path = PathData(track["t_s"], track["north_m"], track["east_m"], "truth track", contacts, deepest)
-    t0 = mission_start_s
-    if t0 is None or not math.isfinite(t0):
-        t0 = float(track["t_s"][0]) if track is not None and len(track) else 0.0
-    named = flight_log.named if flight_log is not None else {}
-    try:
-        return draw_figures(config.plots_dir, scenario.layers(), path, named, t0_s=t0, title=scenario.name)
-    except (OSError, ValueError) as exc:
-        _log.error("figures: %s", exc)
-        return []
+class _Figures:
+    """The figures of a run: the time series as soon as the tlog is read, the maps once the report is built."""
+
+    SERIES = tuple(name for name in FIGURES if not name.startswith("path_"))
+    MAPS = tuple(name for name in FIGURES if name.startswith("path_"))
+
+    def __init__(self, config: RunConfig, scenario: Scenario) -> None:
+        self.config = config
+        self.scenario = scenario
+        self._worker: FigureWorker | None = None
+        self._job: FigureJob | None = None
+
+    def start(self) -> None:
+        """Start the figure process (it imports matplotlib while the mission flies)."""
+        if self.config.plots_dir is not None and self._worker is None:
+            self._worker = FigureWorker()
+
+    def draw_series(self, track: Track | None, flight_log: FlightLog | None, mission_start_s: float | None) -> None:
+        """Hand over the speed and heading figures (and keep what the maps need)."""
+        if self.config.plots_dir is None:
+            return
+        if self._worker is None:  # the mission never started: every figure is drawn here
+            self._worker = FigureWorker(start=False)
+        t0 = mission_start_s
+        if t0 is None or not math.isfinite(t0):
+            t0 = float(track["t_s"][0]) if track is not None and len(track) else 0.0
+        path = None
+        if track is not None and len(track):
+            path = PathData(track["t_s"], track["north_m"], track["east_m"], "truth track", _first_contact(track))
+        named = flight_log.named if flight_log is not None else {}
+        layers = self.scenario.layers()
+        self._job = FigureJob(self.config.plots_dir, layers, path, named, t0, self.scenario.name, self.SERIES)
+        self._worker.submit(self._job)
+
+    def draw_maps(self, deepest: tuple[float, float, str] | None) -> None:
+        """Hand over the maps, marking the deepest zone entry."""
+        job = self._job
+        if job is None or self._worker is None:
+            return
+        path = job.path
+        if path is not None:
+            path = PathData(path.t_s, path.north_m, path.east_m, path.label, path.contacts, deepest)
+        self._worker.submit(FigureJob(job.out_dir, job.layers, path, {}, job.t0_s, job.title, self.MAPS))
+
+    def results(self) -> list[Path]:
+        """Every figure written, in :data:`~mavlink_sim.runner.plots.FIGURES` order."""
+        return [] if self._worker is None else self._worker.results()
+
+    def close(self) -> None:
+        """End the figure process if it is still there."""
+        if self._worker is not None:
+            self._worker.close()
+
+
+def _first_contact(track: Track) -> tuple[tuple[float, float], ...]:
+    contacts = ((float(track["north_m"][i]), float(track["east_m"][i])) for i, name in enumerate(track.contact) if name)
+    return tuple(contacts)[:1]

@@ -4,10 +4,13 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from mavlink_sim.runner import plot_cli
 from mavlink_sim.runner.events import EventKind
+from mavlink_sim.runner.figures import FigureJob, FigureWorker, draw_here
+from mavlink_sim.runner.plots import FIGURES, MapLayers, PathData
 from mavlink_sim.runner.tlog_read import TlogError, read_tlog
 
 from .synth import write_flight
@@ -76,3 +79,34 @@ def test_nsb_plot_bad_input_exit_2(tmp_path: Path, capsys: pytest.CaptureFixture
     missing = tmp_path / "nope.tlog"
     assert plot_cli.main([str(missing)]) == 2
     assert f"{missing}: not found" in capsys.readouterr().err
+
+
+def _job(flight: Path, out: Path, names: tuple[str, ...]) -> FigureJob:
+    log = read_tlog(flight)
+    t = log.position_t_s
+    path = PathData(t, np.linspace(0.0, 30.0, len(t)), np.linspace(0.0, 10.0, len(t)), "logged position")
+    return FigureJob(out, MapLayers(targets=((1, 10.0, 5.0),)), path, log.named, 10.0, "synthetic", names)
+
+
+def test_figure_process_draws_what_the_runner_would(flight: Path, tmp_path: Path) -> None:
+    """The worker (two processes per job) writes the same files, in FIGURES order, as drawing in-process."""
+    worker = FigureWorker()
+    worker.submit(_job(flight, tmp_path / "worker", tuple(n for n in FIGURES if not n.startswith("path_"))))
+    worker.submit(_job(flight, tmp_path / "worker", ("path_300s", "path_full")))
+    written = worker.results()
+    assert [p.stem for p in written] == list(FIGURES)
+    here = draw_here(_job(flight, tmp_path / "here", FIGURES))
+    assert [p.name for p in here] == [p.name for p in written]
+    for mine, theirs in zip(here, written, strict=True):
+        assert theirs.read_bytes().startswith(PNG)
+        assert abs(len(theirs.read_bytes()) - len(mine.read_bytes())) < 0.02 * len(mine.read_bytes())
+
+
+def test_figure_process_gone_the_runner_draws(flight: Path, tmp_path: Path) -> None:
+    worker = FigureWorker()
+    process = worker._process
+    assert process is not None
+    process.kill()
+    process.wait()
+    worker.submit(_job(flight, tmp_path, ("speed_full",)))
+    assert [p.name for p in worker.results()] == ["speed_full.png"]

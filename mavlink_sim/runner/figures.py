@@ -1,0 +1,257 @@
+"""The figures of a run, drawn in a process of their own (``python -m mavlink_sim.runner.figures``).
+
+nsb-run starts this worker when the mission starts: it imports matplotlib (about half a second) while the
+mission flies, then waits. After the run, the runner hands it the data one :class:`FigureJob` at a time
+(the time series as soon as the tlog is read, the maps once the report has found the deepest zone entry)
+and goes on with its report meanwhile; the worker draws each job's figures in two processes (it forks
+once per job: a process without threads, so this is safe) and answers with the files written. Drawing all
+eight Echo Park figures takes about 1.4 s of CPU; this way the runner never imports matplotlib and the
+drawing runs beside the report on the machine's second core.
+
+Jobs and answers cross the pipes as length-prefixed pickles: both ends are this module, in processes of
+the same user. A worker that fails to start, dies or does not answer in time costs nothing but the wait:
+the runner then draws the missing figures itself (:func:`draw_here`).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import importlib
+import logging
+import os
+import pickle
+import select
+import struct
+import subprocess
+import sys
+import time
+import traceback
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import IO
+
+from mavlink_sim.runner.plots import FIGURES, MapLayers, PathData, draw_figures
+from mavlink_sim.runner.tlog_read import Series
+
+__all__ = ["FigureJob", "FigureWorker", "draw_here", "main"]
+
+_log = logging.getLogger(__name__)
+_LENGTH = struct.Struct(">I")
+
+
+@dataclass(frozen=True)
+class FigureJob:
+    """Some of the figures of one run and what they are drawn from (see :func:`~mavlink_sim.runner.plots.draw_figures`).
+
+    Attributes
+    ----------
+    names
+        Which of :data:`~mavlink_sim.runner.plots.FIGURES` to draw.
+    """
+
+    out_dir: Path
+    layers: MapLayers
+    path: PathData | None
+    named: dict[str, Series]
+    t0_s: float
+    title: str
+    names: tuple[str, ...]
+
+
+def draw_here(job: FigureJob) -> list[Path]:
+    """Draw a job's figures in this process."""
+    return draw_figures(
+        job.out_dir, job.layers, job.path, job.named, t0_s=job.t0_s, title=job.title, only=set(job.names)
+    )
+
+
+# --- framing ----------------------------------------------------------------------------------------------
+
+
+def _write(stream: IO[bytes], value: object) -> None:
+    data = pickle.dumps(value, protocol=pickle.HIGHEST_PROTOCOL)
+    stream.write(_LENGTH.pack(len(data)) + data)
+    stream.flush()
+
+
+def _read_exactly(fd: int, count: int, deadline: float | None) -> bytes | None:
+    """``count`` bytes from ``fd``; None at end of file or when ``deadline`` (monotonic) passes first."""
+    chunks: list[bytes] = []
+    while count > 0:
+        if deadline is not None:
+            left = deadline - time.monotonic()
+            if left <= 0.0 or not select.select([fd], [], [], left)[0]:
+                return None
+        chunk = os.read(fd, count)
+        if not chunk:
+            return None
+        chunks.append(chunk)
+        count -= len(chunk)
+    return b"".join(chunks)
+
+
+def _read(fd: int, deadline: float | None = None) -> object | None:
+    """One value from ``fd``; None at end of file or past ``deadline``."""
+    head = _read_exactly(fd, _LENGTH.size, deadline)
+    if head is None:
+        return None
+    body = _read_exactly(fd, _LENGTH.unpack(head)[0], deadline)
+    return None if body is None else pickle.loads(body)  # written by this module, same user
+
+
+# --- the worker's side ------------------------------------------------------------------------------------
+
+
+def _in_two(job: FigureJob) -> list[Path]:
+    """Draw a job's figures in two processes (a forked child takes every other one); the files in order."""
+    names = [name for name in FIGURES if name in job.names]
+    if len(names) < 2 or not hasattr(os, "fork"):
+        return draw_here(job)
+    mine, theirs = names[0::2], names[1::2]
+    read_end, write_end = os.pipe()
+    pid = os.fork()
+    if pid == 0:  # the child: draw its half, answer through the pipe, leave without any clean-up
+        os.close(read_end)
+        status = 0
+        try:
+            with os.fdopen(write_end, "wb") as out:
+                try:
+                    _write(out, ("ok", draw_here(_subset(job, theirs))))
+                except Exception:  # reported to the parent, which reports it to the runner
+                    _write(out, ("error", traceback.format_exc()))
+        except BaseException:  # nothing may escape a forked child
+            status = 1
+        os._exit(status)
+    os.close(write_end)
+    try:
+        written = draw_here(_subset(job, mine))
+    finally:
+        answer = _read(read_end)
+        os.close(read_end)
+        os.waitpid(pid, 0)
+    if not isinstance(answer, tuple) or answer[0] != "ok":
+        detail = answer[1] if isinstance(answer, tuple) else "the drawing process died"
+        raise RuntimeError(f"figures {', '.join(theirs)}: {detail}")
+    written += answer[1]
+    return sorted(written, key=lambda p: FIGURES.index(p.stem))
+
+
+def _subset(job: FigureJob, names: Sequence[str]) -> FigureJob:
+    return FigureJob(job.out_dir, job.layers, job.path, job.named, job.t0_s, job.title, tuple(names))
+
+
+def _warm_up() -> None:
+    """Import matplotlib and draw once (fonts, mathtext's parser, the PNG writer) while the mission flies."""
+    import io  # noqa: PLC0415 - only the worker needs these
+
+    from matplotlib.figure import Figure  # noqa: PLC0415 - matplotlib only in this process
+
+    fig = Figure(figsize=(1.0, 1.0))
+    ax = fig.add_subplot(1, 1, 1)
+    ax.plot([0.0, 1.0], [0.0, 1.0], label="$\\chi_{NSB}$")
+    ax.set_title("$U_{NSB}$")
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(io.BytesIO(), format="png", dpi=20)
+
+
+def main() -> int:
+    """The worker: jobs from stdin, answers (``("ok", files)`` or ``("error", text)``) to stdout, until EOF."""
+    _warm_up()
+    stdout = sys.stdout.buffer
+    while True:
+        job = _read(sys.stdin.fileno())
+        if job is None:
+            return 0
+        try:
+            if not isinstance(job, FigureJob):
+                raise TypeError(f"not a FigureJob: {type(job).__name__}")
+            _write(stdout, ("ok", _in_two(job)))
+        except Exception:  # the runner draws what is missing itself
+            _write(stdout, ("error", traceback.format_exc()))
+
+
+# --- the runner's side ------------------------------------------------------------------------------------
+
+
+class FigureWorker:
+    """The runner's handle on a worker process; every failure falls back to drawing in the runner."""
+
+    def __init__(self, *, start: bool = True) -> None:
+        env = dict(os.environ, OPENBLAS_NUM_THREADS="1", OMP_NUM_THREADS="1")  # no threads: it forks
+        self._process: subprocess.Popen[bytes] | None = None
+        self._pending: list[FigureJob] = []
+        if not start:
+            return  # every job is drawn in the runner
+        try:
+            self._process = subprocess.Popen(
+                [sys.executable, "-m", "mavlink_sim.runner.figures"],
+                stdin=subprocess.PIPE,
+                stdout=subprocess.PIPE,
+                stderr=subprocess.DEVNULL,
+                env=env,
+            )
+        except OSError as exc:
+            _log.warning("figure process: cannot start (%s); drawing in the runner", exc)
+
+    def submit(self, job: FigureJob) -> None:
+        """Hand a job over (it waits while the worker finishes the previous one)."""
+        self._pending.append(job)
+        process = self._process
+        if process is None or process.stdin is None:
+            return
+        try:
+            _write(process.stdin, job)
+        except OSError as exc:
+            _log.warning("figure process: %s; drawing in the runner", exc)
+            self._stop()
+
+    def results(self, timeout_s: float = 60.0) -> list[Path]:
+        """The files of every submitted job, in :data:`~mavlink_sim.runner.plots.FIGURES` order; the worker ends."""
+        written: list[Path] = []
+        deadline = time.monotonic() + timeout_s
+        for job in self._pending:
+            answer = None
+            process = self._process
+            if process is not None and process.stdout is not None:
+                answer = _read(process.stdout.fileno(), deadline)
+                if answer is None:
+                    _log.warning("figure process: no answer (status %s); drawing in the runner", process.poll())
+                    self._stop()
+            if isinstance(answer, tuple) and answer[0] == "ok":
+                written += answer[1]
+                continue
+            if isinstance(answer, tuple):
+                _log.warning("figure process: %s", answer[1])
+            try:
+                written += draw_here(job)
+            except (OSError, ValueError) as exc:
+                _log.error("figures: %s", exc)
+        self.close()
+        return sorted(written, key=lambda p: FIGURES.index(p.stem))
+
+    def close(self) -> None:
+        """End the worker (idempotent); jobs not collected are dropped."""
+        self._pending.clear()
+        self._stop()
+
+    def _stop(self) -> None:
+        process, self._process = self._process, None
+        if process is None:
+            return
+        if process.stdin is not None:
+            with contextlib.suppress(OSError):
+                process.stdin.close()
+        try:
+            process.wait(timeout=5.0)
+        except subprocess.TimeoutExpired:
+            process.kill()
+            process.wait()
+        if process.stdout is not None:
+            process.stdout.close()
+
+
+if __name__ == "__main__":
+    # run the module's own main, not __main__'s copy: the jobs unpickle as the module's classes
+    sys.exit(importlib.import_module("mavlink_sim.runner.figures").main())
