@@ -492,6 +492,9 @@ class Encoder:
 
     def __init__(self, system_id: int, component_id: int) -> None:
         self._mav = _mav.MAVLink(None, srcSystem=system_id, srcComponent=component_id)
+        # per message id, for each sequence number: the header's bytes from the sequence number on
+        # (seq, system, component, id): a frame's fixed part, built once per identity
+        self._heads: dict[int, list[bytes]] = {}
 
     @property
     def system_id(self) -> int:
@@ -501,6 +504,7 @@ class Encoder:
     @system_id.setter
     def system_id(self, value: int) -> None:
         self._mav.srcSystem = value
+        self._heads.clear()
 
     @property
     def component_id(self) -> int:
@@ -515,15 +519,24 @@ class Encoder:
 
     def _frame(self, msg_id: int, crc_extra: bytes, payload: bytes) -> bytes:
         """A MAVLink 2 frame around a payload in the dialect's wire layout (trailing zeros trimmed)."""
-        payload = payload.rstrip(b"\0") or b"\0"
+        return self._trimmed(msg_id, crc_extra, payload.rstrip(b"\0") or b"\0")
+
+    def _trimmed(self, msg_id: int, crc_extra: bytes, payload: bytes) -> bytes:
+        """:meth:`_frame` for a payload already without trailing zeros (MAVLink 2 sends at least one byte).
+
+        The header is the length's prefix (start byte, length, flags 0) and the identity's precomputed
+        bytes for this sequence number; the CRC runs on from the prefix's precomputed CRC.
+        """
         mav = self._mav
-        seq = mav.seq
+        seq: int = mav.seq
         mav.seq = (seq + 1) & 0xFF
-        header = _HEADER_V2.pack(
-            _MAGIC_V2, len(payload), 0, 0, seq, mav.srcSystem, mav.srcComponent, msg_id & 0xFFFF, msg_id >> 16
-        )
-        body = header[1:] + payload
-        return header + payload + _CRC.pack(_crc16(crc_extra, _crc16(body, 0xFFFF)))
+        heads = self._heads.get(msg_id)
+        if heads is None:
+            heads = self._heads[msg_id] = _heads(mav.srcSystem, mav.srcComponent, msg_id)
+        body = heads[seq] + payload
+        length = len(payload)
+        crc: int = _crc16(crc_extra, _crc16(body, _PREFIX_CRC[length]))
+        return _PREFIX[length] + body + crc.to_bytes(2, "little")
 
     def heartbeat(self, system_status: int) -> bytes:
         """HEARTBEAT of an onboard controller (type 18, autopilot INVALID, modes 0)."""
@@ -543,17 +556,29 @@ class Encoder:
 
     def named_value_float(self, time_s: float, name: str, value: float) -> bytes:
         """NAMED_VALUE_FLOAT with ``time_boot_ms`` from the FC clock."""
-        time_ms = max(0, min(int(time_s * 1000.0), 0xFFFFFFFF))
-        # wire order: time_boot_ms, value, name
+        time_ms = int(time_s * 1000.0)
+        if not 0 <= time_ms <= 0xFFFFFFFF:
+            time_ms = max(0, min(time_ms, 0xFFFFFFFF))
+        name_bytes = _NVF_NAMES.get(name)
+        if name_bytes is None:
+            name_bytes = _nvf_name(name)
+        if name_bytes:  # wire order: time_boot_ms, value, name; the name's last byte is the payload's last
+            return self._trimmed(_NVF_ID, _NVF_EXTRA, _NVF_HEAD(time_ms, value) + name_bytes)
         return self._frame(_NVF_ID, _NVF_EXTRA, _NVF_PACK(time_ms, value, _text(name, 10)))
 
     def command_long(
         self, target_system: int, target_component: int, command: int, params: Sequence[float], confirmation: int = 0
     ) -> bytes:
         """COMMAND_LONG with up to 7 params (missing ones are 0)."""
-        p = [float(x) for x in params] + [0.0] * (7 - len(params))
         # wire order: param1..param7, command, target_system, target_component, confirmation
-        payload = _COMMAND_LONG_PACK(*p[:7], command, target_system, target_component, confirmation)
+        if len(params) == 2:  # DO_SET_SERVO (channel, PWM), three each control period
+            p1, p2 = params
+            payload = _COMMAND_LONG_PACK(
+                float(p1), float(p2), 0.0, 0.0, 0.0, 0.0, 0.0, command, target_system, target_component, confirmation
+            )
+        else:
+            p = [float(x) for x in params] + [0.0] * (7 - len(params))
+            payload = _COMMAND_LONG_PACK(*p[:7], command, target_system, target_component, confirmation)
         return self._frame(_COMMAND_LONG_ID, _COMMAND_LONG_EXTRA, payload)
 
     def command_ack(self, target_system: int, target_component: int, command: int, result: int) -> bytes:
@@ -600,8 +625,29 @@ class Encoder:
         return self._frame(_RC_OVERRIDE_ID, _RC_OVERRIDE_EXTRA, payload)
 
 
-_HEADER_V2 = struct.Struct("<BBBBBBBHB")
-_CRC = struct.Struct("<H")
+#: A MAVLink 2 header's first four bytes for each payload length (start byte, length, no flags), and their
+#: CRC (the CRC covers the header from the length byte on).
+_PREFIX = tuple(bytes((_MAGIC_V2, length, 0, 0)) for length in range(256))
+_PREFIX_CRC = tuple(_crc16(prefix[1:], 0xFFFF) for prefix in _PREFIX)
+
+
+def _heads(system_id: int, component_id: int, msg_id: int) -> list[bytes]:
+    """The header's bytes from the sequence number on, for each of the 256 sequence numbers."""
+    tail = bytes((system_id, component_id, msg_id & 0xFF, (msg_id >> 8) & 0xFF, msg_id >> 16))
+    return [bytes((seq,)) + tail for seq in range(256)]
+
+
+_NVF_NAMES: dict[str, bytes] = {}
+"""NAMED_VALUE_FLOAT names as sent (at most 10 bytes); ``b""`` where the payload could end in zeros
+(an empty name, or one ending in NUL), which the generic, trimming path then frames. Seven names are in use."""
+
+
+def _nvf_name(name: str) -> bytes:
+    raw = _text(name, 10)
+    usable = raw if raw and raw[-1] != 0 else b""
+    if len(_NVF_NAMES) < 256:
+        _NVF_NAMES[name] = usable
+    return usable
 
 
 def _wire(cls: Any, order: Sequence[str]) -> tuple[int, bytes, Callable[..., bytes]]:  # noqa: ANN401
@@ -613,6 +659,7 @@ def _wire(cls: Any, order: Sequence[str]) -> tuple[int, bytes, Callable[..., byt
 
 
 _NVF_ID, _NVF_EXTRA, _NVF_PACK = _wire(_mav.MAVLink_named_value_float_message, ("time_boot_ms", "value", "name"))
+_NVF_HEAD = struct.Struct("<If").pack  # time_boot_ms, value: the name follows, unpadded
 _COMMAND_LONG_ID, _COMMAND_LONG_EXTRA, _COMMAND_LONG_PACK = _wire(
     _mav.MAVLink_command_long_message,
     (*(f"param{k}" for k in range(1, 8)), "command", "target_system", "target_component", "confirmation"),

@@ -185,24 +185,31 @@ class TlogWriter:
         The same as :meth:`write` for each frame, for a fraction of the cost per frame (the companion
         logs every frame of a received datagram and everything it sent in answer this way).
         """
+        if not frames:
+            return
         if unix_time_us is None:
             unix_time_us = time.time_ns() // 1000
-        for frame in frames:
-            given: object = frame
-            if not isinstance(given, bytes | bytearray | memoryview) or not frame:
-                self.write(frame, unix_time_us)  # raises the usual error
+        if not all(frames):
+            for frame in frames:
+                if not frame:
+                    self.write(frame, unix_time_us)  # raises the usual error
+        stamp = _STAMP.pack(unix_time_us) if 0 <= unix_time_us <= _MAX_US else b""
+        try:
+            records = stamp.join(frames)  # with the stamp in front of it: a stamp before each frame, in one C loop
+        except TypeError:
+            for frame in frames:
+                self.write(frame, unix_time_us)  # raises the usual error for the first that is not bytes
+            raise
         if self._closed:
             self._records_dropped += len(frames)
             self._report_once("write after close")
             return
-        if not 0 <= unix_time_us <= _MAX_US:
+        if not stamp:
             msg = f"TlogWriter.write_batch: unix_time_us {unix_time_us} is outside 0 .. 2**64-1"
             raise ValueError(msg)
-        stamp = _STAMP.pack(unix_time_us)
         buffer = self._buffer
-        for frame in frames:
-            buffer += stamp
-            buffer += frame
+        buffer += stamp
+        buffer += records
         self._buffered_records += len(frames)
         if len(buffer) >= self._buffer_bytes or time.monotonic() - self._last_flush_s >= self._flush_interval_s:
             self.flush()

@@ -93,3 +93,30 @@ def test_encoder_matches_pymavlink_byte_for_byte(value, time_ms, name):
     channels = [1500, 1600, 1700, *([65535] * 5), *([0] * 10)]
     ours = encoder.rc_channels_override(1, 1, channels)
     assert ours == bytes(mavlink.MAVLink_rc_channels_override_message(1, 1, *channels).pack(reference))
+
+
+@pytest.mark.parametrize("name", ["", "A", "TASKS", "ABCDEFGHIJ", "ABCDEFGHIJKLM", "X\0", "Ü_NSB"])
+@pytest.mark.parametrize("value", [0.0, 1.25, -0.0])
+def test_encoder_named_value_float_any_name_matches_pymavlink(name: str, value: float) -> None:
+    """The precomputed-header path and the trimming one give pymavlink's bytes, also after a system id change."""
+    encoder = codec.Encoder(1, 191)
+    reference = mavlink.MAVLink(None, srcSystem=1, srcComponent=191)
+    for system_id in (1, 7):
+        encoder.system_id = system_id
+        reference.srcSystem = system_id
+        for _ in range(2):
+            reference.seq = encoder._mav.seq
+            ours = encoder.named_value_float(4.321, name, value)
+            raw_name = name.encode("utf-8")[:10]
+            assert ours == bytes(mavlink.MAVLink_named_value_float_message(4321, raw_name, value).pack(reference))
+
+
+def test_encoder_command_long_any_param_count_matches_pymavlink() -> None:
+    encoder = codec.Encoder(1, 191)
+    reference = mavlink.MAVLink(None, srcSystem=1, srcComponent=191)
+    for params in [(), (3,), (3, 1650), (1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0)]:
+        reference.seq = encoder._mav.seq
+        ours = encoder.command_long(1, 1, 187, params, confirmation=2)
+        full = [float(p) for p in params] + [0.0] * (7 - len(params))
+        expected = mavlink.MAVLink_command_long_message(1, 1, 187, 2, *full)
+        assert ours == bytes(expected.pack(reference))

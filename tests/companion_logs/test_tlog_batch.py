@@ -31,3 +31,10 @@ def test_write_batch_checks_frames_and_counts_after_close(tmp_path):
     writer.close()
     writer.write_batch(FRAMES)
     assert writer.records_dropped == 2
+
+
+def test_write_batch_of_nothing_writes_nothing(tmp_path):
+    with TlogWriter(tmp_path / "d.tlog") as writer:
+        writer.write_batch([])
+        writer.write_batch([FRAMES[1]], unix_time_us=5)
+    assert (tmp_path / "d.tlog").read_bytes() == (5).to_bytes(8, "big") + FRAMES[1]
