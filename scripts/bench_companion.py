@@ -8,6 +8,10 @@ is stepped) unless ``--ctrl-hz`` says otherwise; then only stepped positions cou
 and the companion's resident memory (VmRSS, VmHWM). Targets: p99 <= 2 ms, RSS <= 80 MB.
 
     .venv/bin/python scripts/bench_companion.py [--seconds 20] [--ctrl-hz 50] [--profile 0]
+
+``--encode`` measures instead, in this process and without sockets, what the companion builds per control
+period on its hot path: the seven NAMED_VALUE_FLOAT, the actuator frames of ``--profile``, and the tlog
+batch of a datagram's 21 frames (median microseconds over 7 repeats).
 """
 
 from __future__ import annotations
@@ -48,6 +52,42 @@ def _rss_kb(pid: int) -> tuple[int, int]:
     return rss, hwm
 
 
+def _encode_costs(profile: int) -> int:
+    import timeit  # noqa: PLC0415 - only for --encode
+
+    from companion import codec, outputs  # noqa: PLC0415 - the companion's own modules, in this process
+    from companion.tlog import TlogWriter  # noqa: PLC0415
+    from params import OutputParams, ParamValues  # noqa: PLC0415
+    from params.definitions import COMPANION_SPECS, GUIDANCE_SPECS  # noqa: PLC0415
+
+    values = ParamValues(GUIDANCE_SPECS + COMPANION_SPECS, {"OUT_PROFILE": float(profile)})
+    encoder = codec.Encoder(1, 191)
+    output = outputs.OutputProfile(values.build(OutputParams), encoder, codec.Encoder(255, 190), 1)
+    demand = outputs.ActuatorDemand(0.61, -0.2, 0.55)
+    names = [("U_NSB", 1.0), ("CHI_NSB", 1.554), ("U", 0.97), ("CHI", 1.2), ("E_CHI", 0.35), ("E_U", 0.03)]
+    names.append(("TASKS", 2.0))
+
+    def internals() -> None:
+        for name, value in names:
+            encoder.named_value_float(123.4, name, value)
+
+    tlog = TlogWriter(os.devnull)  # its usual buffering and writes, to nowhere
+    batch = [encoder.named_value_float(1.0, name, value) for name, value in names] * 3
+
+    def log_batch() -> None:
+        tlog.write_batch(batch)
+
+    def us(call: object, number: int = 20000) -> float:
+        runs = timeit.repeat(call, number=number, repeat=7)  # type: ignore[arg-type]
+        return statistics.median(runs) / number * 1e6
+
+    print(f"per control period, in-process: 7 NAMED_VALUE_FLOAT {us(internals):.2f} us, "
+          f"OUT_PROFILE {profile} frames {us(lambda: output.frames(demand)):.2f} us, "
+          f"tlog batch of 21 frames {us(log_batch):.2f} us")  # fmt: skip
+    tlog.close()
+    return 0
+
+
 def main() -> int:  # noqa: PLR0912, PLR0915 - one straight-line measurement loop
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--seconds", type=float, default=20.0)
@@ -55,7 +95,10 @@ def main() -> int:  # noqa: PLR0912, PLR0915 - one straight-line measurement loo
     parser.add_argument("--ctrl-hz", type=float, default=50.0, help="COMP_CTRL_HZ")
     parser.add_argument("--profile", type=int, default=0, help="OUT_PROFILE (0 servo, 1 RC override, 2 actuator)")
     parser.add_argument("--cprofile", help="run the companion under cProfile, writing stats to this file")
+    parser.add_argument("--encode", action="store_true", help="in-process cost of the per-period frames instead")
     args = parser.parse_args()
+    if args.encode:
+        return _encode_costs(args.profile)
 
     fc = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     fc.bind(("127.0.0.1", 0))
