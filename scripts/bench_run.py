@@ -1,8 +1,8 @@
 #!/usr/bin/env python3
 """Benchmark: Echo Park end to end in lockstep (nsb-run), the whole command and its parts.
 
-Usage: .venv/bin/python scripts/bench_run.py [--runs N] [--plots] [--compare DIR] [--seed N]
-[--world FILE --plan FILE] [--keep DIR]
+Usage: .venv/bin/python scripts/bench_run.py [--runs N] [--plots] [--compare DIR] [--a-args ARGS]
+[--b-args ARGS] [--seed N] [--world FILE --plan FILE] [--keep DIR]
 
 Runs ``python -m mavlink_sim.runner --lockstep --quiet --no-plots`` (with ``--plots``: with the figures,
 the command as a user runs it) N times (default 1): simulator, companion and the MAVSDK ground station,
@@ -16,7 +16,8 @@ every message over loopback UDP. For each run it prints
 * the runner's timeline (``runner.log``: when each step of the run was reached, from the command's start).
 
 ``--compare DIR`` runs another checkout of the project (its top folder, put first on ``PYTHONPATH``)
-interleaved with this one, A B A B ..., and prints the medians of both: on a shared machine the load
+interleaved with this one, A B A B ..., and prints the medians of both (``--a-args``/``--b-args``: extra
+nsb-run options for each side, e.g. ``--a-args=--no-pin`` on this checkout alone): on a shared machine the load
 changes from minute to minute, so judge a change by CPU seconds per process over interleaved pairs, not
 by one wall-clock figure. The load average before each run is printed.
 """
@@ -27,6 +28,7 @@ import argparse
 import json
 import os
 import re
+import shlex
 import statistics
 import subprocess
 import sys
@@ -71,7 +73,7 @@ def _name(pid: int) -> str:
         if arg == b"-m" and i + 1 < len(argv):
             module = argv[i + 1].decode()
             return _NAMES.get(module, module)
-    return argv[0].decode() if argv else str(pid)
+    return argv[0].decode() if argv and argv[0] else str(pid)
 
 
 def _threads_cpu_s(pid: int) -> tuple[float, float]:
@@ -105,9 +107,9 @@ def _timeline(path: Path) -> list[tuple[str, float, float, float]]:
     return out
 
 
-def one_run(args: argparse.Namespace, tree: Path | None, out: Path) -> dict[str, object]:
+def one_run(args: argparse.Namespace, tree: Path | None, out: Path, extra: list[str]) -> dict[str, object]:
     out = out.resolve()
-    argv = [sys.executable, "-m", "mavlink_sim.runner", "--lockstep", "--quiet", "--out", str(out)]
+    argv = [sys.executable, "-m", "mavlink_sim.runner", "--lockstep", "--quiet", "--out", str(out), *extra]
     if not args.plots:
         argv.append("--no-plots")
     for option in ("world", "plan", "seed"):
@@ -134,7 +136,9 @@ def one_run(args: argparse.Namespace, tree: Path | None, out: Path) -> dict[str,
             known.add(pid)
             todo += _children(pid)
         for pid in list(known):
-            names.setdefault(pid, _name(pid))
+            name = _name(pid)  # read each time: a child shows its parent's command line until it has exec'd
+            if name != str(pid):
+                names[pid] = name
             value = _stat_cpu_s(Path(f"/proc/{pid}/stat"))
             if value is None:
                 known.discard(pid)
@@ -144,7 +148,8 @@ def one_run(args: argparse.Namespace, tree: Path | None, out: Path) -> dict[str,
     wall = time.monotonic() - wall0
     by_name: dict[str, float] = {"runner": threads[0], "MAVSDK GCS": threads[1]}
     for pid, seconds in cpu.items():
-        by_name[names[pid]] = by_name.get(names[pid], 0.0) + seconds
+        name = names.get(pid, str(pid))
+        by_name[name] = by_name.get(name, 0.0) + seconds
     report = json.loads((out / "report.json").read_text())
     simulated = _track_seconds(out / "track.csv")
     return {
@@ -204,21 +209,26 @@ def main() -> int:
     parser.add_argument("--runs", type=int, default=1, help="runs (with --compare: pairs)")
     parser.add_argument("--plots", action="store_true", help="draw the figures (the whole command as a user runs it)")
     parser.add_argument("--compare", type=Path, help="another checkout of the project: A/B runs interleaved")
+    parser.add_argument(
+        "--a-args", default="", help="extra nsb-run options for A (A/B on this checkout without --compare)"
+    )
+    parser.add_argument("--b-args", default="", help="extra nsb-run options for B")
     parser.add_argument("--seed", type=int)
     parser.add_argument("--world")
     parser.add_argument("--plan")
     parser.add_argument("--keep", type=Path, help="keep the outputs here instead of a temporary directory")
     args = parser.parse_args()
-    variants: list[tuple[str, Path | None]] = [("", None)]
-    if args.compare is not None:
-        variants = [("A ", args.compare.resolve()), ("B ", HERE)]
-        print(f"A = {variants[0][1]}, B = {HERE}")
-    results: dict[str, list[dict[str, object]]] = {label: [] for label, _ in variants}
+    variants: list[tuple[str, Path | None, list[str]]] = [("", None, shlex.split(args.b_args))]
+    if args.compare is not None or args.a_args or args.b_args:
+        a_tree = args.compare.resolve() if args.compare is not None else HERE
+        variants = [("A ", a_tree, shlex.split(args.a_args)), ("B ", HERE, shlex.split(args.b_args))]
+        print(f"A = {a_tree} {args.a_args}, B = {HERE} {args.b_args}")
+    results: dict[str, list[dict[str, object]]] = {label: [] for label, _, _ in variants}
     with tempfile.TemporaryDirectory() as tmp:
         for i in range(args.runs):
-            for label, tree in variants:
+            for label, tree, extra in variants:
                 out = (args.keep or Path(tmp)) / f"run{i}{label.strip()}"
-                run = one_run(args, tree, out)
+                run = one_run(args, tree, out, extra)
                 results[label].append(run)
                 _print_run(label, i, run)
     for label, runs in results.items():
