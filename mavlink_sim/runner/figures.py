@@ -229,7 +229,8 @@ class FigureWorker:
             except (OSError, ValueError) as exc:
                 _log.error("figures: %s", exc)
         self.close()
-        return sorted(written, key=lambda p: FIGURES.index(p.stem))
+        unique = {path.stem: path for path in written}  # a figure drawn again (a later job) is one file
+        return sorted(unique.values(), key=lambda p: FIGURES.index(p.stem))
 
     def close(self) -> None:
         """End the worker (idempotent); jobs not collected are dropped."""

@@ -31,6 +31,7 @@ plan and seed give the same track and report (bar the wall-clock figures: ``wall
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import functools
 import json
 import logging
@@ -43,17 +44,19 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from mavlink_sim.runner.events import EventKind, RunEvent, reached_order, with_time
 from mavlink_sim.runner.figures import FigureJob, FigureWorker
 from mavlink_sim.runner.gcs import GroundStation, GroundStationError
-from mavlink_sim.runner.plots import FIGURES, PathData
+from mavlink_sim.runner.plots import FIGURES, FIRST_WINDOW_S, PathData
 from mavlink_sim.runner.ports import free_udp_ports
 from mavlink_sim.runner.processes import ChildProcess, ProcessFailedError
 from mavlink_sim.runner.progress import ProgressBar
 from mavlink_sim.runner.report import ExitReason, JudgeInputs, RunFacts, build_report
 from mavlink_sim.runner.scenario import Scenario
 from mavlink_sim.runner.timeline import mark
-from mavlink_sim.runner.tlog_read import FlightLog, TlogError, read_tlog
+from mavlink_sim.runner.tlog_read import FlightLog, TlogError, TlogReader
 from mavlink_sim.runner.track import Track, TrackError, TrackTail, load_track, trim_track_file
 from mavlink_sim.world import clearance_m, hull_gap
 from params.vessels import VESSELS
@@ -168,9 +171,12 @@ class _Follower:
         progress: ProgressBar,
         outcome: RunOutcome,
         sim_clock: Callable[[], float | None] = lambda: None,
+        *,
+        during: _During | None = None,
     ) -> None:
         self.config = config
         self.sim_clock = sim_clock
+        self.during = during
         self.total = targets_total
         self.progress = progress
         self.outcome = outcome
@@ -210,6 +216,8 @@ class _Follower:
     def on_tick(self) -> str | None:
         """Poll the track; returns a stop reason on a contact or a time-out."""
         self.tail.poll()
+        if self.during is not None:
+            self.during.tick(self.tail)
         now = time.monotonic()
         now_sim = self.sim_time_s()
         if self.first_sim is None and now_sim is not None:
@@ -278,11 +286,12 @@ async def _wait_ready(sim: ChildProcess, companion: ChildProcess, config: RunCon
 
 
 async def fly(
-    config: RunConfig, scenario: Scenario, progress: ProgressBar, on_armed: Callable[[], None] | None = None
+    config: RunConfig, scenario: Scenario, progress: ProgressBar, during: _During | None = None
 ) -> RunOutcome:
     """Run the processes and the ground station until the mission ends one way or another.
 
-    ``on_armed`` is called once the mission has started (the runner starts its figure process then).
+    ``during``: told when the mission has started and at every tick of the follower (the runner starts
+    its figure process, reads the tlog as it grows and has the first 300 s drawn meanwhile).
 
     The simulator, the companion and MAVSDK start at the same time (each takes a good part of a second,
     mostly imports); the simulator is started first, so it has usually bound its port by the time the
@@ -305,7 +314,9 @@ async def fly(
             await companion.spawn(COMPANION_READY)
             async with GroundStation(f"udpin://127.0.0.1:{gcs_port}") as gcs:
                 mark("ground station listening")
-                follower = _Follower(config, len(scenario.targets), progress, outcome, lambda: gcs.sim_time_s)
+                follower = _Follower(
+                    config, len(scenario.targets), progress, outcome, lambda: gcs.sim_time_s, during=during
+                )
                 await _wait_ready(sim, companion, config, outcome)
                 progress.message(f"nsb-run: companion up, ground station (MAVSDK) on udp 127.0.0.1:{gcs_port}")
                 await gcs.connect(config.startup_timeout_s)
@@ -322,8 +333,8 @@ async def fly(
                 outcome.mission_start_wall = time.monotonic()
                 mark("armed")
                 progress.message("nsb-run: mission started, armed")
-                if on_armed is not None:
-                    on_armed()
+                if during is not None:
+                    during.armed()
                 for event in gcs.pending_events():
                     follower.on_event(event)
                 outcome.stop_reason = await _follow(gcs, follower, (sim, companion))
@@ -350,9 +361,9 @@ def _log_events_cover(log: FlightLog, live: Sequence[RunEvent]) -> bool:
     return reached_live <= reached_log and needed <= kinds_log
 
 
-def _read_log(config: RunConfig) -> tuple[FlightLog | None, list[str]]:
+def _read_log(tlog: TlogReader) -> tuple[FlightLog | None, list[str]]:
     try:
-        return read_tlog(config.tlog_path), []
+        return tlog.result(), []
     except TlogError as exc:
         return None, [f"tlog: {exc}"]
 
@@ -404,9 +415,10 @@ def run_scenario(config: RunConfig, scenario: Scenario, progress: ProgressBar) -
 def _run_and_report(
     config: RunConfig, scenario: Scenario, progress: ProgressBar, figures: _Figures
 ) -> tuple[dict[str, object], int]:
-    outcome = asyncio.run(fly(config, scenario, progress, on_armed=figures.start))
+    during = _During(TlogReader(config.tlog_path), figures)
+    outcome = asyncio.run(fly(config, scenario, progress, during))
     mark("ground station closed")
-    flight_log, notes = _read_log(config)
+    flight_log, notes = _read_log(during.tlog)
     mark("tlog read")
     end_s = end_time(outcome, flight_log, config)
     if end_s is not None:
@@ -426,7 +438,6 @@ def _run_and_report(
         if flight_log.mission_start_s is not None:
             mission_start = flight_log.mission_start_s
         time_source = "tlog (flight-controller time)"
-    figures.draw_series(track, flight_log, mission_start)
     sim_elapsed = None
     wall = outcome.wall_time_s
     overall = None
@@ -468,7 +479,7 @@ def _run_and_report(
     report = build_report(facts, track, clearance, judge_inputs(scenario))
     mark("report built")
     if config.plots_dir is not None:
-        figures.draw_maps(deepest_entry(report))
+        figures.draw_rest(track, flight_log, mission_start, deepest_entry(report))
         report["figures"] = [str(p) for p in figures.results()]
         mark("figures drawn")
     config.report_path.parent.mkdir(parents=True, exist_ok=True)
@@ -500,24 +511,57 @@ def judge_inputs(scenario: Scenario) -> JudgeInputs:
 
 
 class _Figures:
-    """The figures of a run: the time series as soon as the tlog is read, the maps once the report is built."""
+    """The figures of a run, drawn by the figure process: the first 300 s during the mission, the rest after.
 
-    SERIES = tuple(name for name in FIGURES if not name.startswith("path_"))
-    MAPS = tuple(name for name in FIGURES if name.startswith("path_"))
+    The first-window figures are drawn once the tlog and the track hold more than the mission's first
+    300 s (what they show cannot change any more), from what has been read so far; the map among them is
+    drawn again at the end if the run turned out to have a contact or a zone entry to mark, which the map
+    shows whenever it happened.
+    """
+
+    FIRST = tuple(name for name in FIGURES if name.endswith("_300s"))
+    SERIES = ("U_NSB", "U", "CHI_NSB", "CHI", "E_CHI")
+    MARGIN_S = 1.0
 
     def __init__(self, config: RunConfig, scenario: Scenario) -> None:
         self.config = config
         self.scenario = scenario
         self._worker: FigureWorker | None = None
-        self._job: FigureJob | None = None
+        self._early_t0: float | None = None
 
     def start(self) -> None:
         """Start the figure process (it imports matplotlib while the mission flies)."""
         if self.config.plots_dir is not None and self._worker is None:
             self._worker = FigureWorker()
 
-    def draw_series(self, track: Track | None, flight_log: FlightLog | None, mission_start_s: float | None) -> None:
-        """Hand over the speed and heading figures (and keep what the maps need)."""
+    def early(self, tail: TrackTail, tlog: TlogReader) -> None:
+        """Hand over the first-window figures once the track and the tlog are complete past them."""
+        if self._worker is None or self._early_t0 is not None or self.config.plots_dir is None:
+            return
+        t0 = tlog.mission_start_s
+        if t0 is None or not math.isfinite(t0) or tail.time_s is None:
+            return
+        end = t0 + FIRST_WINDOW_S + self.MARGIN_S
+        now = tlog.time_s
+        if tail.time_s < end or now is None or now < end:
+            return
+        named = tlog.named
+        if any(name not in named or not len(named[name].t_s) or named[name].t_s[-1] < end for name in self.SERIES):
+            return
+        path = PathData(np.array(tail.t_s), np.array(tail.north_m), np.array(tail.east_m), "truth track")
+        layers = self.scenario.layers()
+        self._worker.submit(FigureJob(self.config.plots_dir, layers, path, named, t0, self.scenario.name, self.FIRST))
+        self._early_t0 = t0
+        mark("first 300 s handed to the figure process")
+
+    def draw_rest(
+        self,
+        track: Track | None,
+        flight_log: FlightLog | None,
+        mission_start_s: float | None,
+        deepest: tuple[float, float, str] | None,
+    ) -> None:
+        """Hand over every figure not drawn yet (or drawn from data that has changed)."""
         if self.config.plots_dir is None:
             return
         if self._worker is None:  # the mission never started: every figure is drawn here
@@ -526,22 +570,20 @@ class _Figures:
         if t0 is None or not math.isfinite(t0):
             t0 = float(track["t_s"][0]) if track is not None and len(track) else 0.0
         path = None
+        contacts: tuple[tuple[float, float], ...] = ()
         if track is not None and len(track):
-            path = PathData(track["t_s"], track["north_m"], track["east_m"], "truth track", _first_contact(track))
+            contacts = _first_contact(track)
+            path = PathData(track["t_s"], track["north_m"], track["east_m"], "truth track", contacts, deepest)
+        names = set(FIGURES)
+        if self._early_t0 is not None and self._early_t0 == t0:
+            names -= set(self.FIRST)
+            if contacts or deepest is not None:
+                names.add("path_300s")  # the early map has no marks
         named = flight_log.named if flight_log is not None else {}
-        layers = self.scenario.layers()
-        self._job = FigureJob(self.config.plots_dir, layers, path, named, t0, self.scenario.name, self.SERIES)
-        self._worker.submit(self._job)
-
-    def draw_maps(self, deepest: tuple[float, float, str] | None) -> None:
-        """Hand over the maps, marking the deepest zone entry."""
-        job = self._job
-        if job is None or self._worker is None:
-            return
-        path = job.path
-        if path is not None:
-            path = PathData(path.t_s, path.north_m, path.east_m, path.label, path.contacts, deepest)
-        self._worker.submit(FigureJob(job.out_dir, job.layers, path, {}, job.t0_s, job.title, self.MAPS))
+        job = FigureJob(
+            self.config.plots_dir, self.scenario.layers(), path, named, t0, self.scenario.name, tuple(sorted(names))
+        )
+        self._worker.submit(job)
 
     def results(self) -> list[Path]:
         """Every figure written, in :data:`~mavlink_sim.runner.plots.FIGURES` order."""
@@ -551,6 +593,24 @@ class _Figures:
         """End the figure process if it is still there."""
         if self._worker is not None:
             self._worker.close()
+
+
+class _During:
+    """What the runner does while the mission flies (:func:`fly`'s ``during``)."""
+
+    def __init__(self, tlog: TlogReader, figures: _Figures) -> None:
+        self.tlog = tlog
+        self.figures = figures
+
+    def armed(self) -> None:
+        """The mission started: start the figure process."""
+        self.figures.start()
+
+    def tick(self, tail: TrackTail) -> None:
+        """Read what the tlog has grown by; draw the first 300 s when they are complete."""
+        with contextlib.suppress(TlogError):  # read again, and reported, after the run
+            self.tlog.poll()
+        self.figures.early(tail, self.tlog)
 
 
 def _first_contact(track: Track) -> tuple[tuple[float, float], ...]:

@@ -30,7 +30,7 @@ import numpy as np
 from mavlink_sim.runner.events import EventKind, RunEvent, StatusTextAssembler, parse_statustext
 from mavlink_sim.runner.track import FloatArray
 
-__all__ = ["FlightLog", "Series", "TlogError", "read_tlog"]
+__all__ = ["FlightLog", "Series", "TlogError", "TlogReader", "read_tlog"]
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 from pymavlink.dialects.v20.ardupilotmega import MAVLink_message
@@ -228,8 +228,11 @@ def _payload(data: bytes, at: int, length: int, size: int) -> bytes:
     return payload + bytes(size - length) if length < size else payload[:size]
 
 
-def _scan(data: bytes, b: _Builder, autopilot_sysid: int) -> int:  # noqa: PLR0912, PLR0915 - one frame walk, inlined
-    """Walk the tlog's records once, filling ``b``; returns the number of frames seen.
+def _scan(data: bytes, b: _Builder, autopilot_sysid: int) -> tuple[int, int]:  # noqa: PLR0912, PLR0915 - one frame walk, inlined
+    """Walk the tlog's records once, filling ``b``; returns the number of frames seen and of bytes used.
+
+    What is left (a record cut off by the end of ``data``, or fewer bytes than a record's smallest start)
+    is for the next call, with the bytes that follow it.
 
     The high-rate messages of MAVLink 2 frames are unpacked in place (no CRC check: ~20x faster than
     ``MAVLink.decode``): NAMED_VALUE_FLOAT, GLOBAL_POSITION_INT and SYSTEM_TIME always; COMMAND_ACK and
@@ -250,6 +253,8 @@ def _scan(data: bytes, b: _Builder, autopilot_sysid: int) -> int:  # noqa: PLR09
         start = i + _STAMP
         magic = data[start]
         if magic == _V2:
+            if start + 10 > n:
+                break  # the header is cut off
             length = data[start + 1]
             size = 12 + length + (13 if data[start + 2] & 0x01 else 0)
             msgid = data[start + 7] | (data[start + 8] << 8) | (data[start + 9] << 16)
@@ -326,48 +331,127 @@ def _scan(data: bytes, b: _Builder, autopilot_sysid: int) -> int:  # noqa: PLR09
             continue  # bad CRC or a frame boundary found by chance
         b.frames += 1
         _handle(b, msg, autopilot_sysid)
-    return seen
+    return seen, i
+
+
+class TlogReader:
+    """Reads a ``.tlog`` as it grows: :meth:`poll` takes what was appended, :meth:`result` is the log so far.
+
+    The runner polls the companion's log during the mission, so when the mission ends only its last
+    second or so is left to read. The records read are the same however the file was cut into polls.
+
+    Parameters
+    ----------
+    path
+        The file (it may not exist yet).
+    autopilot_sysid
+        The autopilot's system id (whose messages carry the flight-controller time).
+    """
+
+    def __init__(self, path: str | Path, autopilot_sysid: int = 1) -> None:
+        self.path = Path(path)
+        self.autopilot_sysid = autopilot_sysid
+        self._builder = _Builder()
+        self._rest = b""
+        self._offset = 0
+        self._seen = 0
+        self._found = False
+
+    def _restart(self) -> None:
+        self._builder = _Builder()
+        self._rest = b""
+        self._offset = 0
+        self._seen = 0
+
+    def poll(self) -> None:
+        """Read what was appended since the last call (nothing if the file is not there yet).
+
+        Raises
+        ------
+        TlogError
+            The file cannot be read.
+        """
+        try:
+            with self.path.open("rb") as handle:
+                size = handle.seek(0, 2)
+                if size < self._offset:  # the writer cut the file back (a failed write): read it afresh
+                    self._restart()
+                handle.seek(self._offset)
+                chunk = handle.read()
+        except FileNotFoundError:
+            return
+        except OSError as exc:
+            raise TlogError(f"{self.path}: cannot read: {exc}") from exc
+        self._found = True
+        self._offset += len(chunk)
+        data = self._rest + chunk if self._rest else chunk
+        seen, used = _scan(data, self._builder, self.autopilot_sysid)
+        self._seen += seen
+        self._rest = data[used:]
+
+    @property
+    def named(self) -> dict[str, Series]:
+        """The NAMED_VALUE_FLOAT series read so far."""
+        b = self._builder
+        return {
+            k: Series(np.array(b.named_t[k], dtype=np.float64), np.array(b.named_v[k], dtype=np.float64))
+            for k in b.named_t
+        }
+
+    def result(self) -> FlightLog:
+        """The whole log read so far, after a last :meth:`poll`.
+
+        Raises
+        ------
+        TlogError
+            Missing or unreadable file, or a file in which no MAVLink message could be decoded.
+        """
+        self.poll()
+        name = str(self.path)
+        if not self._found:
+            raise TlogError(f"{name}: not found")
+        b = self._builder
+        if b.frames == 0 and self._seen == 0:
+            raise TlogError(f"{name}: no MAVLink messages in the file (is it a .tlog?)")
+        position = np.array(b.position, dtype=np.float64).reshape(-1, 6)
+        circles, polygons = _fences(b.fence)
+        return FlightLog(
+            path=name,
+            named=self.named,
+            position_t_s=position[:, 0].copy(),
+            lat_deg=position[:, 1].copy(),
+            lon_deg=position[:, 2].copy(),
+            heading_deg=position[:, 3].copy(),
+            velocity_north_m_s=position[:, 4].copy(),
+            velocity_east_m_s=position[:, 5].copy(),
+            events=tuple(b.events),
+            mission_start_s=b.mission_start_s if b.mission_start_s is not None else b.armed_auto_s,
+            home=b.home,
+            targets=tuple((seq, lat, lon) for seq, (lat, lon) in sorted(b.targets.items())),
+            fence_circles=circles,
+            fence_polygons=polygons,
+            rally=tuple(b.rally[k] for k in sorted(b.rally)),
+            frames=self._seen,
+        )
+
+    @property
+    def mission_start_s(self) -> float | None:
+        """Flight-controller time of the mission's start as far as read (see :class:`FlightLog`)."""
+        b = self._builder
+        return b.mission_start_s if b.mission_start_s is not None else b.armed_auto_s
+
+    @property
+    def time_s(self) -> float | None:
+        """The latest flight-controller time read."""
+        return self._builder.now_s
 
 
 def read_tlog(path: str | Path, autopilot_sysid: int = 1) -> FlightLog:
-    """Read a ``.tlog``.
+    """Read a ``.tlog`` (:meth:`TlogReader.result` of a reader that has not read anything yet).
 
     Raises
     ------
     TlogError
         Missing or unreadable file, or a file in which no MAVLink message could be decoded.
     """
-    name = str(path)
-    try:
-        data = Path(path).read_bytes()
-    except FileNotFoundError:
-        raise TlogError(f"{name}: not found") from None
-    except OSError as exc:
-        raise TlogError(f"{name}: cannot read: {exc}") from exc
-    b = _Builder()
-    seen = _scan(data, b, autopilot_sysid)
-    if b.frames == 0 and seen == 0:
-        raise TlogError(f"{name}: no MAVLink messages in the file (is it a .tlog?)")
-    position = np.array(b.position, dtype=np.float64).reshape(-1, 6)
-    circles, polygons = _fences(b.fence)
-    return FlightLog(
-        path=name,
-        named={
-            k: Series(np.array(b.named_t[k], dtype=np.float64), np.array(b.named_v[k], dtype=np.float64))
-            for k in b.named_t
-        },
-        position_t_s=position[:, 0].copy(),
-        lat_deg=position[:, 1].copy(),
-        lon_deg=position[:, 2].copy(),
-        heading_deg=position[:, 3].copy(),
-        velocity_north_m_s=position[:, 4].copy(),
-        velocity_east_m_s=position[:, 5].copy(),
-        events=tuple(b.events),
-        mission_start_s=b.mission_start_s if b.mission_start_s is not None else b.armed_auto_s,
-        home=b.home,
-        targets=tuple((seq, lat, lon) for seq, (lat, lon) in sorted(b.targets.items())),
-        fence_circles=circles,
-        fence_polygons=polygons,
-        rally=tuple(b.rally[k] for k in sorted(b.rally)),
-        frames=seen,
-    )
+    return TlogReader(path, autopilot_sysid).result()

@@ -169,6 +169,10 @@ class TrackTail:
         self._partial = b""
         self.time_s: float | None = None
         self.contact: str | None = None
+        self.t_s: list[float] = []
+        """Every row's ``t_s`` so far, with :attr:`north_m` and :attr:`east_m` (the path as far as it is written)."""
+        self.north_m: list[float] = []
+        self.east_m: list[float] = []
 
     def poll(self) -> None:
         """Read what was appended since the last call and update :attr:`time_s` and :attr:`contact`."""
@@ -187,9 +191,13 @@ class TrackTail:
             if len(fields) != len(TRACK_COLUMNS) or fields[0] == b"t_s":
                 continue
             try:
-                self.time_s = float(fields[0])
+                t_s, north_m, east_m = float(fields[0]), float(fields[3]), float(fields[4])
             except ValueError:
                 continue
+            self.time_s = t_s
+            self.t_s.append(t_s)
+            self.north_m.append(north_m)
+            self.east_m.append(east_m)
             name = fields[-1].strip().decode("utf-8", "replace")
             if name and self.contact is None:
                 self.contact = name

@@ -11,7 +11,7 @@ from mavlink_sim.runner import plot_cli
 from mavlink_sim.runner.events import EventKind
 from mavlink_sim.runner.figures import FigureJob, FigureWorker, draw_here
 from mavlink_sim.runner.plots import FIGURES, MapLayers, PathData
-from mavlink_sim.runner.tlog_read import TlogError, read_tlog
+from mavlink_sim.runner.tlog_read import TlogError, TlogReader, read_tlog
 
 from .synth import write_flight
 
@@ -110,3 +110,30 @@ def test_figure_process_gone_the_runner_draws(flight: Path, tmp_path: Path) -> N
     process.wait()
     worker.submit(_job(flight, tmp_path, ("speed_full",)))
     assert [p.name for p in worker.results()] == ["speed_full.png"]
+
+
+def test_tlog_reader_polled_as_the_file_grows_reads_the_same(flight: Path, tmp_path: Path) -> None:
+    """The runner reads the companion's tlog during the mission: any cut into polls gives the same log."""
+    data = flight.read_bytes()
+    whole = read_tlog(flight)
+    growing = tmp_path / "growing.tlog"
+    reader = TlogReader(growing)
+    reader.poll()  # not there yet: nothing
+    with growing.open("wb") as out:
+        for start in range(0, len(data), 997):
+            out.write(data[start : start + 997])
+            out.flush()
+            reader.poll()
+    log = reader.result()
+    assert list(log.named) == list(whole.named)
+    for name, series in whole.named.items():
+        np.testing.assert_array_equal(log.named[name].value, series.value)
+        np.testing.assert_array_equal(log.named[name].t_s, series.t_s)
+    np.testing.assert_array_equal(log.lat_deg, whole.lat_deg)
+    assert log.events == whole.events
+    assert (log.mission_start_s, log.home, log.targets, log.frames) == (
+        whole.mission_start_s,
+        whole.home,
+        whole.targets,
+        whole.frames,
+    )
