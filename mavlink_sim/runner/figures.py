@@ -1,12 +1,13 @@
 """The figures of a run, drawn in a process of their own (``python -m mavlink_sim.runner.figures``).
 
-nsb-run starts this worker when the mission starts: it imports matplotlib (about half a second) while the
-mission flies, then waits. After the run, the runner hands it the data one :class:`FigureJob` at a time
-(the time series as soon as the tlog is read, the maps once the report has found the deepest zone entry)
-and goes on with its report meanwhile; the worker draws each job's figures in two processes (it forks
-once per job: a process without threads, so this is safe) and answers with the files written. Drawing all
-eight Echo Park figures takes about 1.4 s of CPU; this way the runner never imports matplotlib and the
-drawing runs beside the report on the machine's second core.
+nsb-run starts this worker when the mission starts: it imports matplotlib and draws once (about 0.6 s of
+CPU) while the mission flies, then waits for :class:`FigureJob` values. The runner hands it the first
+300 s as soon as the tlog and the track are complete past them, as a *background* job: a child forked at
+a lower priority draws those while the mission goes on, so they take only CPU the mission leaves. After
+the run the rest follows in one job (with the maps' marks from the report); the worker draws it in two
+processes (it forks once: a process without threads, so this is safe), together with whatever the
+background child had not finished (it is ended), and answers with the files written. The runner never
+imports matplotlib, and after the mission only the whole-mission figures are left to draw.
 
 Jobs and answers cross the pipes as length-prefixed pickles: both ends are this module, in processes of
 the same user. A worker that fails to start, dies or does not answer in time costs nothing but the wait:
@@ -21,6 +22,7 @@ import logging
 import os
 import pickle
 import select
+import signal
 import struct
 import subprocess
 import sys
@@ -48,6 +50,8 @@ class FigureJob:
     ----------
     names
         Which of :data:`~mavlink_sim.runner.plots.FIGURES` to draw.
+    background
+        Draw it at a lower priority while the next job is awaited (see :func:`main`).
     """
 
     out_dir: Path
@@ -57,6 +61,7 @@ class FigureJob:
     t0_s: float
     title: str
     names: tuple[str, ...]
+    background: bool = False
 
 
 def draw_here(job: FigureJob) -> list[Path]:
@@ -103,42 +108,83 @@ def _read(fd: int, deadline: float | None = None) -> object | None:
 # --- the worker's side ------------------------------------------------------------------------------------
 
 
-def _in_two(job: FigureJob) -> list[Path]:
-    """Draw a job's figures in two processes (a forked child takes every other one); the files in order."""
-    names = [name for name in FIGURES if name in job.names]
-    if len(names) < 2 or not hasattr(os, "fork"):
-        return draw_here(job)
-    mine, theirs = names[0::2], names[1::2]
+def _fork_drawing(job: FigureJob, nice: int = 0) -> tuple[int, int]:
+    """Draw ``job`` in a forked child (at ``nice`` more niceness); returns its pid and the pipe it answers on."""
     read_end, write_end = os.pipe()
     pid = os.fork()
-    if pid == 0:  # the child: draw its half, answer through the pipe, leave without any clean-up
+    if pid == 0:  # the child: draw, answer through the pipe, leave without any clean-up
         os.close(read_end)
         status = 0
         try:
+            if nice:
+                os.nice(nice)
             with os.fdopen(write_end, "wb") as out:
                 try:
-                    _write(out, ("ok", draw_here(_subset(job, theirs))))
+                    _write(out, ("ok", draw_here(job)))
                 except Exception:  # reported to the parent, which reports it to the runner
                     _write(out, ("error", traceback.format_exc()))
         except BaseException:  # nothing may escape a forked child
             status = 1
         os._exit(status)
     os.close(write_end)
+    return pid, read_end
+
+
+def _collect(pid: int, read_end: int) -> list[Path]:
+    """The files a forked drawing wrote (waits for it); raises if it failed."""
     try:
-        written = draw_here(_subset(job, mine))
-    finally:
         answer = _read(read_end)
+    finally:
         os.close(read_end)
         os.waitpid(pid, 0)
     if not isinstance(answer, tuple) or answer[0] != "ok":
-        detail = answer[1] if isinstance(answer, tuple) else "the drawing process died"
-        raise RuntimeError(f"figures {', '.join(theirs)}: {detail}")
-    written += answer[1]
-    return sorted(written, key=lambda p: FIGURES.index(p.stem))
+        raise RuntimeError(answer[1] if isinstance(answer, tuple) else "the drawing process died")
+    return list(answer[1])
+
+
+def _in_two(job: FigureJob) -> list[Path]:
+    """Draw a job's figures in two processes (a forked child takes every other one); the files in order."""
+    names = [name for name in FIGURES if name in job.names]
+    if len(names) < 2 or not hasattr(os, "fork"):
+        return draw_here(job)
+    mine, theirs = names[0::2], names[1::2]
+    pid, read_end = _fork_drawing(_subset(job, theirs))
+    try:
+        written = draw_here(_subset(job, mine))
+    finally:
+        theirs_written = _collect(pid, read_end)
+    return sorted(written + theirs_written, key=lambda p: FIGURES.index(p.stem))
 
 
 def _subset(job: FigureJob, names: Sequence[str]) -> FigureJob:
     return FigureJob(job.out_dir, job.layers, job.path, job.named, job.t0_s, job.title, tuple(names))
+
+
+class _Background:
+    """A job drawn meanwhile by a niced child (the first 300 s, while the mission flies)."""
+
+    NICE = 10
+
+    def __init__(self, job: FigureJob) -> None:
+        self.names = job.names
+        self.pid, self.read_end = _fork_drawing(job, self.NICE)
+
+    def finish(self) -> tuple[list[Path], tuple[str, ...]]:
+        """The files it wrote, and the figures still to draw: all of them if it had not finished (it is ended)."""
+        done, _ = os.waitpid(self.pid, os.WNOHANG)
+        if done == 0:  # still drawing at the end of the mission: the next job draws these at full priority
+            with contextlib.suppress(OSError):
+                os.kill(self.pid, signal.SIGKILL)
+            os.waitpid(self.pid, 0)
+            os.close(self.read_end)
+            return [], self.names
+        try:
+            answer = _read(self.read_end)
+        finally:
+            os.close(self.read_end)
+        if isinstance(answer, tuple) and answer[0] == "ok":
+            return list(answer[1]), ()
+        return [], self.names
 
 
 def _warm_up() -> None:
@@ -157,16 +203,31 @@ def _warm_up() -> None:
 
 
 def main() -> int:
-    """The worker: jobs from stdin, answers (``("ok", files)`` or ``("error", text)``) to stdout, until EOF."""
+    """The worker: jobs from stdin, answers (``("ok", files)`` or ``("error", text)``) to stdout, until EOF.
+
+    A ``background`` job is drawn by a niced child while the worker waits for the next job, and answered
+    just before that one; whatever it had not finished by then is drawn with the next job.
+    """
     _warm_up()
     stdout = sys.stdout.buffer
+    background: _Background | None = None
     while True:
         job = _read(sys.stdin.fileno())
         if job is None:
+            if background is not None:
+                background.finish()  # ends it if it is still drawing: nobody is waiting for it any more
             return 0
         try:
             if not isinstance(job, FigureJob):
                 raise TypeError(f"not a FigureJob: {type(job).__name__}")
+            if background is not None:
+                written, missing = background.finish()
+                background = None
+                _write(stdout, ("ok", written))
+                job = _subset(job, (*job.names, *missing))
+            if job.background and hasattr(os, "fork"):
+                background = _Background(job)
+                continue
             _write(stdout, ("ok", _in_two(job)))
         except Exception:  # the runner draws what is missing itself
             _write(stdout, ("error", traceback.format_exc()))

@@ -550,7 +550,8 @@ class _Figures:
             return
         path = PathData(np.array(tail.t_s), np.array(tail.north_m), np.array(tail.east_m), "truth track")
         layers = self.scenario.layers()
-        self._worker.submit(FigureJob(self.config.plots_dir, layers, path, named, t0, self.scenario.name, self.FIRST))
+        job = FigureJob(self.config.plots_dir, layers, path, named, t0, self.scenario.name, self.FIRST, background=True)
+        self._worker.submit(job)
         self._early_t0 = t0
         mark("first 300 s handed to the figure process")
 

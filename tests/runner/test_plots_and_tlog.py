@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import numpy as np
@@ -137,3 +138,19 @@ def test_tlog_reader_polled_as_the_file_grows_reads_the_same(flight: Path, tmp_p
         whole.targets,
         whole.frames,
     )
+
+
+def test_figure_process_background_job_then_the_rest(flight: Path, tmp_path: Path) -> None:
+    """A background job (the first 300 s, during the mission) and then the rest: every figure, once.
+
+    The rest comes at once here, so the background drawing has most likely not finished: it is ended and
+    the rest draws its figures too; had it finished, its files would count. The same files either way.
+    """
+    worker = FigureWorker()
+    first = tuple(n for n in FIGURES if n.endswith("_300s"))
+    worker.submit(dataclasses.replace(_job(flight, tmp_path, first), background=True))
+    worker.submit(_job(flight, tmp_path, tuple(n for n in FIGURES if n.endswith("_full"))))
+    written = worker.results(timeout_s=60.0)
+    assert [p.stem for p in written] == list(FIGURES)
+    for path in written:
+        assert path.read_bytes().startswith(PNG)
