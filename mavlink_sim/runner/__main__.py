@@ -16,13 +16,13 @@ import tempfile
 from collections.abc import Sequence
 from pathlib import Path
 
-from mavlink_sim.runner.campaign import run_campaign
-from mavlink_sim.runner.cluster import ClusterError
+from mavlink_sim.runner.config import Launch, RunConfig, default_plan, default_suite, default_world
+from mavlink_sim.runner.processes import ProcessFailedError
 from mavlink_sim.runner.progress import ProgressBar
-from mavlink_sim.runner.report import JUDGE_KEYS, REPORT_KEYS
-from mavlink_sim.runner.run import RunConfig, run_scenario
-from mavlink_sim.runner.scenario import Scenario, ScenarioError, default_plan, default_world, load_scenario
-from mavlink_sim.runner.suite import SuiteError, default_suite, run_suite
+from mavlink_sim.runner.timeline import mark
+
+# Everything else (the scenario's checks, the run itself, campaigns and suites) is imported where it is used:
+# a single run starts its children before that (most of a second of imports: see config.py).
 
 __all__ = ["build_parser", "main"]
 
@@ -108,6 +108,8 @@ def _fail(message: str) -> int:
 
 
 def _summary(report: dict[str, object]) -> str:
+    from mavlink_sim.runner.report import JUDGE_KEYS, REPORT_KEYS  # noqa: PLC0415 - see the imports
+
     # the report's own keys, less those that do not fit on a line
     keys = [key for key in (*REPORT_KEYS, *JUDGE_KEYS) if key not in ("scenario", "visit_order")]
     return "\n".join(f"  {key:<27} {report.get(key)}" for key in keys)
@@ -181,33 +183,39 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.suite is not None:
         return _fly_suite(args)
     timeout_s = args.timeout_s if args.timeout_s is not None else DEFAULT_TIMEOUT_S
+    if args.campaign is None:
+        return _fly_one(args, world_path, plan_path, timeout_s)
+    from mavlink_sim.runner.campaign import run_campaign  # noqa: PLC0415 - see the imports
+    from mavlink_sim.runner.cluster import ClusterError  # noqa: PLC0415
+    from mavlink_sim.runner.scenario import ScenarioError, load_scenario  # noqa: PLC0415
+
     try:
         scenario = load_scenario(world_path, plan_path)
     except ScenarioError as exc:
         return _fail(str(exc))
     out: Path = args.out
-    if args.campaign is not None:
-        seed0 = args.seed if args.seed is not None else scenario.world.seed
-        try:
-            return run_campaign(
-                world_path=world_path,
-                plan_path=plan_path,
-                out_dir=out,
-                seeds=[seed0 + i for i in range(args.campaign)],
-                jobs=args.jobs,
-                timeout_s=timeout_s,
-                speedup=args.speedup,
-                quiet=args.quiet,
-                lock_timeout_s=args.lock_timeout_s,
-                scheduler=args.scheduler,
-                wall_timeout_s=args.wall_timeout_s,
-            )
-        except ClusterError as exc:
-            return _fail(str(exc))
-    return _fly_one(args, world_path, plan_path, scenario, timeout_s)
+    seed0 = args.seed if args.seed is not None else scenario.world.seed
+    try:
+        return run_campaign(
+            world_path=world_path,
+            plan_path=plan_path,
+            out_dir=out,
+            seeds=[seed0 + i for i in range(args.campaign)],
+            jobs=args.jobs,
+            timeout_s=timeout_s,
+            speedup=args.speedup,
+            quiet=args.quiet,
+            lock_timeout_s=args.lock_timeout_s,
+            scheduler=args.scheduler,
+            wall_timeout_s=args.wall_timeout_s,
+        )
+    except ClusterError as exc:
+        return _fail(str(exc))
 
 
 def _fly_suite(args: argparse.Namespace) -> int:
+    from mavlink_sim.runner.suite import SuiteError, run_suite  # noqa: PLC0415 - see the imports
+
     try:
         return run_suite(
             suite_dir=args.suite,
@@ -228,7 +236,8 @@ def _fly_suite(args: argparse.Namespace) -> int:
         return EXIT_FAILED
 
 
-def _fly_one(args: argparse.Namespace, world_path: Path, plan_path: Path, scenario: Scenario, timeout_s: float) -> int:
+def _fly_one(args: argparse.Namespace, world_path: Path, plan_path: Path, timeout_s: float) -> int:
+    """One run: its children are started first, the scenario is checked while they load (see the imports)."""
     out: Path = args.out
 
     config = RunConfig(
@@ -256,10 +265,29 @@ def _fly_one(args: argparse.Namespace, world_path: Path, plan_path: Path, scenar
     )
     progress = ProgressBar(sys.stderr, enabled=not args.quiet)
     try:
-        report, status = run_scenario(config, scenario, progress)
+        launch = Launch.start(config)
+    except ProcessFailedError as exc:
+        print(f"nsb-run: {exc}", file=sys.stderr)
+        return EXIT_FAILED
+    mark("children started")
+    try:
+        from mavlink_sim.runner.run import run_scenario  # noqa: PLC0415 - see the imports
+        from mavlink_sim.runner.scenario import ScenarioError, load_scenario  # noqa: PLC0415
+
+        try:
+            scenario = load_scenario(world_path, plan_path)
+        except ScenarioError as exc:
+            launch.abandon()
+            return _fail(str(exc))
+        mark("scenario loaded")
+        report, status = run_scenario(config, scenario, progress, launch)
     except KeyboardInterrupt:
+        launch.abandon()
         print("nsb-run: interrupted", file=sys.stderr)
         return EXIT_FAILED
+    except BaseException:
+        launch.abandon()
+        raise
     if not args.quiet:
         print(f"nsb-run: {scenario.name}: {'COMPLETED' if status == 0 else 'FAILED'}", file=sys.stderr)
         print(_summary(report), file=sys.stderr)

@@ -36,8 +36,6 @@ import functools
 import json
 import logging
 import math
-import sys
-import tempfile
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -46,11 +44,11 @@ from typing import Any
 
 import numpy as np
 
+from mavlink_sim.runner.config import Launch, RunConfig
 from mavlink_sim.runner.events import EventKind, RunEvent, reached_order, with_time
 from mavlink_sim.runner.figures import FigureJob, FigureWorker
 from mavlink_sim.runner.gcs import GroundStation, GroundStationError
 from mavlink_sim.runner.plots import FIGURES, FIRST_WINDOW_S, PathData
-from mavlink_sim.runner.ports import free_udp_ports
 from mavlink_sim.runner.processes import ChildProcess, ProcessFailedError
 from mavlink_sim.runner.progress import ProgressBar
 from mavlink_sim.runner.report import ExitReason, JudgeInputs, RunFacts, build_report
@@ -64,67 +62,6 @@ from params.vessels import VESSELS
 __all__ = ["RunConfig", "RunOutcome", "end_time", "fly", "judge_inputs", "run_scenario"]
 
 _log = logging.getLogger(__name__)
-
-SIM_READY = "nsb-sim: ready"
-COMPANION_READY = "nsb-companion: ready"
-LOCKSTEP_MIN_SPEEDUP = 2.0
-"""For the default wall-clock limit: a healthy lockstep run goes 20-60x here; slower than 2x means stuck."""
-
-
-@dataclass(frozen=True)
-class RunConfig:
-    """Everything one run needs.
-
-    Attributes
-    ----------
-    world_path, plan_path
-        The scenario files.
-    out_dir
-        Where the child logs go.
-    report_path, track_path, tlog_path
-        Output files.
-    plots_dir
-        Where the figures go, or None for none.
-    lockstep
-        Lockstep clock (else real time scaled by ``speedup``).
-    speedup
-        Real-time factor when not in lockstep.
-    timeout_s
-        Simulated time after which the run stops as failed.
-    wall_timeout_s
-        Wall time after which the run stops as failed (None: derived from ``timeout_s`` and the clock).
-    seed
-        Random seed for the simulator (None: the world's).
-    quiet
-        No progress bar.
-    startup_timeout_s
-        Per child, and for MAVSDK to see the autopilot.
-    """
-
-    world_path: Path
-    plan_path: Path
-    out_dir: Path
-    report_path: Path
-    track_path: Path
-    tlog_path: Path
-    plots_dir: Path | None
-    lockstep: bool = True
-    speedup: float = 1.0
-    timeout_s: float = 3600.0
-    wall_timeout_s: float | None = None
-    seed: int | None = None
-    quiet: bool = False
-    startup_timeout_s: float = 30.0
-    lock_timeout_s: float | None = None
-    extra_sim_args: tuple[str, ...] = ()
-    extra_companion_args: tuple[str, ...] = ()
-
-    def wall_limit_s(self) -> float:
-        """The wall-clock time-out actually used."""
-        if self.wall_timeout_s is not None:
-            return self.wall_timeout_s
-        speed = LOCKSTEP_MIN_SPEEDUP if self.lockstep else self.speedup
-        return self.timeout_s / speed + 120.0
 
 
 @dataclass
@@ -140,25 +77,6 @@ class RunOutcome:
     stop_wall: float | None = None
     wall_time_s: float = 0.0
     uploaded: tuple[int, int, int] = (0, 0, 0)
-
-
-def sim_command(config: RunConfig, sim_port: int) -> list[str]:
-    """The simulator's command line."""
-    argv = [sys.executable, "-m", "mavlink_sim", "--world", str(config.world_path)]
-    argv += ["--lockstep"] if config.lockstep else ["--speedup", repr(config.speedup)]
-    argv += ["--track", str(config.track_path), "--listen", f"udpin:127.0.0.1:{sim_port}"]
-    if config.seed is not None:
-        argv += ["--seed", str(config.seed)]
-    if config.lockstep and config.lock_timeout_s is not None:
-        argv += ["--param", f"SIM_LOCK_TMO={config.lock_timeout_s!r}"]
-    return argv + list(config.extra_sim_args)
-
-
-def companion_command(config: RunConfig, sim_port: int, gcs_port: int, state_dir: str) -> list[str]:
-    """The companion's command line: its defaults, only the endpoints and files differ."""
-    argv = [sys.executable, "-m", "companion", "--fc", f"udpout:127.0.0.1:{sim_port}"]
-    argv += ["--gcs", f"udpout:127.0.0.1:{gcs_port}", "--tlog", str(config.tlog_path), "--state-dir", state_dir]
-    return argv + list(config.extra_companion_args)
 
 
 class _Follower:
@@ -286,69 +204,72 @@ async def _wait_ready(sim: ChildProcess, companion: ChildProcess, config: RunCon
 
 
 async def fly(
-    config: RunConfig, scenario: Scenario, progress: ProgressBar, during: _During | None = None
+    config: RunConfig,
+    scenario: Scenario,
+    progress: ProgressBar,
+    during: _During | None = None,
+    launch: Launch | None = None,
 ) -> RunOutcome:
     """Run the processes and the ground station until the mission ends one way or another.
 
     ``during``: told when the mission has started and at every tick of the follower (the runner starts
-    its figure process, reads the tlog as it grows and has the first 300 s drawn meanwhile).
+    its figure process, reads the tlog as it grows and has the first 300 s drawn meanwhile). ``launch``:
+    the children already started (nsb-run starts them before it loads the scenario), else they are
+    started here; they are stopped here either way.
 
     The simulator, the companion and MAVSDK start at the same time (each takes a good part of a second,
     mostly imports); the simulator is started first, so it has usually bound its port by the time the
     companion sends its first heartbeat there (else the companion's next one, a second later, finds it).
     """
     outcome = RunOutcome()
-    sim_port, gcs_port = free_udp_ports(2)
-    for path in (config.track_path, config.tlog_path):
-        path.parent.mkdir(parents=True, exist_ok=True)
-        path.unlink(missing_ok=True)
     wall0 = time.monotonic()
-    with tempfile.TemporaryDirectory(prefix="nsb-run-") as state_dir:
-        sim = ChildProcess("nsb-sim", sim_command(config, sim_port), config.out_dir / "sim.log")
-        companion = ChildProcess(
-            "nsb-companion", companion_command(config, sim_port, gcs_port, state_dir), config.out_dir / "companion.log"
-        )
-        try:
-            progress.message(f"nsb-run: {scenario.name}: starting the simulator on udp 127.0.0.1:{sim_port}")
-            await sim.spawn(SIM_READY)
-            await companion.spawn(COMPANION_READY)
-            async with GroundStation(f"udpin://127.0.0.1:{gcs_port}") as gcs:
-                mark("ground station listening")
-                follower = _Follower(
-                    config, len(scenario.targets), progress, outcome, lambda: gcs.sim_time_s, during=during
-                )
-                await _wait_ready(sim, companion, config, outcome)
-                progress.message(f"nsb-run: companion up, ground station (MAVSDK) on udp 127.0.0.1:{gcs_port}")
-                await gcs.connect(config.startup_timeout_s)
-                mark("autopilot found")
-                outcome.uploaded = await gcs.upload_plan(config.plan_path, scenario.plan.mission_count)
-                m, f, r = outcome.uploaded
-                progress.message(f"nsb-run: uploaded {m} mission items, {f} fence items, {r} rally points")
-                mark("plan uploaded")
-                await gcs.wait_plan_synced(config.startup_timeout_s)
-                mark("plan synced")
-                await gcs.start_and_arm()
-                follower.tail.poll()
-                outcome.mission_start_s = follower.sim_time_s()
-                outcome.mission_start_wall = time.monotonic()
-                mark("armed")
-                progress.message("nsb-run: mission started, armed")
-                if during is not None:
-                    during.armed()
-                for event in gcs.pending_events():
-                    follower.on_event(event)
-                outcome.stop_reason = await _follow(gcs, follower, (sim, companion))
-        except (ProcessFailedError, GroundStationError) as exc:
-            outcome.stop_reason = ExitReason.ERROR
-            outcome.detail = str(exc)
-        finally:
-            outcome.stop_wall = time.monotonic()
-            mark("stop")
-            progress.close()
-            await asyncio.gather(companion.stop(), sim.stop())
-            mark("processes stopped")
-            start = outcome.sim_start_wall if outcome.sim_start_wall is not None else wall0
-            outcome.wall_time_s = outcome.stop_wall - start
+    try:
+        launch = launch if launch is not None else Launch.start(config)
+    except ProcessFailedError as exc:
+        outcome.detail = str(exc)
+        outcome.stop_wall = time.monotonic()
+        return outcome
+    sim, companion = launch.sim, launch.companion
+    try:
+        progress.message(f"nsb-run: {scenario.name}: simulator on udp 127.0.0.1:{launch.sim_port}")
+        async with GroundStation(f"udpin://127.0.0.1:{launch.gcs_port}") as gcs:
+            mark("ground station listening")
+            follower = _Follower(
+                config, len(scenario.targets), progress, outcome, lambda: gcs.sim_time_s, during=during
+            )
+            await _wait_ready(sim, companion, config, outcome)
+            progress.message(f"nsb-run: companion up, ground station (MAVSDK) on udp 127.0.0.1:{launch.gcs_port}")
+            await gcs.connect(config.startup_timeout_s)
+            mark("autopilot found")
+            outcome.uploaded = await gcs.upload_plan(config.plan_path, scenario.plan.mission_count)
+            m, f, r = outcome.uploaded
+            progress.message(f"nsb-run: uploaded {m} mission items, {f} fence items, {r} rally points")
+            mark("plan uploaded")
+            await gcs.wait_plan_synced(config.startup_timeout_s)
+            mark("plan synced")
+            await gcs.start_and_arm()
+            follower.tail.poll()
+            outcome.mission_start_s = follower.sim_time_s()
+            outcome.mission_start_wall = time.monotonic()
+            mark("armed")
+            progress.message("nsb-run: mission started, armed")
+            if during is not None:
+                during.armed()
+            for event in gcs.pending_events():
+                follower.on_event(event)
+            outcome.stop_reason = await _follow(gcs, follower, (sim, companion))
+    except (ProcessFailedError, GroundStationError) as exc:
+        outcome.stop_reason = ExitReason.ERROR
+        outcome.detail = str(exc)
+    finally:
+        outcome.stop_wall = time.monotonic()
+        mark("stop")
+        progress.close()
+        await asyncio.gather(companion.stop(), sim.stop())
+        launch.cleanup()
+        mark("processes stopped")
+        start = outcome.sim_start_wall if outcome.sim_start_wall is not None else wall0
+        outcome.wall_time_s = outcome.stop_wall - start
     return outcome
 
 
@@ -399,24 +320,27 @@ def end_time(outcome: RunOutcome, flight_log: FlightLog | None, config: RunConfi
     return None
 
 
-def run_scenario(config: RunConfig, scenario: Scenario, progress: ProgressBar) -> tuple[dict[str, object], int]:
+def run_scenario(
+    config: RunConfig, scenario: Scenario, progress: ProgressBar, launch: Launch | None = None
+) -> tuple[dict[str, object], int]:
     """Fly, then report and draw; returns the report and the exit status (0 completed, 1 failed).
 
-    The figures are drawn by a process of their own (:mod:`mavlink_sim.runner.figures`), started when the
-    mission starts, while this one computes the report.
+    ``launch``: the children, if already started (:func:`fly`). The figures are drawn by a process of
+    their own (:mod:`mavlink_sim.runner.figures`), started when the mission starts, while this one
+    computes the report.
     """
     figures = _Figures(config, scenario)
     try:
-        return _run_and_report(config, scenario, progress, figures)
+        return _run_and_report(config, scenario, progress, figures, launch)
     finally:
         figures.close()
 
 
 def _run_and_report(
-    config: RunConfig, scenario: Scenario, progress: ProgressBar, figures: _Figures
+    config: RunConfig, scenario: Scenario, progress: ProgressBar, figures: _Figures, launch: Launch | None
 ) -> tuple[dict[str, object], int]:
     during = _During(TlogReader(config.tlog_path), figures)
-    outcome = asyncio.run(fly(config, scenario, progress, during))
+    outcome = asyncio.run(fly(config, scenario, progress, during, launch))
     mark("ground station closed")
     flight_log, notes = _read_log(during.tlog)
     mark("tlog read")

@@ -7,11 +7,11 @@ world's local frame with the simulator's own :class:`~mavlink_sim.geodesy.LocalF
 
 from __future__ import annotations
 
-import importlib.resources
 from dataclasses import dataclass
 from pathlib import Path
 
 from mavlink_sim.geodesy import LocalFrame
+from mavlink_sim.runner.config import default_plan, default_world
 from mavlink_sim.runner.plan import Plan, PlanError, load_plan
 from mavlink_sim.runner.plots import MapLayers
 from mavlink_sim.runner.report import Zone, ZoneCircle, ZonePolygon
@@ -30,20 +30,6 @@ __all__ = [
 
 class ScenarioError(ValueError):
     """A world or plan file that cannot be flown; ``str`` names the file, the key and the reason."""
-
-
-def _echo_park(name: str) -> Path:
-    return Path(str(importlib.resources.files("mavlink_sim") / "scenarios" / "echo_park" / name))
-
-
-def default_world() -> Path:
-    """The installed Echo Park ``world.toml``."""
-    return _echo_park("world.toml")
-
-
-def default_plan() -> Path:
-    """The installed Echo Park ``mission.plan``."""
-    return _echo_park("mission.plan")
 
 
 @dataclass(frozen=True)

@@ -20,7 +20,6 @@ campaign's machinery (one ``python -m mavlink_sim.runner`` process each, ``--job
 
 from __future__ import annotations
 
-import importlib.resources
 import json
 import math
 import sys
@@ -31,6 +30,7 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 
 from mavlink_sim.runner.campaign import format_worst, run_commands, run_options, worst_of
+from mavlink_sim.runner.config import default_suite
 from mavlink_sim.runner.progress import ProgressBar
 from mavlink_sim.runner.scenario import ScenarioError, load_scenario
 
@@ -104,11 +104,6 @@ class SuiteScenario:
     plan: Path
     expect: Expect
     targets: tuple[int, ...]
-
-
-def default_suite() -> Path:
-    """The installed suite (``mavlink_sim/scenarios/suite``)."""
-    return Path(str(importlib.resources.files("mavlink_sim") / "scenarios" / "suite"))
 
 
 def _positive(name: str, key: str, value: object) -> float:

@@ -29,6 +29,25 @@ def test_missing_world_exits_2_naming_it(tmp_path: Path, capsys: pytest.CaptureF
     assert str(world) in err
 
 
+def _children() -> list[int]:
+    tasks = Path("/proc/self/task")
+    return [int(pid) for task in tasks.iterdir() for pid in (task / "children").read_text().split()]
+
+
+@pytest.mark.skipif(not Path("/proc/self/task").exists(), reason="needs /proc")
+def test_bad_scenario_stops_the_children_started_before_it_was_checked(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A single run starts the simulator and the companion before it loads the scenario: both go again."""
+    before = set(_children())
+    world = tmp_path / "world.toml"
+    world.write_text("not toml [")
+    status, err = _run(["--world", str(world), "--plan", str(DATA / "mission.plan"), "--out", str(tmp_path)], capsys)
+    assert status == 2
+    assert str(world) in err
+    assert set(_children()) <= before  # killed and reaped
+
+
 def test_malformed_world_exits_2_naming_file_and_key(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     world = tmp_path / "world.toml"
     world.write_text((DATA / "world.toml").read_text().replace("radius = 2.0", 'radius = "big"'))
