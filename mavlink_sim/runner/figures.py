@@ -281,6 +281,7 @@ class FigureWorker:
                     _log.warning("figure process: no answer (status %s); drawing in the runner", process.poll())
                     self._stop()
             if isinstance(answer, tuple) and answer[0] == "ok":
+                _log.info("figure process drew %s", ", ".join(p.stem for p in answer[1]) or "nothing (drawn later)")
                 written += answer[1]
                 continue
             if isinstance(answer, tuple):
