@@ -3,20 +3,21 @@
 Order of events (every message crosses a real loopback socket):
 
 1. pick free loopback UDP ports P1 (simulator) and P2 (ground station);
-2. MAVSDK starts listening on ``udpin://127.0.0.1:P2``, where QGroundControl would listen;
-3. ``python -m mavlink_sim --world W --lockstep --track T --listen udpin:127.0.0.1:P1 [--seed N]``, wait for
-   ``nsb-sim: ready``;
-4. ``python -m companion --fc udpout:127.0.0.1:P1 --gcs udpout:127.0.0.1:P2 --tlog L --state-dir <tmp>``
-   (the companion's defaults otherwise, as on a boat), wait for ``nsb-companion: ready``;
-5. MAVSDK waits for the autopilot's heartbeat through the companion, imports and uploads the plan
-   (geofence, rally points, mission), waits for the companion to report the plan, starts the mission and
-   arms (in lockstep the simulator's time stands still until then: :mod:`mavlink_sim.runner.gcs`);
-6. follow the STATUSTEXTs and MISSION_ITEM_REACHED, the autopilot's SYSTEM_TIME for simulated time, and
+2. start, at the same time, ``python -m mavlink_sim --world W --lockstep --track T --listen
+   udpin:127.0.0.1:P1 [--seed N]`` and ``python -m companion --fc udpout:127.0.0.1:P1 --gcs
+   udpout:127.0.0.1:P2 --tlog L --state-dir <tmp>`` (the companion's defaults otherwise, as on a boat), and
+   MAVSDK listening on ``udpin://127.0.0.1:P2``, where QGroundControl would listen; wait for
+   ``nsb-sim: ready`` and ``nsb-companion: ready``;
+3. MAVSDK waits for the autopilot's heartbeat through the companion, imports and uploads the plan
+   (geofence, rally points, mission), waits for the companion to report the plan (and to handle a position
+   report with it), starts the mission and arms (in lockstep the simulator's time stands still until then:
+   :mod:`mavlink_sim.runner.gcs`);
+4. follow the STATUSTEXTs and MISSION_ITEM_REACHED, the autopilot's SYSTEM_TIME for simulated time, and
    the truth track's tail for contacts; stop on ``Restore reached``, a contact, the simulated time-out,
    the wall-clock time-out, or a child that exits;
-7. SIGTERM the companion (neutral outputs, flushed tlog) then the simulator (flushed track), SIGKILL after
+5. SIGTERM the companion (neutral outputs, flushed tlog) and the simulator (flushed track), SIGKILL after
    a grace period;
-8. cut the truth track at the simulated time of the event that ended the run (``Restore reached``, the
+6. cut the truth track at the simulated time of the event that ended the run (``Restore reached``, the
    first contact, the time-out): what the simulator ran on while the runner was stopping the processes is
    wall-clock timing, not the mission; compute the report from the track, the world and the events (with
    flight-controller times from the companion's tlog), write it, draw the figures.
@@ -30,27 +31,30 @@ plan and seed give the same track and report (bar the wall-clock figures: ``wall
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import functools
 import json
 import logging
 import math
-import sys
-import tempfile
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
+from mavlink_sim.runner.config import Launch, RunConfig
 from mavlink_sim.runner.events import EventKind, RunEvent, reached_order, with_time
+from mavlink_sim.runner.figures import FigureJob, FigureWorker
 from mavlink_sim.runner.gcs import GroundStation, GroundStationError
-from mavlink_sim.runner.plots import PathData, draw_figures
-from mavlink_sim.runner.ports import free_udp_ports
+from mavlink_sim.runner.plots import FIGURES, FIRST_WINDOW_S, PathData
 from mavlink_sim.runner.processes import ChildProcess, ProcessFailedError
 from mavlink_sim.runner.progress import ProgressBar
 from mavlink_sim.runner.report import ExitReason, JudgeInputs, RunFacts, build_report
 from mavlink_sim.runner.scenario import Scenario
-from mavlink_sim.runner.tlog_read import FlightLog, TlogError, read_tlog
+from mavlink_sim.runner.timeline import mark
+from mavlink_sim.runner.tlog_read import FlightLog, TlogError, TlogReader
 from mavlink_sim.runner.track import Track, TrackError, TrackTail, load_track, trim_track_file
 from mavlink_sim.world import clearance_m, hull_gap
 from params.vessels import VESSELS
@@ -58,67 +62,6 @@ from params.vessels import VESSELS
 __all__ = ["RunConfig", "RunOutcome", "end_time", "fly", "judge_inputs", "run_scenario"]
 
 _log = logging.getLogger(__name__)
-
-SIM_READY = "nsb-sim: ready"
-COMPANION_READY = "nsb-companion: ready"
-LOCKSTEP_MIN_SPEEDUP = 2.0
-"""For the default wall-clock limit: a healthy lockstep run goes 20-60x here; slower than 2x means stuck."""
-
-
-@dataclass(frozen=True)
-class RunConfig:
-    """Everything one run needs.
-
-    Attributes
-    ----------
-    world_path, plan_path
-        The scenario files.
-    out_dir
-        Where the child logs go.
-    report_path, track_path, tlog_path
-        Output files.
-    plots_dir
-        Where the figures go, or None for none.
-    lockstep
-        Lockstep clock (else real time scaled by ``speedup``).
-    speedup
-        Real-time factor when not in lockstep.
-    timeout_s
-        Simulated time after which the run stops as failed.
-    wall_timeout_s
-        Wall time after which the run stops as failed (None: derived from ``timeout_s`` and the clock).
-    seed
-        Random seed for the simulator (None: the world's).
-    quiet
-        No progress bar.
-    startup_timeout_s
-        Per child, and for MAVSDK to see the autopilot.
-    """
-
-    world_path: Path
-    plan_path: Path
-    out_dir: Path
-    report_path: Path
-    track_path: Path
-    tlog_path: Path
-    plots_dir: Path | None
-    lockstep: bool = True
-    speedup: float = 1.0
-    timeout_s: float = 3600.0
-    wall_timeout_s: float | None = None
-    seed: int | None = None
-    quiet: bool = False
-    startup_timeout_s: float = 30.0
-    lock_timeout_s: float | None = None
-    extra_sim_args: tuple[str, ...] = ()
-    extra_companion_args: tuple[str, ...] = ()
-
-    def wall_limit_s(self) -> float:
-        """The wall-clock time-out actually used."""
-        if self.wall_timeout_s is not None:
-            return self.wall_timeout_s
-        speed = LOCKSTEP_MIN_SPEEDUP if self.lockstep else self.speedup
-        return self.timeout_s / speed + 120.0
 
 
 @dataclass
@@ -136,25 +79,6 @@ class RunOutcome:
     uploaded: tuple[int, int, int] = (0, 0, 0)
 
 
-def sim_command(config: RunConfig, sim_port: int) -> list[str]:
-    """The simulator's command line."""
-    argv = [sys.executable, "-m", "mavlink_sim", "--world", str(config.world_path)]
-    argv += ["--lockstep"] if config.lockstep else ["--speedup", repr(config.speedup)]
-    argv += ["--track", str(config.track_path), "--listen", f"udpin:127.0.0.1:{sim_port}"]
-    if config.seed is not None:
-        argv += ["--seed", str(config.seed)]
-    if config.lockstep and config.lock_timeout_s is not None:
-        argv += ["--param", f"SIM_LOCK_TMO={config.lock_timeout_s!r}"]
-    return argv + list(config.extra_sim_args)
-
-
-def companion_command(config: RunConfig, sim_port: int, gcs_port: int, state_dir: str) -> list[str]:
-    """The companion's command line: its defaults, only the endpoints and files differ."""
-    argv = [sys.executable, "-m", "companion", "--fc", f"udpout:127.0.0.1:{sim_port}"]
-    argv += ["--gcs", f"udpout:127.0.0.1:{gcs_port}", "--tlog", str(config.tlog_path), "--state-dir", state_dir]
-    return argv + list(config.extra_companion_args)
-
-
 class _Follower:
     """Decides when to stop, from the events and the track's tail; draws the progress bar."""
 
@@ -165,9 +89,12 @@ class _Follower:
         progress: ProgressBar,
         outcome: RunOutcome,
         sim_clock: Callable[[], float | None] = lambda: None,
+        *,
+        during: _During | None = None,
     ) -> None:
         self.config = config
         self.sim_clock = sim_clock
+        self.during = during
         self.total = targets_total
         self.progress = progress
         self.outcome = outcome
@@ -207,6 +134,8 @@ class _Follower:
     def on_tick(self) -> str | None:
         """Poll the track; returns a stop reason on a contact or a time-out."""
         self.tail.poll()
+        if self.during is not None:
+            self.during.tick(self.tail)
         now = time.monotonic()
         now_sim = self.sim_time_s()
         if self.first_sim is None and now_sim is not None:
@@ -257,51 +186,90 @@ async def _follow(
         await events.aclose()
 
 
-async def fly(config: RunConfig, scenario: Scenario, progress: ProgressBar) -> RunOutcome:
-    """Run the processes and the ground station until the mission ends one way or another."""
+async def _wait_ready(sim: ChildProcess, companion: ChildProcess, config: RunConfig, outcome: RunOutcome) -> None:
+    """Both children's ready lines, waited for together (the first failure is raised)."""
+
+    async def sim_ready() -> None:
+        await sim.wait_ready(config.startup_timeout_s)
+        outcome.sim_start_wall = time.monotonic()
+        mark("simulator ready")
+
+    async def companion_ready() -> None:
+        await companion.wait_ready(config.startup_timeout_s)
+        mark("companion ready")
+
+    for result in await asyncio.gather(sim_ready(), companion_ready(), return_exceptions=True):
+        if isinstance(result, BaseException):
+            raise result
+
+
+async def fly(
+    config: RunConfig,
+    scenario: Scenario,
+    progress: ProgressBar,
+    during: _During | None = None,
+    launch: Launch | None = None,
+) -> RunOutcome:
+    """Run the processes and the ground station until the mission ends one way or another.
+
+    ``during``: told when the mission has started and at every tick of the follower (the runner starts
+    its figure process, reads the tlog as it grows and has the first 300 s drawn meanwhile). ``launch``:
+    the children already started (nsb-run starts them before it loads the scenario), else they are
+    started here; they are stopped here either way.
+
+    The simulator, the companion and MAVSDK start at the same time (each takes a good part of a second,
+    mostly imports); the simulator is started first, so it has usually bound its port by the time the
+    companion sends its first heartbeat there (else the companion's next one, a second later, finds it).
+    """
     outcome = RunOutcome()
-    sim_port, gcs_port = free_udp_ports(2)
-    for path in (config.track_path, config.tlog_path):
-        path.parent.mkdir(parents=True, exist_ok=True)
-        path.unlink(missing_ok=True)
     wall0 = time.monotonic()
-    with tempfile.TemporaryDirectory(prefix="nsb-run-") as state_dir:
-        sim = ChildProcess("nsb-sim", sim_command(config, sim_port), config.out_dir / "sim.log")
-        companion = ChildProcess(
-            "nsb-companion", companion_command(config, sim_port, gcs_port, state_dir), config.out_dir / "companion.log"
-        )
-        try:
-            async with GroundStation(f"udpin://127.0.0.1:{gcs_port}") as gcs:
-                follower = _Follower(config, len(scenario.targets), progress, outcome, lambda: gcs.sim_time_s)
-                progress.message(f"nsb-run: {scenario.name}: starting the simulator on udp 127.0.0.1:{sim_port}")
-                await sim.start(SIM_READY, config.startup_timeout_s)
-                outcome.sim_start_wall = time.monotonic()
-                await companion.start(COMPANION_READY, config.startup_timeout_s)
-                progress.message(f"nsb-run: companion up, ground station (MAVSDK) on udp 127.0.0.1:{gcs_port}")
-                await gcs.connect(config.startup_timeout_s)
-                outcome.uploaded = await gcs.upload_plan(config.plan_path, scenario.plan.mission_count)
-                m, f, r = outcome.uploaded
-                progress.message(f"nsb-run: uploaded {m} mission items, {f} fence items, {r} rally points")
-                await gcs.wait_plan_synced(config.startup_timeout_s)
-                await gcs.wait_texts_paced()
-                await gcs.start_and_arm()
-                follower.tail.poll()
-                outcome.mission_start_s = follower.sim_time_s()
-                outcome.mission_start_wall = time.monotonic()
-                progress.message("nsb-run: mission started, armed")
-                for event in gcs.pending_events():
-                    follower.on_event(event)
-                outcome.stop_reason = await _follow(gcs, follower, (sim, companion))
-        except (ProcessFailedError, GroundStationError) as exc:
-            outcome.stop_reason = ExitReason.ERROR
-            outcome.detail = str(exc)
-        finally:
-            outcome.stop_wall = time.monotonic()
-            progress.close()
-            await companion.stop()
-            await sim.stop()
-            start = outcome.sim_start_wall if outcome.sim_start_wall is not None else wall0
-            outcome.wall_time_s = outcome.stop_wall - start
+    try:
+        launch = launch if launch is not None else Launch.start(config)
+    except ProcessFailedError as exc:
+        outcome.detail = str(exc)
+        outcome.stop_wall = time.monotonic()
+        return outcome
+    sim, companion = launch.sim, launch.companion
+    try:
+        progress.message(f"nsb-run: {scenario.name}: simulator on udp 127.0.0.1:{launch.sim_port}")
+        async with GroundStation(f"udpin://127.0.0.1:{launch.gcs_port}") as gcs:
+            mark("ground station listening")
+            follower = _Follower(
+                config, len(scenario.targets), progress, outcome, lambda: gcs.sim_time_s, during=during
+            )
+            await _wait_ready(sim, companion, config, outcome)
+            progress.message(f"nsb-run: companion up, ground station (MAVSDK) on udp 127.0.0.1:{launch.gcs_port}")
+            await gcs.connect(config.startup_timeout_s)
+            mark("autopilot found")
+            outcome.uploaded = await gcs.upload_plan(config.plan_path, scenario.plan.mission_count)
+            m, f, r = outcome.uploaded
+            progress.message(f"nsb-run: uploaded {m} mission items, {f} fence items, {r} rally points")
+            mark("plan uploaded")
+            await gcs.wait_plan_synced(config.startup_timeout_s)
+            mark("plan synced")
+            await gcs.start_and_arm()
+            follower.tail.poll()
+            outcome.mission_start_s = follower.sim_time_s()
+            outcome.mission_start_wall = time.monotonic()
+            mark("armed")
+            progress.message("nsb-run: mission started, armed")
+            if during is not None:
+                during.armed()
+            for event in gcs.pending_events():
+                follower.on_event(event)
+            outcome.stop_reason = await _follow(gcs, follower, (sim, companion))
+    except (ProcessFailedError, GroundStationError) as exc:
+        outcome.stop_reason = ExitReason.ERROR
+        outcome.detail = str(exc)
+    finally:
+        outcome.stop_wall = time.monotonic()
+        mark("stop")
+        progress.close()
+        await asyncio.gather(companion.stop(), sim.stop())
+        launch.cleanup()
+        mark("processes stopped")
+        start = outcome.sim_start_wall if outcome.sim_start_wall is not None else wall0
+        outcome.wall_time_s = outcome.stop_wall - start
     return outcome
 
 
@@ -314,9 +282,9 @@ def _log_events_cover(log: FlightLog, live: Sequence[RunEvent]) -> bool:
     return reached_live <= reached_log and needed <= kinds_log
 
 
-def _read_log(config: RunConfig) -> tuple[FlightLog | None, list[str]]:
+def _read_log(tlog: TlogReader) -> tuple[FlightLog | None, list[str]]:
     try:
-        return read_tlog(config.tlog_path), []
+        return tlog.result(), []
     except TlogError as exc:
         return None, [f"tlog: {exc}"]
 
@@ -352,10 +320,30 @@ def end_time(outcome: RunOutcome, flight_log: FlightLog | None, config: RunConfi
     return None
 
 
-def run_scenario(config: RunConfig, scenario: Scenario, progress: ProgressBar) -> tuple[dict[str, object], int]:
-    """Fly, then report and draw; returns the report and the exit status (0 completed, 1 failed)."""
-    outcome = asyncio.run(fly(config, scenario, progress))
-    flight_log, notes = _read_log(config)
+def run_scenario(
+    config: RunConfig, scenario: Scenario, progress: ProgressBar, launch: Launch | None = None
+) -> tuple[dict[str, object], int]:
+    """Fly, then report and draw; returns the report and the exit status (0 completed, 1 failed).
+
+    ``launch``: the children, if already started (:func:`fly`). The figures are drawn by a process of
+    their own (:mod:`mavlink_sim.runner.figures`), started when the mission starts, while this one
+    computes the report.
+    """
+    figures = _Figures(config, scenario)
+    try:
+        return _run_and_report(config, scenario, progress, figures, launch)
+    finally:
+        figures.close()
+
+
+def _run_and_report(
+    config: RunConfig, scenario: Scenario, progress: ProgressBar, figures: _Figures, launch: Launch | None
+) -> tuple[dict[str, object], int]:
+    during = _During(TlogReader(config.tlog_path), figures)
+    outcome = asyncio.run(fly(config, scenario, progress, during, launch))
+    mark("ground station closed")
+    flight_log, notes = _read_log(during.tlog)
+    mark("tlog read")
     end_s = end_time(outcome, flight_log, config)
     if end_s is not None:
         try:
@@ -363,6 +351,7 @@ def run_scenario(config: RunConfig, scenario: Scenario, progress: ProgressBar) -
         except TrackError as exc:
             notes.append(f"track: {exc}")
     track = _read_track(config, notes)
+    mark("track read")
     events: Sequence[RunEvent] = outcome.events
     mission_start = outcome.mission_start_s
     time_source = "track tail (live)"
@@ -409,13 +398,17 @@ def run_scenario(config: RunConfig, scenario: Scenario, progress: ProgressBar) -
             "notes": notes,
         },
     )
-    clearance = functools.partial(clearance_m, scenario.world)
+    # the report asks twice for every row (its own minimum, then the hull search's bounds): once each
+    clearance = functools.cache(functools.partial(clearance_m, scenario.world))
     report = build_report(facts, track, clearance, judge_inputs(scenario))
+    mark("report built")
     if config.plots_dir is not None:
-        figures = _figures(config, scenario, track, flight_log, mission_start, deepest=deepest_entry(report))
-        report["figures"] = [str(p) for p in figures]
+        figures.draw_rest(track, flight_log, mission_start, deepest_entry(report))
+        report["figures"] = [str(p) for p in figures.results()]
+        mark("figures drawn")
     config.report_path.parent.mkdir(parents=True, exist_ok=True)
     config.report_path.write_text(json.dumps(report, indent=2, allow_nan=False) + "\n", encoding="utf-8")
+    mark("report written")
     return report, 0 if report["completed"] else 1
 
 
@@ -441,28 +434,110 @@ def judge_inputs(scenario: Scenario) -> JudgeInputs:
     )
 
 
-def _figures(
-    config: RunConfig,
-    scenario: Scenario,
-    track: Track | None,
-    flight_log: FlightLog | None,
-    mission_start_s: float | None,
-    *,
-    deepest: tuple[float, float, str] | None = None,
-) -> list[Path]:
-    assert config.plots_dir is not None
-    path = None
-    if track is not None and len(track):
-        contacts = tuple(
-            (float(track["north_m"][i]), float(track["east_m"][i])) for i, name in enumerate(track.contact) if name
-        )[:1]
-        path = PathData(track["t_s"], track["north_m"], track["east_m"], "truth track", contacts, deepest)
-    t0 = mission_start_s
-    if t0 is None or not math.isfinite(t0):
-        t0 = float(track["t_s"][0]) if track is not None and len(track) else 0.0
-    named = flight_log.named if flight_log is not None else {}
-    try:
-        return draw_figures(config.plots_dir, scenario.layers(), path, named, t0_s=t0, title=scenario.name)
-    except (OSError, ValueError) as exc:
-        _log.error("figures: %s", exc)
-        return []
+class _Figures:
+    """The figures of a run, drawn by the figure process: the first 300 s during the mission, the rest after.
+
+    The first-window figures are drawn once the tlog and the track hold more than the mission's first
+    300 s (what they show cannot change any more), from what has been read so far; the map among them is
+    drawn again at the end if the run turned out to have a contact or a zone entry to mark, which the map
+    shows whenever it happened.
+    """
+
+    FIRST = tuple(name for name in FIGURES if name.endswith("_300s"))
+    SERIES = ("U_NSB", "U", "CHI_NSB", "CHI", "E_CHI")
+    MARGIN_S = 1.0
+
+    def __init__(self, config: RunConfig, scenario: Scenario) -> None:
+        self.config = config
+        self.scenario = scenario
+        self._worker: FigureWorker | None = None
+        self._early_t0: float | None = None
+
+    def start(self) -> None:
+        """Start the figure process (it imports matplotlib while the mission flies)."""
+        if self.config.plots_dir is not None and self._worker is None:
+            self._worker = FigureWorker()
+
+    def early(self, tail: TrackTail, tlog: TlogReader) -> None:
+        """Hand over the first-window figures once the track and the tlog are complete past them."""
+        if self._worker is None or self._early_t0 is not None or self.config.plots_dir is None:
+            return
+        t0 = tlog.mission_start_s
+        if t0 is None or not math.isfinite(t0) or tail.time_s is None:
+            return
+        end = t0 + FIRST_WINDOW_S + self.MARGIN_S
+        now = tlog.time_s
+        if tail.time_s < end or now is None or now < end:
+            return
+        named = tlog.named
+        if any(name not in named or not len(named[name].t_s) or named[name].t_s[-1] < end for name in self.SERIES):
+            return
+        path = PathData(np.array(tail.t_s), np.array(tail.north_m), np.array(tail.east_m), "truth track")
+        layers = self.scenario.layers()
+        job = FigureJob(self.config.plots_dir, layers, path, named, t0, self.scenario.name, self.FIRST, background=True)
+        self._worker.submit(job)
+        self._early_t0 = t0
+        mark("first 300 s handed to the figure process")
+
+    def draw_rest(
+        self,
+        track: Track | None,
+        flight_log: FlightLog | None,
+        mission_start_s: float | None,
+        deepest: tuple[float, float, str] | None,
+    ) -> None:
+        """Hand over every figure not drawn yet (or drawn from data that has changed)."""
+        if self.config.plots_dir is None:
+            return
+        if self._worker is None:  # the mission never started: every figure is drawn here
+            self._worker = FigureWorker(start=False)
+        t0 = mission_start_s
+        if t0 is None or not math.isfinite(t0):
+            t0 = float(track["t_s"][0]) if track is not None and len(track) else 0.0
+        path = None
+        contacts: tuple[tuple[float, float], ...] = ()
+        if track is not None and len(track):
+            contacts = _first_contact(track)
+            path = PathData(track["t_s"], track["north_m"], track["east_m"], "truth track", contacts, deepest)
+        names = set(FIGURES)
+        if self._early_t0 is not None and self._early_t0 == t0:
+            names -= set(self.FIRST)
+            if contacts or deepest is not None:
+                names.add("path_300s")  # the early map has no marks
+        named = flight_log.named if flight_log is not None else {}
+        job = FigureJob(
+            self.config.plots_dir, self.scenario.layers(), path, named, t0, self.scenario.name, tuple(sorted(names))
+        )
+        self._worker.submit(job)
+
+    def results(self) -> list[Path]:
+        """Every figure written, in :data:`~mavlink_sim.runner.plots.FIGURES` order."""
+        return [] if self._worker is None else self._worker.results()
+
+    def close(self) -> None:
+        """End the figure process if it is still there."""
+        if self._worker is not None:
+            self._worker.close()
+
+
+class _During:
+    """What the runner does while the mission flies (:func:`fly`'s ``during``)."""
+
+    def __init__(self, tlog: TlogReader, figures: _Figures) -> None:
+        self.tlog = tlog
+        self.figures = figures
+
+    def armed(self) -> None:
+        """The mission started: start the figure process."""
+        self.figures.start()
+
+    def tick(self, tail: TrackTail) -> None:
+        """Read what the tlog has grown by; draw the first 300 s when they are complete."""
+        with contextlib.suppress(TlogError):  # read again, and reported, after the run
+            self.tlog.poll()
+        self.figures.early(tail, self.tlog)
+
+
+def _first_contact(track: Track) -> tuple[tuple[float, float], ...]:
+    contacts = ((float(track["north_m"][i]), float(track["east_m"][i])) for i, name in enumerate(track.contact) if name)
+    return tuple(contacts)[:1]
