@@ -14,7 +14,7 @@ import pytest
 
 from tests.sim.lossy import Impairment, Station, download_items, outcome, plan_lists, upload_through
 
-pytestmark = [pytest.mark.integration]
+pytestmark = [pytest.mark.integration, pytest.mark.serial]  # radio timing on the wall clock
 SMALL = Path(__file__).resolve().parents[1] / "runner" / "data" / "small" / "mission.plan"
 
 

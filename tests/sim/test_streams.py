@@ -108,6 +108,7 @@ def test_per_link_rates_over_udp(nsb_sim):
 
 
 @pytest.mark.integration
+@pytest.mark.serial
 @pytest.mark.timeout(60)
 def test_sigterm_is_honoured_within_a_second_under_a_10_khz_request(nsb_sim_factory):
     """REQUEST_DATA_STREAM at 10 kHz and SET_MESSAGE_INTERVAL 1 us for every stream, at 20x: the output
