@@ -581,13 +581,23 @@ def mission_item_int(target_system: int, target_component: int, item: MissionIte
     )
 
 
+def _int32(value: float) -> int:
+    """``value`` as an int32 field holds it (rounded), or 0 if it is not finite or does not fit."""
+    if not math.isfinite(value) or not -(2**31) <= value < 2**31:
+        return 0
+    return round(value)
+
+
 def mission_item_from_message(message: Message) -> MissionItem:
     """A :class:`MissionItem` from MISSION_ITEM_INT, or from legacy MISSION_ITEM (float degrees)."""
+    # Legacy MISSION_ITEM carries floats (degrees, or plain numbers in MAV_FRAME_MISSION): anything not
+    # finite, or beyond an int32 once converted, is 0 here and refused by the item checks (a value from the
+    # wire must never raise: it came through the fuzz of the companion's core as x = inf).
     if message.get_msgId() == mavlink.MAVLINK_MSG_ID_MISSION_ITEM and message.frame != mavlink.MAV_FRAME_MISSION:
-        x = _deg_e7(message.x) if math.isfinite(message.x) else 0
-        y = _deg_e7(message.y) if math.isfinite(message.y) else 0
+        x = _int32(message.x * 1e7) if math.isfinite(message.x) else 0
+        y = _int32(message.y * 1e7) if math.isfinite(message.y) else 0
     else:
-        x, y = int(message.x), int(message.y)
+        x, y = _int32(message.x), _int32(message.y)
     return MissionItem(
         int(message.seq),
         int(message.frame),

@@ -8,7 +8,7 @@ from typing import Any
 
 import pytest
 
-from mavlink_sim.codec import MissionItem, mavlink
+from mavlink_sim.codec import MissionItem, mavlink, mission_item_from_message
 from mavlink_sim.missions import FENCE, MISSION, RALLY, MissionConfig, MissionServer, PlanError
 from mavlink_sim.plan import PlanFileError, read_plan
 from tests.sim.helpers import PLAN, SCENARIOS, from_peer
@@ -294,3 +294,12 @@ def test_plan_errors_name_file_and_field(tmp_path):
     bad_items = [wp(0, frame=10)]
     with pytest.raises(PlanError, match="mission item 0: frame 10 not supported"):
         server().replace(MISSION, bad_items)
+
+
+@pytest.mark.parametrize("value", [math.inf, -math.inf, math.nan, 3.0e38])
+def test_a_legacy_mission_item_with_a_number_that_is_no_coordinate_never_raises(value):
+    """Found by the fuzz of the companion (x = inf in a MISSION_ITEM, frame MAV_FRAME_MISSION, routed here)."""
+    for frame in (mavlink.MAV_FRAME_MISSION, mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT):
+        message = mavlink.MAVLink_mission_item_message(1, 1, 0, frame, 16, 0, 1, 0, 0, 0, 0, value, value, 0, 0)
+        item = mission_item_from_message(message)
+        assert (item.x, item.y) == (0, 0)
