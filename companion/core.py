@@ -174,21 +174,22 @@ _RESUME_TEXT = {
 _NEUTRAL_STATES = frozenset({Drive.POSITION_LOST, Drive.HEADING_LOST, Drive.FAULT})
 
 
-class _FcSetupCommands:
-    """The stream requests after each FC connect (and HOME_POSITION where home is not mission item 0)."""
+def _setup_commands(autopilot: int, control_rate_hz: float) -> list[tuple[int, tuple[float, ...]]]:
+    """The requests after each FC connect.
 
-    @staticmethod
-    def of(autopilot: int, control_rate_hz: float) -> list[tuple[int, tuple[float, ...]]]:
-        interval_us = 1e6 / control_rate_hz
-        commands: list[tuple[int, tuple[float, ...]]] = [
-            (codec.MAV_CMD_SET_MESSAGE_INTERVAL, (codec.MSG_ID_GLOBAL_POSITION_INT, interval_us)),
-            (codec.MAV_CMD_SET_MESSAGE_INTERVAL, (codec.MSG_ID_ATTITUDE, interval_us)),
-        ]
-        estimator = codec.MSG_ID_EKF_STATUS_REPORT if autopilot == codec.MAV_AUTOPILOT_ARDUPILOTMEGA else 230
-        commands.append((codec.MAV_CMD_SET_MESSAGE_INTERVAL, (estimator, 500_000.0)))  # ESTIMATOR_STATUS on PX4
-        if autopilot != codec.MAV_AUTOPILOT_ARDUPILOTMEGA:
-            commands.append((codec.MAV_CMD_REQUEST_MESSAGE, (codec.MSG_ID_HOME_POSITION,)))
-        return commands
+    The control loop's streams at its rate, the estimator's health at 2 Hz (EKF_STATUS_REPORT on
+    ArduPilot, ESTIMATOR_STATUS 230 on PX4), and HOME_POSITION where home is not mission item 0.
+    """
+    interval_us = 1e6 / control_rate_hz
+    ardupilot = autopilot == codec.MAV_AUTOPILOT_ARDUPILOTMEGA
+    commands: list[tuple[int, tuple[float, ...]]] = [
+        (codec.MAV_CMD_SET_MESSAGE_INTERVAL, (codec.MSG_ID_GLOBAL_POSITION_INT, interval_us)),
+        (codec.MAV_CMD_SET_MESSAGE_INTERVAL, (codec.MSG_ID_ATTITUDE, interval_us)),
+        (codec.MAV_CMD_SET_MESSAGE_INTERVAL, (codec.MSG_ID_EKF_STATUS_REPORT if ardupilot else 230, 500_000.0)),
+    ]
+    if not ardupilot:
+        commands.append((codec.MAV_CMD_REQUEST_MESSAGE, (codec.MSG_ID_HOME_POSITION,)))
+    return commands
 
 
 @dataclass(frozen=True, slots=True)
@@ -505,19 +506,23 @@ class CompanionCore:
         self.frames_out += len(out)
         return out
 
+    def _to(self, links: tuple[str, ...], data: bytes, urgent: bool = False) -> None:
+        """Queue a frame of ours for ``links`` (signed when signing is on): the one place that does."""
+        self._out.append(Transmit(links, self._sign(data) if self.signing else data, urgent))
+
     def _send_fc(self, data: bytes, *, urgent: bool = False) -> None:
-        self._out.append(Transmit(self._fc_only, self._sign(data) if self.signing else data, urgent))
+        self._to(self._fc_only, data, urgent)
 
     def _send_gcs(self, data: bytes) -> None:
-        self._out.append(Transmit(self.gcs_links, self._sign(data) if self.signing else data))
+        self._to(self.gcs_links, data)
 
     def _broadcast(self, data: bytes) -> None:
         """Heartbeat, STATUSTEXT, NAMED_VALUE_FLOAT, MISSION_ITEM_REACHED: to every link."""
-        self._out.append(Transmit(self._everywhere, self._sign(data) if self.signing else data))
+        self._to(self._everywhere, data)
 
     def _send_to(self, system: int, component: int, data: bytes) -> None:
         destinations = tuple(n for n in self.router.destinations(_LOCAL, system, component) if n != _LOCAL)
-        self._out.append(Transmit(destinations, self._sign(data) if self.signing else data))
+        self._to(destinations, data)
 
     def say(self, severity: int, text: str) -> None:
         """Tell the operator (STATUSTEXT, paced) and the log."""
@@ -582,7 +587,7 @@ class CompanionCore:
         links = self._everywhere if to is None else (to,)
         for report in reports:
             frame = self.encoder.param_value(report.name, report.value, int(report.type), report.count, report.index)
-            self._out.append(Transmit(links, self._sign(frame) if self.signing else frame))
+            self._to(links, frame)
 
     # --- receiving ------------------------------------------------------------------------------
     def _from_fc(self, frame: codec.Frame, message: codec.Message, for_us: bool) -> None:  # noqa: PLR0912
@@ -707,7 +712,7 @@ class CompanionCore:
         size, data = (0, b"") if reply == _FTP_ACK else (1, bytes((_FTP_FILE_NOT_FOUND,)))
         header = bytes((seq & 0xFF, seq >> 8, request.session, reply, size, opcode, 0, 0, 0, 0, 0, 0))
         answer = self.encoder.file_transfer(frame.src_system, frame.src_component, header + data)
-        self._out.append(Transmit((link,), self._sign(answer) if self.signing else answer))
+        self._to((link,), answer)
 
     def _on_estimate(self, status: codec.EstimatorStatus) -> None:
         """The FC's estimator health: a horizontal position and velocity it trusts, or no driving."""
@@ -732,7 +737,7 @@ class CompanionCore:
             ack = self.encoder.command_ack(
                 frame.src_system, frame.src_component, command.command, codec.MAV_RESULT_ACCEPTED
             )
-            self._out.append(Transmit((link,), self._sign(ack) if self.signing else ack))
+            self._to((link,), ack)
 
     def _answer(self, frame: codec.Frame, command: codec.Command) -> None:
         answer = answer_command(command)
@@ -764,7 +769,7 @@ class CompanionCore:
             self.controller.pause()  # whatever happened while the link was down, start afresh
             self.say(codec.MAV_SEVERITY_INFO, "FC link up")
             self.sync_needed = True
-            setup = _FcSetupCommands.of(heartbeat.autopilot, self.service.control_rate_hz)
+            setup = _setup_commands(heartbeat.autopilot, self.service.control_rate_hz)
             for frame in self.commands.replace(setup, self._fc_target(), self._now):
                 self._send_fc(frame)
         if self.driving and self._directive(position_fresh=self.state is not Drive.POSITION_LOST) is None:
