@@ -191,12 +191,15 @@ class Controller:
         self._next_s = None
 
     def pause(self) -> None:
-        """The companion went idle (or the FC rebooted): forget the hold point, clocks, escape, integrator.
+        """The companion went idle (or the FC rebooted): forget the hold point, clocks, escape, integrator, route.
 
-        Visited, skipped and the current target are kept (:func:`guidance.pause_memory`).
+        Visited, skipped and the current target are kept (:func:`guidance.pause_memory`). The route is
+        planned afresh from wherever the boat is when it resumes (it may have drifted, been moved by hand,
+        or the route may have been planned on a position the FC no longer stands by).
         """
         self.memory = pause_memory(self.memory)
         self._next_s = None
+        self.router = RouteFollower(self.params)
 
     def step(self, state: VesselState | None, directive: Directive) -> StepOutput | None:
         """One guidance step; ``None`` without a mission."""

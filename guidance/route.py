@@ -412,7 +412,8 @@ class RouteFollower:
                 points = points[1:]
             if points is not route.points:
                 self.route = route = Route(goal_ne, points, route.length_m)
-            if time_s - self._planned_at_s < sup.route_period_s:
+            # a clock that went back (the flight controller restarted) plans at once
+            if 0.0 <= time_s - self._planned_at_s < sup.route_period_s:
                 return None
         return self._plan(time_s, position_ne, goal_ne, mission)
 

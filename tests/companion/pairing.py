@@ -109,6 +109,9 @@ class Pair:
         self.gcs_alive = True
         self._next_tick_s = 0.0
         self._next_gcs_heartbeat_s = 0.0
+        self._texts: list[str] = []
+        self._texts_seen = 0
+        self._open_text_id = 0
 
     def _new_autopilot(self) -> Autopilot:
         autopilot = Autopilot(self.world, self.boat, self.sensors, self.sim_values, px4=self.px4)
@@ -215,19 +218,25 @@ class Pair:
         self.gcs_command(mavlink.MAV_CMD_DO_SET_MODE, mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, float(mode))
 
     # --- what was seen --------------------------------------------------------------------------
+    def forget_received(self) -> None:
+        """Drop what the ground station and the FC received so far (long runs keep memory flat)."""
+        self.gcs_received.clear()
+        self.fc_received.clear()
+        self._texts, self._texts_seen, self._open_text_id = [], 0, 0
+
     def texts(self, since: int = 0) -> list[str]:
-        """The operator texts, chunked ones joined by their id (as QGroundControl shows them)."""
-        out: list[str] = []
-        open_id = 0
-        for m in self.gcs_received[since:]:
-            if m.get_type() != "STATUSTEXT":
-                continue
-            if m.id and m.id == open_id:
-                out[-1] += m.text
-            else:
-                out.append(m.text)
-            open_id = m.id if m.id and len(m.text.encode()) == 50 else 0
-        return out
+        """The operator texts, chunked ones joined by their id (as QGroundControl shows them).
+
+        From the start (``since`` 0) the texts are kept as they arrive, so that a ``run(until=...)``
+        watching them stays linear in the messages received.
+        """
+        if since:
+            return _join_texts(self.gcs_received[since:], [], 0)[0]
+        self._texts, self._open_text_id = _join_texts(
+            self.gcs_received[self._texts_seen :], self._texts, self._open_text_id
+        )
+        self._texts_seen = len(self.gcs_received)
+        return list(self._texts)
 
     def item(
         self, seq: int, command: int, north_m: float, east_m: float, *, p1: float = 0.0, mission_type: int = 0
@@ -262,3 +271,16 @@ class Pair:
     def distance_to(self, north_m: float, east_m: float) -> float:
         truth = self.boat.truth
         return math.hypot(truth.north_m - north_m, truth.east_m - east_m)
+
+
+def _join_texts(messages: Iterable[Msg], out: list[str], open_id: int) -> tuple[list[str], int]:
+    """STATUSTEXTs appended to ``out``, chunks joined by id; the id of a text still open."""
+    for m in messages:
+        if m.get_type() != "STATUSTEXT":
+            continue
+        if m.id and m.id == open_id:
+            out[-1] += m.text
+        else:
+            out.append(m.text)
+        open_id = m.id if m.id and len(m.text.encode()) == 50 else 0
+    return out, open_id

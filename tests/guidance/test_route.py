@@ -141,6 +141,26 @@ def test_follower_passes_corners_replans_on_a_new_goal_and_keeps_its_side():
     assert follower.plans == plans
 
 
+def test_a_clock_that_goes_back_replans_at_once():
+    """Found by the long fuzz run: a route planned on a position far off (a spoofed fix), then the FC restarts.
+
+    The flight controller's time starts again at zero; a follower that waited for ``SUP_ROUTE_PERIOD`` after
+    the old plan's time never planned again, and the boat followed the stale route's first corner (hundreds
+    of metres away, across the shore) for the rest of the mission.
+    """
+    params = guidance_params()
+    mission = Mission((Target(1, 40.0, 0.0),), (CircleZone(0.0, 0.0, 10.0, False, "rock"), SHORE), -40.0, 0.0)
+    follower = RouteFollower(params)
+    follower.update(500.0, (-40.0, 60.0), mission, (40.0, 0.0))  # planned from where the boat is not
+    stale = follower.route
+    assert stale is not None
+    follower.update(3.0, (-40.0, 0.0), mission, (40.0, 0.0))  # the FC restarted: time 3 s, the true position
+    fresh = _current(follower)
+    assert fresh is not None
+    assert fresh.points != stale.points
+    assert fresh.length_m < stale.length_m
+
+
 def _current(follower: RouteFollower) -> Route | None:
     return follower.route  # read through a call: mypy keeps no narrowing from an earlier assert
 
