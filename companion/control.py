@@ -170,6 +170,20 @@ class Controller:
         key = self.mission.mission_id if self.targets_id is None else self.targets_id
         return Progress(key, frozenset(self.memory.visited), frozenset(self.memory.skipped))
 
+    @property
+    def complete(self) -> bool:
+        """Whether every target of the mission is visited or skipped (the restore point is all that is left)."""
+        if self.mission is None or not self.mission.targets:
+            return False
+        sup = self.memory.supervisor
+        return all(t.seq in sup.visited or t.seq in sup.skipped for t in self.mission.targets)
+
+    def restart(self) -> None:
+        """Fly the mission again from the start: nothing visited, nothing skipped."""
+        self.memory = initial_memory()
+        self._next_s = None
+        self.router = RouteFollower(self.params)
+
     def skip(self, seq: int | None) -> None:
         """The operator set the current item (or asked to skip the current target)."""
         self.memory = skip_target(self.memory, seq)

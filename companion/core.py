@@ -792,6 +792,14 @@ class CompanionCore:
         if not self._took_over:
             self._took_over = True
             self.say(codec.MAV_SEVERITY_INFO, "AUTO: companion takes GUIDED")
+        if self.controller.complete:
+            # The operator started a mission that is already flown: ArduPilot restarts a completed
+            # mission from its first item on the next AUTO (AP_Mission::resume starts it again when its
+            # state is MISSION_COMPLETE), and so does the companion: every target again.
+            self.controller.restart()
+            self._save_progress()
+            count = len(self.controller.mission.targets) if self.controller.mission else 0
+            self.say(codec.MAV_SEVERITY_INFO, f"Mission restarted: {count} targets")
         params = (float(codec.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED), float(ARDUPILOT_GUIDED))
         for frame in self.commands.add(codec.MAV_CMD_DO_SET_MODE, params, self._fc_target(), self._now):
             self._send_fc(frame)
@@ -996,12 +1004,7 @@ class CompanionCore:
                 payload = {"kind": event.kind.value, "time_s": event.time_s, "seq": event.seq, "detail": event.detail}
                 self.publications.append(Publication("event", payload))
         if persist:
-            progress = self.controller.progress()
-            if progress is not None:
-                try:
-                    self.store.save_progress(progress)
-                except OSError as exc:
-                    self.say(codec.MAV_SEVERITY_ERROR, f"Progress not saved: {exc.strerror}")
+            self._save_progress()
         rate = self.service.internals_rate_hz
         if state is None or rate <= 0.0 or state.time_s - self.last_internals_s < 1.0 / rate - 0.002:
             return
@@ -1012,6 +1015,14 @@ class CompanionCore:
         if self.publish:
             payload = dict(values) | {"phase": out.internals.phase.value, "target_seq": out.internals.target_seq}
             self.publications.append(Publication("internals", payload))
+
+    def _save_progress(self) -> None:
+        progress = self.controller.progress()
+        if progress is not None:
+            try:
+                self.store.save_progress(progress)
+            except OSError as exc:
+                self.say(codec.MAV_SEVERITY_ERROR, f"Progress not saved: {exc.strerror}")
 
     # --- mission sync ---------------------------------------------------------------------------
     def _run_sync(self, now: float) -> None:

@@ -244,6 +244,16 @@ class GroundStation:
             return False
         return True
 
+    async def hold(self) -> None:
+        """The operator's HOLD (the companion hands the outputs back; a Rover in HOLD stops its motors)."""
+        assert self._action is not None
+        await self._action.hold()
+
+    async def start_mission(self) -> None:
+        """The operator's Start Mission alone (the vehicle already armed), e.g. to fly a completed mission again."""
+        assert self._mission is not None
+        await self._mission.start_mission()
+
     async def start_and_arm(self, attempts: int = 10, retry_s: float = 1.0) -> None:
         """Start the mission (AUTO), then arm: arming is the operator's last step (see the module docstring).
 

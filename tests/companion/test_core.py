@@ -61,6 +61,29 @@ def test_whole_mission_in_memory_reaches_every_target_and_restores():
     assert progress.visited == frozenset({1, 2, 3})
 
 
+def test_start_mission_after_it_is_flown_flies_it_again_as_ardupilot_restarts_a_complete_mission():
+    """ArduPilot's AP_Mission::resume starts a COMPLETE mission again from its first item on the next AUTO.
+
+    After the mission is flown the FC is switched to HOLD and back to AUTO (QGroundControl's Start Mission):
+    the companion takes GUIDED again and visits every target again, and says so.
+    """
+    pair = Pair()
+    pair.start(AUTO)
+    assert pair.run(400.0, until=lambda: "Restore reached" in pair.texts()), pair.texts()
+    first = len(_reached(pair))
+    mark = len(pair.gcs_received)
+    pair.set_mode(HOLD)
+    pair.run(2.0)
+    pair.set_mode(AUTO)
+    assert pair.run(400.0, until=lambda: "Restore reached" in pair.texts(mark)), pair.texts(mark)
+    assert "Mission restarted: 3 targets" in pair.texts(mark)
+    assert len(_reached(pair)) == first + 3
+    assert pair.boat.contact is None
+    progress = pair.store.load_progress()
+    assert progress is not None
+    assert progress.visited == frozenset({1, 2, 3})
+
+
 def test_same_inputs_same_run():
     tracks = []
     for _ in range(2):
