@@ -32,6 +32,8 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 
+import itertools
+
 from mavlink_sim.runner.config import Launch, RunConfig
 from mavlink_sim.runner.events import EventKind
 from mavlink_sim.runner.gcs import GroundStation
@@ -151,7 +153,7 @@ def judge(missions: list[Mission], targets: int) -> list[str]:
             failures.append(f"{name}: resident memory {first.rss_mb[name]:.1f} -> {rss:.1f} MB")
     # CPU per simulated second of each mission after the first (the first carries the start-up)
     for name in last.cpu_s:
-        rates = [(m.cpu_s[name] - p.cpu_s[name]) / m.sim_s for p, m in zip(missions, missions[1:], strict=False)]
+        rates = [(m.cpu_s[name] - p.cpu_s[name]) / m.sim_s for p, m in itertools.pairwise(missions)]
         third = max(1, len(rates) // 3)
         early, late = statistics.fmean(rates[:third]), statistics.fmean(rates[-third:])
         if late > early * (1.0 + DRIFT):
