@@ -171,13 +171,19 @@ def main() -> int:
         missions = asyncio.run(soak(args.hours, Path(tmp)))
     targets = len(load_scenario(ECHO_PARK / "world.toml", ECHO_PARK / "mission.plan").targets)
     failures = judge(missions, targets)
-    print("| mission | simulated s | wall s | sim RSS MB | companion RSS MB |")
-    print("|---|---|---|---|---|")
+    print(
+        "| mission | simulated s | wall s | targets | RSS MB sim / companion | CPU ms per simulated s sim / companion |"
+    )
+    print("|---|---|---|---|---|---|")
+    previous: Mission | None = None
     for m in missions:
-        print(
-            f"| {m.index} | {m.sim_s:.0f} | {m.wall_s:.1f} | {m.rss_mb.get('nsb-sim', 0):.1f} "
-            f"| {m.rss_mb.get('nsb-companion', 0):.1f} |"
-        )
+        rates = "start-up included"
+        if previous is not None:
+            sim, comp = ((m.cpu_s[n] - previous.cpu_s[n]) / m.sim_s * 1000.0 for n in ("nsb-sim", "nsb-companion"))
+            rates = f"{sim:.2f} / {comp:.2f}"
+        rss = f"{m.rss_mb['nsb-sim']:.2f} / {m.rss_mb['nsb-companion']:.2f}"
+        print(f"| {m.index} | {m.sim_s:.0f} | {m.wall_s:.1f} | {m.reached}/{targets} | {rss} | {rates} |")
+        previous = m
     total_sim = missions[-1].sim_end_s if missions else 0.0
     print(f"{len(missions)} missions, {total_sim / 3600:.2f} simulated h in {time.monotonic() - started:.0f} s wall")
     if args.json:
