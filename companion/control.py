@@ -25,9 +25,11 @@ from guidance import (
     StepOutput,
     VesselState,
     control_step,
+    goto_point,
     initial_memory,
     pause_memory,
     restore_memory,
+    resume_mission,
     skip_target,
 )
 from guidance.route import RouteFollower, follow_route
@@ -81,6 +83,10 @@ def event_report(event: Event, mission: Mission, memory: GuidanceMemory) -> Even
         return EventReport(info, "Restore reached")
     if kind is EventKind.ZONE_ENTERED:
         return EventReport(codec.MAV_SEVERITY_WARNING, f"Zone entered: {event.detail}")
+    if kind is EventKind.HOLD_STARTED:
+        return EventReport(info, f"Holding at seq {event.seq}: {event.detail}")
+    if kind is EventKind.GOTO_REACHED:
+        return EventReport(info, "Go-to point reached")
     # EventKind.INVALID_STATE (mypy checks that every kind is handled above)
     return EventReport(
         codec.MAV_SEVERITY_WARNING, f"Invalid state: {event.detail}" if event.detail else "Invalid state"
@@ -173,6 +179,16 @@ class Controller:
     def skip(self, seq: int | None) -> None:
         """The operator set the current item (or asked to skip the current target)."""
         self.memory = skip_target(self.memory, seq)
+
+    def goto(self, north_m: float, east_m: float) -> None:
+        """The operator's go-to point (a DO_REPOSITION the FC accepted): fly there and keep it."""
+        self.memory = goto_point(self.memory, north_m, east_m)
+
+    def resume(self) -> bool:
+        """End a go-to (the mission goes on); whether there was one."""
+        had = self.memory.supervisor.goto_ne is not None
+        self.memory = resume_mission(self.memory)
+        return had
 
     def due(self, time_s: float) -> bool:
         """Whether a step is due at FC time ``time_s`` (and if so, schedule the next one)."""

@@ -4,7 +4,11 @@ Two parts:
 
 * :func:`build_mission` (pure): the three item lists -> :class:`guidance.Mission` in the local frame,
   plus the origin and the operator warnings for every item the companion cannot honour.
-  ``NAV_WAYPOINT`` items are targets (param2 = acceptance radius, 0 = ``SUP_REACH_RAD``); exclusion
+  ``NAV_WAYPOINT`` items are targets (param2 = acceptance radius, 0 = ``SUP_REACH_RAD``; param1 = hold
+  time, s), ``LOITER_TIME`` items targets with a hold time (param1, s) and the first ``LOITER_UNLIM``
+  a target held for good, selected after every other (:mod:`guidance.supervisor`); ``DO_CHANGE_SPEED``
+  items (param1 0 airspeed / 1 ground speed, param2 m/s) are speed changes that apply when the
+  target before them in the plan is reached (before any target: from the start); exclusion
   circles and polygons are avoidance zones, inclusion ones keep-inside zones; the first rally point is
   the restore point, else home. In the ArduPilot flavour mission seq 0 is home and is the origin;
   otherwise the origin is HOME_POSITION. ``NAV_RETURN_TO_LAUNCH`` agrees with what the supervisor does
@@ -61,6 +65,8 @@ class SyncedMission:
     warnings: tuple[str, ...]
     mission_item_count: int
     targets_id: int = 0
+    #: DO_CHANGE_SPEED items: (the seq of the target before it in the plan, or None; the speed, m/s as sent).
+    speed_changes: tuple[tuple[int | None, float], ...] = ()
 
 
 def mission_identity(lists: Sequence[Sequence[MissionItem]]) -> int:
@@ -152,7 +158,15 @@ def build_mission(
     identity = mission_identity((mission_items, fence_items, rally_items))
     mission = Mission(targets, zones, restore[0], restore[1], identity)
     targets_id = mission_identity((mission_items,))
-    return SyncedMission(mission, origin[0], origin[1], tuple(converter.warnings), len(mission_items), targets_id)
+    return SyncedMission(
+        mission,
+        origin[0],
+        origin[1],
+        tuple(converter.warnings),
+        len(mission_items),
+        targets_id,
+        tuple(converter.speed_changes),
+    )
 
 
 class _Converter:
@@ -161,6 +175,7 @@ class _Converter:
     def __init__(self, frame: LocalFrame) -> None:
         self.frame = frame
         self.warnings: list[str] = []
+        self.speed_changes: list[tuple[int | None, float]] = []
 
     def local(self, item: MissionItem) -> tuple[float, float] | None:
         label = _LABELS.get(item.mission_type, "Item")
@@ -183,19 +198,51 @@ class _Converter:
 
     def targets(self, items: Sequence[MissionItem]) -> tuple[Target, ...]:
         targets: list[Target] = []
+        forever: int | None = None  # the seq of the LOITER_UNLIM kept
         for item in items:
-            if item.command == codec.MAV_CMD_NAV_WAYPOINT:
+            command = item.command
+            if command in _TARGET_COMMANDS:
+                if command == _LOITER_UNLIM and forever is not None:
+                    self.warnings.append(f"Item {item.seq}: LOITER_UNLIM after {forever} ignored")
+                    continue
                 point = self.local(item)
                 if point is None:
                     continue
-                radius = item.param2 if math.isfinite(item.param2) and item.param2 > 0 else 0.0
-                if item.param1 > 0:
-                    self.warnings.append(f"Item {item.seq}: hold time ignored")
-                targets.append(Target(item.seq, point[0], point[1], radius))
-            elif item.command != codec.MAV_CMD_NAV_RETURN_TO_LAUNCH:
+                radius = 0.0
+                if command == codec.MAV_CMD_NAV_WAYPOINT and math.isfinite(item.param2) and item.param2 > 0:
+                    radius = item.param2
+                if command == _LOITER_UNLIM:
+                    hold = math.inf
+                    forever = item.seq
+                else:
+                    hold = self.hold_time(item)
+                targets.append(Target(item.seq, point[0], point[1], radius, hold))
+            elif command == codec.MAV_CMD_DO_CHANGE_SPEED:
+                self.speed_change(item, targets[-1].seq if targets else None)
+            elif command != codec.MAV_CMD_NAV_RETURN_TO_LAUNCH:
                 # RTL agrees with the supervisor (restore point after the last target): no warning.
                 self.warnings.append(f"Item {item.seq}: {_name(item.command)} ignored")
         return tuple(targets)
+
+    def hold_time(self, item: MissionItem) -> float:
+        """param1 of NAV_WAYPOINT / LOITER_TIME: seconds, at most Rover's uint16 loiter time."""
+        hold = item.param1
+        if math.isfinite(hold) and 0.0 <= hold <= _MAX_HOLD_S:
+            return hold
+        self.warnings.append(f"Item {item.seq}: hold time {hold:g} ignored")
+        return 0.0
+
+    def speed_change(self, item: MissionItem, after_seq: int | None) -> None:
+        """A DO_CHANGE_SPEED item: ground speed or airspeed (the same on water), a speed to check when applied."""
+        speed_type, speed = item.param1, item.param2
+        if speed_type not in (0.0, 1.0):
+            self.warnings.append(f"Item {item.seq}: DO_CHANGE_SPEED type {speed_type:g} ignored")
+        elif speed in (-1.0, -2.0) or not math.isfinite(speed) or speed <= 0.0:
+            # -1 "no change" and -2 "default" (the MAVLink definition) change nothing here either
+            if speed not in (-1.0, -2.0):
+                self.warnings.append(f"Item {item.seq}: DO_CHANGE_SPEED {speed:g} m/s ignored")
+        else:
+            self.speed_changes.append((after_seq, speed))
 
     def zones(self, items: Sequence[MissionItem]) -> tuple[Zone, ...]:
         zones: list[Zone] = []
@@ -259,6 +306,10 @@ class _Converter:
         return default if point is None else point
 
 
+_LOITER_UNLIM, _LOITER_TIME = 17, 19
+_TARGET_COMMANDS = (codec.MAV_CMD_NAV_WAYPOINT, _LOITER_TIME, _LOITER_UNLIM)
+#: Rover keeps its loiter time in a uint16 (seconds).
+_MAX_HOLD_S = 65535.0
 _POLYGON_COMMANDS = (codec.MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION, codec.MAV_CMD_NAV_FENCE_POLYGON_VERTEX_EXCLUSION)
 _CIRCLE_COMMANDS = (codec.MAV_CMD_NAV_FENCE_CIRCLE_INCLUSION, codec.MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION)
 

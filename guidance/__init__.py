@@ -1,6 +1,14 @@
 """NSB guidance for an under-actuated boat: pure math, no I/O, no clocks, no asyncio, no pymavlink."""
 
-from guidance.memory import GuidanceMemory, initial_memory, pause_memory, restore_memory, skip_target
+from guidance.memory import (
+    GuidanceMemory,
+    goto_point,
+    initial_memory,
+    pause_memory,
+    restore_memory,
+    resume_mission,
+    skip_target,
+)
 from guidance.step import Internals, StepOutput, control_step
 from guidance.types import (
     NEUTRAL,
@@ -36,8 +44,10 @@ __all__ = [
     "VesselState",
     "Zone",
     "control_step",
+    "goto_point",
     "initial_memory",
     "pause_memory",
     "restore_memory",
+    "resume_mission",
     "skip_target",
 ]

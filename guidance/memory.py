@@ -3,7 +3,8 @@
 :class:`GuidanceMemory` is returned by every :func:`guidance.control_step` and passed to the next one.
 :func:`initial_memory` starts a mission, :func:`restore_memory` continues one (visited and skipped
 targets from the companion's progress file), :func:`skip_target` is the operator's skip or
-set-current, and :func:`pause_memory` is what to resume with after an idle period.
+set-current, :func:`goto_point` and :func:`resume_mission` the operator's go-to (DO_REPOSITION) and
+its end, and :func:`pause_memory` is what to resume with after an idle period.
 """
 
 from __future__ import annotations
@@ -21,9 +22,11 @@ from guidance.types import Directive, EventKind
 __all__ = [
     "Context",
     "GuidanceMemory",
+    "goto_point",
     "initial_memory",
     "pause_memory",
     "restore_memory",
+    "resume_mission",
     "skip_target",
 ]
 
@@ -167,7 +170,7 @@ def skip_target(memory: GuidanceMemory, seq: int | None = None, reason: str = "o
     Skipping queues a TARGET_SKIPPED event (detail ``reason``: "operator", or the route layer's "no
     route ...") for the next step. Setting the current target
     takes ``seq`` out of the visited and skipped sets and makes it the target (if the mission has no
-    such seq the next step selects as usual).
+    such seq the next step selects as usual), and ends a go-to. Either way a hold under way is dropped.
     """
     sup = memory.supervisor
     context = memory.context
@@ -175,7 +178,7 @@ def skip_target(memory: GuidanceMemory, seq: int | None = None, reason: str = "o
         if sup.target_seq is None:
             return memory
         context = replace(context, pending=(*context.pending, (EventKind.TARGET_SKIPPED, sup.target_seq, reason)))
-        sup = replace(sup, skipped=sup.skipped | {sup.target_seq}, target_seq=None, progress=None)
+        sup = replace(sup, skipped=sup.skipped | {sup.target_seq}, target_seq=None, progress=None, hold_since_s=None)
     else:
         sup = replace(
             sup,
@@ -184,6 +187,8 @@ def skip_target(memory: GuidanceMemory, seq: int | None = None, reason: str = "o
             target_seq=seq,
             progress=None,
             all_done=False,
+            hold_since_s=None,
+            goto_ne=None,
         )
     return GuidanceMemory(
         sup,
@@ -194,6 +199,24 @@ def skip_target(memory: GuidanceMemory, seq: int | None = None, reason: str = "o
     )
 
 
+def goto_point(memory: GuidanceMemory, north_m: float, east_m: float) -> GuidanceMemory:
+    """The operator's go-to (DO_REPOSITION accepted by the FC): go to this point and keep it.
+
+    The targets wait (visited, skipped and the current target are kept; a hold under way starts again
+    afterwards); a later go-to replaces this one. :func:`resume_mission` ends it.
+    """
+    sup = replace(memory.supervisor, goto_ne=(north_m, east_m), progress=None, hold_since_s=None)
+    return memory._replace(supervisor=sup, avoidance=memory.avoidance._replace(escape=None, escape_progress=None))
+
+
+def resume_mission(memory: GuidanceMemory) -> GuidanceMemory:
+    """End a go-to: the mission goes on from the current target (its stall clock afresh)."""
+    sup = memory.supervisor
+    if sup.goto_ne is None:
+        return memory
+    return memory._replace(supervisor=replace(sup, goto_ne=None, progress=None))
+
+
 def pause_memory(memory: GuidanceMemory) -> GuidanceMemory:
     """The memory to resume with after an idle period (disarmed, another mode, link lost, FC reboot).
 
@@ -201,15 +224,16 @@ def pause_memory(memory: GuidanceMemory) -> GuidanceMemory:
     ALL_TARGETS_DONE / RESTORE_REACHED were reported, the mission id) and forgets everything that
     belongs to the moment the pause began: the HOLD station (a new hold holds where it begins), the
     stall and escape progress clocks, the escape itself (an ESCAPE_OFF "paused" event is queued if
-    one was on), the restore-point dwell timer and drift estimate, the surge integrator, and the
-    time of the last state (the next step has dt = 0, whatever the clock did meanwhile).
+    one was on), the restore-point dwell timer and drift estimate, a target's hold under way (it
+    starts again on arrival), the surge integrator, and the time of the last state (the next step
+    has dt = 0, whatever the clock did meanwhile). A go-to point is kept.
     """
     sup = memory.supervisor
     station = sup.station
     if station is not None:
         station = replace(station, drifting=False, inside_since_s=None, drift_n_m_s=0.0, drift_e_m_s=0.0)
-    if sup.progress is not None or station is not sup.station:
-        sup = replace(sup, progress=None, station=station)
+    if sup.progress is not None or station is not sup.station or sup.hold_since_s is not None:
+        sup = replace(sup, progress=None, station=station, hold_since_s=None)
     avoidance = memory.avoidance
     pending = memory.context.pending
     if avoidance.escape is not None:

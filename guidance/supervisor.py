@@ -11,6 +11,17 @@ Rules (paper, plus what a field boat needs):
   shore margin than its acceptance radius can bridge, is skipped as soon as it is selected; a target
   that the boat has not got ``SUP_STALL_DIST`` closer to for ``SUP_STALL_TIME`` is skipped too. Each
   skip is a TARGET_SKIPPED event with the reason; a skipped target is never chased again.
+* **Hold times**: a target with a hold time (``Target.hold_s``: NAV_WAYPOINT or LOITER_TIME param1)
+  is reached when the boat first comes within its radius (HOLD_STARTED); the boat then keeps station
+  there (as at the restore point, below) and the target counts as visited (TARGET_REACHED) once
+  ``hold_s`` has passed, wherever the drift has taken it meanwhile (as Rover's ``verify_nav_wp``
+  counts its loiter time from arrival). No stall skip while holding. A target held for good
+  (LOITER_UNLIM, ``hold_s`` infinite) is selected only when no other target is left, and never
+  counts as visited: the boat keeps it instead of going to the restore point.
+* **Go-to point** (``SupervisorMemory.goto_ne``, the operator's DO_REPOSITION): while set, the targets
+  wait (their stall clock restarts when it is cleared) and the boat goes to that point and keeps it
+  (phase GOTO; GOTO_REACHED after ``SUP_HOLD_TIME`` within ``SUP_HOLD_RAD``). RTL still goes to the
+  restore point.
 * **Restore**: when every target is visited or skipped (ALL_TARGETS_DONE, once), go to the restore
   point and keep it (:class:`StationState`): drive back with the move-to-target task (at least
   ``SUP_HOLD_SPD``) when more than 0.6 ``SUP_HOLD_RAD`` away, and inside 0.25 ``SUP_HOLD_RAD`` stop
@@ -92,7 +103,7 @@ class GoalMode(enum.Enum):
 # Enum members read once here: on CPython 3.11 each read of a member such as ``GoalMode.TARGET`` costs about
 # 0.1 us (a plain name about 0.02 us), and the control period reads a dozen of them.
 _TARGET, _STATION, _DRIFT = GoalMode.TARGET, GoalMode.STATION, GoalMode.DRIFT
-_TRANSIT, _RESTORE, _HOLDING = Phase.TRANSIT, Phase.RESTORE, Phase.HOLDING
+_TRANSIT, _RESTORE, _HOLDING, _GOTO = Phase.TRANSIT, Phase.RESTORE, Phase.HOLDING, Phase.GOTO
 
 
 @dataclass(frozen=True, slots=True)
@@ -179,6 +190,10 @@ class SupervisorMemory:
         The mission's targets (the tuple itself) for which the selection last found none left: while
         ``all_done`` holds with these sets for the same targets, there is nothing to select (a cache,
         not compared: every change to the sets clears ``all_done``).
+    hold_since_s
+        When the boat reached the current target, if it has a hold time and the hold is under way.
+    goto_ne
+        The operator's go-to point (north, east), or None: see the module docstring.
     """
 
     visited: frozenset[int] = frozenset()
@@ -190,6 +205,8 @@ class SupervisorMemory:
     station: StationState | None = None
     target: Target | None = None
     done_for: tuple[Target, ...] | None = field(default=None, repr=False, compare=False)
+    hold_since_s: float | None = None
+    goto_ne: tuple[float, float] | None = None
 
 
 def accept_radius_m(target: Target, params: SupervisorParams) -> float:
@@ -203,17 +220,19 @@ def select_target(
 ) -> Target | None:
     """The next target: nearest not in ``done`` (order 0) or lowest seq not in ``done`` (order 1).
 
-    Ties in distance go to the lower seq. None when every target is done.
+    Ties in distance go to the lower seq. A target held for good (LOITER_UNLIM) comes only after every
+    other one. None when every target is done.
     """
     best: Target | None = None
-    best_key = (math.inf, math.inf)
+    best_key = (math.inf, math.inf, math.inf)
     for target in targets:
         if target.seq in done:
             continue
+        last = 1.0 if target.hold_s == math.inf else 0.0
         if order == 1:
-            key = (float(target.seq), 0.0)
+            key = (last, float(target.seq), 0.0)
         else:
-            key = (math.hypot(target.north_m - north_m, target.east_m - east_m), float(target.seq))
+            key = (last, math.hypot(target.north_m - north_m, target.east_m - east_m), float(target.seq))
         if key < best_key:
             best, best_key = target, key
     return best
@@ -340,13 +359,18 @@ def supervise(  # noqa: PLR0917 - the control step calls it positionally (the ho
         (new memory, goal, phase, events). The memory is ``memory`` itself when nothing in it changed.
     """
     events: list[Event] = []
-    if not go_home:
-        memory, goal = _run_targets(memory, mission, zone_tasks, north_m, east_m, time_s, params, events)
+    goto = memory.goto_ne if not go_home else None
+    if not go_home and goto is None:
+        memory, goal = _run_targets(
+            memory, mission, zone_tasks, north_m, east_m, velocity_n_m_s, velocity_e_m_s, time_s, dt_s, params, events
+        )
         if goal is not None:
-            return memory, goal, _TRANSIT, tuple(events) if events else ()
+            phase = _TRANSIT if goal.mode is _TARGET else _HOLDING
+            return memory, goal, phase, tuple(events) if events else ()
+    point = goto if goto is not None else (mission.restore_north_m, mission.restore_east_m)
     station = memory.station
-    if station is None or (station.north_m, station.east_m) != (mission.restore_north_m, mission.restore_east_m):
-        station = StationState(mission.restore_north_m, mission.restore_east_m)
+    if station is None or (station.north_m, station.east_m) != point:
+        station = StationState(point[0], point[1])
     station, goal = station_keep(
         station,
         north_m=north_m,
@@ -363,8 +387,14 @@ def supervise(  # noqa: PLR0917 - the control step calls it positionally (the ho
         and time_s - station.inside_since_s >= params.hold_time_s
     ):
         station = replace(station, reached_reported=True)
-        events.append(Event(EventKind.RESTORE_REACHED, time_s, None, "restore point held"))
-    phase = _HOLDING if station.inside_since_s is not None or station.reached_reported else _RESTORE
+        if goto is None:
+            events.append(Event(EventKind.RESTORE_REACHED, time_s, None, "restore point held"))
+        else:
+            events.append(Event(EventKind.GOTO_REACHED, time_s, None, "go-to point held"))
+    if goto is not None:
+        phase = _GOTO
+    else:
+        phase = _HOLDING if station.inside_since_s is not None or station.reached_reported else _RESTORE
     if station is not memory.station:
         memory = SupervisorMemory(
             memory.visited,
@@ -376,21 +406,26 @@ def supervise(  # noqa: PLR0917 - the control step calls it positionally (the ho
             station,
             memory.target,
             memory.done_for,
+            memory.hold_since_s,
+            memory.goto_ne,
         )
     return memory, goal, phase, tuple(events) if events else ()
 
 
-def _run_targets(  # noqa: PLR0912, PLR0917 - private, positional on the hot path; one loop of cases
+def _run_targets(  # noqa: PLR0912, PLR0915, PLR0917 - private, positional on the hot path; one loop of cases
     memory: SupervisorMemory,
     mission: Mission,
     zone_tasks: Sequence[ZoneTask],
     north_m: float,
     east_m: float,
+    velocity_n_m_s: float,
+    velocity_e_m_s: float,
     time_s: float,
+    dt_s: float,
     params: SupervisorParams,
     events: list[Event],
 ) -> tuple[SupervisorMemory, Goal | None]:
-    """Select, accept and skip targets (the events appended to ``events``): (memory, goal or None when done)."""
+    """Select, accept, hold at and skip targets (events appended to ``events``): (memory, goal or None when done)."""
     if memory.all_done and memory.target_seq is None and memory.done_for is mission.targets:
         return memory, None  # as the last period found, with the same sets: nothing left (keeping the restore)
     visited, skipped = memory.visited, memory.skipped
@@ -398,11 +433,13 @@ def _run_targets(  # noqa: PLR0912, PLR0917 - private, positional on the hot pat
     if target is None or target.seq != memory.target_seq:
         target = _target_by_seq(mission, memory.target_seq)
     progress = memory.progress
+    hold_since = memory.hold_since_s
     if target is not None and (target.seq in visited or target.seq in skipped):
         target = None
     # a bounded loop: each pass either returns or moves one target into visited/skipped
     for _ in range(len(mission.targets) + 1):
         if target is None:
+            hold_since = None
             target = select_target(mission.targets, visited | skipped, north_m, east_m, params.order)
             if target is None:
                 break
@@ -415,7 +452,22 @@ def _run_targets(  # noqa: PLR0912, PLR0917 - private, positional on the hot pat
                 continue
         distance = math.hypot(target.north_m - north_m, target.east_m - east_m)
         radius = target.accept_radius_m  # accept_radius_m(), inlined
-        if distance <= (radius if radius > 0.0 and math.isfinite(radius) else params.reach_radius_m):
+        within = distance <= (radius if radius > 0.0 and math.isfinite(radius) else params.reach_radius_m)
+        if hold_since is not None or (within and target.hold_s > 0.0):
+            if hold_since is None:
+                hold_since = time_s
+                how_long = "unlimited" if target.hold_s == math.inf else f"{target.hold_s:g} s"
+                events.append(Event(EventKind.HOLD_STARTED, time_s, target.seq, how_long))
+            if time_s - hold_since >= target.hold_s:
+                visited = visited | {target.seq}
+                events.append(Event(EventKind.TARGET_REACHED, time_s, target.seq, f"held {target.hold_s:g} s"))
+                target = None
+                continue
+            return _hold_at(
+                memory, target, visited, skipped, hold_since, north_m, east_m, velocity_n_m_s, velocity_e_m_s,
+                time_s, dt_s, params, events,
+            )  # fmt: skip
+        if within:
             visited = visited | {target.seq}
             events.append(Event(EventKind.TARGET_REACHED, time_s, target.seq, f"within {distance:.1f} m"))
             target = None
@@ -447,10 +499,23 @@ def _run_targets(  # noqa: PLR0912, PLR0917 - private, positional on the hot pat
             and progress is memory.progress
             and not memory.all_done
             and target is memory.target
+            and memory.hold_since_s is None
         ):
             new = memory  # nothing changed: no new record (the common case in transit)
         else:
-            new = SupervisorMemory(visited, skipped, target.seq, announced, progress, False, memory.station, target)
+            new = SupervisorMemory(
+                visited,
+                skipped,
+                target.seq,
+                announced,
+                progress,
+                False,
+                memory.station,
+                target,
+                None,
+                None,
+                memory.goto_ne,
+            )
         return new, new_record(Goal, (_TARGET, target.north_m, target.east_m, distance, target, 0.0, None))
     all_done = memory.all_done
     if not all_done:
@@ -465,6 +530,7 @@ def _run_targets(  # noqa: PLR0912, PLR0917 - private, positional on the hot pat
         and all_done == memory.all_done
         and memory.target is None
         and memory.done_for is mission.targets
+        and memory.hold_since_s is None
     ):
         return memory, None  # nothing changed
     new = replace(
@@ -476,5 +542,54 @@ def _run_targets(  # noqa: PLR0912, PLR0917 - private, positional on the hot pat
         all_done=all_done,
         target=None,
         done_for=mission.targets,
+        hold_since_s=None,
     )
     return new, None
+
+
+def _hold_at(  # noqa: PLR0917 - private, positional: the arguments of _run_targets' hold case
+    memory: SupervisorMemory,
+    target: Target,
+    visited: frozenset[int],
+    skipped: frozenset[int],
+    hold_since_s: float,
+    north_m: float,
+    east_m: float,
+    velocity_n_m_s: float,
+    velocity_e_m_s: float,
+    time_s: float,
+    dt_s: float,
+    params: SupervisorParams,
+    events: list[Event],
+) -> tuple[SupervisorMemory, Goal]:
+    """Station keeping at ``target`` during its hold time (the station state kept in ``memory.station``)."""
+    station = memory.station
+    if station is None or (station.north_m, station.east_m) != (target.north_m, target.east_m):
+        station = StationState(target.north_m, target.east_m)
+    station, goal = station_keep(
+        station,
+        north_m=north_m,
+        east_m=east_m,
+        velocity_n_m_s=velocity_n_m_s,
+        velocity_e_m_s=velocity_e_m_s,
+        time_s=time_s,
+        dt_s=dt_s,
+        params=params,
+    )
+    announced = memory.announced_seq
+    if announced != target.seq:  # reached on selection (already there): still say it is the current item
+        events.append(Event(EventKind.TARGET_SELECTED, time_s, target.seq, f"{goal.distance_m:.1f} m away"))
+        announced = target.seq
+    if (
+        station is memory.station
+        and hold_since_s == memory.hold_since_s
+        and target is memory.target
+        and announced == memory.announced_seq
+        and visited is memory.visited
+        and skipped is memory.skipped
+    ):
+        return memory, goal
+    new = SupervisorMemory(
+        visited, skipped, target.seq, announced, None, False, station, target, None, hold_since_s, memory.goto_ne
+    )
+    return new, goal

@@ -61,16 +61,20 @@ class VesselState:
 
 @dataclass(frozen=True, slots=True)
 class Target:
-    """A target of the mission: a NAV_WAYPOINT item.
+    """A target of the mission: a NAV_WAYPOINT, LOITER_TIME or LOITER_UNLIM item.
 
-    ``accept_radius_m`` is the item's param2; 0 means the supervisor's default (``SUP_REACH_RAD``).
-    ``seq`` is the mission sequence number, reported back in events.
+    ``accept_radius_m`` is the item's param2 (NAV_WAYPOINT); 0 means the supervisor's default
+    (``SUP_REACH_RAD``). ``seq`` is the mission sequence number, reported back in events.
+    ``hold_s`` is how long the boat keeps station at the target once within that radius before it
+    counts as visited (NAV_WAYPOINT and LOITER_TIME param1; 0: visited on arrival); ``math.inf`` holds
+    for good (LOITER_UNLIM: selected only when no other target is left, never visited).
     """
 
     seq: int
     north_m: float
     east_m: float
     accept_radius_m: float = 0.0
+    hold_s: float = 0.0
 
 
 @dataclass(frozen=True, slots=True)
@@ -126,7 +130,8 @@ class Phase(enum.Enum):
     IDLE = "idle"  # no mission, or stopped
     TRANSIT = "transit"  # going to a target
     RESTORE = "restore"  # all targets done (or RTL): going to the restore point
-    HOLDING = "holding"  # keeping the restore point (or the pause point)
+    HOLDING = "holding"  # keeping the restore point, the pause point or a target with a hold time
+    GOTO = "goto"  # going to, or keeping, the operator's go-to point (DO_REPOSITION)
 
 
 class EventKind(enum.Enum):
@@ -143,6 +148,8 @@ class EventKind(enum.Enum):
     RESTORE_REACHED = "restore_reached"
     INVALID_STATE = "invalid_state"
     ZONE_ENTERED = "zone_entered"  # the estimate is inside a zone (or outside the fence) by > SUP_ZONE_WARN
+    HOLD_STARTED = "hold_started"  # a target with a hold time reached: station keeping there begins
+    GOTO_REACHED = "goto_reached"  # the go-to point held for SUP_HOLD_TIME
 
 
 @dataclass(frozen=True, slots=True)

@@ -193,18 +193,49 @@ def test_build_mission_targets_zones_restore_and_warnings():
     synced = build_mission(mission, fence, rally)
     assert synced is not None
     m = synced.mission
-    assert [t.seq for t in m.targets] == [2]
+    assert [t.seq for t in m.targets] == [2, 4]  # LOITER_UNLIM is a target held for good
     assert m.targets[0].north_m == pytest.approx(22.24, abs=0.05)
     assert m.targets[0].accept_radius_m == 3.0
+    assert (m.targets[0].hold_s, m.targets[1].hold_s) == (0.0, math.inf)
     assert len(m.zones) == 2
     assert m.restore_north_m == pytest.approx(-11.12, abs=0.05)
-    assert any("DO_CHANGE_SPEED ignored" in w for w in synced.warnings)
-    assert any("LOITER_UNLIM ignored" in w for w in synced.warnings)
+    assert any("DO_CHANGE_SPEED 0 m/s ignored" in w for w in synced.warnings)
+    assert synced.speed_changes == ()
     assert any("incomplete polygon" in w for w in synced.warnings)
     assert not any("Item 3" in w for w in synced.warnings)  # RTL agrees with restore
     assert all(len(w) <= 50 for w in synced.warnings)
     assert m.mission_id != 0
     assert build_mission(mission, fence, []).mission.mission_id != m.mission_id  # type: ignore[union-attr]
+
+
+def test_build_mission_hold_times_and_speed_items():
+    """NAV_WAYPOINT / LOITER_TIME param1: hold times (checked); DO_CHANGE_SPEED items go with the target before."""
+    home = (47.0, 8.0)
+    mission = [
+        _item(0, 16, *home, frame=0),
+        _item(1, 178, 0, 0, p1=1.0, p2=1.5, frame=2),  # before any target: from the start
+        _item(2, 16, 47.0002, 8.0, p1=12.0),
+        _item(3, 19, 47.0003, 8.0, p1=30.0),  # LOITER_TIME 30 s
+        _item(4, 178, 0, 0, p1=1.0, p2=0.6, frame=2),  # after seq 3
+        _item(5, 16, 47.0004, 8.0, p1=math.nan),
+        _item(6, 16, 47.0005, 8.0, p1=-3.0),
+        _item(7, 178, 0, 0, p1=2.0, p2=1.0, frame=2),  # climb speed: not for a boat
+        _item(8, 178, 0, 0, p1=1.0, p2=math.inf, frame=2),
+        _item(9, 178, 0, 0, p1=1.0, p2=-1.0, frame=2),  # "no change": nothing, silently
+        _item(10, 17, 47.0006, 8.0),
+        _item(11, 17, 47.0007, 8.0),
+    ]
+    synced = build_mission(mission, [], [])
+    assert synced is not None
+    holds = {t.seq: t.hold_s for t in synced.mission.targets}
+    assert holds == {2: 12.0, 3: 30.0, 5: 0.0, 6: 0.0, 10: math.inf}
+    assert synced.speed_changes == ((None, 1.5), (3, 0.6))
+    text = " | ".join(synced.warnings)
+    for expected in ("Item 5: hold time nan ignored", "Item 6: hold time -3 ignored", "Item 7: DO_CHANGE_SPEED type 2",
+                     "Item 8: DO_CHANGE_SPEED inf m/s ignored", "Item 11: LOITER_UNLIM after 10 ignored"):  # fmt: skip
+        assert expected in text
+    assert "Item 9" not in text
+    assert all(len(w) <= 50 for w in synced.warnings)
 
 
 def test_build_mission_without_home_waits():
