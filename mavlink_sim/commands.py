@@ -12,7 +12,8 @@ MESSAGE_INTERVAL or AUTOPILOT_VERSION); what is not supported is ACKed UNSUPPORT
 * Mode changes as ``Rover::set_mode``: the same mode again changes nothing (so MISSION_START in AUTO does not
   restart the mission); AUTO (by mode change or MAV_CMD_MISSION_START) needs a mission and starts or resumes
   it; leaving AUTO stops it. DO_REPOSITION as Rover's ``handle_command_int_do_reposition`` (GUIDED, or its
-  change-mode flag), DO_SET_MISSION_CURRENT FAILED when ``AP_Mission::set_current_cmd`` refuses.
+  change-mode flag; PX4: AUTO.LOITER), DO_CHANGE_SPEED as Rover's ``handle_command_int_packet``,
+  DO_SET_MISSION_CURRENT FAILED when ``AP_Mission::set_current_cmd`` refuses.
 """
 
 from __future__ import annotations
@@ -34,6 +35,10 @@ _ACCEPTED: int = mavlink.MAV_RESULT_ACCEPTED
 _DENIED: int = mavlink.MAV_RESULT_DENIED
 _UNSUPPORTED: int = mavlink.MAV_RESULT_UNSUPPORTED
 _FAILED: int = mavlink.MAV_RESULT_FAILED
+_TEMPORARILY_REJECTED: int = mavlink.MAV_RESULT_TEMPORARILY_REJECTED
+#: COMMAND_INT frames ``mavlink_coordinate_frame_to_location_alt_frame`` maps to a Location altitude frame
+#: (GLOBAL, GLOBAL_RELATIVE_ALT, their _INT forms, GLOBAL_TERRAIN_ALT and _INT).
+_LOCATION_FRAMES = frozenset({0, 3, 5, 6, 10, 11})
 
 _SEV_CRITICAL: int = mavlink.MAV_SEVERITY_CRITICAL
 _SEV_WARNING: int = mavlink.MAV_SEVERITY_WARNING
@@ -56,6 +61,7 @@ class Commands:
     def __init__(self, autopilot: Autopilot) -> None:
         self._ap = autopilot
         self._recent: dict[tuple[int, int, int], tuple[tuple[float, ...], int, float]] = {}
+        self._frame = 0  # the frame of the COMMAND_INT being executed
 
     def on_command_long(self, message: Message, now_s: float, wall_s: float) -> None:
         """Handle one COMMAND_LONG."""
@@ -71,7 +77,8 @@ class Commands:
         self._command(message, int(message.command), params, int(message.confirmation), False, now_s, wall_s)
 
     def on_command_int(self, message: Message, now_s: float, wall_s: float) -> None:
-        """Handle one COMMAND_INT (``x``, ``y`` as params 5 and 6, unscaled)."""
+        """Handle one COMMAND_INT (``x``, ``y`` as params 5 and 6, unscaled; its frame in ``_frame``)."""
+        self._frame = int(message.frame)
         params = (
             message.param1,
             message.param2,
@@ -172,11 +179,7 @@ class Commands:
                 return _FAILED, []
             return _ACCEPTED, []
         if command == _M.MAV_CMD_DO_CHANGE_SPEED:
-            if p[0] not in (0.0, 1.0):
-                return _DENIED, []
-            if p[1] > 0.0:
-                ap.speed_m_s = float(p[1])
-            return _ACCEPTED, []
+            return self._change_speed(p), []
         if command == _M.MAV_CMD_DO_SET_HOME:
             return self._set_home(p, is_int), []
         telemetry = ap.telemetry
@@ -247,11 +250,38 @@ class Commands:
         sequencer.dirty = True
         return _ACCEPTED
 
+    def _change_speed(self, p: tuple[float, ...]) -> int:
+        """MAV_CMD_DO_CHANGE_SPEED as Rover's ``GCS_MAVLINK_Rover::handle_command_int_packet`` takes it.
+
+        Speed type 2 and 3 (climb, descent; and 4, the enum's end) DENIED; then ``Mode::set_desired_speed``:
+        a negative speed FAILED, any other ACCEPTED (NaN too: ``is_negative(NaN)`` is false). The PX4
+        flavour takes the same rules (the simulator does not steer with the speed; it only reports it).
+        """
+        speed_type = int(p[0]) if math.isfinite(p[0]) else -1
+        if speed_type in (2, 3, 4):
+            return _DENIED
+        if p[1] < 0.0:
+            return _FAILED
+        self._ap.speed_m_s = float(p[1])
+        return _ACCEPTED
+
     def _reposition(self, p: tuple[float, ...], is_int: bool, now_s: float) -> int:
-        """MAV_CMD_DO_REPOSITION as GCS_MAVLink_Rover::handle_command_int_do_reposition takes it."""
+        """MAV_CMD_DO_REPOSITION as GCS_MAVLink_Rover::handle_command_int_do_reposition takes it.
+
+        Rover: outside GUIDED only with MAV_DO_REPOSITION_FLAGS_CHANGE_MODE (else DENIED); x = y = 0 DENIED;
+        ``location_from_command_t`` DENIES a COMMAND_INT frame with no altitude frame (the local ones); then
+        GUIDED and the point as the guided destination. PX4 (``Commander::handle_command``,
+        VEHICLE_CMD_DO_REPOSITION): without the change-mode flag, or with other bits, UNSUPPORTED; else
+        AUTO.LOITER, whose navigator flies the point (TEMPORARILY_REJECTED if the mode change is refused).
+        """
         ap = self._ap
-        change_mode = int(p[1]) & 1 if math.isfinite(p[1]) else 0
+        flags = int(p[1]) if math.isfinite(p[1]) else 0
+        change_mode = flags & 1
+        if ap.is_px4:
+            return self._px4_reposition(p, flags, is_int, now_s)
         if ap.mode != Mode.GUIDED and not change_mode:
+            return _DENIED
+        if is_int and self._frame not in _LOCATION_FRAMES:
             return _DENIED
         scale = 1e-7 if is_int else 1.0
         lat, lon = p[4] * scale, p[5] * scale
@@ -264,6 +294,17 @@ class Commands:
         if math.isfinite(p[0]) and p[0] > 0.0:
             ap.speed_m_s = float(p[0])
         ap.guided_target = (lat, lon)
+        return _ACCEPTED
+
+    def _px4_reposition(self, p: tuple[float, ...], flags: int, is_int: bool, now_s: float) -> int:
+        if flags != 1:
+            return _UNSUPPORTED
+        if self.change_mode(Mode.HOLD, now_s) != _ACCEPTED:  # AUTO.LOITER (PX4_MODES (4, 3))
+            return _TEMPORARILY_REJECTED
+        scale = 1e-7 if is_int else 1.0
+        lat, lon = p[4] * scale, p[5] * scale
+        if math.isfinite(lat) and math.isfinite(lon):
+            self._ap.guided_target = (lat, lon)
         return _ACCEPTED
 
     def _set_home(self, p: tuple[float, ...], is_int: bool) -> int:

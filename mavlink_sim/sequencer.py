@@ -240,6 +240,12 @@ class Sequencer:
             return False
         return d_north * leg_north + d_east * leg_east >= 0.0  # past the finish line through the destination
 
+    def destination_ne(self) -> tuple[float, float] | None:
+        """Where the current item leads (north, east), or None (no mission, or not a navigation item)."""
+        if not self._items or not 0 <= self.current_seq < len(self._items):
+            return None
+        return self._destination(self._items[self.current_seq])
+
     def _destination(self, item: MissionItem) -> tuple[float, float] | None:
         command = item.command
         if command == _RTL:

@@ -15,7 +15,13 @@ autopilot's state and the sensors' readings of the truth:
   reading);
 * HEARTBEAT (it also records the state it announces: :attr:`Telemetry.announced`), SYS_STATUS with the
   pre-arm health bit, BATTERY_STATUS from an integrated current, SYSTEM_TIME, HOME_POSITION,
-  MISSION_CURRENT, SERVO_OUTPUT_RAW, EXTENDED_SYS_STATE.
+  MISSION_CURRENT, SERVO_OUTPUT_RAW, EXTENDED_SYS_STATE;
+* NAV_CONTROLLER_OUTPUT in the ArduPilot flavour, only in Rover's autopilot modes (AUTO, GUIDED, LOITER,
+  RTL, SMART_RTL: ``GCS_MAVLINK_Rover::send_nav_controller_output`` returns without one otherwise), in the
+  EXTENDED_STATUS group as ArduPilot's ``STREAM_EXTENDED_STATUS_msgs``: the bearing and distance from the
+  estimate to the FC's own destination (the current mission item in AUTO, the guided target in GUIDED, home
+  in RTL, where it is in LOITER), cross-track and speed errors 0 (the simulator does not steer to it). A
+  builder that returns ``None`` sends nothing that time.
 """
 
 from __future__ import annotations
@@ -60,6 +66,7 @@ _DEFAULT_RATES_HZ: dict[int, float] = {
     _M.MAVLINK_MSG_ID_BATTERY_STATUS: 1.0,
     _M.MAVLINK_MSG_ID_HOME_POSITION: 0.2,
     _M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: 1.0,
+    _M.MAVLINK_MSG_ID_NAV_CONTROLLER_OUTPUT: 1.0,
 }
 
 #: REQUEST_DATA_STREAM groups (ArduPilot Rover's STREAM_*_msgs).
@@ -68,6 +75,7 @@ STREAM_GROUPS: dict[int, tuple[int, ...]] = {
         _M.MAVLINK_MSG_ID_SYS_STATUS,
         _M.MAVLINK_MSG_ID_MISSION_CURRENT,
         _M.MAVLINK_MSG_ID_GPS_RAW_INT,
+        _M.MAVLINK_MSG_ID_NAV_CONTROLLER_OUTPUT,
     ),
     _M.MAV_DATA_STREAM_RC_CHANNELS: (_M.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW,),
     _M.MAV_DATA_STREAM_POSITION: (_M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, _M.MAVLINK_MSG_ID_LOCAL_POSITION_NED),
@@ -101,6 +109,8 @@ _SENSORS_PRESENT = (
 
 
 #: Streams that carry sensor readings (each new one draws noise): repeated as sent, never rebuilt.
+#: Rover modes whose ``is_autopilot_mode()`` is true (HOLD, MANUAL, ACRO, STEERING are not).
+_AUTOPILOT_MODES = frozenset({Mode.AUTO, Mode.GUIDED, Mode.LOITER, Mode.RTL, Mode.SMART_RTL})
 _READINGS = frozenset(
     {
         _M.MAVLINK_MSG_ID_GPS_RAW_INT,
@@ -175,7 +185,7 @@ class Telemetry:
             elif msg_id == _M.MAVLINK_MSG_ID_ATTITUDE:
                 rate = world.sensors.compass_hz
             self.streams[msg_id] = _Stream(_interval(rate), _interval(rate))
-        self.builders: dict[int, Callable[[float], Message]] = {
+        self.builders: dict[int, Callable[[float], Message | None]] = {
             _M.MAVLINK_MSG_ID_HEARTBEAT: self.heartbeat,
             _M.MAVLINK_MSG_ID_SYS_STATUS: self._sys_status,
             _M.MAVLINK_MSG_ID_SYSTEM_TIME: self._system_time,
@@ -189,6 +199,7 @@ class Telemetry:
             _M.MAVLINK_MSG_ID_BATTERY_STATUS: self._battery_status,
             _M.MAVLINK_MSG_ID_HOME_POSITION: self.home_position,
             _M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: self._extended_sys_state,
+            _M.MAVLINK_MSG_ID_NAV_CONTROLLER_OUTPUT: self._nav_controller_output,
         }
         self.next_due_s = 0.0
         """Simulated time at which the next stream is due."""
@@ -227,8 +238,9 @@ class Telemetry:
             next_s = stream.next_s
             if now_s >= next_s:
                 message = builders[msg_id](now_s)
-                out.append(message)
-                last[msg_id] = message
+                if message is not None:
+                    out.append(message)
+                    last[msg_id] = message
                 next_s += interval
                 if next_s <= now_s:
                     next_s = now_s + interval
@@ -253,6 +265,8 @@ class Telemetry:
             if not shared_due and not due_links:
                 continue
             message = self.builders[msg_id](now_s)
+            if message is None:
+                continue
             self._last[msg_id] = message
             if shared_due:
                 setattr(message, EXCEPT_ATTR, frozenset(link for link in own if link not in due_links))
@@ -279,7 +293,9 @@ class Telemetry:
                 if message is not None:
                     out.append(message)
             else:
-                out.append(self.builders[msg_id](now_s))
+                built = self.builders[msg_id](now_s)
+                if built is not None:
+                    out.append(built)
         return out
 
     def _reschedule(self) -> None:
@@ -529,6 +545,24 @@ class Telemetry:
     def home_position(self, now_s: float) -> Message:
         """HOME_POSITION of the current home."""
         return codec.home_position(self._ap.home_lat_deg, self._ap.home_lon_deg, 0.0, 0.0, 0.0)
+
+    def _nav_controller_output(self, now_s: float) -> Message | None:
+        ap = self._ap
+        mode = ap.mode
+        if ap.is_px4 or mode not in _AUTOPILOT_MODES:
+            return None
+        e = self.fused(self._boat.truth)
+        destination: tuple[float, float] | None = None
+        if mode == Mode.AUTO:
+            destination = self._missions.sequencer.destination_ne()
+        elif mode == Mode.GUIDED and ap.guided_target is not None:
+            destination = ap.frame.to_local(*ap.guided_target)
+        elif mode in (Mode.RTL, Mode.SMART_RTL):
+            destination = (ap.home_north_m, ap.home_east_m)
+        to_n, to_e = (0.0, 0.0) if destination is None else (destination[0] - e.north_m, destination[1] - e.east_m)
+        bearing = round(math.degrees(math.atan2(to_e, to_n))) % 360 if destination is not None else 0
+        distance = min(round(math.hypot(to_n, to_e)), 0xFFFF) if math.isfinite(to_n + to_e) else 0
+        return mavlink.MAVLink_nav_controller_output_message(0.0, 0.0, bearing, bearing, distance, 0.0, 0.0, 0.0)
 
     def _extended_sys_state(self, now_s: float) -> Message:
         return codec.extended_sys_state(mavlink.MAV_LANDED_STATE_ON_GROUND)

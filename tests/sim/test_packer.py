@@ -18,7 +18,8 @@ def test_packer_matches_pymavlink_byte_for_byte_and_counts_sequence_numbers():
     for k in range(30):
         sim.advance_to(0.1 * k)
         messages += autopilot.tick(0.1 * k)
-    messages += [build(1.0) for build in autopilot.telemetry.builders.values()]
+    built = [build(1.0) for build in autopilot.telemetry.builders.values()]
+    messages += [m for m in built if m is not None]  # (NAV_CONTROLLER_OUTPUT: none outside Rover's autopilot modes)
     messages += [codec.statustext(4, "Contact: island"), codec.command_ack(400, 0, 255, 190)]
     reference = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
     packer = Packer(1, 1)

@@ -10,6 +10,8 @@ SET_POSITION_TARGET_GLOBAL_INT).
 
 from __future__ import annotations
 
+import math
+
 import pytest
 
 from mavlink_sim.codec import MissionItem, mavlink
@@ -175,6 +177,56 @@ def test_guided_targets_and_reposition_as_rover_takes_them():
     assert reposition(1, 0, 0) == M.MAV_RESULT_DENIED
     assert reposition(1, lat, lon) == M.MAV_RESULT_ACCEPTED
     assert bench.ap.mode == Mode.GUIDED
+
+
+def test_reposition_frame_and_px4_reposition():
+    """DO_REPOSITION's frame on Rover, and PX4's answer.
+
+    Rover: ``location_from_command_t`` (GCS_Common.cpp) maps the COMMAND_INT frame to a Location altitude
+    frame, and ``handle_command_int_do_reposition`` DENIES what it cannot map (a local frame). PX4:
+    ``Commander::handle_command`` answers VEHICLE_CMD_DO_REPOSITION UNSUPPORTED without the change-mode
+    flag (or with any other bit), else switches to AUTO.LOITER (the navigator flies the point).
+    """
+    bench = _bench((20.0, 0.0))
+    lat, lon = round(34.0727 * 1e7), round(-118.2606 * 1e7)
+
+    def reposition(b: Bench, frame: int, flags: float) -> int:
+        message = M.MAVLink_command_int_message(
+            1, 1, frame, M.MAV_CMD_DO_REPOSITION, 0, 0, -1, flags, 0, 0, lat, lon, 0
+        )
+        return ack_result(b.send(message), M.MAV_CMD_DO_REPOSITION)
+
+    assert reposition(bench, M.MAV_FRAME_LOCAL_NED, 1) == M.MAV_RESULT_DENIED
+    assert bench.ap.mode != Mode.GUIDED
+    assert reposition(bench, M.MAV_FRAME_GLOBAL, 1) == M.MAV_RESULT_ACCEPTED
+    assert bench.ap.mode == Mode.GUIDED
+    px4 = Bench(px4=True)
+    px4.advance(1.0)
+    assert reposition(px4, M.MAV_FRAME_GLOBAL, 0) == M.MAV_RESULT_UNSUPPORTED
+    assert reposition(px4, M.MAV_FRAME_GLOBAL, 3) == M.MAV_RESULT_UNSUPPORTED
+    assert reposition(px4, M.MAV_FRAME_GLOBAL, 1) == M.MAV_RESULT_ACCEPTED
+    assert px4.ap.mode == Mode.HOLD  # AUTO.LOITER in the PX4 flavour's mode table
+    assert px4.ap.guided_target == pytest.approx((34.0727, -118.2606))
+
+
+def test_change_speed_as_rover_answers_it():
+    """DO_CHANGE_SPEED: GCS_MAVLink_Rover.cpp ``handle_command_int_packet`` and Rover's ``Mode::set_desired_speed``.
+
+    Speed type 2/3 (climb/descent) DENIED; a negative speed FAILED; anything else ACCEPTED, NaN included
+    (``is_negative(NaN)`` is false): the simulator is not kinder than that, the companion checks for itself.
+    """
+    bench = _bench((20.0, 0.0))
+
+    def change(speed_type: float, speed: float) -> int:
+        return ack_result(bench.command(M.MAV_CMD_DO_CHANGE_SPEED, speed_type, speed, -1), M.MAV_CMD_DO_CHANGE_SPEED)
+
+    assert change(1, 1.5) == M.MAV_RESULT_ACCEPTED
+    assert bench.ap.speed_m_s == 1.5
+    assert change(2, 1.0) == M.MAV_RESULT_DENIED
+    assert change(3, 1.0) == M.MAV_RESULT_DENIED
+    assert change(1, -1.0) == M.MAV_RESULT_FAILED
+    assert change(0, math.nan) == M.MAV_RESULT_ACCEPTED
+    assert bench.ap.speed_m_s != bench.ap.speed_m_s  # NaN, as Rover would hold it
 
 
 def test_set_current_as_ardupilot_answers_it():
