@@ -131,6 +131,7 @@ MSG_ID_HEARTBEAT = _mav.MAVLINK_MSG_ID_HEARTBEAT
 MSG_ID_GLOBAL_POSITION_INT = _mav.MAVLINK_MSG_ID_GLOBAL_POSITION_INT
 MSG_ID_ATTITUDE = _mav.MAVLINK_MSG_ID_ATTITUDE
 MSG_ID_EKF_STATUS_REPORT = _mav.MAVLINK_MSG_ID_EKF_STATUS_REPORT
+MSG_ID_NAV_CONTROLLER_OUTPUT = _mav.MAVLINK_MSG_ID_NAV_CONTROLLER_OUTPUT
 MAV_SEVERITY_CRITICAL = _mav.MAV_SEVERITY_CRITICAL
 MAV_SEVERITY_ERROR = _mav.MAV_SEVERITY_ERROR
 MAV_SEVERITY_WARNING = _mav.MAV_SEVERITY_WARNING
@@ -595,6 +596,16 @@ class Encoder:
             p = [float(x) for x in params] + [0.0] * (7 - len(params))
             payload = _COMMAND_LONG_PACK(*p[:7], command, target_system, target_component, confirmation)
         return self._frame(_COMMAND_LONG_ID, _COMMAND_LONG_EXTRA, payload)
+
+    def nav_controller_output(
+        self, nav_bearing_deg: int, target_bearing_deg: int, wp_dist_m: int, speed_error_m_s: float, xtrack_m: float
+    ) -> bytes:
+        """NAV_CONTROLLER_OUTPUT of a surface vessel (roll, pitch and altitude error 0); the caller clamps the ints."""
+        return self._pack(
+            _mav.MAVLink_nav_controller_output_message(
+                0.0, 0.0, nav_bearing_deg, target_bearing_deg, wp_dist_m, 0.0, speed_error_m_s, xtrack_m
+            )
+        )
 
     def command_ack(self, target_system: int, target_component: int, command: int, result: int) -> bytes:
         """COMMAND_ACK addressed to the sender of the command."""

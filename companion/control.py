@@ -10,7 +10,7 @@ messages of INTERFACES D; :func:`internals_values` into the NAMED_VALUE_FLOAT va
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 from companion import codec
 from companion.persistence import Progress
@@ -23,6 +23,7 @@ from guidance import (
     Internals,
     Mission,
     StepOutput,
+    Target,
     VesselState,
     control_step,
     goto_point,
@@ -32,7 +33,9 @@ from guidance import (
     resume_mission,
     skip_target,
 )
+from guidance.avoidance import zone_cache
 from guidance.route import RouteFollower, follow_route
+from guidance.supervisor import unreachable_reason
 
 __all__ = ["Controller", "EventReport", "event_report", "internals_values"]
 
@@ -125,6 +128,9 @@ class Controller:
     """
 
     def __init__(self, params: GuidanceParams, control_rate_hz: float) -> None:
+        self.base_params = params
+        #: The operator's cruise speed (DO_CHANGE_SPEED) in place of ``NSB_VMAX``, or None.
+        self.speed_m_s: float | None = None
         self.params = params
         self.period_s = 1.0 / control_rate_hz
         self.mission: Mission | None = None
@@ -136,10 +142,24 @@ class Controller:
         self.route_error: str | None = None
 
     def set_params(self, params: GuidanceParams, control_rate_hz: float) -> None:
-        """Swap in new parameters (the route is planned afresh with them)."""
-        self.params = params
+        """Swap in new parameters (the route is planned afresh with them; a DO_CHANGE_SPEED speed stays)."""
+        self.base_params = params
         self.period_s = 1.0 / control_rate_hz
-        self.router = RouteFollower(params)
+        self._apply_speed()
+
+    def set_speed(self, speed_m_s: float | None) -> None:
+        """The NSB saturation (cruise speed) for the rest of the mission: ``speed_m_s``, or None for ``NSB_VMAX``.
+
+        The caller checks the value (finite, within ``NSB_VMAX``'s range).
+        """
+        self.speed_m_s = speed_m_s
+        self._apply_speed()
+
+    def _apply_speed(self) -> None:
+        base = self.base_params
+        speed = self.speed_m_s
+        self.params = base if speed is None else replace(base, nsb=replace(base.nsb, max_speed_m_s=speed))
+        self.router = RouteFollower(self.params)
 
     @property
     def has_mission(self) -> bool:
@@ -179,6 +199,18 @@ class Controller:
     def skip(self, seq: int | None) -> None:
         """The operator set the current item (or asked to skip the current target)."""
         self.memory = skip_target(self.memory, seq)
+
+    @property
+    def has_goto(self) -> bool:
+        """Whether a go-to point is set."""
+        return self.memory.supervisor.goto_ne is not None
+
+    def goto_unreachable(self, north_m: float, east_m: float) -> str | None:
+        """Why a go-to point lies where the boat cannot keep it (in an exclusion zone, outside the fence), or None."""
+        if self.mission is None:
+            return None
+        tasks = zone_cache(self.mission.zones, self.params.nsb).tasks
+        return unreachable_reason(Target(-1, north_m, east_m), tasks, 0.0)
 
     def goto(self, north_m: float, east_m: float) -> None:
         """The operator's go-to point (a DO_REPOSITION the FC accepted): fly there and keep it."""

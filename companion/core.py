@@ -26,15 +26,26 @@ import enum
 import logging
 import math
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import NamedTuple
+
+from pyproj.exceptions import ProjError
 
 from companion import codec
 from companion.commands import CommandQueue, answer_command
 from companion.control import Controller, event_report, internals_values
 from companion.errors import MissionSyncError
-from companion.failsafe import ARDUPILOT_GUIDED, ModeMeaning, Situation, decide, mode_meaning
-from companion.mission_sync import MissionDownload, build_mission
+from companion.failsafe import ARDUPILOT_GUIDED, MAV_AUTOPILOT_PX4, ModeMeaning, Situation, decide, mode_meaning
+from companion.guided_commands import (
+    FOLLOWED,
+    MAV_CMD_DO_REPOSITION,
+    FollowedCommands,
+    Pending,
+    check_speed,
+    reposition_point,
+)
+from companion.mission_sync import MAX_RANGE_M, MissionDownload, build_mission
+from companion.nav_output import Leg, nav_fields, next_leg
 from companion.outputs import NEUTRAL_DEMAND, ActuatorDemand, OutputProfile, RefusalReporter, demand_from_command
 from companion.paramserver import CompanionParams
 from companion.persistence import MemoryStore, Store
@@ -84,6 +95,11 @@ _PX4_ESTIMATE_BAD = 128 | 1024 | 2048
 #: POSITION 6 with GLOBAL_POSITION_INT, EXTRA1 10 with ATTITUDE).
 _NEEDED_IN_STREAM = {0: (33, 30), 6: (33,), 10: (30,)}
 _SETUP_SIGNING = 256
+_NAV_CONTROLLER_OUTPUT = codec.MSG_ID_NAV_CONTROLLER_OUTPUT
+#: The FC mode a go-to is flown in: ArduPilot GUIDED, PX4 AUTO.LOITER (main 4, sub 3 in custom_mode).
+_PX4_AUTO_LOITER = (4 << 16) | (3 << 24)
+#: How long an accepted go-to waits for the FC to show the mode it takes for it before a different mode ends it.
+_GOTO_MODE_WAIT_S = 3.0
 #: Messages that command a vehicle: refused from a GCS system id other than COMP_GCS_SYSID (when set).
 _COMMANDING = frozenset(
     {11, 23, 38, 39, 41, 44, 45, 48, 69, 70, 73, 75, 76, 82, 84, 86, 110, 243, 323}
@@ -242,6 +258,11 @@ class CompanionCore:
         self._apply_params(values)
         self.controller = Controller(GuidanceParams.from_values(values), self.service.control_rate_hz)
         self.commands = CommandQueue(self.encoder)
+        self.followed = FollowedCommands()
+        self._goto_mode = 0  # the FC custom mode the go-to belongs to (valid while one is set)
+        self._goto_since_s = -math.inf
+        self._goto_confirmed = False
+        self._speed_items: dict[int | None, float] = {}  # the plan's DO_CHANGE_SPEED items, by the target before
         self.state = Drive.IDLE
         self.control_error: str | None = None  # the last control step's exception, until a step succeeds
         # Flight controller.
@@ -266,6 +287,8 @@ class CompanionCore:
         self.last_output: list[bytes] = []
         self.last_output_s = -math.inf
         self.last_internals_s = -math.inf
+        self.last_nav_output_s = -math.inf
+        self._leg: Leg | None = None  # NAV_CONTROLLER_OUTPUT's leg (companion.nav_output)
         self._next_heartbeat_s = -math.inf
         self._reboots_seen = 0
         self.frames_in = 0
@@ -336,8 +359,12 @@ class CompanionCore:
                 for name in self.router.destinations(link, frame.target_system, frame.target_component)
                 if name != _LOCAL
             )
-            if self._gcs_intervals and link == FC:
-                destinations = self._paced(destinations, frame.msg_id)
+            if link == FC:
+                if self._gcs_intervals:
+                    destinations = self._paced(destinations, frame.msg_id)
+                if frame.msg_id == _NAV_CONTROLLER_OUTPUT and self.state is not Drive.IDLE:
+                    # ours is the honest one while we drive (companion.nav_output): the FC's stays off the GCS links
+                    destinations = tuple(name for name in destinations if name not in self.gcs_links)
             if destinations:
                 self._out.append(Transmit(destinations, frame.raw))
         return self._take()
@@ -634,19 +661,27 @@ class CompanionCore:
                     self.sync_needed = True
             case codec.CommandAck():
                 if for_us:
-                    ours, frames = self.commands.on_ack(message, self._now)
-                    for out in frames:
-                        self._send_fc(out)
-                    self._log_command_outcomes()
-                    if not ours:
-                        text = self.refusals.on_ack(message)
-                        if text is not None:
-                            self.say(codec.MAV_SEVERITY_WARNING, text)
+                    self._on_command_ack(message)
+                elif from_autopilot:
+                    accepted = self.followed.answered((frame.target_system, frame.target_component), message, self._now)
+                    if accepted is not None:
+                        self._follow(accepted)
             case codec.Command():
                 if for_us:
                     self._answer(frame, message)
             case _:
                 pass
+
+    def _on_command_ack(self, ack: codec.CommandAck) -> None:
+        """The FC answers one of the companion's own commands (set-up, mode, output)."""
+        ours, frames = self.commands.on_ack(ack, self._now)
+        for out in frames:
+            self._send_fc(out)
+        self._log_command_outcomes()
+        if not ours:
+            text = self.refusals.on_ack(ack)
+            if text is not None:
+                self.say(codec.MAV_SEVERITY_WARNING, text)
 
     def _from_gcs(self, link: str, frame: codec.Frame, message: codec.Message, for_us: bool) -> None:  # noqa: PLR0912
         own = self.encoder.system_id
@@ -687,17 +722,24 @@ class CompanionCore:
             case codec.Command():
                 if for_us:
                     self._answer(frame, message)
-                elif message.command == codec.MAV_CMD_SET_MESSAGE_INTERVAL and to_our_autopilot:
-                    self._on_interval_request(link, frame, message)
-                elif message.command == codec.MAV_CMD_DO_SET_MISSION_CURRENT and to_our_autopilot:
-                    seq = message.params[0]
-                    if math.isfinite(seq) and 0 <= seq <= 0xFFFF:
-                        self._operator_set_current(int(seq))
+                elif to_our_autopilot:
+                    self._command_to_fc(link, frame, message)
             case codec.MissionSetCurrent():
                 if frame.target_system == own and frame.target_component == AUTOPILOT_COMPONENT:
                     self._operator_set_current(message.seq)
             case _:
                 pass
+
+    def _command_to_fc(self, link: str, frame: codec.Frame, command: codec.Command) -> None:
+        """A ground station's command to our FC, passing through: what the companion notes of it (it is forwarded)."""
+        if command.command in FOLLOWED:
+            self.followed.sent((frame.src_system, frame.src_component), command, self._now)
+        elif command.command == codec.MAV_CMD_SET_MESSAGE_INTERVAL:
+            self._on_interval_request(link, frame, command)
+        elif command.command == codec.MAV_CMD_DO_SET_MISSION_CURRENT:
+            seq = command.params[0]
+            if math.isfinite(seq) and 0 <= seq <= 0xFFFF:
+                self._operator_set_current(int(seq))
 
     def _answer_ftp(self, link: str, frame: codec.Frame, request: codec.FileTransfer) -> None:
         """MAVLink FTP to component 191: there are no files here, and saying so at once matters.
@@ -741,6 +783,8 @@ class CompanionCore:
 
     def _answer(self, frame: codec.Frame, command: codec.Command) -> None:
         answer = answer_command(command)
+        if command.command == codec.MAV_CMD_DO_CHANGE_SPEED:
+            answer = replace(answer, result=self._change_speed(command, "DO_CHANGE_SPEED"))
         ack = self.encoder.command_ack(frame.src_system, frame.src_component, command.command, answer.result)
         self._send_to(frame.src_system, frame.src_component, ack)
         if answer.send_autopilot_version:
@@ -753,6 +797,78 @@ class CompanionCore:
         if any(t.seq == seq for t in mission.targets) and seq != self.controller.memory.target_seq:
             _log.info("operator set the current item to %d", seq)
             self.controller.skip(seq)
+
+    # --- commands to the FC the companion follows (companion.guided_commands) --------------------
+    def _follow(self, pending: Pending) -> None:
+        """The FC accepted a followed command from a ground station: adopt it."""
+        command = pending.command
+        if command.command == MAV_CMD_DO_REPOSITION:
+            self._adopt_goto(command)
+        else:
+            self._change_speed(command, "FC accepted")
+
+    def _adopt_goto(self, command: codec.Command) -> None:
+        point = reposition_point(command)
+        frame = self.tracker.frame
+        mission = self.controller.mission
+        if point is None or frame is None or mission is None or self.fc_heartbeat is None:
+            why = "no position in it" if point is None else "no plan"
+            self.say(codec.MAV_SEVERITY_WARNING, f"Go-to ignored: {why}")
+            return
+        try:
+            north, east = frame.to_local(*point)
+        except ProjError:
+            north = east = math.inf
+        if not math.hypot(north, east) <= MAX_RANGE_M:
+            self.say(codec.MAV_SEVERITY_WARNING, "Go-to ignored: too far from home")
+            return
+        self.controller.goto(north, east)
+        px4 = self.fc_heartbeat.autopilot == MAV_AUTOPILOT_PX4
+        self._goto_mode = _PX4_AUTO_LOITER if px4 else ARDUPILOT_GUIDED
+        self._goto_since_s = self._now
+        self._goto_confirmed = self.fc_heartbeat.custom_mode == self._goto_mode
+        here = self.tracker.latest
+        away = math.hypot(north - here.north_m, east - here.east_m) if here is not None else math.hypot(north, east)
+        self.say(codec.MAV_SEVERITY_INFO, f"Go-to: {away:.0f} m away, holding there")
+        reason = self.controller.goto_unreachable(north, east)
+        if reason is not None:
+            self.say(codec.MAV_SEVERITY_WARNING, f"Go-to point {reason}"[:50])
+        if command.params[0] > 0.0:  # a speed with it (Rover takes a positive param1 as its speed; QGC sends -1)
+            self._speed_item(command.params[0], "go-to")
+
+    def _speed_item(self, speed_m_s: float, source: str = "mission item") -> None:
+        """A DO_CHANGE_SPEED mission item comes due, or a reposition's speed (its range checked as the command's)."""
+        spec = self.params.values.spec("NSB_VMAX")
+        answer = check_speed(1.0, speed_m_s, spec.minimum, spec.maximum)
+        if answer.result == codec.MAV_RESULT_ACCEPTED:
+            self._set_speed(answer.speed_m_s, source)
+        else:
+            self.say(codec.MAV_SEVERITY_WARNING, f"Speed refused ({source}): {answer.reason}"[:50])
+
+    def _check_goto_mode(self, heartbeat: codec.Heartbeat) -> None:
+        """A go-to lasts while the FC stays in the mode it took for it (Start Mission, RTL, HOLD... end it)."""
+        if not self.controller.has_goto:
+            return
+        if heartbeat.custom_mode == self._goto_mode:
+            self._goto_confirmed = True
+        elif self._goto_confirmed or self._now - self._goto_since_s > _GOTO_MODE_WAIT_S:
+            self.controller.resume()
+            self.say(codec.MAV_SEVERITY_INFO, "Go-to ended: mission resumes")
+
+    def _change_speed(self, command: codec.Command, source: str) -> int:
+        """DO_CHANGE_SPEED (to us, or accepted by the FC): checked, then the NSB saturation; the MAV_RESULT."""
+        spec = self.params.values.spec("NSB_VMAX")
+        answer = check_speed(command.params[0], command.params[1], spec.minimum, spec.maximum)
+        if answer.result != codec.MAV_RESULT_ACCEPTED:
+            self.say(codec.MAV_SEVERITY_WARNING, f"Speed refused: {answer.reason}"[:50])
+        elif answer.changes:
+            self._set_speed(answer.speed_m_s, source)
+        return answer.result
+
+    def _set_speed(self, speed_m_s: float | None, source: str) -> None:
+        self.controller.set_speed(speed_m_s)
+        shown = self.controller.params.nsb.max_speed_m_s
+        self.say(codec.MAV_SEVERITY_INFO, f"Speed {shown:.2f} m/s ({source})"[:50])
 
     # --- flight controller ----------------------------------------------------------------------
     def _on_fc_heartbeat(self, system: int, heartbeat: codec.Heartbeat) -> None:
@@ -772,6 +888,7 @@ class CompanionCore:
             setup = _setup_commands(heartbeat.autopilot, self.service.control_rate_hz)
             for frame in self.commands.replace(setup, self._fc_target(), self._now):
                 self._send_fc(frame)
+        self._check_goto_mode(heartbeat)
         if self.driving and self._directive(position_fresh=self.state is not Drive.POSITION_LOST) is None:
             self._fire(Trigger.STAND_DOWN)
         self._take_over(heartbeat)
@@ -825,6 +942,7 @@ class CompanionCore:
             position_fresh and self.gps_fix_ok and self.estimate_ok,
             self.gcs_lost,
             self.failsafe.gcs_loss_action,
+            self.controller.has_goto,
         )
         if key == self._decided_key:
             return self._decided
@@ -835,6 +953,7 @@ class CompanionCore:
             position_fresh=position_fresh and self.gps_fix_ok and self.estimate_ok,
             gcs_link_lost=self.gcs_lost,
             gcs_loss_action=self.failsafe.gcs_loss_action,
+            go_to=self.controller.has_goto,
         )
         self._decided_key, self._decided = key, decide(situation)
         return self._decided
@@ -987,7 +1106,7 @@ class CompanionCore:
             if report.text and report.severity is not None:
                 self.say(report.severity, report.text)
             if report.reached_seq is not None:
-                self._broadcast(self.encoder.mission_item_reached(report.reached_seq))
+                self._on_reached(report.reached_seq)
             if report.current_seq is not None:
                 system, component = self._fc_target()
                 self._send_fc(self.encoder.mission_set_current(system, component, report.current_seq))
@@ -1002,16 +1121,39 @@ class CompanionCore:
                     self.store.save_progress(progress)
                 except OSError as exc:
                     self.say(codec.MAV_SEVERITY_ERROR, f"Progress not saved: {exc.strerror}")
+        if state is not None:
+            self._nav_output(out, state)
         rate = self.service.internals_rate_hz
         if state is None or rate <= 0.0 or state.time_s - self.last_internals_s < 1.0 / rate - 0.002:
             return
         self.last_internals_s = state.time_s
-        values = (*internals_values(out.internals), ("CTRL_HZ", self.control_rate_hz))
+        values = (
+            *internals_values(out.internals),
+            ("CTRL_HZ", self.control_rate_hz),
+            ("VMAX", self.controller.params.nsb.max_speed_m_s),
+        )
         for name, value in values:  # to the ground stations (and the tlog), not to the FC
             self._send_gcs(self.encoder.named_value_float(state.time_s, name, value))
         if self.publish:
             payload = dict(values) | {"phase": out.internals.phase.value, "target_seq": out.internals.target_seq}
             self.publications.append(Publication("internals", payload))
+
+    def _on_reached(self, seq: int) -> None:
+        """A target reached: MISSION_ITEM_REACHED everywhere, and the DO_CHANGE_SPEED item after it comes due."""
+        self._broadcast(self.encoder.mission_item_reached(seq))
+        speed = self._speed_items.get(seq)
+        if speed is not None:
+            self._speed_item(speed)
+
+    def _nav_output(self, out: StepOutput, state: VesselState) -> None:
+        """NAV_CONTROLLER_OUTPUT at ``COMP_NCO_HZ`` of FC time, to the ground stations (:mod:`companion.nav_output`)."""
+        leg = self._leg = next_leg(self._leg, out.internals, state)
+        rate = self.service.nav_output_rate_hz
+        since = state.time_s - self.last_nav_output_s
+        if leg is None or rate <= 0.0 or 0.0 <= since < 1.0 / rate - 0.002:  # (since < 0: the FC clock restarted)
+            return
+        self.last_nav_output_s = state.time_s
+        self._send_gcs(self.encoder.nav_controller_output(*nav_fields(leg, out.internals, state)))
 
     # --- mission sync ---------------------------------------------------------------------------
     def _run_sync(self, now: float) -> None:
@@ -1064,7 +1206,15 @@ class CompanionCore:
         for warning in synced.warnings:
             self.say(codec.MAV_SEVERITY_WARNING, warning)
         self.tracker.set_origin(synced.origin_lat_deg, synced.origin_lon_deg)
+        new_targets = self.controller.targets_id != synced.targets_id
         restored = self.controller.set_mission(synced.mission, self.store.load_progress(), synced.targets_id)
+        self._speed_items = dict(synced.speed_changes)
+        if new_targets:  # a speed is "for the rest of the mission": a new one starts at NSB_VMAX (or its first item)
+            first = self._speed_items.get(None)
+            if first is not None:
+                self._speed_item(first)
+            elif self.controller.speed_m_s is not None:
+                self._set_speed(None, "new plan")
         mission = synced.mission
         self.say(codec.MAV_SEVERITY_INFO, f"Mission: {len(mission.targets)} targets, {len(mission.zones)} zones")
         if restored:

@@ -23,6 +23,9 @@ What each mode means follows what the real autopilot does in it (the README's mo
   the companion lets go too. LOITER holds position: the companion station-keeps.
 * PX4: OFFBOARD and AUTO.MISSION drive, AUTO.LOITER holds, AUTO.RTL returns (main/sub mode in
   ``custom_mode``, :func:`mode_meaning`).
+* A go-to point (the operator's DO_REPOSITION, accepted by the FC: :mod:`companion.guided_commands`) is flown in the
+  mode the FC took for it: GUIDED on ArduPilot (``RUN``, the supervisor flies the point), AUTO.LOITER on
+  PX4 (Commander switches to it for a reposition): there ``go_to`` makes the HOLD mode ``RUN`` too.
 """
 
 from __future__ import annotations
@@ -33,7 +36,15 @@ from dataclasses import dataclass
 from guidance import Directive
 from params._companion import GCS_LOSS_CONTINUE, GCS_LOSS_HOLD
 
-__all__ = ["ARDUPILOT_AUTO", "ARDUPILOT_GUIDED", "ModeMeaning", "Situation", "decide", "mode_meaning"]
+__all__ = [
+    "ARDUPILOT_AUTO",
+    "ARDUPILOT_GUIDED",
+    "MAV_AUTOPILOT_PX4",
+    "ModeMeaning",
+    "Situation",
+    "decide",
+    "mode_meaning",
+]
 
 MAV_AUTOPILOT_PX4 = 12
 
@@ -77,6 +88,7 @@ class Situation:
     position_fresh: bool
     gcs_link_lost: bool
     gcs_loss_action: int
+    go_to: bool = False
 
 
 def decide(s: Situation) -> Directive | None:
@@ -85,7 +97,7 @@ def decide(s: Situation) -> Directive | None:
         return None
     if not s.position_fresh:
         return Directive.STOP
-    if s.mode is ModeMeaning.HOLD:
+    if s.mode is ModeMeaning.HOLD and not s.go_to:
         return Directive.HOLD
     if s.mode is ModeMeaning.RETURN:
         return Directive.RETURN
