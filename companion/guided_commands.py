@@ -13,7 +13,10 @@ change-mode flag is set (DENIED), refuses x = y = 0 and a frame without an altit
 switches to GUIDED and takes the point as its guided destination; PX4 (``Commander::handle_command``)
 answers UNSUPPORTED without the change-mode flag and otherwise switches to AUTO.LOITER, whose navigator flies
 the point. DO_CHANGE_SPEED on Rover (``handle_command_int_packet``): speed type 2/3 (climb, descent) DENIED,
-a negative speed FAILED (``Mode::set_desired_speed``), anything else ACCEPTED, NaN included.
+a negative speed FAILED (``Mode::set_desired_speed``), anything else ACCEPTED, NaN included. (Rover's own
+desired speed goes back to its default at the next mode change; the companion keeps the operator's speed
+for the rest of the mission, through its own GUIDED take-over after Start Mission, until a plan with other
+targets or a -2.)
 
 So the companion routes the command to its FC untouched and adopts it only when its own FC answers
 ACCEPTED to the station that sent it (:class:`FollowedCommands`): it never acts on a message meant for
@@ -49,6 +52,8 @@ FOLLOWED = frozenset({MAV_CMD_DO_REPOSITION, codec.MAV_CMD_DO_CHANGE_SPEED})
 _GLOBAL_COMMAND_FRAMES = frozenset({0, 3, 5, 6, 10, 11})
 #: How long a sent command waits for its FC's answer (the ground station retries with a new one).
 _ANSWER_WAIT_S = 5.0
+#: At most this many commands wait at once (one per station and command; a few stations is the real case).
+_MAX_PENDING = 64
 
 
 @dataclass(frozen=True, slots=True)
@@ -68,8 +73,12 @@ class FollowedCommands:
 
     def sent(self, source: tuple[int, int], command: codec.Command, now_s: float) -> None:
         """A ground station at ``source`` (system, component) sent ``command`` to our FC (a retry replaces it)."""
-        if command.command in FOLLOWED:
-            self._pending[(*source, command.command)] = Pending(command, source, now_s)
+        if command.command not in FOLLOWED:
+            return
+        if len(self._pending) >= _MAX_PENDING:  # a flood of stations: the oldest waits are dropped
+            for key in sorted(self._pending, key=lambda k: self._pending[k].sent_s)[: _MAX_PENDING // 2]:
+                del self._pending[key]
+        self._pending[(*source, command.command)] = Pending(command, source, now_s)
 
     def answered(self, target: tuple[int, int], ack: codec.CommandAck, now_s: float) -> Pending | None:
         """The FC's COMMAND_ACK to ``target``: the command it accepted, or None (refused, or not one of ours).

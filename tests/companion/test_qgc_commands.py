@@ -305,6 +305,10 @@ def test_followed_commands_and_checks_pure():
     assert followed.answered((255, 190), codec.CommandAck(192, codec.MAV_RESULT_DENIED), 1.1) is None
     followed.sent((255, 190), go, 2.0)
     assert followed.answered((255, 190), codec.CommandAck(192, 0), 9.0) is None  # waited too long
+    for system in range(1, 201):  # a flood of stations stays bounded; the newest waits still count
+        followed.sent((system, 190), go, 3.0 + system * 1e-3)
+    assert len(followed._pending) <= 64
+    assert followed.answered((200, 190), codec.CommandAck(192, 0), 3.5) is not None
     assert reposition_point(go) == pytest.approx((34.0727, -118.2606))
     for bad in (
         codec.Command(192, (-1.0, 1.0, 0.0, nan, 0.0, 0.0, 0.0), is_int=True),  # 0/0: no position
