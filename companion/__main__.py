@@ -11,8 +11,10 @@ from __future__ import annotations
 
 import argparse
 import asyncio
+import difflib
 import gc
 import logging
+import math
 import sys
 import tomllib
 from collections.abc import Sequence
@@ -20,7 +22,7 @@ from pathlib import Path
 from typing import Any
 
 from companion.app import Companion, CompanionConfig, run
-from companion.errors import CompanionError, ConfigError
+from companion.errors import CompanionError, ConfigError, LinkError
 from companion.link import parse_endpoint
 from companion.mqtt import MqttConfig
 from companion.paramserver import COMPONENT_SPECS
@@ -80,25 +82,65 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
 
 
 def _read_toml(path: Path) -> dict[str, Any]:
+    """The file's tables, checked for shape: ``[companion]`` keys known and typed, ``[params]`` values numbers.
+
+    Raises
+    ------
+    ConfigError
+        ``"<file>: <table.key>: <reason>"`` (``"<file>: toml: ..."`` for a syntax error or duplicate key).
+    """
     try:
-        with path.open("rb") as handle:
-            data = tomllib.load(handle)
+        raw = path.read_bytes()
     except OSError as exc:
         msg = f"{path}: cannot read: {exc.strerror or exc}"
         raise ConfigError(msg) from exc
-    except tomllib.TOMLDecodeError as exc:
-        msg = f"{path}: {exc}"
+    try:
+        data = tomllib.loads(raw.decode("utf-8"))
+    except UnicodeDecodeError as exc:
+        line = raw[: exc.start].count(b"\n") + 1
+        msg = f"{path}: file: line {line}: not UTF-8 text (byte 0x{raw[exc.start]:02x})"
         raise ConfigError(msg) from exc
-    table = data.get("companion", {})
-    unknown = set(table) - _CONFIG_KEYS - {f"mqtt_{k}" for k in _MQTT_TLS_KEYS}
-    if unknown:
-        msg = f"{path}: [companion]: unknown key(s) {', '.join(sorted(unknown))}"
-        raise ConfigError(msg)
+    except tomllib.TOMLDecodeError as exc:
+        msg = f"{path}: toml: {exc}"
+        raise ConfigError(msg) from exc
     extra = set(data) - {"companion", "params"}
     if extra:
-        msg = f"{path}: unknown table(s) {', '.join(sorted(extra))} (expected [companion] and [params])"
+        msg = f"{path}: {sorted(extra)[0]}: unknown table (expected [companion] and [params])"
         raise ConfigError(msg)
+    for name in ("companion", "params"):
+        if not isinstance(data.get(name, {}), dict):
+            msg = f"{path}: {name}: expected a table ([{name}]), got {type(data[name]).__name__}"
+            raise ConfigError(msg)
+    _check_companion_table(path, data.get("companion", {}))
+    for name, value in data.get("params", {}).items():
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            msg = f"{path}: params.{name}: {value!r} is not a number"
+            raise ConfigError(msg)
+        if not math.isfinite(value):
+            msg = f"{path}: params.{name}: {value!r} is not a finite number"
+            raise ConfigError(msg)
     return data
+
+
+def _check_companion_table(path: Path, table: dict[str, Any]) -> None:
+    """Every ``[companion]`` key known (a typo names the closest one) and a string (or list of strings)."""
+    known = _CONFIG_KEYS | {f"mqtt_{k}" for k in _MQTT_TLS_KEYS}
+    for key, value in table.items():
+        if key not in known:
+            close = difflib.get_close_matches(key, known, n=1, cutoff=0.7)
+            hint = f" (did you mean {close[0]!r}?)" if close else f" (expected one of: {', '.join(sorted(known))})"
+            msg = f"{path}: companion.{key}: unknown key{hint}"
+            raise ConfigError(msg)
+        lists = key in ("gcs", "mqtt")
+        if not isinstance(value, str) and not (lists and isinstance(value, list)):
+            wanted = "a string or a list of strings" if lists else "a string"
+            msg = f"{path}: companion.{key}: expected {wanted}, got {type(value).__name__} {value!r}"
+            raise ConfigError(msg)
+        if lists:
+            _as_list(value, f"{path}: companion.{key}")
+        elif isinstance(value, str) and not value.strip():
+            msg = f"{path}: companion.{key}: expected a non-empty string"
+            raise ConfigError(msg)
 
 
 def _as_list(value: object, where: str) -> list[str]:
@@ -119,26 +161,22 @@ def build_config(args: argparse.Namespace) -> tuple[CompanionConfig, str]:
     def pick(name: str, cli: object, default: object) -> Any:  # noqa: ANN401
         return cli if cli is not None else table.get(name, default)
 
+    def source(name: str, cli: object) -> str:
+        """Where a value came from, for an error: the option, or the file and key."""
+        return f"--{name.replace('_', '-')}" if cli is not None else f"{where}: companion.{name}"
+
     fc = str(pick("fc", args.fc, _DEFAULT_FC))
     gcs = args.gcs if args.gcs is not None else _as_list(table.get("gcs", [_DEFAULT_GCS]), f"{where}: gcs")
-    for endpoint in (fc, *gcs):
-        parse_endpoint(endpoint)  # LinkError names the bad endpoint
+    for option, cli, endpoints in (("fc", args.fc, [fc]), ("gcs", args.gcs, gcs)):
+        for endpoint in endpoints:
+            try:
+                parse_endpoint(endpoint)
+            except LinkError as exc:
+                msg = f"{source(option, cli)}: {exc}" if cli is None else str(exc)
+                raise ConfigError(msg) from exc
     params_path = pick("params", args.params, None)
     params_path = Path(params_path) if params_path is not None else None
-    overrides: dict[str, float] = {}
-    if params_path is not None and params_path.exists():
-        overrides |= read_parm(params_path, COMPONENT_SPECS)
-    toml_params = data.get("params", {})
-    for name, value in toml_params.items():
-        if isinstance(value, bool) or not isinstance(value, int | float):
-            msg = f"{where}: [params]: {name}: {value!r} is not a number"
-            raise ConfigError(msg)
-        overrides[name] = float(value)
-    try:
-        values = ParamValues(COMPONENT_SPECS, overrides)
-    except ParamError as exc:
-        msg = f"{where}: [params]: {exc}"
-        raise ConfigError(msg) from exc
+    values = _param_values(where, data.get("params", {}), params_path)
     mqtt_urls = args.mqtt if args.mqtt is not None else _as_list(table.get("mqtt", []), f"{where}: mqtt")
     mqtt_options: dict[str, Any] = {}
     prefix = pick("mqtt_prefix", args.mqtt_prefix, None)
@@ -154,7 +192,7 @@ def build_config(args: argparse.Namespace) -> tuple[CompanionConfig, str]:
     try:
         mqtt = tuple(MqttConfig.from_url(url, **mqtt_options) for url in mqtt_urls)
     except ValueError as exc:
-        msg = f"--mqtt: {exc}"
+        msg = f"{source('mqtt', args.mqtt)}: {exc}"
         raise ConfigError(msg) from exc
     tlog = pick("tlog", args.tlog, None)
     key_path = pick("signing_key", args.signing_key, None)
@@ -174,9 +212,35 @@ def build_config(args: argparse.Namespace) -> tuple[CompanionConfig, str]:
     )
     level = str(pick("log_level", args.log_level, "WARNING")).upper()
     if level not in ("DEBUG", "INFO", "WARNING", "ERROR"):
-        msg = f"{where}: log_level: {level!r} is not DEBUG, INFO, WARNING or ERROR"
+        msg = f"{source('log_level', args.log_level)}: {level!r} is not DEBUG, INFO, WARNING or ERROR"
         raise ConfigError(msg)
     return config, level
+
+
+def _param_values(where: str, toml_params: dict[str, Any], params_path: Path | None) -> ParamValues:
+    """Defaults, then the ``.parm`` file (if it exists yet), then the TOML file's ``[params]``, each checked."""
+    overrides: dict[str, float] = {}
+    if params_path is not None and params_path.exists():
+        overrides |= read_parm(params_path, COMPONENT_SPECS)
+    specs = {spec.name: spec for spec in COMPONENT_SPECS}
+    for name, value in toml_params.items():
+        spec = specs.get(name)
+        if spec is None:
+            close = difflib.get_close_matches(name.upper(), specs, n=1, cutoff=0.8)
+            hint = f" (did you mean {close[0]!r}?)" if close else ""
+            msg = f"{where}: params.{name}: not a known parameter{hint}"
+            raise ConfigError(msg)
+        try:
+            overrides[name] = spec.validate(value)
+        except ParamError as exc:
+            msg = f"{where}: params.{exc}"
+            raise ConfigError(msg) from exc
+    try:
+        values = ParamValues(COMPONENT_SPECS, overrides)
+    except ParamError as exc:
+        msg = f"{where}: params: {exc}"
+        raise ConfigError(msg) from exc
+    return values
 
 
 _GC_GEN0_THRESHOLD = 20000

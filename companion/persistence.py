@@ -62,7 +62,7 @@ def load_progress(state_dir: Path) -> Progress | None:
         )
     except FileNotFoundError:
         return None
-    except (OSError, ValueError, KeyError, TypeError) as exc:
+    except (OSError, ValueError, KeyError, TypeError, OverflowError) as exc:  # OverflowError: int(Infinity)
         _log.warning("%s: ignoring unreadable progress file: %s", path, exc)
         return None
     return progress

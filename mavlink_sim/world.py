@@ -14,7 +14,9 @@ File format (see ``mavlink_sim/scenarios/echo_park/world.toml``)::
     [run]       seed                                                       optional (0)
 
 Inside a table every key is required, except in ``[sensors]`` where each key is optional, and unknown keys
-are refused (a typo never passes silently).
+are refused (a typo never passes silently). Every number is finite and in range: coordinates and radii
+within :data:`MAX_OFFSET_M` of the origin, angles within +-360 degrees, rates and noise figures below
+:data:`SENSOR_RATE_MAXIMA_HZ` and :data:`SENSOR_MAXIMA`; polygons are simple (:mod:`mavlink_sim.polygons`).
 
 ``[sensors]`` noise: ``gps`` names a profile of :data:`GPS_PROFILES` (``"standard"``, the u-blox-class
 receiver of VESSEL.md, or ``"rtk"``, centimetre level); any figure of the table :data:`SENSOR_KEYS` then
@@ -30,13 +32,15 @@ an obstacle or outside the shore); :func:`hull_gap` is the distance between the 
 
 from __future__ import annotations
 
+import difflib
 import math
 import tomllib
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
+from mavlink_sim.polygons import open_ring, polygon_problem, segments_cross
 from params.vessels import VESSELS
 
 __all__ = [
@@ -62,6 +66,14 @@ __all__ = [
 Point = tuple[float, float]
 SHORE_NAME = "shore"
 _DEG = math.pi / 180.0
+MAX_OFFSET_M = 100_000.0
+"""The farthest a point of the file may lie from ``[origin]``, per axis: the local tangent plane stays within
+a few metres of the ellipsoid at this range, and nothing a small boat does needs more."""
+MAX_SEED = 2**63 - 1
+"""``[run] seed`` fits a signed 64-bit integer (what TOML itself promises)."""
+SENSOR_RATE_MAXIMA_HZ: Mapping[str, float] = {"gps_rate_hz": 20.0, "compass_rate_hz": 100.0, "gyro_rate_hz": 1000.0}
+"""Upper bounds of the ``[sensors]`` rates: the fastest a u-blox receiver reports (20 Hz), a fused attitude is
+streamed (100 Hz: the simulator sends ATTITUDE at the compass rate) and an IMU is sampled (1 kHz)."""
 
 
 class WorldError(ValueError):
@@ -201,6 +213,14 @@ SENSOR_KEYS: Mapping[str, tuple[str, float, bool]] = {
 }
 """``[sensors]`` noise keys: ``key -> (NoiseFigures field, factor from the file's unit, must be > 0)``."""
 
+SENSOR_MAXIMA: Mapping[str, float] = {
+    key: 3600.0 if key.endswith(("_tau_s", "_smoothing_s")) else 100.0 if key.endswith("_m") else 45.0
+    for key in SENSOR_KEYS
+}
+"""Upper bounds of the noise keys, in the file's units: an hour for time constants, 100 m for position errors,
+45 (m/s, degrees, deg/s) for the rest - anything worse is no sensor, and a runaway figure would push the
+simulated position off the int32 of GLOBAL_POSITION_INT."""
+
 
 @dataclass(frozen=True, slots=True)
 class World:
@@ -271,30 +291,6 @@ def _boundary_distance(p: Point, points: Sequence[Point]) -> float:
     return math.sqrt(best2)
 
 
-def _orient(a: Point, b: Point, c: Point) -> float:
-    return (b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0])
-
-
-def _on_segment(p: Point, q: Point, r: Point) -> bool:
-    return min(p[0], q[0]) <= r[0] <= max(p[0], q[0]) and min(p[1], q[1]) <= r[1] <= max(p[1], q[1])
-
-
-def _segments_cross(a: Point, b: Point, c: Point, d: Point) -> bool:
-    """Whether the closed segments ab and cd intersect."""
-    o1 = _orient(a, b, c)
-    o2 = _orient(a, b, d)
-    o3 = _orient(c, d, a)
-    o4 = _orient(c, d, b)
-    if o1 * o2 < 0.0 and o3 * o4 < 0.0:
-        return True
-    return (
-        (o1 == 0.0 and _on_segment(a, b, c))
-        or (o2 == 0.0 and _on_segment(a, b, d))
-        or (o3 == 0.0 and _on_segment(c, d, a))
-        or (o4 == 0.0 and _on_segment(c, d, b))
-    )
-
-
 def clearance_m(world: World, north_m: float, east_m: float) -> float:
     """Signed distance from the point to the nearest true obstacle or the shore (negative inside one).
 
@@ -363,7 +359,7 @@ def _hull_polygon_gap(hull: HullPose, corners: tuple[Point, ...], points: Sequen
         a = points[i - 1]
         b = points[i]
         for j in range(4):
-            if _segments_cross(a, b, corners[j - 1], corners[j]):
+            if segments_cross(a, b, corners[j - 1], corners[j]):
                 return 0.0
     from_vertices = min(hull.distance_m(pn, pe) for pn, pe in points)
     from_corners = min(_boundary_distance(c, points) for c in corners)
@@ -429,7 +425,9 @@ class _Reader:
     def only(self, allowed: set[str]) -> None:
         for name in self.table:
             if name not in allowed:
-                raise self.error(name, f"unknown key (expected one of: {', '.join(sorted(allowed))})")
+                close = difflib.get_close_matches(name, allowed, n=1, cutoff=0.7)
+                hint = f"did you mean {close[0]!r}?" if close else f"expected one of: {', '.join(sorted(allowed))}"
+                raise self.error(name, f"unknown key ({hint})")
 
     def raw(self, name: str) -> object:
         if name not in self.table:
@@ -488,30 +486,15 @@ class _Reader:
             )
             if not ok:
                 raise self.error(f"{name}[{i}]", f"expected a [north, east] pair of finite numbers, got {item!r}")
-            points.append((float(item[0]), float(item[1])))
-        _check_polygon(points, lambda reason: self.error(name, reason))
-        return tuple(points)
-
-
-def _check_polygon(points: list[Point], error: Callable[[str], WorldError]) -> None:
-    if len(points) > 1 and points[0] == points[-1]:
-        points.pop()  # a closed ring is fine
-    if len(points) < 3:
-        raise error(f"a polygon needs at least 3 distinct points, got {len(points)}")
-    n = len(points)
-    for i in range(n):
-        for j in range(i + 1, n):
-            if j == i + 1 or (i == 0 and j == n - 1):
-                continue  # adjacent edges share a vertex
-            if _segments_cross(points[i - 1], points[i], points[j - 1], points[j]):
-                raise error(f"self-intersecting polygon (edges {i} and {j} cross)")
-    area = 0.0
-    for i in range(len(points)):
-        an, ae = points[i - 1]
-        bn, be = points[i]
-        area += an * be - bn * ae
-    if abs(area) < 1e-9:
-        raise error("degenerate polygon (zero area)")
+            north, east = float(item[0]), float(item[1])
+            if abs(north) > MAX_OFFSET_M or abs(east) > MAX_OFFSET_M:
+                raise self.error(f"{name}[{i}]", f"{item!r} is more than {MAX_OFFSET_M:g} m from the origin")
+            points.append((north, east))
+        ring = open_ring(points)  # a closed ring is fine
+        problem = polygon_problem(ring)
+        if problem is not None:
+            raise self.error(name, problem)
+        return ring
 
 
 def load_world(path: str | Path) -> World:
@@ -525,11 +508,14 @@ def load_world(path: str | Path) -> World:
     """
     name = str(path)
     try:
-        text = Path(path).read_text(encoding="utf-8")
+        raw = Path(path).read_bytes()
     except OSError as exc:
         raise WorldError(name, "(file)", exc.strerror or str(exc)) from None
+    try:
+        text = raw.decode("utf-8")
     except UnicodeDecodeError as exc:
-        raise WorldError(name, "(file)", f"not UTF-8 text: {exc.reason}") from None
+        line = raw[: exc.start].count(b"\n") + 1
+        raise WorldError(name, "(file)", f"line {line}: not UTF-8 text (byte 0x{raw[exc.start]:02x})") from None
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
@@ -560,9 +546,9 @@ def load_world(path: str | Path) -> World:
         origin_lat_deg=lat,
         origin_lon_deg=lon,
         vessel_profile=profile,
-        start_north_m=start.number("north"),
-        start_east_m=start.number("east"),
-        start_heading_rad=math.radians(start.number("heading_deg")),
+        start_north_m=start.number("north", -MAX_OFFSET_M, MAX_OFFSET_M),
+        start_east_m=start.number("east", -MAX_OFFSET_M, MAX_OFFSET_M),
+        start_heading_rad=math.radians(start.number("heading_deg", -360.0, 360.0)),
         shore=shore,
         obstacles=_obstacles(name, data.get("obstacle")),
         wind=_wind(top) if "wind" in data else Wind(),
@@ -608,7 +594,12 @@ def _obstacles(path: str, raw: object) -> tuple[Obstacle, ...]:
         if shape == "circle":
             reader.only({"name", "shape", "north", "east", "radius"})
             obstacles.append(
-                CircleObstacle(obstacle_name, reader.number("north"), reader.number("east"), reader.positive("radius"))
+                CircleObstacle(
+                    obstacle_name,
+                    reader.number("north", -MAX_OFFSET_M, MAX_OFFSET_M),
+                    reader.number("east", -MAX_OFFSET_M, MAX_OFFSET_M),
+                    _radius(reader),
+                )
             )
         elif shape == "polygon":
             reader.only({"name", "shape", "points"})
@@ -618,6 +609,13 @@ def _obstacles(path: str, raw: object) -> tuple[Obstacle, ...]:
     return tuple(obstacles)
 
 
+def _radius(reader: _Reader) -> float:
+    radius = reader.positive("radius")
+    if radius > MAX_OFFSET_M:
+        raise reader.error("radius", f"{radius:g} is above the maximum {MAX_OFFSET_M:g}")
+    return radius
+
+
 def _wind(top: _Reader) -> Wind:
     w = top.sub("wind")
     w.only({"mean_speed", "gust_speed", "from_deg"})
@@ -625,13 +623,13 @@ def _wind(top: _Reader) -> Wind:
     gust = w.number("gust_speed", 0.0, 60.0)
     if gust < mean:
         raise w.error("gust_speed", f"the gust speed {gust:g} m/s is below the mean speed {mean:g} m/s")
-    return Wind(mean, gust, math.radians(w.number("from_deg")) % math.tau)
+    return Wind(mean, gust, math.radians(w.number("from_deg", -360.0, 360.0)) % math.tau)
 
 
 def _current(top: _Reader) -> Current:
     c = top.sub("current")
     c.only({"speed", "to_deg"})
-    return Current(c.number("speed", 0.0, 5.0), math.radians(c.number("to_deg")) % math.tau)
+    return Current(c.number("speed", 0.0, 5.0), math.radians(c.number("to_deg", -360.0, 360.0)) % math.tau)
 
 
 def _sensors(top: _Reader) -> tuple[SensorRates, NoiseFigures, str]:
@@ -641,19 +639,32 @@ def _sensors(top: _Reader) -> tuple[SensorRates, NoiseFigures, str]:
     s = top.sub("sensors")
     rate_keys = {"gps_rate_hz": "gps_hz", "compass_rate_hz": "compass_hz", "gyro_rate_hz": "gyro_hz"}
     s.only({"gps", *rate_keys, *SENSOR_KEYS})
-    rates = SensorRates(**{field: s.positive(key) for key, field in rate_keys.items() if key in s.table})
+    rates = SensorRates(**{field: _rate(s, key) for key, field in rate_keys.items() if key in s.table})
     profile = s.string("gps") if "gps" in s.table else "standard"
     if profile not in GPS_PROFILES:
         raise s.error("gps", f"unknown GPS profile {profile!r} (known: {', '.join(sorted(GPS_PROFILES))})")
     overrides: dict[str, Any] = {}  # float figures only (Any: replace() would check them against every field)
     for key, (field, factor, positive) in SENSOR_KEYS.items():
         if key in s.table:
-            overrides[field] = (s.positive(key) if positive else s.number(key, 0.0)) * factor
+            value = s.positive(key) if positive else s.number(key, 0.0)
+            if value > SENSOR_MAXIMA[key]:
+                raise s.error(key, f"{value:g} is above the maximum {SENSOR_MAXIMA[key]:g}")
+            overrides[field] = value * factor
     noise = replace(GPS_PROFILES[profile], **overrides) if overrides else GPS_PROFILES[profile]
     return rates, noise, profile
+
+
+def _rate(s: _Reader, key: str) -> float:
+    rate = s.positive(key)
+    if rate > SENSOR_RATE_MAXIMA_HZ[key]:
+        raise s.error(key, f"{rate:g} Hz is above the maximum {SENSOR_RATE_MAXIMA_HZ[key]:g} Hz")
+    return rate
 
 
 def _seed(top: _Reader) -> int:
     run = top.sub("run")
     run.only({"seed"})
-    return run.integer("seed")
+    seed = run.integer("seed")
+    if seed > MAX_SEED:
+        raise run.error("seed", f"{seed} does not fit a signed 64-bit integer")
+    return seed

@@ -7,6 +7,8 @@ crash mid-write leaves the previous file intact.
 
 from __future__ import annotations
 
+import difflib
+import math
 import os
 import tempfile
 from collections.abc import Iterable, Mapping
@@ -34,10 +36,12 @@ def read_parm(path: str | os.PathLike[str], specs: Iterable[ParamSpec] | None = 
     Raises
     ------
     ParamFileError
-        Naming the file, the line number and the reason (syntax, unknown name, bad value).
+        Naming the file, the line number and the reason: not UTF-8, syntax, a name set twice, a value that
+        is not a finite number, an unknown name (with the closest known one), a value outside the spec.
     """
     table = {s.name: s for s in specs} if specs is not None else None
     values: dict[str, float] = {}
+    lines: dict[str, int] = {}  # the line each name was set on
     try:
         text = Path(path).read_text(encoding="utf-8")
     except OSError as exc:
@@ -61,10 +65,19 @@ def read_parm(path: str | os.PathLike[str], specs: Iterable[ParamSpec] | None = 
         except ValueError:
             msg = f"{path}:{number}: {name}: {text_value!r} is not a number"
             raise ParamFileError(msg) from None
+        if name in lines:
+            msg = f"{path}:{number}: {name}: set again (first on line {lines[name]}); one line per parameter"
+            raise ParamFileError(msg)
+        lines[name] = number
+        if not math.isfinite(value):
+            msg = f"{path}:{number}: {name}: {text_value!r} is not a finite number"
+            raise ParamFileError(msg)
         if table is not None:
             spec = table.get(name)
             if spec is None:
-                msg = f"{path}:{number}: {name!r} is not a known parameter"
+                close = difflib.get_close_matches(name.upper(), table, n=1, cutoff=0.8)
+                hint = f" (did you mean {close[0]!r}?)" if close else ""
+                msg = f"{path}:{number}: {name!r} is not a known parameter{hint}"
                 raise ParamFileError(msg)
             try:
                 value = spec.validate(value)
