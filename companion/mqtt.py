@@ -229,6 +229,9 @@ class MqttBridge:
         self._events_dropped = 0
         self._drops_unreported = 0
         self._encode_failures = 0
+        self._publishes_refused = 0
+        self._events_refused = 0
+        self._last_refusal = ""
         self._connected = False
         self._connections = 0
         self._failures = 0
@@ -329,6 +332,16 @@ class MqttBridge:
         return self._state.sent
 
     @property
+    def publishes_refused(self) -> int:
+        """QoS 1 publishes (events, status) the broker refused in its PUBACK (MQTT 5.0 only; e.g. its ACL)."""
+        return self._publishes_refused
+
+    @property
+    def events_refused(self) -> int:
+        """Events dropped because the broker refused them (counted in :attr:`publishes_refused` too)."""
+        return self._events_refused
+
+    @property
     def encode_failures(self) -> int:
         """Values that could not be turned into JSON (each logged once per kind)."""
         return self._encode_failures
@@ -404,9 +417,10 @@ class MqttBridge:
             tls_context=self._ssl_context,
             keepalive=config.keepalive_s,
             timeout=config.connect_timeout_s,
-            clean_session=True,
             logger=logging.getLogger(__name__ + ".client"),
+            **_session_options(config.protocol_level),
         )
+        self._watch_refusals(client)
         try:
             async with client:
                 self._connected = True
@@ -416,7 +430,7 @@ class MqttBridge:
                 else:
                     _LOG.info("MQTT connected to %s (connection %d)", config.address, self._connections)
                 try:
-                    await client.publish(self._topics.status, STATUS_ONLINE, qos=1, retain=True)
+                    await self._publish_checked(client, self._topics.status, STATUS_ONLINE, retain=True)
                     await self._supervise(client)
                 except asyncio.CancelledError:
                     self._connected = False
@@ -426,6 +440,43 @@ class MqttBridge:
                     self._connected = False
         finally:
             _close_socket(client)
+
+    def _watch_refusals(self, client: aiomqtt.Client) -> None:
+        """Count a PUBACK whose reason code is a failure (MQTT 5.0: the broker refused the publish).
+
+        aiomqtt 2.5 resolves a publish on any PUBACK and drops its reason code, so the paho client it
+        wraps gets a callback in front of aiomqtt's own (which it then calls). Publishes are awaited one at
+        a time per topic kind, so a count taken around one ``publish`` tells whether that one was refused.
+        """
+        paho = client._client  # no public hook for the reason code (see the module docstring)
+        forward: Any = paho.on_publish  # paho types it as a union of its callback signatures
+
+        def on_publish(c: Any, userdata: Any, mid: int, reason: Any, properties: Any) -> None:  # noqa: ANN401
+            if getattr(reason, "is_failure", False):
+                self._publishes_refused += 1
+                self._last_refusal = str(reason)
+            if forward is not None:
+                forward(c, userdata, mid, reason, properties)
+
+        paho.on_publish = on_publish
+
+    async def _publish_checked(self, client: aiomqtt.Client, topic: str, payload: bytes | str, **options: Any) -> bool:  # noqa: ANN401
+        """Publish with QoS 1 and wait for the PUBACK; False (logged, counted) if the broker refused it."""
+        before = self._publishes_refused
+        await client.publish(topic, payload, qos=1, **options)
+        if self._publishes_refused == before:
+            return True
+        if self._publishes_refused == 1:
+            _LOG.warning(
+                "MQTT broker %s refused a publish to %s: %s (its ACL does not let this user publish there?); "
+                "refused publishes are dropped and counted, the bridge goes on",
+                self._config.address,
+                topic,
+                self._last_refusal,
+            )
+        else:
+            _LOG.debug("MQTT broker refused a publish to %s: %s", topic, self._last_refusal)
+        return False
 
     async def _supervise(self, client: aiomqtt.Client) -> None:
         """Run the session's tasks until one fails; raise its error (cancelled: cancel them all).
@@ -504,7 +555,7 @@ class MqttBridge:
             if self._drops_unreported:
                 dropped = self._drops_unreported
                 report = {"kind": "events_dropped", "dropped": dropped, "dropped_total": self._events_dropped}
-                await client.publish(topic, to_json(report), qos=1)
+                await self._publish_checked(client, topic, to_json(report))
                 self._drops_unreported -= dropped
                 continue
             seq, event = self._events[0]
@@ -512,11 +563,14 @@ class MqttBridge:
             if payload is None:  # never retry an event that cannot be encoded
                 self._events.popleft()
                 continue
-            await client.publish(topic, payload, qos=1)
+            accepted = await self._publish_checked(client, topic, payload)
             # While we waited for PUBACK the buffer may have overflowed and dropped this very event.
             if self._events and self._events[0][0] == seq:
                 self._events.popleft()
-            self._events_published += 1
+            if accepted:
+                self._events_published += 1
+            else:  # the broker will not take it on a retry either (its ACL): dropped, counted
+                self._events_refused += 1
 
     async def _send_latest(self, client: aiomqtt.Client, slot: _Latest, topic: str) -> None:
         loop = asyncio.get_running_loop()
@@ -543,7 +597,7 @@ class MqttBridge:
         try:
             async with asyncio.timeout_at(self._shutdown_deadline_s):
                 await self._drain_events(client)
-                await client.publish(self._topics.status, STATUS_OFFLINE, qos=1, retain=True)
+                await self._publish_checked(client, self._topics.status, STATUS_OFFLINE, retain=True)
         except (aiomqtt.MqttError, OSError, TimeoutError) as exc:
             _LOG.warning("MQTT shutdown: %s; %d events undelivered", str(exc) or type(exc).__name__, len(self._events))
 
@@ -558,6 +612,13 @@ class MqttBridge:
         self._encode_failures += 1
         if self._encode_failures == 1:
             _LOG.exception("MQTT %s could not be encoded as JSON (dropped; further failures counted)", what)
+
+
+def _session_options(protocol_level: int) -> dict[str, Any]:
+    """The protocol keywords for aiomqtt: a clean session (3.1.1), or a clean start without session expiry (5.0)."""
+    if protocol_level == 4:
+        return {"protocol": aiomqtt.ProtocolVersion.V311, "clean_session": True}
+    return {"protocol": aiomqtt.ProtocolVersion.V5, "clean_start": True}
 
 
 def _close_socket(client: aiomqtt.Client) -> None:

@@ -63,6 +63,10 @@ class MqttConfig:
         On cancellation, time allowed to deliver buffered events and the ``offline`` status.
     client_id
         MQTT client identifier; ``None`` lets the client pick a random one.
+    protocol_level
+        5 (MQTT 5.0, the default) or 4 (MQTT 3.1.1, for a broker without 5.0). Only 5.0 lets the broker say
+        it refused a publish (a PUBACK reason code, e.g. "Not authorized" by its ACL), which the bridge
+        counts and logs; a 3.1.1 broker drops a refused publish silently.
 
     Raises
     ------
@@ -88,6 +92,7 @@ class MqttConfig:
     reconnect_max_s: float = 5.0
     shutdown_timeout_s: float = 1.0
     client_id: str | None = None
+    protocol_level: int = 5
 
     def __post_init__(self) -> None:  # noqa: PLR0912 (one check per field)
         problems: list[str] = []
@@ -120,6 +125,8 @@ class MqttConfig:
             problems.append(f"event_buffer {self.event_buffer!r}: must be an integer >= 1")
         if isinstance(self.keepalive_s, bool) or not isinstance(self.keepalive_s, int) or self.keepalive_s < 1:
             problems.append(f"keepalive_s {self.keepalive_s!r}: must be an integer >= 1")
+        if self.protocol_level not in (4, 5) or isinstance(self.protocol_level, bool):
+            problems.append(f"protocol_level {self.protocol_level!r}: must be 5 (MQTT 5.0) or 4 (MQTT 3.1.1)")
         if problems:
             raise ValueError("MQTT config: " + "; ".join(problems))
 
@@ -130,7 +137,7 @@ class MqttConfig:
         User name and password are percent-decoded (write ``@`` as ``%40``). The default port is
         1883 for ``mqtt`` and 8883 for ``mqtts``. Query keys set other fields: ``topic_prefix``,
         ``vessel_id``, ``state_rate_hz``, ``event_buffer``, ``ca_file``, ``cert_file``, ``key_file``,
-        ``client_id``. Keyword ``overrides`` (any field) win over the URL.
+        ``client_id``, ``protocol_level``. Keyword ``overrides`` (any field) win over the URL.
 
         Raises
         ------
@@ -224,6 +231,7 @@ _QUERY_KEYS: Final = {
     "cert_file": str,
     "key_file": str,
     "client_id": str,
+    "protocol_level": int,
 }
 
 
