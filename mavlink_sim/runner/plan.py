@@ -147,12 +147,6 @@ def _from_items(name: str, items: plan_items.Plan) -> Plan:
         for item in mission[first_plan_seq:]
         if item.command == MAV_CMD_NAV_WAYPOINT
     )
-    for target in targets:
-        if target.acceptance_radius_m < 0.0:
-            raise PlanError(
-                f"{name}: mission.items[{target.seq - first_plan_seq}].params[1]: "
-                f"acceptance radius {target.acceptance_radius_m} < 0"
-            )
     circles = tuple(
         FenceCircle(_deg(item.x), _deg(item.y), item.param1, item.command == _FENCE_CIRCLE_INCLUSION)
         for item in fence
