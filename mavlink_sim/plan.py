@@ -12,8 +12,10 @@ What is refused beyond MAVSDK's rules (a file is input like any other): a duplic
 does not fit its MISSION_ITEM_INT field (command and frame whole numbers in range, params within float32,
 at most 65535 items of a kind), a fence polygon that is not simple (:mod:`mavlink_sim.polygons`), a radius
 that is not positive, a negative acceptance radius, two ``doJumpId`` alike, a waypoint at the position of
-the waypoint before it (a zero-length leg), and an unknown key that looks like a typo of one QGC writes
-(``"inclusoin"``; other unknown keys are tolerated, as QGC and MAVSDK tolerate them).
+the waypoint before it (a zero-length leg), an unknown key that looks like a typo of one QGC writes
+(``"inclusoin"``; other unknown keys are tolerated, as QGC and MAVSDK tolerate them), and an item the
+simulated vehicle would refuse on upload (:func:`mavlink_sim.missions.validate_items`: an unsupported
+command or frame, a bad param), named by its JSON path rather than found at upload time.
 """
 
 from __future__ import annotations
@@ -26,7 +28,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from mavlink_sim.codec import MissionItem
+from mavlink_sim.codec import MissionItem, mavlink
+from mavlink_sim.missions import FENCE, MISSION, RALLY, validate_items
 from mavlink_sim.polygons import open_ring, polygon_problem
 
 __all__ = ["MAX_ITEMS", "Plan", "PlanFileError", "parse_plan", "read_plan"]
@@ -293,8 +296,8 @@ def parse_plan(text: str, name: str = "<plan>", home_at_zero: bool = True) -> Pl
         raise _fail(name, "fileType", "not a QGroundControl plan")
     _typos(name, "", data, "")
     _expect_version(name, data, "version", 1)
-    mission_items, home_lat, home_lon = _mission(name, _section(name, data, "mission"), home_at_zero)
-    fence_items = _fence(name, _section(name, data, "geoFence"))
+    mission_items, mission_fields, home_lat, home_lon = _mission(name, _section(name, data, "mission"), home_at_zero)
+    fence_items, fence_fields = _fence(name, _section(name, data, "geoFence"))
     rally = _section(name, data, "rallyPoints")
     _expect_version(name, rally, "rallyPoints.version", 2)
     rally_items: list[MissionItem] = []
@@ -303,15 +306,25 @@ def parse_plan(text: str, name: str = "<plan>", home_at_zero: bool = True) -> Pl
         lat, lon = _lat_lon(name, field, point)
         alt = _altitude(name, field, point)
         rally_items.append(MissionItem(i, 3, 5100, 0, 1, 0.0, 0.0, 0.0, 0.0, _e7(lat), _e7(lon), alt, 2))
+    rally_fields = [f"rallyPoints.points[{i}]" for i in range(len(rally_items))]
+    for kind, items, fields in (
+        (MISSION, mission_items, mission_fields),
+        (FENCE, fence_items, fence_fields),
+        (RALLY, rally_items, rally_fields),
+    ):
+        result, seq, reason = validate_items(items, kind, complete=True)
+        if result != mavlink.MAV_MISSION_ACCEPTED:
+            raise _fail(name, fields[seq] if 0 <= seq < len(fields) else "plan", f"{reason} (the vehicle refuses it)")
     return Plan(tuple(mission_items), tuple(fence_items), tuple(rally_items), home_lat, home_lon)
 
 
 def _mission(
     name: str, mission: dict[str, Any], home_at_zero: bool
-) -> tuple[list[MissionItem], float | None, float | None]:
+) -> tuple[list[MissionItem], list[str], float | None, float | None]:
     _expect_version(name, mission, "mission.version", 2)
     items_json = _list(name, "mission.items", mission.get("items", []))
     mission_items: list[MissionItem] = []
+    fields: list[str] = []  # the JSON path of each item
     home_lat = home_lon = None
     home = mission.get("plannedHomePosition")
     if home is not None:
@@ -321,6 +334,7 @@ def _mission(
             mission_items.append(
                 MissionItem(0, 5, 16, 0, 1, 0.0, 0.0, 0.0, 0.0, _e7(home_lat), _e7(home_lon), home_alt, 0)
             )
+            fields.append("mission.plannedHomePosition")
     elif home_at_zero:
         raise _fail(name, "mission.plannedHomePosition", "missing (needed for home at seq 0)")
     if len(items_json) + len(mission_items) > MAX_ITEMS:
@@ -341,7 +355,8 @@ def _mission(
                 raise _fail(name, f"{field}.params", f"the same position as {where} (a zero-length leg)")
             previous_waypoint = (i, item.x, item.y)
         mission_items.append(item)
-    return mission_items, home_lat, home_lon
+        fields.append(field)
+    return mission_items, fields, home_lat, home_lon
 
 
 def _item(name: str, field: str, raw: Any, seq: int) -> MissionItem:  # noqa: ANN401 - JSON
@@ -380,9 +395,10 @@ def _item(name: str, field: str, raw: Any, seq: int) -> MissionItem:  # noqa: AN
     return MissionItem(seq, frame, command, 0, auto, p[0], p[1], p[2], p[3], x, y, z, 0)
 
 
-def _fence(name: str, fence: dict[str, Any]) -> list[MissionItem]:
+def _fence(name: str, fence: dict[str, Any]) -> tuple[list[MissionItem], list[str]]:
     _expect_version(name, fence, "geoFence.version", 2)
     fence_items: list[MissionItem] = []
+    fields: list[str] = []  # the JSON path of each item
     for i, poly in enumerate(_list(name, "geoFence.polygons", fence.get("polygons", []))):
         field = f"geoFence.polygons[{i}]"
         if isinstance(poly, dict):
@@ -393,7 +409,8 @@ def _fence(name: str, fence: dict[str, Any]) -> list[MissionItem]:
         command = 5001 if _flag(name, f"{field}.inclusion", poly.get("inclusion", True)) else 5002
         points = [_lat_lon(name, f"{field}.polygon[{k}]", vertex) for k, vertex in enumerate(vertices)]
         _polygon_check(name, f"{field}.polygon", points)
-        for lat, lon in points:
+        for k, (lat, lon) in enumerate(points):
+            fields.append(f"{field}.polygon[{k}]")
             fence_items.append(
                 MissionItem(
                     len(fence_items), 0, command, 0, 1, float(len(points)), 0.0, 0.0, 0.0, _e7(lat), _e7(lon), 0.0, 1
@@ -412,6 +429,7 @@ def _fence(name: str, fence: dict[str, Any]) -> list[MissionItem]:
         if radius <= 0.0:
             raise _fail(name, f"{field}.circle.radius", f"{radius} must be > 0")
         command = 5003 if _flag(name, f"{field}.inclusion", circle.get("inclusion", False)) else 5004
+        fields.append(field)
         fence_items.append(
             MissionItem(len(fence_items), 0, command, 0, 1, radius, 0.0, 0.0, 0.0, _e7(lat), _e7(lon), 0.0, 1)
         )
@@ -419,7 +437,8 @@ def _fence(name: str, fence: dict[str, Any]) -> list[MissionItem]:
     if breach:
         lat, lon = _lat_lon(name, "geoFence.breachReturn", breach)
         alt = _altitude(name, "geoFence.breachReturn", breach)
+        fields.append("geoFence.breachReturn")
         fence_items.append(MissionItem(len(fence_items), 3, 5000, 0, 1, 0.0, 0.0, 0.0, 0.0, _e7(lat), _e7(lon), alt, 1))
     if len(fence_items) > MAX_ITEMS:
         raise _fail(name, "geoFence", f"more than {MAX_ITEMS} fence items (MISSION_COUNT is a uint16)")
-    return fence_items
+    return fence_items, fields

@@ -84,6 +84,10 @@ PLAN_CASES: dict[str, tuple[str, str]] = {
     "typo_inclusion.plan": ("geoFence.polygons[0].inclusoin", "unknown key (did you mean 'inclusion'?)"),
     "typo_breach_return.plan": ("geoFence.breachreturn", "unknown key (did you mean 'breachReturn'?)"),
     "typo_radius.plan": ("geoFence.circles[0].circle.raduis", "unknown key (did you mean 'radius'?)"),
+    # what the simulated vehicle would refuse on upload (mavlink_sim.missions.validate_items), named at load
+    "unsupported_command.plan": ("mission.items[0]", "command 999 not supported (the vehicle refuses it)"),
+    "unsupported_frame.plan": ("mission.items[0]", "frame 10 not supported"),
+    "negative_hold_time.plan": ("mission.items[0]", "hold time must be >= 0"),
 }
 
 WORLD_CASES: dict[str, tuple[str, str]] = {
