@@ -14,23 +14,30 @@ with the exception classes their ``main`` turns into exit 2) and must give one l
 ``<file><sep><field>: <reason>``. One subprocess per program and kind then shows the real program exits 2
 with that line on stderr and no traceback. An empty ``.parm`` or companion configuration is valid (all
 defaults; the companion's own files are written whole and atomically, so an empty one is not a torn save).
+Last, hypothesis puts arbitrary values in place of one value of the good plan, world and configuration:
+each must load or be refused with the loader's own error, never another exception.
 """
 
 from __future__ import annotations
 
 import json
 import math
+import os
 import subprocess
 import sys
+import tempfile
 from pathlib import Path
+from typing import Any
 
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from companion.__main__ import build_config, parse_args
 from companion.errors import CompanionError
 from companion.persistence import load_progress
 from mavlink_sim.app import main as sim_main
-from mavlink_sim.plan import MAX_ITEMS, PlanFileError, read_plan
+from mavlink_sim.plan import MAX_ITEMS, PlanFileError, parse_plan, read_plan
 from mavlink_sim.polygons import MAX_POLYGON_VERTICES
 from mavlink_sim.runner.config import default_plan, default_world
 from mavlink_sim.runner.scenario import ScenarioError, load_scenario
@@ -375,3 +382,114 @@ def test_the_real_simulator_takes_the_good_world_and_plan(tmp_path: Path) -> Non
     done = subprocess.run(argv, capture_output=True, text=True, timeout=60, check=False, cwd=tmp_path)
     assert done.returncode == 0, done.stderr
     assert done.stdout.startswith("nsb-sim: ready ")
+
+
+# ------------------------------------------------------------------------------ mutations of the good files
+
+_JSON_VALUES = st.recursive(
+    st.none()
+    | st.booleans()
+    | st.integers(-(2**70), 2**70)
+    | st.floats(allow_nan=True, allow_infinity=True)
+    | st.text(max_size=5),
+    lambda inner: st.lists(inner, max_size=4) | st.dictionaries(st.text(max_size=5), inner, max_size=4),
+    max_leaves=8,
+)
+
+
+def _paths(value: object, path: tuple[object, ...] = ()) -> list[tuple[object, ...]]:
+    """Every place in a decoded JSON document (a path of keys and indices)."""
+    found = [path]
+    if isinstance(value, dict):
+        for key, item in value.items():
+            found += _paths(item, (*path, key))
+    elif isinstance(value, list):
+        for i, item in enumerate(value):
+            found += _paths(item, (*path, i))
+    return found
+
+
+_PLAN_PLACES = _paths(json.loads((DATA / "plan" / "good.plan").read_text(encoding="utf-8")))[1:]
+
+
+@settings(max_examples=300, deadline=None, derandomize=True)
+@given(place=st.sampled_from(_PLAN_PLACES), value=_JSON_VALUES)
+def test_any_value_anywhere_in_a_plan_is_loaded_or_refused_with_a_plan_file_error(
+    place: tuple[object, ...], value: object
+) -> None:
+    """Replace one value of the good plan by an arbitrary JSON value: never another exception."""
+    doc: Any = json.loads((DATA / "plan" / "good.plan").read_text(encoding="utf-8"))
+    target = doc
+    for key in place[:-1]:
+        target = target[key]
+    target[place[-1]] = value
+    message = None
+    try:
+        parse_plan(json.dumps(doc), "m.plan")  # json.dumps writes NaN / Infinity for non-finite floats
+    except PlanFileError as exc:
+        message = str(exc)
+    if message is not None:
+        assert message.startswith("m.plan: "), message
+        assert "\n" not in message
+
+
+_TOML_VALUES = st.sampled_from(
+    [
+        "nan",
+        "-inf",
+        "1e400",
+        "-1",
+        "0",
+        "1e300",
+        '"x"',
+        '""',
+        "true",
+        "[]",
+        "[1, 2]",
+        "[[1, 2, 3]]",
+        "{a = 1}",
+        "9" * 30,
+    ]
+)
+
+
+@settings(max_examples=300, deadline=None, derandomize=True)
+@given(line=st.integers(0, 60), value=_TOML_VALUES)
+def test_any_value_for_any_key_of_a_world_is_loaded_or_refused_with_a_world_error(line: int, value: str) -> None:
+    """Replace the value of one ``key = value`` line of the good world: never another exception."""
+    lines = (DATA / "world" / "good.toml").read_text(encoding="utf-8").splitlines()
+    assignments = [i for i, text in enumerate(lines) if " = " in text and not text.startswith("#")]
+    i = assignments[line % len(assignments)]
+    lines[i] = f"{lines[i].split(' = ', 1)[0]} = {value}"
+    path = Path(tempfile.gettempdir()) / f"nsb-world-mutant-{os.getpid()}.toml"  # no tmp_path: hypothesis
+    path.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    message = None
+    try:
+        load_world(path)
+    except WorldError as exc:
+        message = str(exc)
+    finally:
+        path.unlink(missing_ok=True)
+    if message is not None:
+        assert message.startswith(f"{path}: "), message
+
+
+@settings(max_examples=150, deadline=None, derandomize=True)
+@given(line=st.integers(0, 20), value=_TOML_VALUES)
+def test_any_value_for_any_key_of_a_companion_config_is_taken_or_refused_with_exit_2(line: int, value: str) -> None:
+    """The same for the companion's TOML: ``build_config`` raises only what ``main`` turns into exit 2."""
+    lines = (DATA / "config" / "good.toml").read_text(encoding="utf-8").splitlines()
+    assignments = [i for i, text in enumerate(lines) if " = " in text and not text.startswith("#")]
+    i = assignments[line % len(assignments)]
+    lines[i] = f"{lines[i].split(' = ', 1)[0]} = {value}"
+    path = Path(tempfile.gettempdir()) / f"nsb-config-mutant-{os.getpid()}.toml"  # no tmp_path: hypothesis
+    path.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    message = None
+    try:
+        build_config(parse_args(["--config", str(path)]))
+    except (CompanionError, ParamError) as exc:
+        message = str(exc)
+    finally:
+        path.unlink(missing_ok=True)
+    if message is not None:
+        assert message.startswith(f"{path}: "), message
