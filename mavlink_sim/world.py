@@ -67,8 +67,8 @@ Point = tuple[float, float]
 SHORE_NAME = "shore"
 _DEG = math.pi / 180.0
 MAX_OFFSET_M = 100_000.0
-"""The farthest a point of the file may lie from ``[origin]``, per axis: the local tangent plane stays within
-a few metres of the ellipsoid at this range, and nothing a small boat does needs more."""
+"""The farthest a point of the file may lie from ``[origin]``, per axis: far beyond any water a small boat
+crosses, and it keeps a slip (a lost decimal point) from putting a shape or the boat off the map."""
 MAX_SEED = 2**63 - 1
 """``[run] seed`` fits a signed 64-bit integer (what TOML itself promises)."""
 SENSOR_RATE_MAXIMA_HZ: Mapping[str, float] = {"gps_rate_hz": 20.0, "compass_rate_hz": 100.0, "gyro_rate_hz": 1000.0}
@@ -218,8 +218,8 @@ SENSOR_MAXIMA: Mapping[str, float] = {
     for key in SENSOR_KEYS
 }
 """Upper bounds of the noise keys, in the file's units: an hour for time constants, 100 m for position errors,
-45 (m/s, degrees, deg/s) for the rest - anything worse is no sensor, and a runaway figure would push the
-simulated position off the int32 of GLOBAL_POSITION_INT."""
+45 (m/s, degrees, deg/s) for the rest: anything worse is no sensor (a runaway figure, 1e12 m, would put
+the simulated fix off the Earth)."""
 
 
 @dataclass(frozen=True, slots=True)
