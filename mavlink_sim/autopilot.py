@@ -34,6 +34,8 @@ Identity and conventions (see the project's MAVLink notes):
   (:mod:`mavlink_sim.sequencer`: WP_RADIUS, MISSION_ITEM_REACHED of its own, COMPLETE and MIS_DONE_BEHAVE;
   reports from others are not acted on), and passes actuator commands through as ArduPilot's output
   stage does (:mod:`mavlink_sim.outputs`: no time-out on DO_SET_SERVO, pass-through in every mode).
+* PX4 OFFBOARD (:mod:`mavlink_sim.offboard`): entered only with a fresh setpoint stream; in it, a stream
+  older than ``COM_OF_LOSS_T`` is the ``COM_OBL_RC_ACT`` fallback (Hold, Return or Disarm).
 * SYS_STATUS carries the geofence bits as ``AC_Fence`` reports them (:mod:`mavlink_sim.fence`).
 * Signing (:mod:`mavlink_sim.signing`) is the run loop's: SETUP_SIGNING is handed to
   :attr:`Autopilot.on_setup_signing`.
@@ -44,6 +46,7 @@ Identity and conventions (see the project's MAVLink notes):
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 
 from mavlink_sim import codec
@@ -53,6 +56,7 @@ from mavlink_sim.commands import Commands
 from mavlink_sim.geodesy import LocalFrame
 from mavlink_sim.missions import MissionConfig, MissionServer
 from mavlink_sim.modes import ARDUPILOT_MODES, COMPANION_MODES, PX4_MODES, Mode
+from mavlink_sim.offboard import LossAction, Offboard, loss_action, setpoint_has_control
 from mavlink_sim.outputs import Outputs, output_config
 from mavlink_sim.sensors import Sensors
 from mavlink_sim.telemetry import Telemetry
@@ -136,6 +140,8 @@ class Autopilot:
         """Called with (secret key, initial timestamp) of a SETUP_SIGNING (the run loop owns signing)."""
         self.link: object | None = None
         """The link of the message being handled (``None``: the shared link of a sans-I/O test)."""
+        self.offboard = Offboard()
+        """PX4: the offboard proof of life (:mod:`mavlink_sim.offboard`)."""
         self.guided_target: tuple[float, float] | None = None
         """The last GUIDED position target accepted (lat_deg, lon_deg); the simulator does not steer to it."""
         self._pending: list[Message] = []
@@ -210,6 +216,8 @@ class Autopilot:
             if self._pending:
                 out.extend(self._pending)
                 self._pending = []
+        if self.is_px4 and self.mode == Mode.GUIDED and self.armed:
+            self._check_offboard(now_s)
         if self.mode == Mode.AUTO and now_s >= self._next_mission_check_s:
             self._next_mission_check_s = now_s + _MISSION_CHECK_S
             self._run_mission(now_s, out)
@@ -370,7 +378,11 @@ class Autopilot:
         # GCS_MAVLINK::handle_mission_set_current: on success MISSION_CURRENT echoes the requested seq (some
         # ground stations take it as the ACK); on failure nothing is sent.
         seq = int(message.seq)
-        if self.missions.sequencer.set_current(seq, now_s, self.position_ne()):
+        texts: list[tuple[int, str]] = []
+        if self.missions.sequencer.set_current(
+            seq, now_s, self.position_ne(), in_auto=self.mode == Mode.AUTO, texts=texts
+        ):
+            self._pending.extend(codec.statustext(severity, text) for severity, text in texts)
             self.missions.sequencer.dirty = False
             self._pending.append(self.telemetry.mission_current(now_s, seq))
 
@@ -379,7 +391,12 @@ class Autopilot:
 
         Ignored outside GUIDED; refused with ``Ignoring ...; set ACC_IGNORE in mask`` unless acceleration is
         masked out. The target is recorded, not steered to: the companion drives the pass-through outputs.
+        PX4 (``mavlink_receiver.cpp``): in every mode a target that controls something is OFFBOARD's proof of
+        life (:mod:`mavlink_sim.offboard`); in OFFBOARD a global one is recorded as the target.
         """
+        if self.is_px4:
+            self._on_px4_setpoint(message, now_s)
+            return
         if self.mode != Mode.GUIDED:
             return
         if int(message.type_mask) & _ACC_IGNORE != _ACC_IGNORE:
@@ -389,6 +406,38 @@ class Autopilot:
             lat, lon = int(message.lat_int) * 1e-7, int(message.lon_int) * 1e-7
             if -90.0 <= lat <= 90.0 and -180.0 <= lon <= 180.0:
                 self.guided_target = (lat, lon)
+
+    def _on_px4_setpoint(self, message: Message, now_s: float) -> None:
+        mask = int(message.type_mask)
+        if not setpoint_has_control(mask):
+            return
+        if message.get_msgId() == _M.MAVLINK_MSG_ID_SET_POSITION_TARGET_GLOBAL_INT:
+            lat, lon = int(message.lat_int) * 1e-7, int(message.lon_int) * 1e-7
+            if not (-90.0 <= lat <= 90.0 and -180.0 <= lon <= 180.0):
+                return
+            if self.mode == Mode.GUIDED and not mask & 7:
+                self.guided_target = (lat, lon)
+        else:
+            values = (message.x, message.y, message.z, message.vx, message.vy, message.vz)
+            if not all(math.isfinite(float(v)) for v in values):
+                return
+        self.offboard.on_setpoint(now_s)
+
+    def offboard_signal_ok(self, now_s: float) -> bool:
+        """PX4: whether the offboard signal is there (``offboardCheck``: younger than ``COM_OF_LOSS_T``)."""
+        return self.offboard.signal_ok(now_s, float(self.params.values["COM_OF_LOSS_T"]))
+
+    def _check_offboard(self, now_s: float) -> None:
+        """PX4 in OFFBOARD, armed: a lost offboard signal is the ``COM_OBL_RC_ACT`` fallback (failsafe.cpp)."""
+        if self.offboard_signal_ok(now_s):
+            return
+        action = loss_action(int(self.params.values["COM_OBL_RC_ACT"]))
+        self.statustext(_SEV_CRITICAL, "Failsafe activated")
+        if action is LossAction.DISARM:
+            self.armed = False
+            self.apply_outputs(now_s)  # disarmed: every output at PWM_MAIN_DISn, actuator-set ones too
+        else:
+            self.commands.change_mode(Mode.RTL if action is LossAction.RETURN else Mode.HOLD, now_s)
 
     def position_ne(self) -> tuple[float, float]:
         """The autopilot's fused position (north_m, east_m) now."""

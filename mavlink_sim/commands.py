@@ -31,6 +31,7 @@ __all__ = ["Commands"]
 
 _M = mavlink
 _ACCEPTED: int = mavlink.MAV_RESULT_ACCEPTED
+_TEMPORARILY_REJECTED: int = mavlink.MAV_RESULT_TEMPORARILY_REJECTED
 _DENIED: int = mavlink.MAV_RESULT_DENIED
 _UNSUPPORTED: int = mavlink.MAV_RESULT_UNSUPPORTED
 _FAILED: int = mavlink.MAV_RESULT_FAILED
@@ -168,8 +169,13 @@ class Commands:
             # GCS_MAVLINK::handle_command_do_set_mission_current: AP_Mission::set_current_cmd, FAILED if refused
             sequencer = ap.missions.sequencer
             seq = sequencer.current_seq if p[0] == -1.0 else int(p[0]) if math.isfinite(p[0]) else -2
-            if not sequencer.set_current(seq, now_s, ap.position_ne(), reset=p[1] > 0.5):
+            texts: list[tuple[int, str]] = []
+            if not sequencer.set_current(
+                seq, now_s, ap.position_ne(), reset=p[1] > 0.5, in_auto=ap.mode == Mode.AUTO, texts=texts
+            ):
                 return _FAILED, []
+            for severity, text in texts:
+                ap.statustext(severity, text)
             return _ACCEPTED, []
         if command == _M.MAV_CMD_DO_CHANGE_SPEED:
             if p[0] not in (0.0, 1.0):
@@ -235,6 +241,10 @@ class Commands:
             return _DENIED
         if mode == ap.mode:
             return _ACCEPTED
+        if ap.is_px4 and mode == Mode.GUIDED and not ap.offboard_signal_ok(now_s):
+            # PX4 Commander: OFFBOARD needs the offboard signal (mode_req_offboard_signal); the mode intention
+            # change fails and the command is answered TEMPORARILY_REJECTED
+            return _TEMPORARILY_REJECTED
         sequencer = ap.missions.sequencer
         if mode == Mode.AUTO:
             if not sequencer.has_mission:

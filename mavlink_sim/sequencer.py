@@ -24,8 +24,21 @@ I/O (time and the fused position are arguments):
   only) fails; a COMPLETE mission is reset (jump counters) and becomes STOPPED at the new item; a RUNNING
   one goes on from the new item.
 
-PX4 flavour (``home_at_zero`` False): the same rules with PX4's acceptance radius (the item's param2, else
-``NAV_ACC_RAD``) and no passed-line check; PX4's navigator end-of-mission behaviour is not modelled.
+PX4 flavour (``home_at_zero`` False), as PX4 1.14's navigator (``src/modules/navigator/mission.cpp``,
+``mission_block.cpp``) runs AUTO.MISSION:
+
+* An item is reached within its acceptance radius (param2, else ``NAV_ACC_RAD``;
+  ``MissionBlock::is_mission_item_reached``), no passed-line check; then ``Mission::advance_mission`` moves to
+  the next item. Reports from other components are not acted on.
+* After the last item (``Mission::set_mission_items``, no item left): ``Mission finished, loitering.``
+  (a rover is not "landed" while armed), ``mission_result.finished``, and a loiter setpoint where the
+  vehicle is: it **stays in AUTO.MISSION** (PX4 has no MIS_DONE_BEHAVE; the commander does not change mode on
+  a finished mission). MISSION_CURRENT stays on the last item (``send_mission_current`` never sends a seq
+  beyond the list). Entering AUTO.MISSION again does not restart a finished mission.
+* MISSION_ITEM_REACHED for each reached item (``Mission::set_mission_item_reached``), no text.
+* Set-current (``Mission::set_current_mission_index``): any existing item; in AUTO.MISSION the mission runs
+  from it at once (``set_mission_items``: ``Executing Mission`` after a finished one), outside it the item is
+  stored for the next start.
 """
 
 from __future__ import annotations
@@ -115,6 +128,8 @@ class Sequencer:
         """Entering AUTO (MIS_RESTART 0): resume, or start over after a completed mission."""
         if not self.has_mission:
             return False
+        if self.state == COMPLETE and not self._home_at_zero:
+            return True  # PX4: Mission::on_activation finds no item left; still finished, loitering
         if self.state == COMPLETE:
             self.current_seq = self.first_seq
             self._jumps.clear()
@@ -132,11 +147,26 @@ class Sequencer:
             self._nav_loaded = False
             self.dirty = True
 
-    def set_current(self, seq: int, now_s: float, position_ne: tuple[float, float], reset: bool = False) -> bool:
-        """``AP_Mission::set_current_cmd``; ``False`` (nothing changes) if ``seq`` does not exist."""
+    def set_current(
+        self,
+        seq: int,
+        now_s: float,
+        position_ne: tuple[float, float],
+        reset: bool = False,
+        *,
+        in_auto: bool = False,
+        texts: list[tuple[int, str]] | None = None,
+    ) -> bool:
+        """``AP_Mission::set_current_cmd`` (PX4: ``Mission::set_current_mission_index``).
+
+        ``False`` (nothing changes) if ``seq`` does not exist. ``in_auto``: the vehicle is in AUTO (PX4 then
+        runs a finished mission again from ``seq`` and says so in ``texts``).
+        """
         count = len(self._items)
         if seq < 0 or seq >= count or (self._home_at_zero and count == 1):
             return False
+        if not self._home_at_zero:
+            return self._px4_set_current(seq, now_s, position_ne, in_auto, texts)
         if reset or seq == 0 or self.state == COMPLETE:
             self._jumps.clear()
         if self._home_at_zero and seq == 0:
@@ -152,6 +182,31 @@ class Sequencer:
             self._origin = position_ne
             self._restart_nav(now_s)
         self.dirty = True
+        return True
+
+    def _px4_set_current(
+        self,
+        seq: int,
+        now_s: float,
+        position_ne: tuple[float, float],
+        in_auto: bool,
+        texts: list[tuple[int, str]] | None,
+    ) -> bool:
+        found = self._next_nav(seq, execute=False)
+        if found is None:
+            return False
+        was_complete = self.state == COMPLETE
+        self.current_seq = found
+        self._nav_loaded = False
+        self.dirty = True
+        if in_auto:
+            if was_complete and texts is not None:
+                texts.append((6, "Executing Mission"))
+            self.state = RUNNING
+            self._origin = position_ne
+            self._restart_nav(now_s)
+        else:
+            self.state = STOPPED
         return True
 
     # --- running ------------------------------------------------------------------------------
@@ -175,7 +230,10 @@ class Sequencer:
                 self.state = COMPLETE
                 self.dirty = True
                 events.completed = True
-                events.texts.append((5, "Mission Complete"))
+                if self._home_at_zero:
+                    events.texts.append((5, "Mission Complete"))
+                else:  # PX4 Mission::set_mission_items (mavlink_log_info)
+                    events.texts.append((6, "Mission finished, loitering."))
                 return events
             self.current_seq = found
             self._nav_loaded = False
@@ -211,7 +269,7 @@ class Sequencer:
                 return False
             self._arrived_s = now_s
             hold_s = max(0.0, item.param1) if command in (_WAYPOINT, _LOITER_TIME) else 0.0
-            if command in (_WAYPOINT, _LOITER_TIME, _LOITER_UNLIM):
+            if command in (_WAYPOINT, _LOITER_TIME, _LOITER_UNLIM) and self._home_at_zero:  # PX4: no text
                 text = f"Reached waypoint #{item.seq}"
                 if hold_s > 0.0:
                     text += f". Loiter for {int(hold_s)} seconds"

@@ -121,6 +121,27 @@ PX4_ACTUATOR_SET_FUNCTION = 300
 PX4_SPECS: tuple[ParamSpec, ...] = (
     ParamSpec("MAV_SYS_ID", 1, 1, 255, "", "MAVLink system id of the autopilot", ParamType.INT32),
     ParamSpec("NAV_ACC_RAD", 2.0, 0.05, 200.0, "m", "Waypoint acceptance radius"),
+    # commander_params.c (PX4 1.14): the offboard signal-loss time-out and what follows it
+    ParamSpec("COM_OF_LOSS_T", 1.0, 0.0, 60.0, "s", "Offboard signal older than this: offboard lost"),
+    ParamSpec(
+        "COM_OBL_RC_ACT",
+        0,
+        0,
+        7,
+        "enum",
+        "Offboard loss action (with no RC the stick modes fall back to Hold)",
+        ParamType.INT32,
+        {
+            0: "Position mode",
+            1: "Altitude mode",
+            2: "Manual",
+            3: "Return mode",
+            4: "Land mode",
+            5: "Hold mode",
+            6: "Terminate",
+            7: "Disarm",
+        },
+    ),
     *(
         spec
         for n in range(1, 7)
