@@ -124,6 +124,9 @@ MAV_CMD_REQUEST_MESSAGE = 512
 MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES = 520
 MAV_CMD_SET_MESSAGE_INTERVAL = 511
 MAV_CMD_DO_SET_MODE = _mav.MAV_CMD_DO_SET_MODE
+#: POSITION_TARGET_TYPEMASK with velocity, acceleration, yaw and yaw rate ignored: a position setpoint.
+POSITION_ONLY_MASK = 0b110111111000
+_FRAME_GLOBAL_RELATIVE_ALT_INT = 6
 MAV_MODE_FLAG_CUSTOM_MODE_ENABLED = _mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
 MSG_ID_AUTOPILOT_VERSION = _mav.MAVLINK_MSG_ID_AUTOPILOT_VERSION
 MSG_ID_HOME_POSITION = _mav.MAVLINK_MSG_ID_HOME_POSITION
@@ -627,6 +630,20 @@ class Encoder:
     def mission_set_current(self, target_system: int, target_component: int, seq: int) -> bytes:
         """MISSION_SET_CURRENT."""
         return self._pack(_mav.MAVLink_mission_set_current_message(target_system, target_component, seq))
+
+    def set_position_target_global_int(
+        self, target_system: int, target_component: int, time_s: float, lat_deg: float, lon_deg: float
+    ) -> bytes:
+        """SET_POSITION_TARGET_GLOBAL_INT of a position only (relative altitude 0; the rest ignored)."""
+        time_ms = max(0, min(int(time_s * 1000.0), 0xFFFFFFFF)) if math.isfinite(time_s) else 0
+        lat = max(-900_000_000, min(900_000_000, round(lat_deg * 1e7))) if math.isfinite(lat_deg) else 0
+        lon = max(-1_800_000_000, min(1_800_000_000, round(lon_deg * 1e7))) if math.isfinite(lon_deg) else 0
+        return self._pack(
+            _mav.MAVLink_set_position_target_global_int_message(
+                time_ms, target_system, target_component, _FRAME_GLOBAL_RELATIVE_ALT_INT, POSITION_ONLY_MASK,
+                lat, lon, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0,
+            )
+        )  # fmt: skip
 
     def param_value(self, name: str, value: float, param_type: int, count: int, index: int) -> bytes:
         """PARAM_VALUE."""

@@ -33,7 +33,15 @@ from companion import codec
 from companion.commands import CommandQueue, answer_command
 from companion.control import Controller, event_report, internals_values
 from companion.errors import MissionSyncError
-from companion.failsafe import ARDUPILOT_GUIDED, ModeMeaning, Situation, decide, mode_meaning
+from companion.failsafe import (
+    ARDUPILOT_GUIDED,
+    MAV_AUTOPILOT_PX4,
+    PX4_OFFBOARD,
+    ModeMeaning,
+    Situation,
+    decide,
+    mode_meaning,
+)
 from companion.mission_sync import MissionDownload, build_mission
 from companion.outputs import NEUTRAL_DEMAND, ActuatorDemand, OutputProfile, RefusalReporter, demand_from_command
 from companion.paramserver import CompanionParams
@@ -274,6 +282,7 @@ class CompanionCore:
         self._text_clock_kind = False
         self._take_over_after_s = -math.inf
         self._took_over = False
+        self._last_fix: codec.GlobalPosition | None = None  # PX4: the OFFBOARD setpoint is the boat's position
         self._deferred: tuple[StepOutput, VesselState] | None = None
         self._decided_key: tuple[object, ...] | None = None
         self._decided: Directive | None = None
@@ -777,9 +786,10 @@ class CompanionCore:
         self._take_over(heartbeat)
 
     def _take_over(self, heartbeat: codec.Heartbeat) -> None:
-        """ArduPilot in AUTO with our plan, armed: switch it to GUIDED (see :mod:`companion.failsafe`).
+        """AUTO with our plan, armed: switch ArduPilot to GUIDED, PX4 to OFFBOARD (see :mod:`companion.failsafe`).
 
-        Asked again at most every ``_TAKE_OVER_RETRY_S`` while the FC stays in AUTO (a refusal is told).
+        Asked again at most every ``_TAKE_OVER_RETRY_S`` while the FC stays in AUTO (a refusal is told). PX4
+        grants OFFBOARD only with a fresh setpoint: one goes first, then the stream runs with the outputs.
         """
         if (
             not heartbeat.is_armed
@@ -789,10 +799,14 @@ class CompanionCore:
         ):
             return
         self._take_over_after_s = self._now + _TAKE_OVER_RETRY_S
+        px4 = heartbeat.autopilot == MAV_AUTOPILOT_PX4
         if not self._took_over:
             self._took_over = True
-            self.say(codec.MAV_SEVERITY_INFO, "AUTO: companion takes GUIDED")
-        params = (float(codec.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED), float(ARDUPILOT_GUIDED))
+            self.say(codec.MAV_SEVERITY_INFO, f"AUTO: companion takes {'OFFBOARD' if px4 else 'GUIDED'}")
+        flag = float(codec.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED)
+        params = (flag, *map(float, PX4_OFFBOARD)) if px4 else (flag, float(ARDUPILOT_GUIDED))
+        if px4:
+            self._send_setpoint()
         for frame in self.commands.add(codec.MAV_CMD_DO_SET_MODE, params, self._fc_target(), self._now):
             self._send_fc(frame)
 
@@ -802,7 +816,8 @@ class CompanionCore:
                 continue
             if outcome.command == codec.MAV_CMD_DO_SET_MODE:
                 what = "no answer" if outcome.result is None else f"result {outcome.result}"
-                self.say(codec.MAV_SEVERITY_WARNING, f"GUIDED refused: {what}")
+                mode = "OFFBOARD" if self._is_px4 else "GUIDED"
+                self.say(codec.MAV_SEVERITY_WARNING, f"{mode} refused: {what}")
             what = "no answer" if outcome.result is None else f"MAV_RESULT {outcome.result}"
             level = logging.WARNING if outcome.command == codec.MAV_CMD_REQUEST_MESSAGE else logging.DEBUG
             _log.log(level, "set-up command %d: %s", outcome.command, what)
@@ -845,6 +860,7 @@ class CompanionCore:
         if state is None and not self.tracker.heading_lost:
             return  # no origin yet (or an unusable fix, counted by the tracker)
         self.last_position_s = self._now  # the position itself is fresh, with or without a heading
+        self._last_fix = fix
         if self.texts:
             self._pump_texts()  # waiting texts leave on the FC's clock (see _text_clock)
         if state is not None and self.publish:
@@ -945,16 +961,38 @@ class CompanionCore:
                 self._report(out, None)
         self._send_demand(NEUTRAL_DEMAND)
 
-    def _send_demand(self, demand: ActuatorDemand) -> None:
+    def _send_demand(self, demand: ActuatorDemand, *, keep_alive: bool = True) -> None:
         frames = self.profile.frames(demand)
         for frame in frames:
             self._send_fc(frame, urgent=True)
         self.last_output = frames
         self.last_output_s = self._now
+        if keep_alive and self._is_px4:
+            self._send_setpoint()
+
+    @property
+    def _is_px4(self) -> bool:
+        hb = self.fc_heartbeat
+        return hb is not None and hb.autopilot == MAV_AUTOPILOT_PX4
+
+    def _send_setpoint(self) -> None:
+        """PX4: OFFBOARD's proof of life, sent with every period's outputs while the companion holds them.
+
+        A position setpoint at the boat's own position (PX4's rover controller, which is not wired to the
+        thrusters, would only hold there); what counts is its arrival (``mavlink_receiver.cpp`` publishes
+        ``offboard_control_mode``, and OFFBOARD lasts while that is younger than ``COM_OF_LOSS_T``).
+        """
+        fix = self._last_fix
+        if fix is None:
+            return
+        system, component = self._fc_target()
+        self._send_fc(
+            self.encoder.set_position_target_global_int(system, component, fix.time_s, fix.lat_deg, fix.lon_deg)
+        )
 
     def _release(self) -> None:
-        """Neutral once, then hand the outputs back (RC override release)."""
-        self._send_demand(NEUTRAL_DEMAND)
+        """Neutral once, then hand the outputs back (RC override release); no OFFBOARD setpoint any more."""
+        self._send_demand(NEUTRAL_DEMAND, keep_alive=False)
         for frame in self.profile.release_frames():
             self._send_fc(frame, urgent=True)
         self.last_output = []

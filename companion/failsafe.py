@@ -21,8 +21,20 @@ What each mode means follows what the real autopilot does in it (the README's mo
   read: outside AUTO ArduPilot reports every mission PAUSED, and the operator pauses with HOLD or
   LOITER. HOLD stops a Rover's motors (the boat drifts):
   the companion lets go too. LOITER holds position: the companion station-keeps.
-* PX4: OFFBOARD and AUTO.MISSION drive, AUTO.LOITER holds, AUTO.RTL returns (main/sub mode in
-  ``custom_mode``, :func:`mode_meaning`).
+* PX4 1.14 (main/sub mode in ``custom_mode``, :func:`mode_meaning`): AUTO.MISSION is run by the navigator in
+  plan order, each item reached within its acceptance radius (``mission_block.cpp``), and after the plan's
+  last item it is ``Mission finished, loitering.`` (``Mission::set_mission_items``): nearest-first order gets
+  there early, as on ArduPilot. So AUTO.MISSION is :attr:`ModeMeaning.TAKE_OVER` too: the companion drives,
+  streams a position setpoint (SET_POSITION_TARGET_GLOBAL_INT, the boat's own position, every control
+  period) and switches the FC to OFFBOARD, which PX4 grants only with that stream fresh and keeps only while
+  it stays younger than ``COM_OF_LOSS_T`` (1 s; ``offboardCheck.cpp``). If the companion dies the stream
+  stops and PX4 itself leaves OFFBOARD for ``COM_OBL_RC_ACT``: with 7 (Disarm) every output, the
+  DO_SET_ACTUATOR thrusters too, goes to its disarmed value (an FC-side stop within ``COM_OF_LOSS_T``);
+  with the default 0 (Position mode, without RC: Hold) the actuator-set thrust stays on
+  (``FunctionActuatorSet`` holds it in every mode). OFFBOARD is :attr:`ModeMeaning.DRIVE` (progress is
+  reported with MISSION_SET_CURRENT, which PX4 takes outside AUTO.MISSION too). AUTO.LOITER ("Hold") on a
+  PX4 rover stops at the loiter point (the rover controller's STOPPING): the companion lets go, as in
+  ArduPilot's HOLD. AUTO.RTL returns.
 """
 
 from __future__ import annotations
@@ -33,7 +45,16 @@ from dataclasses import dataclass
 from guidance import Directive
 from params._companion import GCS_LOSS_CONTINUE, GCS_LOSS_HOLD
 
-__all__ = ["ARDUPILOT_AUTO", "ARDUPILOT_GUIDED", "ModeMeaning", "Situation", "decide", "mode_meaning"]
+__all__ = [
+    "ARDUPILOT_AUTO",
+    "ARDUPILOT_GUIDED",
+    "MAV_AUTOPILOT_PX4",
+    "PX4_OFFBOARD",
+    "ModeMeaning",
+    "Situation",
+    "decide",
+    "mode_meaning",
+]
 
 MAV_AUTOPILOT_PX4 = 12
 
@@ -41,13 +62,15 @@ MAV_AUTOPILOT_PX4 = 12
 class ModeMeaning(enum.Enum):
     """What a flight-controller mode means for the companion."""
 
-    DRIVE = "drive"  # GUIDED (PX4: OFFBOARD, AUTO.MISSION): the companion flies the mission
-    TAKE_OVER = "take over"  # ArduPilot AUTO: drive, and switch the FC to GUIDED (see the module docstring)
+    DRIVE = "drive"  # GUIDED (PX4: OFFBOARD): the companion flies the mission
+    TAKE_OVER = "take over"  # AUTO (PX4 AUTO.MISSION): drive, and switch the FC to GUIDED (PX4: OFFBOARD)
     HOLD = "hold"  # station keeping (LOITER)
     RETURN = "return"
-    OTHER = "other"  # MANUAL, HOLD and the rest: hands off
+    OTHER = "other"  # MANUAL, HOLD (PX4: AUTO.LOITER "Hold") and the rest: hands off
 
 
+#: PX4 OFFBOARD as (main mode, sub mode).
+PX4_OFFBOARD = (6, 0)
 #: ArduPilot Rover custom modes: AUTO 10, GUIDED 15, LOITER 5, RTL 11, SMART_RTL 12 (HOLD 4, MANUAL 0...: hands off).
 ARDUPILOT_AUTO, ARDUPILOT_GUIDED = 10, 15
 _ARDUPILOT_MODES = {ARDUPILOT_AUTO: ModeMeaning.TAKE_OVER, ARDUPILOT_GUIDED: ModeMeaning.DRIVE, 5: ModeMeaning.HOLD}
@@ -59,10 +82,10 @@ def mode_meaning(autopilot: int, custom_mode: int) -> ModeMeaning:
     if autopilot == MAV_AUTOPILOT_PX4:
         main_mode = (custom_mode >> 16) & 0xFF
         sub_mode = (custom_mode >> 24) & 0xFF
-        if main_mode == 6:  # OFFBOARD
+        if main_mode == PX4_OFFBOARD[0]:
             return ModeMeaning.DRIVE
-        if main_mode == 4:  # AUTO
-            return {4: ModeMeaning.DRIVE, 3: ModeMeaning.HOLD, 5: ModeMeaning.RETURN}.get(sub_mode, ModeMeaning.OTHER)
+        if main_mode == 4:  # AUTO: .MISSION 4 taken over, .RTL 5 returns, .LOITER 3 ("Hold") and the rest: hands off
+            return {4: ModeMeaning.TAKE_OVER, 5: ModeMeaning.RETURN}.get(sub_mode, ModeMeaning.OTHER)
         return ModeMeaning.OTHER
     return _ARDUPILOT_MODES.get(custom_mode, ModeMeaning.OTHER)
 

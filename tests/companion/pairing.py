@@ -30,6 +30,7 @@ from mavlink_sim.autopilot import Autopilot, Mode
 from mavlink_sim.boat import Boat
 from mavlink_sim.codec import Packer, Parser
 from mavlink_sim.missions import FENCE, MISSION, RALLY
+from mavlink_sim.modes import PX4_ENCODE
 from mavlink_sim.plan import read_plan
 from mavlink_sim.sensors import Sensors
 from mavlink_sim.world import load_world
@@ -211,8 +212,13 @@ class Pair:
                 self.run(0.1)
 
     def set_mode(self, mode: int) -> None:
-        """DO_SET_MODE with a custom mode (Rover numbers; the PX4 flavour maps them)."""
-        self.gcs_command(mavlink.MAV_CMD_DO_SET_MODE, mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, float(mode))
+        """DO_SET_MODE with a custom mode (Rover numbers; the PX4 flavour sends their main/sub mode pair)."""
+        flag = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+        if self.px4:
+            main, sub = PX4_ENCODE[mode]
+            self.gcs_command(mavlink.MAV_CMD_DO_SET_MODE, flag, float(main), float(sub))
+        else:
+            self.gcs_command(mavlink.MAV_CMD_DO_SET_MODE, flag, float(mode))
 
     # --- what was seen --------------------------------------------------------------------------
     def texts(self, since: int = 0) -> list[str]:

@@ -8,6 +8,7 @@ the transports and the outside clients covered.
 from __future__ import annotations
 
 import hashlib
+import itertools
 import math
 
 import pytest
@@ -609,6 +610,60 @@ def test_hold_on_ardupilot_stops_the_motors_and_the_boat_drifts():
     assert _state(pair) is Drive.IDLE
     assert _neutral(pair)
     assert pair.core.controller.memory.hold_station is None
+
+
+#: DO_SET_ACTUATOR; its FC-side stop is PX4's offboard-loss Disarm, which the companion cannot check at start.
+_PX4_PROFILE = {"OUT_PROFILE": 2, "OUT_NOSTOP_OK": 1}
+
+
+def _setpoints(pair: Pair, since: int = 0) -> list[float]:
+    """When (FC time, s) the companion's SET_POSITION_TARGET_GLOBAL_INT frames reached the FC."""
+    return [m.time_boot_ms * 1e-3 for m in pair.of_type("SET_POSITION_TARGET_GLOBAL_INT", since)]
+
+
+def test_auto_mission_on_px4_is_taken_over_in_offboard_and_the_whole_mission_flies_there():
+    """PX4's navigator runs AUTO.MISSION in plan order and finishes at the plan's last item ("Mission finished,
+    loitering.", mission.cpp): the companion switches to OFFBOARD, which PX4 grants and keeps only with a
+    setpoint stream younger than COM_OF_LOSS_T (offboardCheck.cpp). The stream runs with every control period,
+    the FC's current item follows the companion's target (MISSION_SET_CURRENT), and the whole mission flies
+    in OFFBOARD without a failsafe."""
+    pair = Pair(px4=True, params=_PX4_PROFILE)
+    pair.start(AUTO)
+    assert pair.run(3.0, until=lambda: pair.autopilot.mode == GUIDED), pair.texts()
+    assert "AUTO: companion takes OFFBOARD" in pair.texts()
+    assert "OFFBOARD refused" not in " ".join(pair.texts())
+    assert pair.run(2.0, until=lambda: _state(pair) is Drive.DRIVING)
+    targets = set()
+    for _ in range(400):
+        if "Restore reached" in pair.texts():
+            break
+        pair.run(1.0)
+        targets.add(pair.autopilot.missions.sequencer.current_seq)
+    assert "Restore reached" in pair.texts()
+    assert pair.autopilot.mode == GUIDED
+    assert pair.autopilot.armed
+    assert len(_reached(pair)) == 3
+    assert "Failsafe activated" not in pair.texts()
+    assert targets >= {t.seq for t in _mission(pair).targets}  # QGC's current item was each target in turn
+    times = _setpoints(pair)
+    assert max(b - a for a, b in itertools.pairwise(times)) < 0.5  # far inside COM_OF_LOSS_T
+
+
+def test_hold_on_px4_lets_go_and_the_setpoint_stream_stops():
+    """A PX4 rover in Hold (AUTO.LOITER) stops at its loiter point: the companion lets go (neutral once) and
+    stops its OFFBOARD stream."""
+    pair = Pair(px4=True, params=_PX4_PROFILE)
+    pair.start(AUTO)
+    assert pair.run(5.0, until=lambda: pair.autopilot.mode == GUIDED)
+    pair.run(2.0)
+    pair.set_mode(HOLD)
+    pair.run(1.0)
+    assert _state(pair) is Drive.IDLE
+    assert _neutral(pair)
+    mark = len(pair.fc_received)
+    pair.run(3.0)
+    assert not _setpoints(pair, mark)
+    assert pair.autopilot.mode == HOLD
 
 
 # --- the companion keeps its own telemetry rates ---------------------------------------------------

@@ -8,7 +8,10 @@ the README's profile table:
 * DO_SET_SERVO (ArduPilot, ``AP_ServoRelayEvents::do_set_servo``): the last PWM holds, for good.
 * RC override (ArduPilot ``RC_Channel::update``): after ``RC_OVERRIDE_TIME`` (3 s) the outputs follow the
   RC receiver again: with a receiver at neutral the thrusters stop; without one the last value holds.
-* DO_SET_ACTUATOR (PX4 ``FunctionActuatorSet``): latched, holds.
+* DO_SET_ACTUATOR (PX4 ``FunctionActuatorSet``): latched, holds in every mode. The companion drives PX4 in
+  OFFBOARD with a setpoint stream: when it dies PX4 leaves OFFBOARD after ``COM_OF_LOSS_T`` (1 s) for
+  ``COM_OBL_RC_ACT``: the default (Position mode, without RC: Hold) leaves the thrust on; 7 (Disarm) puts
+  every output at its disarmed value (failsafe.cpp ``checkModeFallback``; no COM_FAIL_ACT_T delay for it).
 """
 
 from __future__ import annotations
@@ -164,3 +167,9 @@ def test_rc_override_without_a_receiver_holds_the_last_thrust(tmp_path: Path) ->
 def test_px4_actuator_set_holds_the_last_thrust(tmp_path: Path) -> None:
     _, _, after_6 = _fly_and_kill(tmp_path, 2, [], px4=True)
     assert not _stopped(after_6)
+
+
+def test_px4_offboard_loss_with_disarm_stops_the_thrusters(tmp_path: Path) -> None:
+    at_kill, _, after_6 = _fly_and_kill(tmp_path, 2, ["COM_OBL_RC_ACT=7"], px4=True)
+    assert not _stopped(at_kill)
+    assert _stopped(after_6)

@@ -160,7 +160,10 @@ def test_mode_meanings():
     assert mode_meaning(3, 5) is ModeMeaning.HOLD  # LOITER holds position: station keeping
     assert mode_meaning(3, 11) is ModeMeaning.RETURN
     assert mode_meaning(3, 0) is ModeMeaning.OTHER
-    assert mode_meaning(12, (4 << 16) | (4 << 24)) is ModeMeaning.DRIVE  # PX4 AUTO.MISSION
+    # PX4 AUTO.MISSION finishes at the plan's last item (mission.cpp): drive, and take OFFBOARD
+    assert mode_meaning(12, (4 << 16) | (4 << 24)) is ModeMeaning.TAKE_OVER
+    assert mode_meaning(12, 6 << 16) is ModeMeaning.DRIVE  # OFFBOARD
+    assert mode_meaning(12, (4 << 16) | (3 << 24)) is ModeMeaning.OTHER  # Hold: a PX4 rover stops there
     assert mode_meaning(12, (4 << 16) | (5 << 24)) is ModeMeaning.RETURN
 
 
