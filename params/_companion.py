@@ -115,7 +115,8 @@ COMPANION_RULES: tuple[ParamRule, ...] = (
         ("OUT_PROFILE", "OUT_NOSTOP_OK"),
         lambda profile, accepted: profile == PROFILE_RC_OVERRIDE or accepted == 1,
         "OUT_PROFILE 0 (DO_SET_SERVO) and 2 (DO_SET_ACTUATOR) hold the last thrust on the FC if the companion "
-        "dies; set OUT_NOSTOP_OK 1 to accept that, or use OUT_PROFILE 1 (RC override: it expires after "
+        "dies (on PX4 only COM_OBL_RC_ACT 7, Disarm on offboard loss, stops it, and the companion cannot check "
+        "that at start); set OUT_NOSTOP_OK 1 to accept that, or use OUT_PROFILE 1 (RC override: it expires after "
         "RC_OVERRIDE_TIME, and an RC receiver at neutral then stops the thrusters)",
     ),
     ParamRule(

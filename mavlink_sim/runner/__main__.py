@@ -16,7 +16,7 @@ import tempfile
 from collections.abc import Sequence
 from pathlib import Path
 
-from mavlink_sim.runner.config import Launch, RunConfig, default_plan, default_suite, default_world
+from mavlink_sim.runner.config import PX4_WHY, Launch, RunConfig, default_plan, default_suite, default_world
 from mavlink_sim.runner.processes import ProcessFailedError
 from mavlink_sim.runner.progress import ProgressBar
 from mavlink_sim.runner.timeline import mark
@@ -69,6 +69,13 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="S",
         help="lockstep: the simulator's SIM_LOCK_TMO, the longest a frame waits for the driving companion "
         "(default: the simulator's, 0.5 s)",
+    )
+    parser.add_argument(
+        "--autopilot",
+        choices=("ardupilot", "px4"),
+        default="ardupilot",
+        help="the simulated flight controller (default ardupilot); px4: the companion takes OFFBOARD with "
+        "OUT_PROFILE 2 and the simulator's COM_OBL_RC_ACT 7 (Disarm on offboard loss); one run only",
     )
     parser.add_argument("--quiet", action="store_true", help="no progress bar, no report summary")
     parser.add_argument(
@@ -132,11 +139,13 @@ def _given(args: argparse.Namespace, *names: str) -> list[str]:
     return ["--" + name.replace("_", "-") for name in names if getattr(args, name) not in (None, False)]
 
 
-def _check_modes(args: argparse.Namespace) -> str | None:
+def _check_modes(args: argparse.Namespace) -> str | None:  # noqa: PLR0911 - one answer per clash
     if args.jobs is not None and args.jobs < 1:
         return f"--jobs: {args.jobs} < 1"
     if args.no_plots and args.plots is not None:
         return "--no-plots and --plots DIR do not go together (draw figures or not)"
+    if args.autopilot == "px4" and (args.suite is not None or args.campaign is not None):
+        return "--autopilot px4 flies one run: not with --suite or --campaign"
     if args.suite is not None:
         clash = _given(args, "campaign", "world", "plan", "scheduler", "report", "track", "tlog")
         if clash:
@@ -255,7 +264,10 @@ def _fly_one(args: argparse.Namespace, world_path: Path, plan_path: Path, timeou
         seed=args.seed,
         quiet=args.quiet,
         lock_timeout_s=args.lock_timeout_s,
+        autopilot=args.autopilot,
     )
+    if config.px4:
+        print(PX4_WHY, file=sys.stderr)
     out.mkdir(parents=True, exist_ok=True)
     logging.basicConfig(
         filename=str(out / "runner.log"),
@@ -271,11 +283,12 @@ def _fly_one(args: argparse.Namespace, world_path: Path, plan_path: Path, timeou
         return EXIT_FAILED
     mark("children started")
     try:
-        from mavlink_sim.runner.run import run_scenario  # noqa: PLC0415 - see the imports
+        from mavlink_sim.runner.plan import ARDUPILOT_HOME_OFFSET  # noqa: PLC0415 - see the imports
+        from mavlink_sim.runner.run import run_scenario  # noqa: PLC0415
         from mavlink_sim.runner.scenario import ScenarioError, load_scenario  # noqa: PLC0415
 
         try:
-            scenario = load_scenario(world_path, plan_path)
+            scenario = load_scenario(world_path, plan_path, 0 if config.px4 else ARDUPILOT_HOME_OFFSET)
         except ScenarioError as exc:
             launch.abandon()
             return _fail(str(exc))

@@ -19,6 +19,9 @@ from mavlink_sim.runner.processes import ChildProcess
 
 __all__ = [
     "COMPANION_READY",
+    "PX4_COMPANION_PARAMS",
+    "PX4_SIM_PARAMS",
+    "PX4_WHY",
     "SIM_READY",
     "Launch",
     "RunConfig",
@@ -102,6 +105,12 @@ class RunConfig:
     lock_timeout_s: float | None = None
     extra_sim_args: tuple[str, ...] = ()
     extra_companion_args: tuple[str, ...] = ()
+    autopilot: str = "ardupilot"
+
+    @property
+    def px4(self) -> bool:
+        """The PX4 flavour (``nsb-run --autopilot px4``, see :data:`PX4_SIM_PARAMS`, :data:`PX4_COMPANION_PARAMS`)."""
+        return self.autopilot == "px4"
 
     def wall_limit_s(self) -> float:
         """The wall-clock time-out actually used."""
@@ -120,14 +129,37 @@ def sim_command(config: RunConfig, sim_port: int) -> list[str]:
         argv += ["--seed", str(config.seed)]
     if config.lockstep and config.lock_timeout_s is not None:
         argv += ["--param", f"SIM_LOCK_TMO={config.lock_timeout_s!r}"]
+    if config.px4:
+        argv += ["--autopilot", "px4"]
+        for name, value in PX4_SIM_PARAMS.items():
+            argv += ["--param", f"{name}={value}"]
     return argv + list(config.extra_sim_args)
 
 
 def companion_command(config: RunConfig, sim_port: int, gcs_port: int, state_dir: str) -> list[str]:
-    """The companion's command line: its defaults, only the endpoints and files differ."""
+    """The companion's command line: its defaults, only the endpoints and files differ.
+
+    PX4: a ``.parm`` file in the state dir with :data:`PX4_COMPANION_PARAMS` (written by :class:`Launch`).
+    """
     argv = [sys.executable, "-m", "companion", "--fc", f"udpout:127.0.0.1:{sim_port}"]
     argv += ["--gcs", f"udpout:127.0.0.1:{gcs_port}", "--tlog", str(config.tlog_path), "--state-dir", state_dir]
+    if config.px4:
+        argv += ["--params", str(Path(state_dir) / PX4_PARM_NAME)]
     return argv + list(config.extra_companion_args)
+
+
+#: The simulator's PX4 set-up for the companion's OFFBOARD strategy: offboard loss disarms (PX4's default 0,
+#: Position mode, falls back to Hold without RC and leaves the DO_SET_ACTUATOR thrust on).
+PX4_SIM_PARAMS = {"COM_OBL_RC_ACT": 7}
+#: The companion's PX4 output profile: DO_SET_ACTUATOR, acknowledged (see :data:`PX4_WHY`).
+PX4_COMPANION_PARAMS = {"OUT_PROFILE": 2, "OUT_NOSTOP_OK": 1}
+PX4_PARM_NAME = "px4.parm"
+PX4_WHY = (
+    "nsb-run: PX4: the companion drives OUT_PROFILE 2 (DO_SET_ACTUATOR) with OUT_NOSTOP_OK 1 set: PX4 holds "
+    "actuator-set values in every mode, and the only FC-side stop is PX4's own offboard-loss action, which "
+    "the companion cannot check at start; the simulator's PX4 is set COM_OBL_RC_ACT 7 (Disarm), so if the "
+    "companion dies PX4 leaves OFFBOARD after COM_OF_LOSS_T (1 s) and disarms: every output to its disarmed value"
+)
 
 
 class Launch:
@@ -143,6 +175,9 @@ class Launch:
             path.parent.mkdir(parents=True, exist_ok=True)
             path.unlink(missing_ok=True)
         self._state_dir = tempfile.TemporaryDirectory(prefix="nsb-run-")
+        if config.px4:
+            lines = "".join(f"{name} {value}\n" for name, value in PX4_COMPANION_PARAMS.items())
+            (Path(self._state_dir.name) / PX4_PARM_NAME).write_text(lines, encoding="utf-8")
         self.sim = ChildProcess("nsb-sim", sim_command(config, self.sim_port), config.out_dir / "sim.log")
         companion_argv = companion_command(config, self.sim_port, self.gcs_port, self._state_dir.name)
         self.companion = ChildProcess("nsb-companion", companion_argv, config.out_dir / "companion.log")

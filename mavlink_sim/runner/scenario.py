@@ -12,7 +12,7 @@ from pathlib import Path
 
 from mavlink_sim.geodesy import LocalFrame
 from mavlink_sim.runner.config import default_plan, default_world
-from mavlink_sim.runner.plan import Plan, PlanError, load_plan
+from mavlink_sim.runner.plan import ARDUPILOT_HOME_OFFSET, Plan, PlanError, load_plan
 from mavlink_sim.runner.plots import MapLayers
 from mavlink_sim.runner.report import Zone, ZoneCircle, ZonePolygon
 from mavlink_sim.world import CircleObstacle, PolygonObstacle, World, WorldError, load_world
@@ -120,7 +120,7 @@ def scenario_name(world_path: Path) -> str:
     return world_path.parent.name if world_path.name == "world.toml" and world_path.parent.name else world_path.stem
 
 
-def load_scenario(world_path: str | Path, plan_path: str | Path) -> Scenario:
+def load_scenario(world_path: str | Path, plan_path: str | Path, home_offset: int = ARDUPILOT_HOME_OFFSET) -> Scenario:
     """Load and check both files.
 
     Raises
@@ -139,7 +139,7 @@ def load_scenario(world_path: str | Path, plan_path: str | Path) -> Scenario:
     except OSError as exc:
         raise ScenarioError(f"{world_path}: file: cannot read: {exc}") from exc
     try:
-        plan = load_plan(plan_path)
+        plan = load_plan(plan_path, home_offset)
     except PlanError as exc:
         raise ScenarioError(str(exc)) from exc
     if not plan.targets:

@@ -171,7 +171,7 @@ def _handle(b: _Builder, msg: MAVLink_message, autopilot_sysid: int) -> None:
             b.mission_start_s = b.now_s
     elif kind == "HEARTBEAT" and src_comp == 1 and b.armed_auto_s is None:
         armed = bool(msg.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
-        if armed and msg.custom_mode == 10:
+        if armed and msg.custom_mode in _AUTO_MODES:
             b.armed_auto_s = b.now_s
     elif kind == "HOME_POSITION" and b.home is None:
         b.home = (msg.latitude / 1e7, msg.longitude / 1e7)
@@ -214,6 +214,9 @@ def _fences(
 _SYSTEM_TIME = struct.Struct("<QI")
 _ACK_HEAD = struct.Struct("<HB")  # command, result
 _HEARTBEAT_HEAD = struct.Struct("<IBBB")  # custom_mode, type, autopilot, base_mode
+#: The mission's own mode: ArduPilot Rover AUTO (10), PX4 AUTO.MISSION (main 4, sub 4 in custom_mode; PX4's
+#: start through MAVSDK is a mode change, no MAV_CMD_MISSION_START). No ArduPilot mode is a PX4 pair.
+_AUTO_MODES = frozenset({10, (4 << 16) | (4 << 24)})
 _ID_NVF = mavlink.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT
 _ID_GPI = mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT
 _ID_SYSTEM_TIME = mavlink.MAVLINK_MSG_ID_SYSTEM_TIME
@@ -318,7 +321,7 @@ def _scan(data: bytes, b: _Builder, autopilot_sysid: int) -> tuple[int, int]:  #
                 custom_mode, _type, _autopilot, base_mode = _HEARTBEAT_HEAD.unpack(
                     _payload(data, at, length, _HEARTBEAT_HEAD.size)
                 )
-                armed_auto = base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED and custom_mode == 10
+                armed_auto = base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED and custom_mode in _AUTO_MODES
                 if data[start + 6] != 1 or b.armed_auto_s is not None or not armed_auto:
                     b.frames += 1
                     continue
