@@ -69,7 +69,8 @@ class ModeMeaning(enum.Enum):
     TAKE_OVER = "take over"  # AUTO (PX4 AUTO.MISSION): drive, and switch the FC to GUIDED (PX4: OFFBOARD)
     HOLD = "hold"  # station keeping (LOITER)
     RETURN = "return"
-    OTHER = "other"  # MANUAL, HOLD (PX4: AUTO.LOITER "Hold") and the rest: hands off
+    GO_TO_ONLY = "go-to only"  # PX4 AUTO.LOITER ("Hold"): hands off, unless the FC took it for a go-to
+    OTHER = "other"  # MANUAL, HOLD and the rest: hands off
 
 
 #: PX4 OFFBOARD as (main mode, sub mode).
@@ -87,8 +88,9 @@ def mode_meaning(autopilot: int, custom_mode: int) -> ModeMeaning:
         sub_mode = (custom_mode >> 24) & 0xFF
         if main_mode == PX4_OFFBOARD[0]:
             return ModeMeaning.DRIVE
-        if main_mode == 4:  # AUTO: .MISSION 4 taken over, .RTL 5 returns, .LOITER 3 ("Hold") and the rest: hands off
-            return {4: ModeMeaning.TAKE_OVER, 5: ModeMeaning.RETURN}.get(sub_mode, ModeMeaning.OTHER)
+        if main_mode == 4:  # AUTO: .MISSION 4 taken over, .RTL 5 returns, .LOITER 3 ("Hold"), the rest: hands off
+            meanings = {4: ModeMeaning.TAKE_OVER, 5: ModeMeaning.RETURN, 3: ModeMeaning.GO_TO_ONLY}
+            return meanings.get(sub_mode, ModeMeaning.OTHER)
         return ModeMeaning.OTHER
     return _ARDUPILOT_MODES.get(custom_mode, ModeMeaning.OTHER)
 
@@ -109,6 +111,8 @@ class Situation:
 def decide(s: Situation) -> Directive | None:
     """The directive for guidance, or ``None`` to stay idle (send nothing)."""
     if not s.fc_link_ok or not s.armed or s.mode is ModeMeaning.OTHER:
+        return None
+    if s.mode is ModeMeaning.GO_TO_ONLY and not s.go_to:
         return None
     if not s.position_fresh:
         return Directive.STOP

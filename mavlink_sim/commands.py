@@ -36,7 +36,6 @@ _TEMPORARILY_REJECTED: int = mavlink.MAV_RESULT_TEMPORARILY_REJECTED
 _DENIED: int = mavlink.MAV_RESULT_DENIED
 _UNSUPPORTED: int = mavlink.MAV_RESULT_UNSUPPORTED
 _FAILED: int = mavlink.MAV_RESULT_FAILED
-_TEMPORARILY_REJECTED: int = mavlink.MAV_RESULT_TEMPORARILY_REJECTED
 #: COMMAND_INT frames ``mavlink_coordinate_frame_to_location_alt_frame`` maps to a Location altitude frame
 #: (GLOBAL, GLOBAL_RELATIVE_ALT, their _INT forms, GLOBAL_TERRAIN_ALT and _INT).
 _LOCATION_FRAMES = frozenset({0, 3, 5, 6, 10, 11})

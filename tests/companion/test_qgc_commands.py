@@ -50,8 +50,12 @@ def _acks(pair: Pair, command: int, since: int = 0) -> list[int]:
 
 
 def _kept_m(pair: Pair) -> float:
-    """Station keeping holds the estimate within SUP_HOLD_RAD; the truth is a GPS error further at most."""
-    return pair.core.controller.params.supervisor.hold_radius_m + 1.5
+    """Station keeping holds the estimate within SUP_HOLD_RAD: the truth is that plus the GPS error now."""
+    estimate = pair.core.tracker.latest
+    assert estimate is not None
+    truth = pair.boat.truth
+    gps_error_m = math.hypot(estimate.north_m - truth.north_m, estimate.east_m - truth.east_m)
+    return pair.core.controller.params.supervisor.hold_radius_m + 0.5 + gps_error_m
 
 
 def _reached(pair: Pair) -> list[str]:

@@ -140,6 +140,9 @@ def _situation(**kw: object) -> Situation:
         ({"armed": False}, None),
         ({"fc_link_ok": False}, None),
         ({"mode": ModeMeaning.OTHER}, None),
+        ({"mode": ModeMeaning.GO_TO_ONLY}, None),  # PX4 Hold: hands off...
+        ({"mode": ModeMeaning.GO_TO_ONLY, "go_to": True}, Directive.RUN),  # ...but a go-to the FC took is flown
+        ({"mode": ModeMeaning.OTHER, "go_to": True}, None),
         ({"position_fresh": False}, Directive.STOP),
         ({"mode": ModeMeaning.HOLD}, Directive.HOLD),
         ({"mode": ModeMeaning.RETURN}, Directive.RETURN),
@@ -163,7 +166,8 @@ def test_mode_meanings():
     # PX4 AUTO.MISSION finishes at the plan's last item (mission.cpp): drive, and take OFFBOARD
     assert mode_meaning(12, (4 << 16) | (4 << 24)) is ModeMeaning.TAKE_OVER
     assert mode_meaning(12, 6 << 16) is ModeMeaning.DRIVE  # OFFBOARD
-    assert mode_meaning(12, (4 << 16) | (3 << 24)) is ModeMeaning.OTHER  # Hold: a PX4 rover stops there
+    # Hold: a PX4 rover stops there (hands off), unless Commander switched to it for the operator's go-to
+    assert mode_meaning(12, (4 << 16) | (3 << 24)) is ModeMeaning.GO_TO_ONLY
     assert mode_meaning(12, (4 << 16) | (5 << 24)) is ModeMeaning.RETURN
 
 
