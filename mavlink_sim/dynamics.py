@@ -22,6 +22,11 @@ Model
   rigid-body Coriolis matrix is parametrised independently of the linear velocity (Fossen 2011, Prop. 8.1);
 * ``D(nu) nu``: linear plus quadratic damping, sway and yaw linear terms grow with ``|u|``
   (see :class:`params.vessels.VesselProfile`);
+* strip-theory cross-flow drag (Fossen's ``crossFlowDrag``, MSS ``GNC/crossFlowDrag.m``): each strip at
+  ``x`` of the hull (``-L/2 .. L/2``) feels the drag ``-k |v + x r| (v + x r)`` of its local sideways
+  flow; integrated, it gives a sway force and a yaw moment that couple ``v`` and ``r`` in a turn (the bow
+  and the stern see different flows), which separate ``|v| v`` and ``|r| r`` terms miss. Integrated in
+  closed form by :func:`crossflow_drag`; zero for a profile with ``k = 0``;
 * thrusters: ``X = T_l + T_r``, ``N = (b / 2) (T_l - T_r)`` (more left thrust: bow to starboard);
 * rudder at ``x_R`` (aft, negative) sees the local flow ``(u, v + x_R r)``; the flat-plate normal force
   ``0.5 rho A_R C_L U_R^2 sin(alpha_e)`` with ``alpha_e`` the angle between the flow and the rudder (rudder
@@ -45,7 +50,16 @@ from typing import NamedTuple
 
 from params.vessels import VesselProfile
 
-__all__ = ["ModelParams", "State", "Stepper", "derivatives", "make_stepper", "model_params", "step_rk4"]
+__all__ = [
+    "ModelParams",
+    "State",
+    "Stepper",
+    "crossflow_drag",
+    "derivatives",
+    "make_stepper",
+    "model_params",
+    "step_rk4",
+]
 
 State = tuple[float, float, float, float, float, float]
 """``(north_m, east_m, psi_rad, u_m_s, v_m_s, r_rad_s)``; ``u`` and ``v`` relative to the water."""
@@ -76,6 +90,8 @@ class ModelParams(NamedTuple):
     wind_x_gain: float  # 0.5 rho_a c_x A_F
     wind_y_gain: float  # 0.5 rho_a c_y A_L
     wind_n_gain: float  # rho_a c_n A_L L
+    crossflow_k: float  # 0.5 rho T C_d, per metre of hull
+    half_length_m: float
 
 
 def model_params(profile: VesselProfile) -> ModelParams:
@@ -102,7 +118,33 @@ def model_params(profile: VesselProfile) -> ModelParams:
         wind_x_gain=0.5 * p.air_density_kg_m3 * p.wind_cx * p.wind_area_frontal_m2,
         wind_y_gain=0.5 * p.air_density_kg_m3 * p.wind_cy * p.wind_area_lateral_m2,
         wind_n_gain=p.air_density_kg_m3 * p.wind_cn * p.wind_area_lateral_m2 * p.length_m,
+        crossflow_k=p.crossflow_drag_n_s2_m3,
+        half_length_m=0.5 * p.length_m,
     )
+
+
+def crossflow_drag(v: float, r: float, k: float, half_length_m: float) -> tuple[float, float]:
+    """Strip-theory cross-flow drag ``(Y, N)`` of a hull from ``-h`` to ``h`` (``h = half_length_m``).
+
+    ``Y = -k int |v + x r| (v + x r) dx`` and ``N = -k int x |v + x r| (v + x r) dx`` over ``[-h, h]``,
+    the integrals of Fossen's ``crossFlowDrag`` (MSS sums 21 strips; this is the exact integral). With
+    ``s = v + x r``: ``int |s| s dx = [|s|^3 / 3] / r`` and ``int x |s| s dx = [s^3 |s| / 4 - v |s|^3 / 3] / r^2``.
+    When the flow has one sign along the whole hull (``|v| >= |r| h``) ``|s| s = sign(v) s^2`` and the
+    polynomial forms below are used (no division by a small ``r``). ``r = 0`` gives ``Y = -2 k h |v| v``,
+    ``v = 0`` gives ``N = -k h^4 |r| r / 2``.
+    """
+    h = half_length_m
+    if abs(v) >= abs(r) * h:
+        sign = k if v >= 0.0 else -k
+        h3 = h * h * h / 3.0
+        return -sign * 2.0 * (v * v * h + r * r * h3), -sign * 4.0 * v * r * h3
+    bow = v + r * h
+    stern = v - r * h
+    bow_abs = abs(bow)
+    stern_abs = abs(stern)
+    cube_diff = bow_abs * bow_abs * bow_abs - stern_abs * stern_abs * stern_abs
+    fourth_diff = bow * bow * bow * bow_abs - stern * stern * stern * stern_abs
+    return -k * cube_diff / (3.0 * r), -k * (0.25 * fourth_diff - v * cube_diff / 3.0) / (r * r)
 
 
 def derivatives(t: float, x: State, u: Inputs, params: ModelParams) -> State:
@@ -149,6 +191,8 @@ def derivatives(t: float, x: State, u: Inputs, params: ModelParams) -> State:
         k_wx,
         k_wy,
         k_wn,
+        k_cf,
+        half_l,
     ) = params
     c = cos(psi)
     s = sin(psi)
@@ -176,6 +220,11 @@ def derivatives(t: float, x: State, u: Inputs, params: ModelParams) -> State:
         fy += k_wy * air * air_y
         fn -= k_wn * air_x * air_y
 
+    if k_cf != 0.0:
+        y_cf, n_cf = crossflow_drag(vr, r, k_cf, half_l)
+        fy += y_cf
+        fn += n_cf
+
     abs_u = abs(ur)
     u_dot = (fx + c_vr * vr * r + (x_u + x_uu * abs_u) * ur) / m11
     v_dot = (fy - c_ur * ur * r + (y_v + y_vu * abs_u + y_vv * abs(vr)) * vr) / m22
@@ -194,7 +243,8 @@ def make_stepper(params: ModelParams, dt: float) -> Stepper:  # noqa: PLR0915 --
     evaluated once per step (the rudder angle is held over the step) and the wind load evaluated once per
     step from the state at its start (held over the step like the inputs; it changes on the time scale of
     the gusts, not of 0.01 s). Without wind it gives the same numbers as ``step_rk4``; it is about twice as
-    cheap, and it is the simulator's hot path.
+    cheap, and it is the simulator's hot path. The cross-flow integral (a call per stage) is evaluated only
+    for a profile that has one.
     """
     (
         m11,
@@ -217,6 +267,8 @@ def make_stepper(params: ModelParams, dt: float) -> Stepper:  # noqa: PLR0915 --
         k_wx,
         k_wy,
         k_wn,
+        k_cf,
+        half_l,
     ) = params
     i11 = 1.0 / m11
     i22 = 1.0 / m22
@@ -261,12 +313,17 @@ def make_stepper(params: ModelParams, dt: float) -> Stepper:  # noqa: PLR0915 --
         v_rud = vr_ + x_rud * r_
         normal = neg_k_rud * sqrt(ur_ * ur_ + v_rud * v_rud) * (ur_ * sd + v_rud * cd)
         fy = normal * cd
+        fn = x_rud * fy
+        if k_cf != 0.0:
+            y_cf, n_cf = crossflow_drag(vr_, r_, k_cf, half_l)
+            fy += y_cf
+            fn += n_cf
         abs_u = ur_ if ur_ >= 0.0 else -ur_
         n1 = c * ur_ - s * vr_
         e1 = s * ur_ + c * vr_
         u1 = (fx0 + normal * sd + c_vr * vr_ * r_ + (x_u + x_uu * abs_u) * ur_) * i11
         v1 = (fy0 + fy - c_ur * ur_ * r_ + (y_v + y_vu * abs_u + y_vv * (vr_ if vr_ >= 0.0 else -vr_)) * vr_) * i22
-        r1 = (fn0 + x_rud * fy - munk * ur_ * vr_ + (n_r + n_ru * abs_u + n_rr * (r_ if r_ >= 0.0 else -r_)) * r_) * i33
+        r1 = (fn0 + fn - munk * ur_ * vr_ + (n_r + n_ru * abs_u + n_rr * (r_ if r_ >= 0.0 else -r_)) * r_) * i33
         q2 = r + h * r1
         # stage 2
         c = cos(psi + h * r)
@@ -277,12 +334,17 @@ def make_stepper(params: ModelParams, dt: float) -> Stepper:  # noqa: PLR0915 --
         v_rud = vr_ + x_rud * r_
         normal = neg_k_rud * sqrt(ur_ * ur_ + v_rud * v_rud) * (ur_ * sd + v_rud * cd)
         fy = normal * cd
+        fn = x_rud * fy
+        if k_cf != 0.0:
+            y_cf, n_cf = crossflow_drag(vr_, r_, k_cf, half_l)
+            fy += y_cf
+            fn += n_cf
         abs_u = ur_ if ur_ >= 0.0 else -ur_
         n2 = c * ur_ - s * vr_
         e2 = s * ur_ + c * vr_
         u2 = (fx0 + normal * sd + c_vr * vr_ * r_ + (x_u + x_uu * abs_u) * ur_) * i11
         v2 = (fy0 + fy - c_ur * ur_ * r_ + (y_v + y_vu * abs_u + y_vv * (vr_ if vr_ >= 0.0 else -vr_)) * vr_) * i22
-        r2 = (fn0 + x_rud * fy - munk * ur_ * vr_ + (n_r + n_ru * abs_u + n_rr * (r_ if r_ >= 0.0 else -r_)) * r_) * i33
+        r2 = (fn0 + fn - munk * ur_ * vr_ + (n_r + n_ru * abs_u + n_rr * (r_ if r_ >= 0.0 else -r_)) * r_) * i33
         q3 = r + h * r2
         # stage 3
         c = cos(psi + h * q2)
@@ -293,12 +355,17 @@ def make_stepper(params: ModelParams, dt: float) -> Stepper:  # noqa: PLR0915 --
         v_rud = vr_ + x_rud * r_
         normal = neg_k_rud * sqrt(ur_ * ur_ + v_rud * v_rud) * (ur_ * sd + v_rud * cd)
         fy = normal * cd
+        fn = x_rud * fy
+        if k_cf != 0.0:
+            y_cf, n_cf = crossflow_drag(vr_, r_, k_cf, half_l)
+            fy += y_cf
+            fn += n_cf
         abs_u = ur_ if ur_ >= 0.0 else -ur_
         n3 = c * ur_ - s * vr_
         e3 = s * ur_ + c * vr_
         u3 = (fx0 + normal * sd + c_vr * vr_ * r_ + (x_u + x_uu * abs_u) * ur_) * i11
         v3 = (fy0 + fy - c_ur * ur_ * r_ + (y_v + y_vu * abs_u + y_vv * (vr_ if vr_ >= 0.0 else -vr_)) * vr_) * i22
-        r3 = (fn0 + x_rud * fy - munk * ur_ * vr_ + (n_r + n_ru * abs_u + n_rr * (r_ if r_ >= 0.0 else -r_)) * r_) * i33
+        r3 = (fn0 + fn - munk * ur_ * vr_ + (n_r + n_ru * abs_u + n_rr * (r_ if r_ >= 0.0 else -r_)) * r_) * i33
         q4 = r + dt * r3
         # stage 4
         c = cos(psi + dt * q3)
@@ -309,12 +376,17 @@ def make_stepper(params: ModelParams, dt: float) -> Stepper:  # noqa: PLR0915 --
         v_rud = vr_ + x_rud * r_
         normal = neg_k_rud * sqrt(ur_ * ur_ + v_rud * v_rud) * (ur_ * sd + v_rud * cd)
         fy = normal * cd
+        fn = x_rud * fy
+        if k_cf != 0.0:
+            y_cf, n_cf = crossflow_drag(vr_, r_, k_cf, half_l)
+            fy += y_cf
+            fn += n_cf
         abs_u = ur_ if ur_ >= 0.0 else -ur_
         n4 = c * ur_ - s * vr_
         e4 = s * ur_ + c * vr_
         u4 = (fx0 + normal * sd + c_vr * vr_ * r_ + (x_u + x_uu * abs_u) * ur_) * i11
         v4 = (fy0 + fy - c_ur * ur_ * r_ + (y_v + y_vu * abs_u + y_vv * (vr_ if vr_ >= 0.0 else -vr_)) * vr_) * i22
-        r4 = (fn0 + x_rud * fy - munk * ur_ * vr_ + (n_r + n_ru * abs_u + n_rr * (r_ if r_ >= 0.0 else -r_)) * r_) * i33
+        r4 = (fn0 + fn - munk * ur_ * vr_ + (n_r + n_ru * abs_u + n_rr * (r_ if r_ >= 0.0 else -r_)) * r_) * i33
         return (
             north + w6 * (n1 + 2.0 * (n2 + n3) + n4) + dt * cur_n,
             east + w6 * (e1 + 2.0 * (e2 + e3) + e4) + dt * cur_e,

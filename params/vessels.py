@@ -22,8 +22,9 @@ Profiles
     6-knot top speed, ``Y_v`` and ``N_r`` from 1 s time constants in sway and yaw, nonlinear yaw damping
     ``N_r 10 |r| r``, added masses by Fossen's best-practice rules. Changes needed to fit this 3-DOF model
     (documented): the axes are taken at the coordinate origin (the 0.14 m CG offset is neglected); the
-    strip-theory cross-flow drag of the two pontoons (draft 0.195 m, Hoerner C_d about 1.3) is folded into
-    the quadratic sway and yaw coefficients; the propeller-speed time constant (0.1 s) is used as the thrust
+    strip-theory cross-flow drag (MSS ``crossFlowDrag``: one integral over the 2 m length with the draft
+    0.195 m of the pontoons, Hoerner C_d about 1.3) is integrated exactly in closed form instead of MSS's
+    21-strip sum; the propeller-speed time constant (0.1 s) is used as the thrust
     lag; the Otter has no rudder (area 0). Wind areas and coefficients are estimates (not published).
 
 Measured open-loop numbers
@@ -41,9 +42,15 @@ spin rate, +T_rev / -T_rev                   11.4 deg/s   16.7 deg/s  about 11 d
 turning radius at 1 m/s, 10 deg rudder       9.97 m       no rudder   about 10 m
 turning radius at 1 m/s, 20 deg rudder       5.37 m       no rudder   about 5.4 m
 turning radius at 1 m/s, 35 deg rudder       3.31 m       no rudder   about 3.3 m
-turning radius at 1 m/s, thrust +-10 N       --           8.0 m
-turning radius at 1 m/s, thrust +-20 N       --           5.6 m
+turning radius at 1 m/s, thrust +-10 N       --           8.44 m
+turning radius at 1 m/s, thrust +-20 N       --           5.87 m
+turning radius, 110.8 N / 70.9 N             --           8.24 m
 ===========================================  ===========  ==========  ====================
+
+The last row is issue 10's comparison with Fossen's Otter reduced to 3 DOF (``tests/sim_physics/
+test_crossflow.py``): 8.24 m at 2.23 m/s, equal to that model with the axes at the origin; 9.16 m at
+2.26 m/s with MSS's 0.14 m CG offset, which this profile neglects. Before the full strip integral (only its
+``|v| v`` and ``|r| r`` parts, folded into ``Y_vv`` and ``N_rr``) the Otter turned on 7.14 m there.
 
 The turning radii are steady radii (speed over ground / yaw rate) with the thrust that gives 1 m/s on a
 straight course held constant, so the boat slows in the turn (QBoat-I: 0.94, 0.84, 0.68 m/s). The Otter's
@@ -87,6 +94,12 @@ class VesselProfile:
         Sway force ``(Y_v + Y_vu |u|) v + Y_vv |v| v`` (all negative).
     yaw_damping_n_m_s, yaw_damping_per_speed_n_s2, yaw_damping_quadratic_n_m_s2 : float
         Yaw moment ``(N_r + N_ru |u|) r + N_rr |r| r`` (all negative).
+    crossflow_drag_n_s2_m3 : float
+        Strip-theory cross-flow drag per metre of hull, ``k = 0.5 rho T C_d`` (positive; 0 for none): every
+        strip at ``x`` along the ``length_m`` hull feels ``-k |v + x r| (v + x r)`` in sway, integrated for
+        the sway force and the yaw moment (Fossen's ``crossFlowDrag``; see
+        :func:`mavlink_sim.dynamics.crossflow_drag`). It couples sway and yaw in a turn, which the separate
+        ``Y_vv |v| v`` and ``N_rr |r| r`` terms cannot.
     thruster_time_constant_s : float
         First-order lag of the thrust.
     thrust_deadband : float
@@ -136,6 +149,7 @@ class VesselProfile:
     wind_cx: float
     wind_cy: float
     wind_cn: float
+    crossflow_drag_n_s2_m3: float
     water_density_kg_m3: float = 1000.0
     air_density_kg_m3: float = 1.225
 
@@ -172,6 +186,10 @@ QBOAT_I = VesselProfile(
     wind_cx=0.6,
     wind_cy=0.8,
     wind_cn=0.10,
+    # No strip-theory term: VESSEL.md's Y_vv and N_rr are whole-hull estimates calibrated, with the
+    # speed-scaled linear terms, to its turning radii (10 / 5.4 / 3.3 m); a strip integral on top would
+    # count the quadratic drag twice and move every calibrated figure.
+    crossflow_drag_n_s2_m3=0.0,
     water_density_kg_m3=1000.0,
 )
 
@@ -215,10 +233,10 @@ def _otter() -> VesselProfile:
         surge_damping_quadratic_n_s2_m2=0.0,
         sway_damping_n_s_m=-(mass - sway_added) / 1.0,  # T_sway = 1 s
         sway_damping_per_speed_n_s2_m2=0.0,
-        sway_damping_quadratic_n_s2_m2=-crossflow * length,
+        sway_damping_quadratic_n_s2_m2=0.0,  # the cross-flow drag is the strip integral below
         yaw_damping_n_m_s=-yaw_m66 / 1.0,  # T_yaw = 1 s
         yaw_damping_per_speed_n_s2=0.0,
-        yaw_damping_quadratic_n_m_s2=-10.0 * yaw_m66 / 1.0 - crossflow * 2.0 * (0.5 * length) ** 4 / 4.0,
+        yaw_damping_quadratic_n_m_s2=-10.0 * yaw_m66 / 1.0,  # MSS: N_r (1 + 10 |r|) r
         thruster_time_constant_s=0.1,
         thrust_deadband=0.02,
         rudder_rate_max_rad_s=0.0,
@@ -230,6 +248,7 @@ def _otter() -> VesselProfile:
         wind_cx=0.6,
         wind_cy=0.8,
         wind_cn=0.10,
+        crossflow_drag_n_s2_m3=crossflow,
         water_density_kg_m3=rho,
     )
 

@@ -52,7 +52,7 @@ def test_otter_spin_rate():
 def test_otter_turns_with_differential_thrust_only():
     radius_small, _ = turning_radius_m(OTTER, 0.0, differential_n=10.0)
     radius_large, _ = turning_radius_m(OTTER, 0.0, differential_n=20.0)
-    assert radius_small == pytest.approx(8.0, rel=0.1)
+    assert radius_small == pytest.approx(8.44, rel=0.05)
     assert radius_large < radius_small
 
 
