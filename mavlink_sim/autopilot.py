@@ -323,6 +323,7 @@ class Autopilot:
 
     def _apply_values(self, values: ParamValues) -> None:
         self.outputs.configure(output_config(values, self.is_px4))
+        self.telemetry.sync_rc_stream()
         new_id = int(values["MAV_SYS_ID" if self.is_px4 else "SYSID_THISMAV"])
         if new_id != self.system_id:
             self.system_id = new_id

@@ -438,6 +438,12 @@ def servo_output_raw(time_us: int, pwm_us: Sequence[int]) -> Message:
     return mavlink.MAVLink_servo_output_raw_message(time_us & 0xFFFFFFFF, 0, *values)
 
 
+def rc_channels(time_ms: int, channel_count: int, values_us: Sequence[int], rssi: int) -> Message:
+    """RC_CHANNELS: channels 1..18 (missing ones 0), the number of receiver channels and the RSSI."""
+    values = [int(v) for v in values_us[:18]] + [0] * (18 - min(18, len(values_us)))
+    return mavlink.MAVLink_rc_channels_message(time_ms & 0xFFFFFFFF, channel_count, *values, rssi)
+
+
 def battery_status(voltage_v: float, current_a: float, consumed_mah: float, remaining_pct: int) -> Message:
     """BATTERY_STATUS of one LiPo pack (cell voltages not reported)."""
     voltages = [_clamp_u16(voltage_v * 1000.0)] + [_UINT16_MAX] * 9

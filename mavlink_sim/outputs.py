@@ -50,6 +50,7 @@ from dataclasses import dataclass
 from params.values import ParamValues
 
 __all__ = [
+    "RC_INPUT_CHANNELS",
     "ChannelConfig",
     "OutputConfig",
     "Outputs",
@@ -62,6 +63,9 @@ _PX4_SET_BASE = 300
 _PX4_SLOTS = 6
 _RC_TRIM_US = 1500
 _RC_CHANNELS = 18
+#: RC inputs ArduPilot keeps (``NUM_RC_CHANNELS``): overrides of 17-18 are dropped by ``set_override``, and
+#: ``RC_Channels::get_radio_in`` reads these, zeroing the rest. The simulated receiver has as many channels.
+RC_INPUT_CHANNELS = 16
 _MODE_MANUAL = 0
 _NO_OVERRIDES: list[int | None] = [None] * _RC_CHANNELS
 
@@ -374,6 +378,17 @@ class Outputs:
         if not 1 <= output <= len(self._config.channels):
             return 0.0
         return self._config.channels[output - 1].normalised(self.pwm_us[output - 1])
+
+    def rc_inputs(self, now_s: float) -> tuple[int, ...]:
+        """``radio_in`` of RC channels 1..16 now: an override in force, else the receiver, else the last value.
+
+        ArduPilot: ``RC_Channels::read_input`` runs every loop, so an override that expired is gone when the
+        telemetry reads ``rc().get_radio_in`` (GCS_Common.cpp ``send_rc_channels``). PX4: the receiver's
+        channels (overrides are not honoured there).
+        """
+        if not self._config.is_px4:
+            self._read_rc_inputs(now_s)
+        return tuple(self._radio_in[:RC_INPUT_CHANNELS])
 
     def actuators(self) -> tuple[float, float, float]:
         """(left thruster, right thruster, rudder), normalised, per the SIM_OUT_ wiring."""

@@ -15,7 +15,16 @@ autopilot's state and the sensors' readings of the truth:
   reading);
 * HEARTBEAT (it also records the state it announces: :attr:`Telemetry.announced`), SYS_STATUS with the
   pre-arm health bit, BATTERY_STATUS from an integrated current, SYSTEM_TIME, HOME_POSITION,
-  MISSION_CURRENT, SERVO_OUTPUT_RAW, EXTENDED_SYS_STATE.
+  MISSION_CURRENT, SERVO_OUTPUT_RAW, EXTENDED_SYS_STATE;
+* RC_CHANNELS from the RC inputs (the simulated receiver, ``SIM_RC_RX``, and any RC override in force):
+  ArduPilot (``GCS_MAVLINK::send_rc_channels``, GCS_Common.cpp) sends ``rc().get_radio_in`` for channels
+  1-16 (17-18 zero), ``chancount`` = ``RC_Channels::get_valid_channel_count`` (the receiver's channels,
+  ``hal.rcin->num_channels``: 0 without a receiver, overrides do not count) and ``rssi`` from
+  ``receiver_rssi`` (255, "unknown", with ``RSSI_TYPE`` 0, the default: no RSSI source); the message is in
+  the RC_CHANNELS stream group with SERVO_OUTPUT_RAW (Rover's ``STREAM_RC_CHANNELS_msgs``, rate
+  ``SRn_RC_CHAN``), so it has the same default rate here. PX4 (``MavlinkStreamRCChannels``,
+  streams/RC_CHANNELS.hpp) sends it only when ``input_rc`` is published, i.e. with a receiver; unused
+  channels are UINT16_MAX and ``rssi`` is the receiver's (100, full reception, for the simulated one).
 """
 
 from __future__ import annotations
@@ -31,6 +40,7 @@ from mavlink_sim.codec import Message, mavlink
 from mavlink_sim.fence import FenceStatus, fence_status
 from mavlink_sim.missions import FENCE
 from mavlink_sim.modes import PX4_ENCODE, Mode
+from mavlink_sim.outputs import RC_INPUT_CHANNELS
 from mavlink_sim.sensors import Estimate
 
 if TYPE_CHECKING:
@@ -55,6 +65,7 @@ _DEFAULT_RATES_HZ: dict[int, float] = {
     _M.MAVLINK_MSG_ID_LOCAL_POSITION_NED: 10.0,
     _M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 10.0,
     _M.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW: 2.0,
+    _M.MAVLINK_MSG_ID_RC_CHANNELS: 2.0,  # same SRn_RC_CHAN group as SERVO_OUTPUT_RAW
     _M.MAVLINK_MSG_ID_MISSION_CURRENT: 1.0,
     _M.MAVLINK_MSG_ID_VFR_HUD: 4.0,
     _M.MAVLINK_MSG_ID_BATTERY_STATUS: 1.0,
@@ -69,7 +80,8 @@ STREAM_GROUPS: dict[int, tuple[int, ...]] = {
         _M.MAVLINK_MSG_ID_MISSION_CURRENT,
         _M.MAVLINK_MSG_ID_GPS_RAW_INT,
     ),
-    _M.MAV_DATA_STREAM_RC_CHANNELS: (_M.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW,),
+    # RC_CHANNELS_RAW too on ArduPilot, but only on a MAVLink 1 link (send_rc_channels_raw); links here are MAVLink 2
+    _M.MAV_DATA_STREAM_RC_CHANNELS: (_M.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW, _M.MAVLINK_MSG_ID_RC_CHANNELS),
     _M.MAV_DATA_STREAM_POSITION: (_M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, _M.MAVLINK_MSG_ID_LOCAL_POSITION_NED),
     _M.MAV_DATA_STREAM_EXTRA1: (_M.MAVLINK_MSG_ID_ATTITUDE,),
     _M.MAV_DATA_STREAM_EXTRA2: (_M.MAVLINK_MSG_ID_VFR_HUD,),
@@ -87,6 +99,9 @@ _GEOFENCE: int = mavlink.MAV_SYS_STATUS_GEOFENCE
 _CAP_C_CAST = 131072  # MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST
 _CAP_ROVER_TARGETS = 64 | 128 | 256  # SET_ATTITUDE_TARGET, SET_POSITION_TARGET_LOCAL_NED, _GLOBAL_INT
 _CAP_BYTEWISE = 16  # MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE
+_RSSI_UNKNOWN = 255  # ArduPilot receiver_rssi() without an RSSI source (RSSI_TYPE 0)
+_PX4_RECEIVER_RSSI = 100  # PX4 input_rc.rssi: 100 = full reception
+_PX4_UNUSED_CHANNEL = 65535
 
 _SENSORS_PRESENT = (
     _M.MAV_SYS_STATUS_SENSOR_3D_GYRO
@@ -184,6 +199,7 @@ class Telemetry:
             _M.MAVLINK_MSG_ID_LOCAL_POSITION_NED: self._local_position,
             _M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: self._global_position,
             _M.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW: self._servo_output_raw,
+            _M.MAVLINK_MSG_ID_RC_CHANNELS: self._rc_channels,
             _M.MAVLINK_MSG_ID_MISSION_CURRENT: self.mission_current,
             _M.MAVLINK_MSG_ID_VFR_HUD: self._vfr_hud,
             _M.MAVLINK_MSG_ID_BATTERY_STATUS: self._battery_status,
@@ -204,6 +220,7 @@ class Telemetry:
         self._battery_t = 0.0
         self._last: dict[int, Message] = {}  # the latest message of each stream (for repeat)
         self._own: dict[object, dict[int, _Stream]] = {}  # links that asked for rates of their own
+        self.sync_rc_stream()
 
     # --- scheduling ---------------------------------------------------------------------------------
 
@@ -304,6 +321,22 @@ class Telemetry:
             table = {k: _Stream(v.interval_s, v.default_interval_s, v.next_s) for k, v in self.streams.items()}
             self._own[link] = table
         return table
+
+    def sync_rc_stream(self) -> None:
+        """PX4 streams RC_CHANNELS only while a receiver publishes ``input_rc``: on with ``SIM_RC_RX``, else off.
+
+        Called at start and after a parameter change; ArduPilot streams it either way (chancount 0).
+        """
+        if not self._ap.is_px4:
+            return
+        receiver = self._outputs.config.rc_receiver
+        for table in (self.streams, *self._own.values()):
+            stream = table[_M.MAVLINK_MSG_ID_RC_CHANNELS]
+            if not receiver:
+                stream.interval_s = 0.0
+            elif stream.interval_s <= 0.0:
+                stream.interval_s = stream.default_interval_s
+        self._reschedule()
 
     def forget_link(self, link: object) -> None:
         """A link went away (its connection closed): drop its own rates."""
@@ -502,6 +535,15 @@ class Telemetry:
 
     def _servo_output_raw(self, now_s: float) -> Message:
         return codec.servo_output_raw(round(now_s * 1e6), self._outputs.pwm_us)
+
+    def _rc_channels(self, now_s: float) -> Message:
+        values = self._outputs.rc_inputs(now_s)
+        time_ms = round(now_s * 1000.0)
+        if self._ap.is_px4:
+            unused = (_PX4_UNUSED_CHANNEL,) * (18 - RC_INPUT_CHANNELS)
+            return codec.rc_channels(time_ms, RC_INPUT_CHANNELS, values + unused, _PX4_RECEIVER_RSSI)
+        count = RC_INPUT_CHANNELS if self._outputs.config.rc_receiver else 0
+        return codec.rc_channels(time_ms, count, values, _RSSI_UNKNOWN)
 
     def mission_current(self, now_s: float, seq: int | None = None) -> Message:
         """MISSION_CURRENT as ``GCS_MAVLINK::send_mission_current`` sends it (``seq``: echo a set-current).
