@@ -23,8 +23,9 @@ autopilot's state and the sensors' readings of the truth:
   ``receiver_rssi`` (255, "unknown", with ``RSSI_TYPE`` 0, the default: no RSSI source); the message is in
   the RC_CHANNELS stream group with SERVO_OUTPUT_RAW (Rover's ``STREAM_RC_CHANNELS_msgs``, rate
   ``SRn_RC_CHAN``), so it has the same default rate here. PX4 (``MavlinkStreamRCChannels``,
-  streams/RC_CHANNELS.hpp) sends it only when ``input_rc`` is published, i.e. with a receiver; unused
-  channels are UINT16_MAX and ``rssi`` is the receiver's (100, full reception, for the simulated one).
+  streams/RC_CHANNELS.hpp) sends it only when ``input_rc`` is published, i.e. with a receiver, at 5 Hz
+  (mavlink_main.cpp, normal mode); unused channels are UINT16_MAX and ``rssi`` is the receiver's (100,
+  full reception, for the simulated one).
 """
 
 from __future__ import annotations
@@ -102,6 +103,7 @@ _CAP_BYTEWISE = 16  # MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE
 _RSSI_UNKNOWN = 255  # ArduPilot receiver_rssi() without an RSSI source (RSSI_TYPE 0)
 _PX4_RECEIVER_RSSI = 100  # PX4 input_rc.rssi: 100 = full reception
 _PX4_UNUSED_CHANNEL = 65535
+_PX4_RC_CHANNELS_HZ = 5.0  # PX4 mavlink_main.cpp configure_streams_to_default, MAVLINK_MODE_NORMAL
 
 _SENSORS_PRESENT = (
     _M.MAV_SYS_STATUS_SENSOR_3D_GYRO
@@ -189,6 +191,8 @@ class Telemetry:
                 rate = world.sensors.gps_hz
             elif msg_id == _M.MAVLINK_MSG_ID_ATTITUDE:
                 rate = world.sensors.compass_hz
+            elif msg_id == _M.MAVLINK_MSG_ID_RC_CHANNELS and autopilot.is_px4:
+                rate = _PX4_RC_CHANNELS_HZ
             self.streams[msg_id] = _Stream(_interval(rate), _interval(rate))
         self.builders: dict[int, Callable[[float], Message]] = {
             _M.MAVLINK_MSG_ID_HEARTBEAT: self.heartbeat,

@@ -118,7 +118,7 @@ def test_ardupilot_with_receiver_shows_sticks_override_and_its_expiry(nsb_sim_fa
 @pytest.mark.integration
 @pytest.mark.timeout(60)
 def test_px4_streams_rc_channels_only_with_a_receiver(nsb_sim_factory):
-    """PX4 without a receiver sends none (no input_rc); with one: 16 channels, 17-18 UINT16_MAX, rssi 100."""
+    """PX4 without a receiver sends none (no input_rc); with one: 16 channels, 17-18 UINT16_MAX, rssi 100, 5 Hz."""
     sim = nsb_sim_factory(speedup=4, autopilot="px4")
     conn = _connect(sim)
     try:
@@ -134,6 +134,8 @@ def test_px4_streams_rc_channels_only_with_a_receiver(nsb_sim_factory):
         assert msg.chancount == 16
         assert _channels(msg) == [1500] * 16 + [65535, 65535]
         assert msg.rssi == 100
+        times = _sim_times_ms(conn, 3)
+        assert [b - a for a, b in itertools.pairwise(times)] == [200, 200]
     finally:
         conn.close()
 
@@ -156,6 +158,6 @@ def test_px4_rc_stream_follows_the_receiver_parameter():
     bench = Bench(px4=True)
     assert not of_type(bench.advance(1.0), "RC_CHANNELS")
     bench.send(M.MAVLink_param_set_message(1, 1, b"SIM_RC_RX", _px4_int(1), M.MAV_PARAM_TYPE_INT8))
-    assert 1 <= len(of_type(bench.advance(1.0), "RC_CHANNELS")) <= 3
+    assert 4 <= len(of_type(bench.advance(1.0), "RC_CHANNELS")) <= 6
     bench.send(M.MAVLink_param_set_message(1, 1, b"SIM_RC_RX", _px4_int(0), M.MAV_PARAM_TYPE_INT8))
     assert not of_type(bench.advance(1.0), "RC_CHANNELS")
