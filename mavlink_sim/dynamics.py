@@ -3,7 +3,8 @@
 Notation (Fossen)
 -----------------
 ``eta = (north_m, east_m, psi_rad)``
-    Position of the centre of gravity in the local NED frame and heading ``psi`` (0 = north, positive
+    Position of the body axes' origin (the centre of gravity, or the point ``cg_x_m`` aft of it) in the
+    local NED frame and heading ``psi`` (0 = north, positive
     clockwise seen from above, i.e. bow to starboard).
 ``nu = (u, v, r)``
     Body-frame surge and sway speed of the hull *relative to the water* (m/s) and yaw rate (rad/s).
@@ -15,9 +16,12 @@ Model
 -----
 ``eta_dot = R(psi) nu + v_c`` and ``M nu_dot + C(nu) nu + D(nu) nu = tau`` with
 
-* ``M = diag(m - X_udot, m - Y_vdot, I_z - N_rdot)`` (rigid body at the CG plus added mass);
-* ``C(nu) nu`` = rigid-body Coriolis-centripetal ``(-m r v, m r u, 0)`` plus the added-mass terms
-  ``(Y_vdot v r, -X_udot u r, (X_udot - Y_vdot) u v)``; the last one is the destabilising Munk moment.
+* ``M = [[m - X_udot, 0, 0], [0, m - Y_vdot, m x_g], [0, m x_g, I_z - N_rdot]]``: rigid body plus added
+  mass, with the centre of gravity ``x_g`` forward of the axes (0 for a hull whose axes are at its CG,
+  making ``M`` diagonal; ``I_z`` is about the axes);
+* ``C(nu) nu`` = rigid-body Coriolis-centripetal ``(-m (v + x_g r) r, m u r, m x_g u r)`` (Fossen 2011,
+  (6.43) in 3 DOF) plus the added-mass terms ``(Y_vdot v r, -X_udot u r, (X_udot - Y_vdot) u v)``; the
+  last one is the destabilising Munk moment.
   Writing the model in the water-relative ``nu`` is exact for an irrotational constant current because the
   rigid-body Coriolis matrix is parametrised independently of the linear velocity (Fossen 2011, Prop. 8.1);
 * ``D(nu) nu``: linear plus quadratic damping, sway and yaw linear terms grow with ``|u|``
@@ -92,6 +96,7 @@ class ModelParams(NamedTuple):
     wind_n_gain: float  # rho_a c_n A_L L
     crossflow_k: float  # 0.5 rho T C_d, per metre of hull
     half_length_m: float
+    m_xg_kg_m: float  # m x_g: the rigid body's sway-yaw coupling, CG x_g forward of the axes
 
 
 def model_params(profile: VesselProfile) -> ModelParams:
@@ -120,6 +125,7 @@ def model_params(profile: VesselProfile) -> ModelParams:
         wind_n_gain=p.air_density_kg_m3 * p.wind_cn * p.wind_area_lateral_m2 * p.length_m,
         crossflow_k=p.crossflow_drag_n_s2_m3,
         half_length_m=0.5 * p.length_m,
+        m_xg_kg_m=p.mass_kg * p.cg_x_m,
     )
 
 
@@ -193,6 +199,7 @@ def derivatives(t: float, x: State, u: Inputs, params: ModelParams) -> State:
         k_wn,
         k_cf,
         half_l,
+        m_xg,
     ) = params
     c = cos(psi)
     s = sin(psi)
@@ -226,9 +233,12 @@ def derivatives(t: float, x: State, u: Inputs, params: ModelParams) -> State:
         fn += n_cf
 
     abs_u = abs(ur)
-    u_dot = (fx + c_vr * vr * r + (x_u + x_uu * abs_u) * ur) / m11
-    v_dot = (fy - c_ur * ur * r + (y_v + y_vu * abs_u + y_vv * abs(vr)) * vr) / m22
-    r_dot = (fn - munk * ur * vr + (n_r + n_ru * abs_u + n_rr * abs(r)) * r) / m33
+    u_dot = (fx + c_vr * vr * r + m_xg * r * r + (x_u + x_uu * abs_u) * ur) / m11
+    sway = fy - c_ur * ur * r + (y_v + y_vu * abs_u + y_vv * abs(vr)) * vr
+    yaw = fn - munk * ur * vr - m_xg * ur * r + (n_r + n_ru * abs_u + n_rr * abs(r)) * r
+    det = m22 * m33 - m_xg * m_xg
+    v_dot = (m33 * sway - m_xg * yaw) / det
+    r_dot = (m22 * yaw - m_xg * sway) / det
     return (c * ur - s * vr + cur_n, s * ur + c * vr + cur_e, r, u_dot, v_dot, r_dot)
 
 
@@ -269,10 +279,14 @@ def make_stepper(params: ModelParams, dt: float) -> Stepper:  # noqa: PLR0915 --
         k_wn,
         k_cf,
         half_l,
+        m_xg,
     ) = params
     i11 = 1.0 / m11
-    i22 = 1.0 / m22
-    i33 = 1.0 / m33
+    # sway and yaw are coupled through m x_g (CG forward of the axes): the inverse of [[m22, m x_g], [m x_g, m33]]
+    det = m22 * m33 - m_xg * m_xg
+    a22 = m33 / det
+    a23 = -m_xg / det
+    a33 = m22 / det
     neg_k_rud = -k_rud
     h = 0.5 * dt
     w6 = dt / 6.0
@@ -321,9 +335,11 @@ def make_stepper(params: ModelParams, dt: float) -> Stepper:  # noqa: PLR0915 --
         abs_u = ur_ if ur_ >= 0.0 else -ur_
         n1 = c * ur_ - s * vr_
         e1 = s * ur_ + c * vr_
-        u1 = (fx0 + normal * sd + c_vr * vr_ * r_ + (x_u + x_uu * abs_u) * ur_) * i11
-        v1 = (fy0 + fy - c_ur * ur_ * r_ + (y_v + y_vu * abs_u + y_vv * (vr_ if vr_ >= 0.0 else -vr_)) * vr_) * i22
-        r1 = (fn0 + fn - munk * ur_ * vr_ + (n_r + n_ru * abs_u + n_rr * (r_ if r_ >= 0.0 else -r_)) * r_) * i33
+        u1 = (fx0 + normal * sd + c_vr * vr_ * r_ + m_xg * r_ * r_ + (x_u + x_uu * abs_u) * ur_) * i11
+        sway = fy0 + fy - c_ur * ur_ * r_ + (y_v + y_vu * abs_u + y_vv * (vr_ if vr_ >= 0.0 else -vr_)) * vr_
+        yaw = fn0 + fn - (munk * vr_ + m_xg * r_) * ur_ + (n_r + n_ru * abs_u + n_rr * (r_ if r_ >= 0.0 else -r_)) * r_
+        v1 = a22 * sway + a23 * yaw
+        r1 = a23 * sway + a33 * yaw
         q2 = r + h * r1
         # stage 2
         c = cos(psi + h * r)
@@ -342,9 +358,11 @@ def make_stepper(params: ModelParams, dt: float) -> Stepper:  # noqa: PLR0915 --
         abs_u = ur_ if ur_ >= 0.0 else -ur_
         n2 = c * ur_ - s * vr_
         e2 = s * ur_ + c * vr_
-        u2 = (fx0 + normal * sd + c_vr * vr_ * r_ + (x_u + x_uu * abs_u) * ur_) * i11
-        v2 = (fy0 + fy - c_ur * ur_ * r_ + (y_v + y_vu * abs_u + y_vv * (vr_ if vr_ >= 0.0 else -vr_)) * vr_) * i22
-        r2 = (fn0 + fn - munk * ur_ * vr_ + (n_r + n_ru * abs_u + n_rr * (r_ if r_ >= 0.0 else -r_)) * r_) * i33
+        u2 = (fx0 + normal * sd + c_vr * vr_ * r_ + m_xg * r_ * r_ + (x_u + x_uu * abs_u) * ur_) * i11
+        sway = fy0 + fy - c_ur * ur_ * r_ + (y_v + y_vu * abs_u + y_vv * (vr_ if vr_ >= 0.0 else -vr_)) * vr_
+        yaw = fn0 + fn - (munk * vr_ + m_xg * r_) * ur_ + (n_r + n_ru * abs_u + n_rr * (r_ if r_ >= 0.0 else -r_)) * r_
+        v2 = a22 * sway + a23 * yaw
+        r2 = a23 * sway + a33 * yaw
         q3 = r + h * r2
         # stage 3
         c = cos(psi + h * q2)
@@ -363,9 +381,11 @@ def make_stepper(params: ModelParams, dt: float) -> Stepper:  # noqa: PLR0915 --
         abs_u = ur_ if ur_ >= 0.0 else -ur_
         n3 = c * ur_ - s * vr_
         e3 = s * ur_ + c * vr_
-        u3 = (fx0 + normal * sd + c_vr * vr_ * r_ + (x_u + x_uu * abs_u) * ur_) * i11
-        v3 = (fy0 + fy - c_ur * ur_ * r_ + (y_v + y_vu * abs_u + y_vv * (vr_ if vr_ >= 0.0 else -vr_)) * vr_) * i22
-        r3 = (fn0 + fn - munk * ur_ * vr_ + (n_r + n_ru * abs_u + n_rr * (r_ if r_ >= 0.0 else -r_)) * r_) * i33
+        u3 = (fx0 + normal * sd + c_vr * vr_ * r_ + m_xg * r_ * r_ + (x_u + x_uu * abs_u) * ur_) * i11
+        sway = fy0 + fy - c_ur * ur_ * r_ + (y_v + y_vu * abs_u + y_vv * (vr_ if vr_ >= 0.0 else -vr_)) * vr_
+        yaw = fn0 + fn - (munk * vr_ + m_xg * r_) * ur_ + (n_r + n_ru * abs_u + n_rr * (r_ if r_ >= 0.0 else -r_)) * r_
+        v3 = a22 * sway + a23 * yaw
+        r3 = a23 * sway + a33 * yaw
         q4 = r + dt * r3
         # stage 4
         c = cos(psi + dt * q3)
@@ -384,9 +404,11 @@ def make_stepper(params: ModelParams, dt: float) -> Stepper:  # noqa: PLR0915 --
         abs_u = ur_ if ur_ >= 0.0 else -ur_
         n4 = c * ur_ - s * vr_
         e4 = s * ur_ + c * vr_
-        u4 = (fx0 + normal * sd + c_vr * vr_ * r_ + (x_u + x_uu * abs_u) * ur_) * i11
-        v4 = (fy0 + fy - c_ur * ur_ * r_ + (y_v + y_vu * abs_u + y_vv * (vr_ if vr_ >= 0.0 else -vr_)) * vr_) * i22
-        r4 = (fn0 + fn - munk * ur_ * vr_ + (n_r + n_ru * abs_u + n_rr * (r_ if r_ >= 0.0 else -r_)) * r_) * i33
+        u4 = (fx0 + normal * sd + c_vr * vr_ * r_ + m_xg * r_ * r_ + (x_u + x_uu * abs_u) * ur_) * i11
+        sway = fy0 + fy - c_ur * ur_ * r_ + (y_v + y_vu * abs_u + y_vv * (vr_ if vr_ >= 0.0 else -vr_)) * vr_
+        yaw = fn0 + fn - (munk * vr_ + m_xg * r_) * ur_ + (n_r + n_ru * abs_u + n_rr * (r_ if r_ >= 0.0 else -r_)) * r_
+        v4 = a22 * sway + a23 * yaw
+        r4 = a23 * sway + a33 * yaw
         return (
             north + w6 * (n1 + 2.0 * (n2 + n3) + n4) + dt * cur_n,
             east + w6 * (e1 + 2.0 * (e2 + e3) + e4) + dt * cur_e,

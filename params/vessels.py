@@ -3,10 +3,11 @@
 Frame and signs
 ---------------
 NED, body axes at the centre of gravity (x forward, y to starboard, z down), so the rigid-body inertia
-matrix is diagonal. Hydrodynamic derivatives use Fossen's sign convention: added masses ``X_udot``,
-``Y_vdot``, ``N_rdot`` and damping derivatives are negative numbers. The yaw moment of the thrusters is
-``N = (b / 2) (T_left - T_right)``: more thrust on the left thruster turns the bow to starboard (positive
-yaw rate ``r``). A positive rudder angle also turns the bow to starboard.
+matrix is diagonal, unless the profile puts them elsewhere on the centre line (``cg_x_m``: the CG that far
+forward of the axes, Fossen's coupled 3-DOF rigid body). Hydrodynamic derivatives use Fossen's sign
+convention: added masses ``X_udot``, ``Y_vdot``, ``N_rdot`` and damping derivatives are negative numbers.
+The yaw moment of the thrusters is ``N = (b / 2) (T_left - T_right)``: more thrust on the left thruster
+turns the bow to starboard (positive yaw rate ``r``). A positive rudder angle also turns the bow to starboard.
 
 Profiles
 --------
@@ -20,9 +21,10 @@ Profiles
     payload 25 kg at the origin): L 2.0 m, B 1.08 m, 55 + 25 kg, pontoons 0.395 m either side of the centre
     line, bollard thrust 24.4 kg forward / 13.6 kg reverse for both propellers together, ``X_u`` from the
     6-knot top speed, ``Y_v`` and ``N_r`` from 1 s time constants in sway and yaw, nonlinear yaw damping
-    ``N_r 10 |r| r``, added masses by Fossen's best-practice rules. Changes needed to fit this 3-DOF model
-    (documented): the axes are taken at the coordinate origin (the 0.14 m CG offset is neglected); the
-    strip-theory cross-flow drag (MSS ``crossFlowDrag``: one integral over the 2 m length with the draft
+    ``N_r 10 |r| r``, added masses by Fossen's best-practice rules. As MSS, the axes are at the coordinate
+    origin midships with the CG 0.1375 m forward of it (hull CG 0.2 m, payload at the origin). Changes
+    needed to fit this 3-DOF model (documented): the heave/roll/pitch dynamics and the CG height are left
+    out; the strip-theory cross-flow drag (MSS ``crossFlowDrag``: one integral over the 2 m length with the draft
     0.195 m of the pontoons, Hoerner C_d about 1.3) is integrated exactly in closed form instead of MSS's
     21-strip sum; the propeller-speed time constant (0.1 s) is used as the thrust
     lag; the Otter has no rudder (area 0). Wind areas and coefficients are estimates (not published).
@@ -42,15 +44,15 @@ spin rate, +T_rev / -T_rev                   11.4 deg/s   16.7 deg/s  about 11 d
 turning radius at 1 m/s, 10 deg rudder       9.97 m       no rudder   about 10 m
 turning radius at 1 m/s, 20 deg rudder       5.37 m       no rudder   about 5.4 m
 turning radius at 1 m/s, 35 deg rudder       3.31 m       no rudder   about 3.3 m
-turning radius at 1 m/s, thrust +-10 N       --           8.44 m
-turning radius at 1 m/s, thrust +-20 N       --           5.87 m
-turning radius, 110.8 N / 70.9 N             --           8.24 m
+turning radius at 1 m/s, thrust +-10 N       --           9.18 m
+turning radius at 1 m/s, thrust +-20 N       --           6.25 m
+turning radius, 110.8 N / 70.9 N             --           9.16 m
 ===========================================  ===========  ==========  ====================
 
 The last row is issue 10's comparison with Fossen's Otter reduced to 3 DOF (``tests/sim_physics/
-test_crossflow.py``): 8.24 m at 2.23 m/s, equal to that model with the axes at the origin; 9.16 m at
-2.26 m/s with MSS's 0.14 m CG offset, which this profile neglects. Before the full strip integral (only its
-``|v| v`` and ``|r| r`` parts, folded into ``Y_vv`` and ``N_rr``) the Otter turned on 7.14 m there.
+test_crossflow.py``): 9.16 m at 2.26 m/s, equal to that model. Before the full strip integral (only its
+``|v| v`` and ``|r| r`` parts, folded into ``Y_vv`` and ``N_rr``) and with the axes at the CG, the Otter
+turned on 7.14 m at 2.20 m/s there; the strip coupling makes it 8.24 m, the CG offset the rest.
 
 The turning radii are steady radii (speed over ground / yaw rate) with the thrust that gives 1 m/s on a
 straight course held constant, so the boat slows in the turn (QBoat-I: 0.94, 0.84, 0.68 m/s). The Otter's
@@ -85,7 +87,9 @@ class VesselProfile:
     rudder_max_rad : float
         Rudder angle limit (0 for a hull without a rudder).
     yaw_inertia_kg_m2 : float
-        Rigid-body yaw moment of inertia ``I_z``.
+        Rigid-body yaw moment of inertia ``I_z`` about the body axes.
+    cg_x_m : float
+        Centre of gravity forward of the body axes' origin (0: the axes are at the CG).
     added_mass_surge_kg, added_mass_sway_kg, added_mass_yaw_kg_m2 : float
         ``X_udot``, ``Y_vdot``, ``N_rdot`` (negative).
     surge_damping_n_s_m, surge_damping_quadratic_n_s2_m2 : float
@@ -127,6 +131,7 @@ class VesselProfile:
     thrust_reverse_max_n: float
     rudder_max_rad: float
     yaw_inertia_kg_m2: float
+    cg_x_m: float
     added_mass_surge_kg: float
     added_mass_sway_kg: float
     added_mass_yaw_kg_m2: float
@@ -164,6 +169,7 @@ QBOAT_I = VesselProfile(
     thrust_reverse_max_n=5.0,
     rudder_max_rad=math.radians(35.0),
     yaw_inertia_kg_m2=13.6,
+    cg_x_m=0.0,
     added_mass_surge_kg=-4.8,
     added_mass_sway_kg=-30.0,
     added_mass_yaw_kg_m2=-6.0,
@@ -226,6 +232,7 @@ def _otter() -> VesselProfile:
         thrust_reverse_max_n=0.5 * 13.6 * g,
         rudder_max_rad=0.0,
         yaw_inertia_kg_m2=inertia_rigid,
+        cg_x_m=cg_x,
         added_mass_surge_kg=surge_added,
         added_mass_sway_kg=sway_added,
         added_mass_yaw_kg_m2=yaw_added,

@@ -1,31 +1,32 @@
-"""The Otter's strip-theory cross-flow drag, against Fossen's Otter reduced to 3 DOF (issue 10).
+"""The Otter's strip-theory cross-flow drag and CG offset, against Fossen's Otter reduced to 3 DOF (issue 10).
 
 Fossen's Otter (MSS ``VESSELS/otter.m``; the cross-flow integrals of ``GNC/crossFlowDrag.m``) puts the drag
 ``-0.5 rho T C_d |v + x r| (v + x r)`` on every strip ``x`` of the hull, integrated for the sway force and
-the yaw moment. Before issue 10 the simulator kept only the ``r = 0`` and ``v = 0`` parts of it (``Y_vv |v|
-v`` and ``N_rr |r| r``); in a turn, where the bow and the stern see different sideways flows, that made the
-Otter turn tighter than Fossen's (radius 7.14 m instead of 8.24 m at 110.8 N / 70.9 N) while its straight
-speed and its spin rate, where ``v`` or ``r`` is zero, matched.
+the yaw moment, and has its CG 0.1375 m forward of the axes (``CRB = H' CRB_CG H``). Before issue 10 the
+simulator kept only the ``r = 0`` and ``v = 0`` parts of the integral (``Y_vv |v| v`` and ``N_rr |r| r``)
+and put the axes at the CG: in a turn, where the bow and the stern see different sideways flows, that made
+the Otter turn on 7.14 m instead of 9.16 m at 110.8 N / 70.9 N, while its straight speed and its spin rate,
+where ``v`` or ``r`` is zero, matched.
 
 The oracle below is written independently of ``mavlink_sim.dynamics``: numpy, the mass matrix and the
-Coriolis and damping terms of Fossen's 3-DOF model, and the cross-flow integral as a 2000-strip midpoint
-sum (the simulator integrates it in closed form). ``cg_x_m`` moves the centre of gravity forward of the
-axes as MSS does (``CRB = H' CRB_CG H``), which the simulator's 3-DOF profile neglects (documented in
-``params.vessels``): that is the rest of the gap to Fossen's full model.
+Coriolis and damping terms of Fossen's 3-DOF model with the CG at ``x_g`` (Fossen 2011, (6.43)), and the
+cross-flow integral as a 2000-strip midpoint sum (the simulator integrates it in closed form).
 """
 
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
 
 from mavlink_sim.dynamics import crossflow_drag
 from mavlink_sim.response import simulate, spin_rate_rad_s, straight_run
-from params.vessels import OTTER, QBOAT_I
+from params.vessels import OTTER, QBOAT_I, VesselProfile
 
 TURN_THRUST_N = (110.8, 70.9)  # left, right: the issue's turn
+MSS_CG_X_M = 55.0 * 0.2 / 80.0  # otter.m: hull CG 0.2 m forward of the origin, 25 kg payload at the origin
 STRIPS = 2000
 
 
@@ -74,8 +75,8 @@ def _fossen_3dof_steady(thrust_left_n: float, thrust_right_n: float, *, cg_x_m: 
     return math.hypot(nu[0], nu[1]), float(nu[2])
 
 
-def _simulator_steady(thrust_left_n: float, thrust_right_n: float) -> tuple[float, float]:
-    tail = simulate(OTTER, thrust_left_n, thrust_right_n, 0.0, 80.0)[-100:]
+def _simulator_steady(profile: VesselProfile, thrust_left_n: float, thrust_right_n: float) -> tuple[float, float]:
+    tail = simulate(profile, thrust_left_n, thrust_right_n, 0.0, 80.0)[-100:]
     return sum(t.speed_m_s for t in tail) / len(tail), sum(t.r_rad_s for t in tail) / len(tail)
 
 
@@ -98,18 +99,30 @@ def test_closed_form_is_continuous_where_the_flow_changes_sign_at_the_bow():
     np.testing.assert_allclose(below, above, rtol=1e-9)
 
 
-def test_simulated_otter_turns_like_fossens_3dof_otter():
-    """Turn at 110.8 N / 70.9 N: radius, speed; straight speed; spin rate, all within 1 % of the oracle.
+def _folded_model() -> VesselProfile:
+    """The Otter as the simulator had it before issue 10: the strip integral's ``|v| v`` and ``|r| r`` parts
+    folded into ``Y_vv`` and ``N_rr``, and the axes at the CG (the 0.14 m offset neglected)."""
+    k, length = OTTER.crossflow_drag_n_s2_m3, OTTER.length_m
+    return replace(
+        OTTER,
+        crossflow_drag_n_s2_m3=0.0,
+        cg_x_m=0.0,
+        sway_damping_quadratic_n_s2_m2=-k * length,
+        yaw_damping_quadratic_n_m_s2=OTTER.yaw_damping_quadratic_n_m_s2 - k * length**4 / 32.0,
+    )
 
-    Before the cross-flow coupling the simulator turned on a 7.14 m radius (14.3 m circle); the oracle on
-    8.24 m. The straight speed and the spin rate (v = 0 or r = 0) were already equal and must stay so.
+
+def test_simulated_otter_turns_like_fossens_3dof_otter():
+    """Turn at 110.8 N / 70.9 N: radius and speed; straight speed; spin rate, all within 1 % of the oracle.
+
+    The oracle (MSS's CG 0.1375 m forward of the axes) turns on 9.16 m at 2.26 m/s: "about 9 m at 2.25 m/s".
     """
-    ref_speed, ref_rate = _fossen_3dof_steady(*TURN_THRUST_N)
-    speed, rate = _simulator_steady(*TURN_THRUST_N)
-    assert ref_speed / ref_rate == pytest.approx(8.24, abs=0.05)  # the oracle itself: the README's figure
+    ref_speed, ref_rate = _fossen_3dof_steady(*TURN_THRUST_N, cg_x_m=MSS_CG_X_M)
+    assert ref_speed / ref_rate == pytest.approx(9.16, abs=0.05)  # the oracle itself: the README's figure
+    assert ref_speed == pytest.approx(2.26, abs=0.01)
+    speed, rate = _simulator_steady(OTTER, *TURN_THRUST_N)
     assert speed / rate == pytest.approx(ref_speed / ref_rate, rel=0.01)
     assert speed == pytest.approx(ref_speed, rel=0.01)
-    assert speed / rate > 7.14 * 1.1  # clearly wider than the model without the coupling
 
     top, _ = straight_run(OTTER)
     ref_top, ref_top_rate = _fossen_3dof_steady(OTTER.thrust_forward_max_n, OTTER.thrust_forward_max_n)
@@ -117,20 +130,24 @@ def test_simulated_otter_turns_like_fossens_3dof_otter():
     assert top == pytest.approx(ref_top, rel=0.01)
 
     t = OTTER.thrust_reverse_max_n
-    _, ref_spin = _fossen_3dof_steady(t, -t)
+    _, ref_spin = _fossen_3dof_steady(t, -t, cg_x_m=MSS_CG_X_M)
     assert spin_rate_rad_s(OTTER) == pytest.approx(ref_spin, rel=0.01)
 
 
-def test_the_neglected_cg_offset_is_the_rest_of_the_gap_to_fossens_otter():
-    """With the CG 0.1375 m forward of the axes (MSS: hull CG 0.2 m, payload at the origin) the oracle turns on
-    about 9.2 m at 2.26 m/s; the simulator's 3-DOF profile (axes at the origin, CG offset neglected) stays
-    within 12 % of that radius and 2 % of that speed.
+def test_the_model_before_issue_10_turned_too_tight_and_each_term_s_share():
+    """The folded model turns on the issue's 7.1 m (2.2 m/s); the strip coupling alone makes it 8.24 m (the
+    oracle with the axes at the CG, within 1 %), the CG offset the rest; straight run and spin were right.
     """
-    ref_speed, ref_rate = _fossen_3dof_steady(*TURN_THRUST_N, cg_x_m=55.0 * 0.2 / 80.0)
-    assert ref_speed / ref_rate == pytest.approx(9.16, abs=0.1)
-    speed, rate = _simulator_steady(*TURN_THRUST_N)
-    assert speed / rate == pytest.approx(ref_speed / ref_rate, rel=0.12)
-    assert speed == pytest.approx(ref_speed, rel=0.02)
+    folded = _folded_model()
+    speed, rate = _simulator_steady(folded, *TURN_THRUST_N)
+    assert speed / rate == pytest.approx(7.14, abs=0.05)
+    assert speed == pytest.approx(2.20, abs=0.01)
+    ref_speed, ref_rate = _fossen_3dof_steady(*TURN_THRUST_N)
+    assert ref_speed / ref_rate == pytest.approx(8.24, abs=0.05)
+    strip_speed, strip_rate = _simulator_steady(replace(OTTER, cg_x_m=0.0), *TURN_THRUST_N)
+    assert strip_speed / strip_rate == pytest.approx(ref_speed / ref_rate, rel=0.01)
+    assert straight_run(folded)[0] == pytest.approx(straight_run(OTTER)[0], rel=1e-3)
+    assert spin_rate_rad_s(folded) == pytest.approx(spin_rate_rad_s(OTTER), rel=0.01)
 
 
 def test_qboat_has_no_strip_integral():

@@ -52,7 +52,7 @@ def test_otter_spin_rate():
 def test_otter_turns_with_differential_thrust_only():
     radius_small, _ = turning_radius_m(OTTER, 0.0, differential_n=10.0)
     radius_large, _ = turning_radius_m(OTTER, 0.0, differential_n=20.0)
-    assert radius_small == pytest.approx(8.44, rel=0.05)
+    assert radius_small == pytest.approx(9.18, rel=0.05)
     assert radius_large < radius_small
 
 
@@ -67,8 +67,10 @@ def test_positive_rudder_turns_the_bow_to_starboard():
     assert samples[-1].r_rad_s > 0.0
 
 
-def test_fast_stepper_equals_reference_rk4_without_wind():
-    params = model_params(QBOAT_I)
+@pytest.mark.parametrize("profile", [QBOAT_I, OTTER], ids=["qboat_i", "otter"])
+def test_fast_stepper_equals_reference_rk4_without_wind(profile):
+    """Also for the Otter: its strip integral and its CG offset (sway-yaw coupled mass matrix)."""
+    params = model_params(profile)
     step = make_stepper(params, 0.01)
     x = (1.0, 2.0, 0.3, 1.2, -0.1, 0.2)
     u = (6.0, 3.0, 0.2, 0.0, 0.0, 0.3, -0.1)
