@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import importlib.resources
 import itertools
+import os
 import signal
 import socket
 import subprocess
@@ -29,8 +30,12 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+# mavutil picks its dialect at its first import: MAVLink 2, as every test module here has it (imported
+# first under MAVLINK20 unset, it would hand the MAVLink 1 dialect to the modules collected after this one)
+os.environ["MAVLINK20"] = "1"
+from pymavlink import mavutil
 
 from companion.paramserver import COMPONENT_SPECS
 
