@@ -110,9 +110,8 @@ class Situation:
 
 def decide(s: Situation) -> Directive | None:
     """The directive for guidance, or ``None`` to stay idle (send nothing)."""
-    if not s.fc_link_ok or not s.armed or s.mode is ModeMeaning.OTHER:
-        return None
-    if s.mode is ModeMeaning.GO_TO_ONLY and not s.go_to:
+    hands_off = s.mode is ModeMeaning.OTHER or (s.mode is ModeMeaning.GO_TO_ONLY and not s.go_to)
+    if not s.fc_link_ok or not s.armed or hands_off:
         return None
     if not s.position_fresh:
         return Directive.STOP
