@@ -238,26 +238,57 @@ class Telemetry:
         self.next_due_s = next_due
 
     def _stream_per_link(self, now_s: float, out: list[Message]) -> None:
-        """:meth:`stream` when some links have tables of their own: one build per message and time."""
+        """:meth:`stream` when some links have tables of their own: one build per message and time.
+
+        The same schedule as :func:`_advance` on every table, written out: this runs several times per
+        lockstep frame over every stream of every table, where a call and a tuple per stream cost more
+        than the comparisons themselves.
+        """
         own = self._own
+        tables = tuple(own.items())
+        builders = self.builders
+        last = self._last
         next_due = math.inf
         for msg_id, stream in self.streams.items():
-            shared_due, next_s = _advance(stream, now_s)
-            next_due = min(next_due, next_s)
-            due_links: list[object] = []
-            for link, table in own.items():
-                link_due, link_next = _advance(table[msg_id], now_s)
-                if link_due:
-                    due_links.append(link)
-                next_due = min(next_due, link_next)
-            if not shared_due and not due_links:
+            shared_due = False
+            interval = stream.interval_s
+            if interval > 0.0:
+                next_s = stream.next_s
+                if now_s >= next_s:
+                    shared_due = True
+                    next_s += interval
+                    if next_s <= now_s:
+                        next_s = now_s + interval
+                    stream.next_s = next_s
+                if next_s < next_due:  # noqa: PLR1730 - hot loop: a compare is cheaper than min()
+                    next_due = next_s
+            due_links: list[object] | None = None
+            for link, table in tables:
+                link_stream = table[msg_id]
+                interval = link_stream.interval_s
+                if interval <= 0.0:
+                    continue
+                next_s = link_stream.next_s
+                if now_s >= next_s:
+                    if due_links is None:
+                        due_links = [link]
+                    else:
+                        due_links.append(link)
+                    next_s += interval
+                    if next_s <= now_s:
+                        next_s = now_s + interval
+                    link_stream.next_s = next_s
+                if next_s < next_due:  # noqa: PLR1730
+                    next_due = next_s
+            if not shared_due and due_links is None:
                 continue
-            message = self.builders[msg_id](now_s)
-            self._last[msg_id] = message
+            message = builders[msg_id](now_s)
+            last[msg_id] = message
             if shared_due:
-                setattr(message, EXCEPT_ATTR, frozenset(link for link in own if link not in due_links))
+                due = due_links or ()
+                setattr(message, EXCEPT_ATTR, frozenset(link for link in own if link not in due))
             else:
-                setattr(message, LINKS_ATTR, tuple(due_links))
+                setattr(message, LINKS_ATTR, tuple(due_links or ()))
             out.append(message)
         self.next_due_s = next_due
 
