@@ -237,7 +237,7 @@ class Telemetry:
                 next_due = next_s
         self.next_due_s = next_due
 
-    def _stream_per_link(self, now_s: float, out: list[Message]) -> None:
+    def _stream_per_link(self, now_s: float, out: list[Message]) -> None:  # noqa: PLR0912 - one hot loop
         """:meth:`stream` when some links have tables of their own: one build per message and time.
 
         The same schedule as :func:`_advance` on every table, written out: this runs several times per
