@@ -96,7 +96,10 @@ _SW_VERSION = (0 << 24) | (1 << 16) | (0 << 8) | 0
 
 
 class Transmit(NamedTuple):
-    """One frame to send: to these links, now (``urgent``: flush at once, it is an actuator command)."""
+    """One frame to send: to these links, now (``urgent``: flush at once, it is an actuator command).
+
+    No links: the frame is only recorded in the tlog (the internals of the periods the ground stations skip).
+    """
 
     links: tuple[str, ...]
     data: bytes
@@ -266,6 +269,7 @@ class CompanionCore:
         self.last_output: list[bytes] = []
         self.last_output_s = -math.inf
         self.last_internals_s = -math.inf
+        self.last_internals_gcs_s = -math.inf
         self._next_heartbeat_s = -math.inf
         self._reboots_seen = 0
         self.frames_in = 0
@@ -1007,8 +1011,16 @@ class CompanionCore:
             return
         self.last_internals_s = state.time_s
         values = (*internals_values(out.internals), ("CTRL_HZ", self.control_rate_hz))
-        for name, value in values:  # to the ground stations (and the tlog), not to the FC
-            self._send_gcs(self.encoder.named_value_float(state.time_s, name, value))
+        # To the ground stations at most at COMP_NVF_GCS_HZ, never to the FC; the tlog records every
+        # period's (a frame queued for no link is only recorded): each is a message a ground station
+        # decodes, seven per period, and a chart in QGC needs no more than a few per second.
+        gcs_rate = self.service.internals_gcs_rate_hz
+        links: tuple[str, ...] = ()
+        if gcs_rate > 0.0 and state.time_s - self.last_internals_gcs_s >= 1.0 / gcs_rate - 0.002:
+            self.last_internals_gcs_s = state.time_s
+            links = self.gcs_links
+        for name, value in values:
+            self._to(links, self.encoder.named_value_float(state.time_s, name, value))
         if self.publish:
             payload = dict(values) | {"phase": out.internals.phase.value, "target_seq": out.internals.target_seq}
             self.publications.append(Publication("internals", payload))

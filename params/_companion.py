@@ -85,6 +85,14 @@ COMPANION_SPECS: tuple[ParamSpec, ...] = (
         {GCS_LOSS_CONTINUE: "continue", GCS_LOSS_HOLD: "hold", GCS_LOSS_RETURN: "return"},
     ),
     ParamSpec("COMP_NVF_HZ", 10.0, 0.0, 50.0, "Hz", "Rate of NAMED_VALUE_FLOAT guidance internals (0 = off)"),
+    ParamSpec(
+        "COMP_NVF_GCS_HZ",
+        2.0,
+        0.0,
+        50.0,
+        "Hz",
+        "At most this rate of the internals goes to the ground stations (the tlog and MQTT keep COMP_NVF_HZ)",
+    ),
     # --- security (MAVLink 2 signing needs --signing-key; these say how strict it is) -------------
     ParamSpec("COMP_SIGN_GRACE", 60.0, 0.0, 600.0, "s", "Signing: how far behind our timestamp a new stream may start"),
     ParamSpec(
@@ -151,6 +159,7 @@ class ServiceParams:
 
     control_rate_hz: float = param("COMP_CTRL_HZ")
     internals_rate_hz: float = param("COMP_NVF_HZ")
+    internals_gcs_rate_hz: float = param("COMP_NVF_GCS_HZ")
 
 
 @dataclass(frozen=True, slots=True)

@@ -14,7 +14,7 @@ import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from companion import codec
-from companion.core import TRANSITIONS, CompanionCore, CoreConfig, Drive, Trigger
+from companion.core import TRANSITIONS, CompanionCore, CoreConfig, Drive, Transmit, Trigger
 from companion.paramserver import COMPONENT_SPECS
 from companion.persistence import MemoryStore
 from companion.signing import Signing
@@ -712,3 +712,47 @@ def test_a_profile_without_an_fc_side_stop_needs_the_acknowledgement():
     pair.gcs_send(mavlink.MAVLink_param_set_message(1, 191, b"OUT_NOSTOP_OK", 1.0, 2))
     pair.gcs_send(mavlink.MAVLink_param_set_message(1, 191, b"OUT_PROFILE", 0.0, 2))
     assert pair.core.output_params.profile == 0
+
+
+def _internals_per_s(pair: Pair, seconds: float) -> tuple[float, float]:
+    """U_NSB values per second of FC time: (reaching the ground station, queued for no link: the tlog's only)."""
+    only_recorded: list[bytes] = []
+    deliver = pair._deliver
+
+    def spy(transmits: list[Transmit]) -> None:  # the frames no link receives, which the app records in the tlog
+        only_recorded.extend(t.data for t in transmits if not t.links)
+        deliver(transmits)
+
+    pair._deliver = spy  # type: ignore[method-assign]
+    mark = len(pair.gcs_received)
+    pair.run(seconds)
+    pair._deliver = deliver  # type: ignore[method-assign]
+    parser = mavlink.MAVLink(None)
+    recorded = [m for data in only_recorded for m in parser.parse_buffer(data) or []]
+    at_gcs = [m for m in pair.gcs_received[mark:] if m.get_type() == "NAMED_VALUE_FLOAT" and m.name == "U_NSB"]
+    tlog_only = [m for m in recorded if m.get_type() == "NAMED_VALUE_FLOAT" and m.name == "U_NSB"]
+    return len(at_gcs) / seconds, len(tlog_only) / seconds
+
+
+def test_internals_reach_the_ground_station_at_their_own_rate_and_the_tlog_at_every_period():
+    """COMP_NVF_HZ sets the internals' rate (tlog, MQTT); COMP_NVF_GCS_HZ caps what the ground stations get."""
+    pair = Pair(params={"COMP_CTRL_HZ": 10.0, "COMP_NVF_HZ": 10.0, "COMP_NVF_GCS_HZ": 2.0})
+    pair.start(AUTO)
+    pair.run(2.0)
+    at_gcs, tlog_only = _internals_per_s(pair, 10.0)
+    assert at_gcs == pytest.approx(2.0, abs=0.2)
+    assert at_gcs + tlog_only == pytest.approx(10.0, abs=0.3)  # every period's internals are recorded
+
+    pair = Pair(params={"COMP_CTRL_HZ": 10.0, "COMP_NVF_HZ": 10.0, "COMP_NVF_GCS_HZ": 0.0})
+    pair.start(AUTO)
+    pair.run(2.0)
+    at_gcs, tlog_only = _internals_per_s(pair, 10.0)
+    assert at_gcs == 0.0
+    assert tlog_only == pytest.approx(10.0, abs=0.3)
+
+    pair = Pair(params={"COMP_CTRL_HZ": 10.0, "COMP_NVF_HZ": 10.0, "COMP_NVF_GCS_HZ": 50.0})
+    pair.start(AUTO)
+    pair.run(2.0)
+    at_gcs, tlog_only = _internals_per_s(pair, 10.0)
+    assert at_gcs == pytest.approx(10.0, abs=0.3)  # never more than COMP_NVF_HZ
+    assert tlog_only == 0.0
