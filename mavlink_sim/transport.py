@@ -245,11 +245,16 @@ class Router:
                 self.forwarded += 1
 
     def send(self, messages: Iterable[Message]) -> None:
-        """Frame and queue the local component's messages (addressed ones only where the target lives)."""
+        """Frame and queue the local component's messages (addressed ones only where the target lives).
+
+        A message that no channel is to receive (a stream due only in the shared table while every link has
+        rates of its own, or no peer yet) is not framed and uses no sequence number: in the MAVLink C library
+        ArduPilot sends with, a frame takes the channel's next number when it is sent
+        (``mavlink_helpers.h``, ``_mav_finalize_message_chan_send``).
+        """
         pack = self.packer.pack
         channels = self.channels
         for message in messages:
-            frame = pack(message)
             target_system = getattr(message, "target_system", 0) or 0
             chans: Iterable[Channel] = channels
             links = getattr(message, _LINKS_ATTR, None)  # a stream due on some links only (per-link rates)
@@ -265,6 +270,9 @@ class Router:
                     target_component = getattr(message, "target_component", 0) or 0
                     route = self._routes.get((target_system, target_component)) if target_component else None
                     chans = (route,) if route is not None else known
+            if not chans:
+                continue  # due on no link (every link has rates of its own): not framed, no sequence number used
+            frame = pack(message)
             for channel in chans:
                 channel.queue(frame)
                 self._dirty.add(channel)
