@@ -34,7 +34,7 @@ from pathlib import Path
 from mavlink_sim.autopilot import Autopilot
 from mavlink_sim.boat import Boat
 from mavlink_sim.clock import HOLD_REPEAT_S, LockstepClock, ScaledClock
-from mavlink_sim.codec import Message, Packer
+from mavlink_sim.codec import Message, Packer, mavlink
 from mavlink_sim.missions import FENCE, MISSION, RALLY, PlanError
 from mavlink_sim.plan import PlanFileError, read_plan
 from mavlink_sim.sensors import Sensors
@@ -56,6 +56,7 @@ _MAX_SETTLE = 10
 _EPS = 1e-6
 _GC_GEN0_THRESHOLD = 20000
 _ADVANCE_BUDGET_S = 0.2  # wall time one advance_to may spend building telemetry
+_MISSION_ACK = int(mavlink.MAVLINK_MSG_ID_MISSION_ACK)
 
 
 def default_world_path() -> str:
@@ -121,7 +122,7 @@ class Simulation:
         self.packer.signer = self.signing
         self.autopilot.on_setup_signing = self._on_setup_signing
         self.router = Router(self.packer, self._on_local, self.signing)
-        self.router.on_removed = self.autopilot.telemetry.forget_link
+        self.router.on_removed = self._on_removed
         self.links: list[Link] = []
         self.track = TrackWriter(config.track_path) if config.track_path else None
         self._t = 0.0
@@ -144,8 +145,14 @@ class Simulation:
         self._settle_due = False
         self._finished = False
         self._holding = False  # the current lockstep frame is held (no peer driving): see _hold
+        self._repeat_held = False  # repeat the held frame once the current datagram is handled
+        self._peers: set[Channel] = set()  # channels a message came on (a new one gets the held frame at once)
         self.router.after_data = self._next_frame_now
         self.autopilot.defer_outputs = True  # outputs recomputed once per datagram: see _next_frame_now
+
+    def _on_removed(self, channel: Channel) -> None:
+        self._peers.discard(channel)
+        self.autopilot.telemetry.forget_link(channel)
 
     def _on_system_id(self, system_id: int) -> None:
         self.packer.system_id = system_id
@@ -183,6 +190,11 @@ class Simulation:
 
     def _on_local(self, message: Message, channel: Channel) -> None:
         autopilot = self.autopilot
+        if channel not in self._peers:
+            self._peers.add(channel)
+            self._repeat_held = True  # a new peer: the held frame at once, not at the next repeat
+        elif message.get_msgId() == _MISSION_ACK:
+            self._repeat_held = True  # a peer's download ended: a position report to use the plan with
         replies = autopilot.receive(message, self._t, time.monotonic(), channel)
         if replies:
             self.router.send(replies)
@@ -211,6 +223,10 @@ class Simulation:
         event loop per frame) is skipped. A settle, a stop or the end of the duration still hand back.
         """
         self.autopilot.settle_outputs()
+        if self._repeat_held:
+            self._repeat_held = False
+            if self._holding:
+                self._repeat_held_frame()
         if not self._answered:
             return
         self._answered = False
@@ -240,6 +256,20 @@ class Simulation:
         wait_s = clock.wait_s(self.autopilot.companion_announced())
         # never None here: a frame that ended on a full refresh expects the next answer (a peer drives)
         self._arm(loop, clock.timeout_s if wait_s is None else wait_s)
+
+    def _repeat_held_frame(self) -> None:
+        """The held frame's telemetry once more, now (:meth:`Autopilot.hold`: no reading drawn, time held).
+
+        A held frame is repeated every :data:`~mavlink_sim.clock.HOLD_REPEAT_S` of wall time (:meth:`_hold`);
+        two events do not wait for that: a peer heard for the first time (a companion that just started
+        needs the autopilot's heartbeat, and its ground station with it) and a MISSION_ACK from a peer (it
+        has downloaded the plan and needs a position report to start its control clock on it). A real
+        autopilot streams all the time; the repeat only stands in for that while lockstep time is held.
+        """
+        out = self.autopilot.hold(self._t, time.monotonic(), True)
+        if out:
+            self.router.send(out)
+            self.router.flush()
 
     def _start_frame(self, clock: LockstepClock, duration: float | None) -> bool:
         """Advance to the current frame and send its telemetry; ``True`` once ``duration`` is reached."""
