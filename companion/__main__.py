@@ -22,7 +22,7 @@ from typing import Any
 from companion.app import Companion, CompanionConfig, run
 from companion.errors import CompanionError, ConfigError
 from companion.link import parse_endpoint
-from companion.mqtt import MqttConfig
+from companion.mqtt_config import MqttConfig
 from companion.paramserver import COMPONENT_SPECS
 from companion.signing import SigningError, read_key_file
 from params import ParamError, ParamValues, read_parm

@@ -25,15 +25,19 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from companion import codec
 from companion.core import FC, TICK_S, CompanionCore, CoreConfig, Publication, Transmit
 from companion.link import Link, open_link
-from companion.mqtt import MqttBridge, MqttConfig
+from companion.mqtt_config import MqttConfig
 from companion.persistence import FileStore
 from companion.signing import Signing
 from companion.tlog import TlogWriter
 from params import ParamValues
+
+if TYPE_CHECKING:
+    from companion.mqtt import MqttBridge
 
 __all__ = ["Companion", "CompanionConfig", "run"]
 
@@ -70,7 +74,11 @@ class Companion:
         self.config = config
         self.links: dict[str, Link] = {FC: fc} | {link.name: link for link in gcs}
         self.tlog = tlog
-        self.bridges = [MqttBridge(c) for c in config.mqtt]
+        self.bridges: list[MqttBridge] = []
+        if config.mqtt:
+            from companion.mqtt import MqttBridge  # noqa: PLC0415 - aiomqtt and paho load only for a broker
+
+            self.bridges = [MqttBridge(c) for c in config.mqtt]
         self._loop = asyncio.get_running_loop()
         store = FileStore(config.state_dir, config.params_path)
         signing = None
