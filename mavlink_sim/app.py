@@ -123,6 +123,7 @@ class Simulation:
         self.autopilot.on_setup_signing = self._on_setup_signing
         self.router = Router(self.packer, self._on_local, self.signing)
         self.router.on_removed = self._on_removed
+        self.autopilot.telemetry.links = lambda: self.router.channels
         self.links: list[Link] = []
         self.track = TrackWriter(config.track_path) if config.track_path else None
         self._t = 0.0

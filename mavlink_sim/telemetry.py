@@ -21,7 +21,7 @@ autopilot's state and the sensors' readings of the truth:
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -204,6 +204,12 @@ class Telemetry:
         self._battery_t = 0.0
         self._last: dict[int, Message] = {}  # the latest message of each stream (for repeat)
         self._own: dict[object, dict[int, _Stream]] = {}  # links that asked for rates of their own
+        self.links: Callable[[], Iterable[object]] | None = None
+        """The links there are now (the simulation's channels; ``None``: not known). While every one of
+        them has rates of its own, a message due only in the shared table is not built: no reading is
+        drawn for a message no link gets (ArduPilot runs one GCS_MAVLINK per channel with its own rates,
+        GCS_Common.cpp ``set_message_interval`` / ``update_send``). The shared table keeps its schedule,
+        so the autopilot is ticked at the same times."""
 
     # --- scheduling ---------------------------------------------------------------------------------
 
@@ -249,6 +255,8 @@ class Telemetry:
         builders = self.builders
         last = self._last
         next_due = math.inf
+        links = self.links
+        shared_used = links is None or any(link not in own for link in links())
         for msg_id, stream in self.streams.items():
             shared_due = False
             interval = stream.interval_s
@@ -280,7 +288,7 @@ class Telemetry:
                     link_stream.next_s = next_s
                 if next_s < next_due:  # noqa: PLR1730
                     next_due = next_s
-            if not shared_due and due_links is None:
+            if due_links is None and not (shared_due and shared_used):
                 continue
             message = builders[msg_id](now_s)
             last[msg_id] = message

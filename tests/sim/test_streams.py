@@ -17,8 +17,10 @@ import time
 
 import pytest
 
-from mavlink_sim.codec import mavlink
+from mavlink_sim.app import SimConfig, Simulation, default_world_path
+from mavlink_sim.codec import Parser, mavlink
 from mavlink_sim.telemetry import EXCEPT_ATTR, LINKS_ATTR
+from mavlink_sim.transport import Channel
 from tests.sim.helpers import Bench, from_peer, of_type
 
 os.environ["MAVLINK20"] = "1"
@@ -142,3 +144,37 @@ def test_sigterm_is_honoured_within_a_second_under_a_10_khz_request(nsb_sim_fact
     finally:
         sock.close()
         sim.stop()
+
+
+def _readings(own_rates: bool) -> list[tuple[str, int, float, float]]:
+    """ATTITUDE and GLOBAL_POSITION_INT at 10 Hz for 10 s to one channel: asked on its link, or as the defaults."""
+    sim = Simulation(SimConfig(world_path=default_world_path(), listen=()))
+    written: list[bytes] = []
+    channel = Channel("peer", written.append, is_datagram=True)
+    sim.router.add(channel)
+    for msg_id in (mavlink.MAVLINK_MSG_ID_ATTITUDE, mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT):
+        assert sim.autopilot.telemetry.set_interval(msg_id, 100_000.0, channel if own_rates else None)
+    for frame in range(1, 101):
+        sim.advance_to(frame * 0.1)
+        sim.router.flush()
+    parser = Parser(datagrams=True)
+    out = []
+    for data in written:
+        for m in parser.feed(data):
+            if m.get_type() == "ATTITUDE":
+                out.append(("ATTITUDE", m.time_boot_ms, m.yaw, m.yawspeed))
+            elif m.get_type() == "GLOBAL_POSITION_INT":
+                out.append(("GLOBAL_POSITION_INT", m.time_boot_ms, float(m.lat), float(m.lon)))
+    sim.close()
+    return out
+
+
+def test_a_link_with_rates_of_its_own_gets_the_readings_it_would_get_as_the_only_link():
+    """No reading is drawn for a message no link receives: a peer that set its rates on its own link (as
+    the companion does) sees the same noisy ATTITUDE and position as if those were the default rates,
+    although the default table (ATTITUDE faster) is still scheduled. ArduPilot runs one GCS_MAVLINK per
+    channel, each with its own rates (libraries/GCS_MAVLink/GCS_Common.cpp: ``set_message_interval``,
+    ``update_send``): a message is made for a channel that is due to send it."""
+    own, shared = _readings(True), _readings(False)
+    assert sum(1 for kind, *_ in own if kind == "ATTITUDE") >= 99
+    assert own == shared
