@@ -1,13 +1,20 @@
 """Simulator speed: physics + autopilot frames per second, alone and in lockstep with a pymavlink peer.
 
-Usage: .venv/bin/python scripts/bench_sim.py [--seconds WALL_S] [--profile rc|servo|actuator]
+Usage: .venv/bin/python scripts/bench_sim.py [--seconds WALL_S] [--profile rc|servo|actuator] [--count N]
 
 1. in-process: the run loop's ``advance_to`` frame by frame (physics, sensors, telemetry encoded by
-   pymavlink, one RC override decoded and applied per frame), no sockets;
+   pymavlink, one RC override decoded and applied per frame), no sockets, with one peer that asked for
+   its own stream rates as the companion does (ATTITUDE and GLOBAL_POSITION_INT at 10 Hz, EKF status at
+   2 Hz; nsb-run's case);
 2. lockstep: ``nsb-sim --lockstep`` in a subprocess, this process answering every telemetry datagram
    (one per 0.1 s frame) with the actuator messages of the chosen profile (RC override: 1 message;
    servo: 3 DO_SET_SERVO without waiting for each ack; actuator: the PX4 flavour, 1 DO_SET_ACTUATOR).
 Prints frames/s and x real time (simulated seconds per wall second). Median of 3 runs each.
+
+``--count N`` runs only the in-process loop, 200 frames then N more, and prints nothing: for an
+instruction count that the machine's load does not change, run it under
+``valgrind --tool=callgrind --callgrind-out-file=/dev/null`` with N and with 0 and divide the difference
+of the two "Collected" totals by N (instructions per frame).
 """
 
 from __future__ import annotations
@@ -21,24 +28,41 @@ import time
 
 from mavlink_sim.app import SimConfig, Simulation, default_world_path
 from mavlink_sim.codec import Packer, Parser, mavlink
+from mavlink_sim.transport import Channel
+
+
+def _in_process() -> tuple[Simulation, Channel, bytes]:
+    """A simulation with one peer channel that asked for the companion's stream rates and armed."""
+    sim = Simulation(SimConfig(world_path=default_world_path(), listen=()))
+    channel = Channel("peer", lambda data: None, is_datagram=True)
+    sim.router.add(channel)
+    peer = Packer(1, 191)
+    setup = b"".join(
+        peer.pack(mavlink.MAVLink_command_long_message(1, 1, 511, 0, msg_id, interval_us, 0, 0, 0, 0, 0))
+        for msg_id, interval_us in ((33, 100_000), (30, 100_000), (193, 500_000))
+    )
+    setup += peer.pack(mavlink.MAVLink_command_long_message(1, 1, 400, 0, 1, 0, 0, 0, 0, 0, 0))
+    sim.router.on_data(channel, setup)
+    override = peer.pack(mavlink.MAVLink_rc_channels_override_message(1, 1, 1800, 1500, 1700, *([65535] * 15)))
+    return sim, channel, override
+
+
+def _frames(sim: Simulation, channel: Channel, override: bytes, first: int, count: int) -> None:
+    for frame in range(first, first + count):
+        sim.advance_to(frame * 0.1)
+        sim.router.flush()
+        sim.router.on_data(channel, override)  # parsed by the simulator's parser, applied at once
+        sim.autopilot.settle_outputs()
 
 
 def bench_in_process(seconds: float) -> tuple[float, float]:
-    sim = Simulation(SimConfig(world_path=default_world_path(), listen=()))
-    peer = Packer(255, 190)
-    parser = Parser()
-    arm = parser.feed(peer.pack(mavlink.MAVLink_command_long_message(1, 1, 400, 0, 1, 0, 0, 0, 0, 0, 0)))[0]
-    sim.autopilot.receive(arm, 0.0)
+    sim, channel, override = _in_process()
     frame_s = 0.1
     frames = 0
     start = time.perf_counter()
     while time.perf_counter() - start < seconds:
-        t = frames * frame_s
-        sim.advance_to(t)
-        override = peer.pack(mavlink.MAVLink_rc_channels_override_message(1, 1, 1800, 1500, 1700, *([65535] * 15)))
-        for msg in parser.feed(override):
-            sim.autopilot.receive(msg, t)
-        frames += 1
+        _frames(sim, channel, override, frames, 10)
+        frames += 10
     wall = time.perf_counter() - start
     sim.close()
     return frames / wall, frames * frame_s / wall
@@ -106,7 +130,14 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seconds", type=float, default=3.0)
     parser.add_argument("--profile", choices=("rc", "servo", "actuator"), default="rc")
+    parser.add_argument("--count", type=int, help="only the in-process loop: 200 frames, then this many (callgrind)")
     args = parser.parse_args()
+    if args.count is not None:
+        sim, channel, override = _in_process()
+        _frames(sim, channel, override, 0, 200)
+        _frames(sim, channel, override, 200, args.count)
+        sim.close()
+        return
     runs = [bench_in_process(args.seconds) for _ in range(3)]
     fps, speed = statistics.median(r[0] for r in runs), statistics.median(r[1] for r in runs)
     print(f"in-process physics+autopilot+encode: {fps:8.0f} frames/s = {speed:7.0f}x real time")
