@@ -634,8 +634,11 @@ class CompanionCore:
                             self._send_fc(out)
                         self._sync_progress()
                 elif message.result == codec.MAV_MISSION_ACCEPTED:
-                    # An upload (or clear) by a ground station just finished: the plan changed.
+                    # An upload (or clear) by a ground station just finished: the plan changed. Download it
+                    # now, even if a sync failed a moment ago (the upload had cancelled it): the retry's
+                    # wait is for a failing FC, and this one has just answered.
                     self.sync_needed = True
+                    self._sync_after_s = -math.inf
             case codec.CommandAck():
                 if for_us:
                     ours, frames = self.commands.on_ack(message, self._now)

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import hashlib
 import math
+from typing import Any
 
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
@@ -20,7 +21,8 @@ from companion.persistence import MemoryStore
 from companion.signing import Signing
 from guidance import Mission
 from params import ParamValues
-from tests.companion.pairing import AUTO, GUIDED, HOLD, LOITER, MANUAL, Pair
+from tests.companion.pairing import AUTO, GUIDED, HOLD, LOITER, MANUAL, SMALL, Pair
+from tests.companion.plan_upload import plan_items
 
 TRIM = 1500
 
@@ -756,3 +758,25 @@ def test_internals_reach_the_ground_station_at_their_own_rate_and_the_tlog_at_ev
     at_gcs, tlog_only = _internals_per_s(pair, 10.0)
     assert at_gcs == pytest.approx(10.0, abs=0.3)  # never more than COMP_NVF_HZ
     assert tlog_only == 0.0
+
+
+def test_an_upload_that_cancelled_the_sync_is_downloaded_when_it_ends_not_after_the_retry_wait():
+    """nsb-run uploads the plan while the companion downloads the FC's (it has just connected): the FC
+    cancels that download for the upload (MISSION_ACK 14). The upload's own MISSION_ACK ACCEPTED says the
+    plan changed: the companion downloads it at once, without the 2 s a failed sync waits otherwise."""
+    pair = Pair()
+
+    def cancelled(m: Any) -> Any:  # the FC's answer to the first download: cancelled, as for an upload
+        if m.get_type() == "MISSION_COUNT" and m.target_component == 191:
+            pair.alter_fc = lambda m: m
+            return mavlink.MAVLink_mission_ack_message(m.target_system, 191, 14, m.mission_type)
+        return m
+
+    pair.alter_fc = cancelled
+    assert pair.run(10.0, until=lambda: any(t.startswith("Mission sync failed") for t in pair.texts()))
+    assert pair.core.controller.mission is None
+    mission = plan_items(SMALL / "mission.plan")[mavlink.MAV_MISSION_TYPE_MISSION]
+    assert pair.upload(mavlink.MAV_MISSION_TYPE_MISSION, mission) == mavlink.MAV_MISSION_ACCEPTED
+    uploaded = pair.t
+    assert pair.run(1.5, until=lambda: pair.core.controller.mission is not None), pair.texts()
+    assert pair.t - uploaded < 0.5  # a tick or two (TICK_S), not the retry's 2 s
