@@ -226,7 +226,8 @@ class Simulation:
         self.autopilot.settle_outputs()
         if self._repeat_held:
             self._repeat_held = False
-            if self._holding:
+            waiter = self._waiter
+            if self._holding and waiter is not None and not waiter.done():  # not once this datagram released it
                 self._repeat_held_frame()
         if not self._answered:
             return

@@ -57,3 +57,39 @@ def test_a_new_peer_and_a_finished_download_get_the_held_frame_at_once() -> None
         assert {"HEARTBEAT", "ATTITUDE", "GLOBAL_POSITION_INT"} <= kinds
         assert {t for kind, t in repeated if kind in ("ATTITUDE", "GLOBAL_POSITION_INT")} == {0}  # time held
     assert not [kind for kind, _ in again if kind in ("ATTITUDE", "GLOBAL_POSITION_INT")]  # a known peer waits
+
+
+def test_a_datagram_that_releases_the_held_frame_is_not_answered_with_it() -> None:
+    """A new peer's first datagram arms in GUIDED: the frame is released (its announcement goes out), and the
+    held telemetry is not repeated after it, or the peer would answer that stale frame too and the next
+    frame's answers would depend on the wall clock (tests/sim/test_lockstep.py, the busy-CPU case)."""
+
+    async def scenario() -> list[tuple[str, int]]:
+        sim = Simulation(SimConfig(world_path=default_world_path(), listen=(), lockstep=True))
+        written: list[bytes] = []
+        sent = asyncio.Event()
+
+        def write(data: bytes) -> None:
+            written.append(data)
+            sent.set()
+
+        channel = Channel("peer", write, is_datagram=True)
+        sim.router.add(channel)
+        stop = asyncio.Event()
+        run = asyncio.get_running_loop().create_task(sim.run(stop))
+        await sent.wait()
+        await asyncio.sleep(0)
+        peer = Packer(255, 190)
+        setup = peer.pack(mavlink.MAVLink_command_long_message(1, 1, 400, 0, 1, 0, 0, 0, 0, 0, 0))
+        setup += peer.pack(mavlink.MAVLink_command_long_message(1, 1, 176, 0, 1, 15, 0, 0, 0, 0, 0))  # GUIDED
+        written.clear()
+        sim.router.on_data(channel, setup)
+        seen = _kinds(written)
+        stop.set()
+        await run
+        sim.close()
+        return seen
+
+    seen = asyncio.run(scenario())
+    assert "HEARTBEAT" in {kind for kind, _ in seen}  # the announcement of the companion mode
+    assert not [kind for kind, _ in seen if kind in ("ATTITUDE", "GLOBAL_POSITION_INT")]
