@@ -102,6 +102,12 @@ class Companion:
                     links[name].flush()
                 urgent = ()
             self._record(transmit.data)
+            if transmit.alone:  # a datagram of its own: a radio that loses it loses nothing else
+                for name in transmit.links:
+                    links[name].flush()
+                    links[name].send(transmit.data)
+                    links[name].flush()
+                continue
             for name in transmit.links:
                 links[name].send(transmit.data)
             if transmit.urgent:

@@ -34,6 +34,7 @@ from companion.commands import CommandQueue, answer_command
 from companion.control import Controller, event_report, internals_values
 from companion.errors import MissionSyncError
 from companion.failsafe import ARDUPILOT_GUIDED, ModeMeaning, Situation, decide, mode_meaning
+from companion.mission_relay import MissionRelay, RoundTrip, Verdict
 from companion.mission_sync import MissionDownload, build_mission
 from companion.outputs import NEUTRAL_DEMAND, ActuatorDemand, OutputProfile, RefusalReporter, demand_from_command
 from companion.paramserver import CompanionParams
@@ -84,6 +85,9 @@ _PX4_ESTIMATE_BAD = 128 | 1024 | 2048
 #: POSITION 6 with GLOBAL_POSITION_INT, EXTRA1 10 with ATTITUDE).
 _NEEDED_IN_STREAM = {0: (33, 30), 6: (33,), 10: (30,)}
 _SETUP_SIGNING = 256
+#: Mission-protocol frames the upload relay looks at: MISSION_ITEM, MISSION_REQUEST, MISSION_COUNT,
+#: MISSION_CLEAR_ALL, MISSION_ACK, MISSION_REQUEST_INT, MISSION_ITEM_INT.
+_RELAYED = frozenset({39, 40, 44, 45, 47, 51, 73})
 #: Messages that command a vehicle: refused from a GCS system id other than COMP_GCS_SYSID (when set).
 _COMMANDING = frozenset(
     {11, 23, 38, 39, 41, 44, 45, 48, 69, 70, 73, 75, 76, 82, 84, 86, 110, 243, 323}
@@ -96,11 +100,16 @@ _SW_VERSION = (0 << 24) | (1 << 16) | (0 << 8) | 0
 
 
 class Transmit(NamedTuple):
-    """One frame to send: to these links, now (``urgent``: flush at once, it is an actuator command)."""
+    """One frame to send: to these links, now.
+
+    ``urgent``: flush at once, it is an actuator command; ``alone``: in a datagram of its own, so that
+    the copies of a frame are lost independently.
+    """
 
     links: tuple[str, ...]
     data: bytes
     urgent: bool = False
+    alone: bool = False
 
 
 class Publication(NamedTuple):
@@ -239,6 +248,8 @@ class CompanionCore:
         self.tracker = StateTracker()
         self.texts = StatusTextQueue()
         self.refusals = RefusalReporter()
+        #: Mission uploads from the stations, made to survive the radio (companion.mission_relay).
+        self.relay = MissionRelay()
         self._apply_params(values)
         self.controller = Controller(GuidanceParams.from_values(values), self.service.control_rate_hz)
         self.commands = CommandQueue(self.encoder)
@@ -258,6 +269,8 @@ class CompanionCore:
         self.download: MissionDownload | None = None
         self._sync_after_s = -math.inf
         self.sync_rerequests = 0  # re-requests of every download so far (lossy-link evidence)
+        #: The FC link's request -> answer time, which the downloads time out on (kept across downloads).
+        self.fc_round_trip = RoundTrip(0.5, self.service.mission_retry_floor_s, 1.5)
         # Ground stations.
         self.gcs_seen_s: float | None = None
         self.gcs_lost = False
@@ -295,6 +308,7 @@ class CompanionCore:
             self._check_position,
             self._refresh_rc,
             self._retry_commands,
+            self._relay_tick,
             self._run_sync,
             self._signing_clock,
             self._pump,
@@ -320,6 +334,11 @@ class CompanionCore:
         self.router.learn(link, frame.src_system, frame.src_component)
         for_us = frame.target_system == self.encoder.system_id and frame.target_component == COMPONENT_ID
         message = frame.message
+        if message is not None and frame.msg_id in _RELAYED and not for_us:
+            try:
+                self._relay(link, frame, message)
+            except Exception as exc:  # the frame is still forwarded
+                self._fault("mission relay", exc)
         if message is not None:
             try:
                 if link == FC:
@@ -341,6 +360,29 @@ class CompanionCore:
             if destinations:
                 self._out.append(Transmit(destinations, frame.raw))
         return self._take()
+
+    def _relay(self, link: str, frame: codec.Frame, message: codec.Message) -> None:
+        """Mission uploads between a station and our FC go through :class:`MissionRelay`."""
+        fc_system = self.fc_system or self.encoder.system_id
+        if link == FC:
+            if frame.src_system != fc_system or frame.src_component != AUTOPILOT_COMPONENT or frame.target_system == 0:
+                return
+            verdict = self.relay.from_fc(frame, message, self._now)
+        else:
+            if frame.target_system != fc_system or frame.target_component not in (0, AUTOPILOT_COMPONENT):
+                return
+            verdict = self.relay.from_station(link, frame, message, self._now)
+        self._apply_verdict(verdict)
+
+    def _apply_verdict(self, verdict: Verdict) -> None:
+        if not verdict.forward:
+            self._keep = True
+        for name, data in verdict.send:
+            self._out.append(Transmit((name,), data, alone=True))  # the FC's own frame, as it sent it
+
+    def _relay_tick(self, now: float) -> None:
+        for name, data in self.relay.tick(now):
+            self._out.append(Transmit((name,), data, alone=True))
 
     def _paced(self, destinations: tuple[str, ...], msg_id: int) -> tuple[str, ...]:
         """Leave out the ground stations that asked for ``msg_id`` slower than the FC link carries it."""
@@ -568,6 +610,7 @@ class CompanionCore:
         self.service = values.build(ServiceParams)
         self.failsafe = values.build(FailsafeParams)
         self.security = values.build(SecurityParams)
+        self.relay.configure(self.service.mission_retry_floor_s, self.service.mission_ack_copies)
         self.tracker.attitude_timeout_s = self.failsafe.position_timeout_s
         self.rc_encoder = codec.Encoder(self.output_params.rc_sysid, _RC_COMPONENT)
         self.profile = OutputProfile(self.output_params, self.encoder, self.rc_encoder, self.encoder.system_id)
@@ -1024,7 +1067,7 @@ class CompanionCore:
         if not self.sync_needed or now < self._sync_after_s or not self.fc_ok or self.fc_heartbeat is None:
             return
         self.sync_needed = False
-        self.download = MissionDownload(self.encoder, self._fc_target())
+        self.download = MissionDownload(self.encoder, self._fc_target(), self.fc_round_trip)
         for frame in self.download.start(now):
             self._send_fc(frame)
 

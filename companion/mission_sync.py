@@ -11,7 +11,10 @@ Two parts:
   anyway (go to the restore point at the end) and needs no warning; everything else is reported.
 * :class:`MissionDownload` (sans-I/O): the client side of the mission protocol towards component 1
   (MISSION_REQUEST_LIST, MISSION_REQUEST_INT per item with time-outs and re-requests, duplicates and
-  stray items ignored, final MISSION_ACK), for the three lists in turn.
+  stray items ignored, final MISSION_ACK), for the three lists in turn. The time-out follows the FC
+  link's measured round trip (:class:`companion.mission_relay.RoundTrip`, shared across downloads);
+  after 5 requests of one item without an answer (the mission protocol's retry count) it fails, and the
+  caller keeps the previous plan and starts again.
 
 The caller (the app) re-downloads at start, after every FC reconnect and whenever it sees a change
 notice: a MISSION_ACK(ACCEPTED) from the FC ending an upload that passed through the router, or a
@@ -31,6 +34,7 @@ from pyproj.exceptions import ProjError
 from companion import codec
 from companion.codec import MissionAck, MissionCount, MissionItem
 from companion.errors import MissionSyncError
+from companion.mission_relay import RoundTrip
 from companion.state import LocalFrame
 from guidance import CircleZone, Mission, PolygonZone, Target, Zone
 
@@ -278,8 +282,11 @@ class MissionDownload:
         Packs our requests (as the companion component).
     target
         (system id, component id) of the autopilot.
-    item_timeout_s, retries
-        Re-request an item after this long (the list: twice as long), this many times, then fail.
+    round_trip
+        The FC link's round-trip estimate: an item is asked for again after its time-out (the list
+        after twice that), and it learns from every answer to a request sent once (Karn's rule).
+    retries
+        Requests of one step without an answer before the download fails.
     """
 
     TYPES: tuple[int, ...] = (
@@ -289,12 +296,13 @@ class MissionDownload:
     )
 
     def __init__(
-        self, encoder: codec.Encoder, target: tuple[int, int], item_timeout_s: float = 0.5, retries: int = 5
+        self, encoder: codec.Encoder, target: tuple[int, int], round_trip: RoundTrip | None = None, retries: int = 5
     ) -> None:
         self._encoder = encoder
         self._system, self._component = target
-        self._item_timeout_s = item_timeout_s
+        self.round_trip = round_trip if round_trip is not None else RoundTrip(0.5, 0.25, 1.5)
         self._retries = retries
+        self._asked_s = 0.0
         self.lists: list[list[MissionItem]] = []
         self.error: MissionSyncError | None = None
         self.rerequests = 0
@@ -319,15 +327,19 @@ class MissionDownload:
 
     def _request(self, now_s: float) -> bytes:
         self._attempts += 1
+        self._asked_s = now_s
+        timeout_s = self.round_trip.timeout_s
         if self._count is None:
-            self._deadline_s = now_s + 2 * self._item_timeout_s
+            self._deadline_s = now_s + 2 * timeout_s
             return self._encoder.mission_request_list(self._system, self._component, self.mission_type)
-        self._deadline_s = now_s + self._item_timeout_s
+        self._deadline_s = now_s + timeout_s
         seq = len(self._items)
         return self._encoder.mission_request_int(self._system, self._component, seq, self.mission_type)
 
     def _next(self, now_s: float) -> list[bytes]:
         """The current step succeeded: request the next item, or end this list and start the next one."""
+        if self._attempts == 1:
+            self.round_trip.sample(now_s - self._asked_s)
         self._attempts = 0
         assert self._count is not None
         if len(self._items) < self._count:

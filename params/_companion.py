@@ -84,6 +84,23 @@ COMPANION_SPECS: tuple[ParamSpec, ...] = (
         ParamType.INT8,
         {GCS_LOSS_CONTINUE: "continue", GCS_LOSS_HOLD: "hold", GCS_LOSS_RETURN: "return"},
     ),
+    ParamSpec(
+        "COMP_MIS_RTX",
+        0.25,
+        0.05,
+        1.0,
+        "s",
+        "Mission upload: shortest time-out before the FC's request is sent to a station again (else the round trip)",
+    ),
+    ParamSpec(
+        "COMP_MIS_ACKS",
+        1,
+        1,
+        10,
+        "",
+        "Mission upload: times the FC's final MISSION_ACK is sent to the station",
+        ParamType.INT8,
+    ),
     ParamSpec("COMP_NVF_HZ", 10.0, 0.0, 50.0, "Hz", "Rate of NAMED_VALUE_FLOAT guidance internals (0 = off)"),
     # --- security (MAVLink 2 signing needs --signing-key; these say how strict it is) -------------
     ParamSpec("COMP_SIGN_GRACE", 60.0, 0.0, 600.0, "s", "Signing: how far behind our timestamp a new stream may start"),
@@ -151,6 +168,8 @@ class ServiceParams:
 
     control_rate_hz: float = param("COMP_CTRL_HZ")
     internals_rate_hz: float = param("COMP_NVF_HZ")
+    mission_retry_floor_s: float = param("COMP_MIS_RTX")
+    mission_ack_copies: int = param("COMP_MIS_ACKS")
 
 
 @dataclass(frozen=True, slots=True)

@@ -5,10 +5,12 @@
 :class:`Impairment` (drop, duplicate and reorder probabilities per datagram, a fixed delay plus jitter) and
 its own seeded random generator, so a run is repeatable in what it drops (not in wall-clock timing).
 
-:func:`upload_plan` uploads mission, fence and rally with pymavlink's message classes the way MAVProxy's
-and QGC's uploaders do: MISSION_COUNT (sent again while no request came, at most 5 times, 1.5 s apart),
-every MISSION_REQUEST(_INT) answered with its item at once, MISSION_ACK ACCEPTED ends it, any other ACK but
-INVALID_SEQUENCE fails it, no request for 10 s fails it.
+:func:`upload_items` uploads one list with pymavlink's message classes as the MAVLink mission protocol
+says (mavlink-devguide en/services/mission.md, "Timeouts and Retries": a message that needs an answer is
+sent again after 1.5 s, at most 5 times): MISSION_COUNT sent again while no request came, every
+MISSION_REQUEST(_INT) answered with its item at once, the *last* item sent again while its final
+MISSION_ACK does not come; MISSION_ACK ACCEPTED ends it, any other ACK but INVALID_SEQUENCE fails it, no
+request for 10 s fails it.
 
 ``python -m tests.sim.lossy [N] [LOSS] [DELAY_S]`` runs N plan uploads (default 20 at 30 % loss each way
 and 200 ms delay) against a fresh simulator and prints how many completed and, for each failure, what
@@ -175,9 +177,11 @@ class Station:
         self.sock.close()
 
     def send(self, message: Msg) -> None:
-        """Send one message."""
+        """Send one message (each with the next MAVLink sequence number, as ``MAVLink.send`` does)."""
+        data = message.pack(self.mav)
+        self.mav.seq = (self.mav.seq + 1) % 256
         with contextlib.suppress(OSError):
-            self.sock.sendto(message.pack(self.mav), self.address)
+            self.sock.sendto(data, self.address)
 
     def receive(self, timeout_s: float) -> list[Msg]:
         """Everything that arrives within ``timeout_s`` (at least one read)."""
@@ -202,6 +206,7 @@ def upload_items(station: Station, items: Sequence[MissionItem], mission_type: i
     """Upload one list; returns ``"accepted"`` or why it failed."""
     station.send(M.MAVLink_mission_count_message(1, 1, len(items), mission_type))
     counts_sent, requested, last_heard = 1, False, time.monotonic()
+    last_sent_s, last_resends = math.inf, 0  # the last item: when it went, how often it went again
     while True:
         for msg in station.receive(0.05):
             if getattr(msg, "mission_type", 0) != mission_type:
@@ -210,12 +215,16 @@ def upload_items(station: Station, items: Sequence[MissionItem], mission_type: i
             if kind in ("MISSION_REQUEST_INT", "MISSION_REQUEST") and 0 <= msg.seq < len(items):
                 requested, last_heard = True, time.monotonic()
                 station.send(_item_message(items[msg.seq]))
+                last_sent_s = last_heard if msg.seq == len(items) - 1 else math.inf
             elif kind == "MISSION_ACK":
                 if msg.type == M.MAV_MISSION_ACCEPTED:
                     return "accepted"
                 if msg.type != M.MAV_MISSION_INVALID_SEQUENCE:
                     return f"ack {msg.type}"
         silent = time.monotonic() - last_heard
+        if time.monotonic() - last_sent_s > 1.5 and last_resends < 5:  # no final ACK: the last item again
+            station.send(_item_message(items[-1]))
+            last_sent_s, last_resends = time.monotonic(), last_resends + 1
         if not requested and silent > 1.5:
             if counts_sent >= 5:
                 return "no request"
