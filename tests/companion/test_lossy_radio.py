@@ -1,0 +1,84 @@
+"""Plan uploads from a pymavlink station through a lossy radio to the companion, and on to the simulator.
+
+GCS -> :class:`tests.sim.lossy.LossyProxy` (30 % loss each way, 200 ms delay, fixed seed) -> the
+companion's ``udpin`` ground-station endpoint -> its FC link -> the simulator (ArduPilot flavour: its
+mission server re-requests after 1 s, answers an unexpected seq INVALID_SEQUENCE and an item after
+completion ERROR, sends its final ACK once -- libraries/GCS_MAVLink/MissionItemProtocol.cpp). The
+station follows the MAVLink mission protocol (mavlink-devguide en/services/mission.md: it repeats the
+last item when the final ACK does not come). Every list must end clean: completed (told ACCEPTED, and
+a clean download from the simulator gives it back), or failed with the previous list intact. Without
+the companion's relay (companion/mission_relay.py) a lost final ACK leaves the station told ERROR for
+a list the vehicle stored. The figure for 100 Echo Park plans is ``scripts/bench_lossy.py``.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import socket
+from pathlib import Path
+
+import pytest
+
+from companion.app import Companion, CompanionConfig, run
+from companion.paramserver import COMPONENT_SPECS
+from params import ParamValues
+from tests.sim.lossy import Impairment, LossyProxy, Station, download_items, outcome, plan_lists, upload_items
+
+pytestmark = [pytest.mark.integration, pytest.mark.serial, pytest.mark.slow]  # radio timing on the wall clock
+SMALL = Path(__file__).resolve().parents[1] / "runner" / "data" / "small" / "mission.plan"
+
+
+def _free_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+@pytest.mark.timeout(240)
+async def test_plans_through_30_percent_loss_and_the_companion_end_clean(nsb_sim_factory, tmp_path):
+    sim = nsb_sim_factory(listen=("udpin:127.0.0.1:0", "udpin:127.0.0.1:0"))
+    fc_port, clean_port = (int(e.rsplit(":", 1)[1]) for e in sim.endpoints[:2])
+    gcs_port = _free_port()
+    apps: list[Companion] = []
+    config = CompanionConfig(
+        fc=f"udpout:127.0.0.1:{fc_port}",
+        gcs=(f"udpin:127.0.0.1:{gcs_port}",),
+        values=ParamValues(COMPONENT_SPECS),
+        state_dir=tmp_path,
+    )
+    stop = asyncio.Event()
+    task = asyncio.create_task(run(config, ready=apps.append, stop=stop))
+    clean = Station(clean_port, system_id=250)
+    radio = Impairment(drop=0.3, delay_s=0.2)
+    try:
+        before = plan_lists(0, SMALL)
+        for kind in (0, 1, 2):
+            assert await asyncio.to_thread(upload_items, clean, before[kind], kind) == "accepted"
+        await asyncio.sleep(1.0)
+        verdicts: list[str] = []
+        with LossyProxy(gcs_port, radio, radio, seed=7) as proxy:
+            for plan in (1, 2):
+                wanted = plan_lists(plan, SMALL)
+                station = Station(proxy.port)
+                try:
+                    results = {
+                        kind: await asyncio.to_thread(upload_items, station, wanted[kind], kind) for kind in (0, 1, 2)
+                    }
+                finally:
+                    station.close()
+                if any(r != "accepted" for r in results.values()):
+                    await asyncio.sleep(9.0)  # a transfer given up on times out on the vehicle (8 s)
+                for kind in (0, 1, 2):
+                    stored = await asyncio.to_thread(download_items, clean, kind)
+                    what = outcome(results[kind], stored, wanted[kind], before[kind])
+                    verdicts.append(what)
+                    if what == "completed" or "stored" in what:
+                        before[kind] = wanted[kind]
+        assert all(v == "completed" or v.startswith("failed cleanly") for v in verdicts), verdicts
+        assert verdicts.count("completed") >= 5, verdicts
+        counts = apps[0].core.relay.counts
+        assert counts.rerequests > 0  # the relay asked again at the radio's pace
+    finally:
+        clean.close()
+        stop.set()
+        await asyncio.wait_for(task, 10)
