@@ -610,7 +610,9 @@ class CompanionCore:
         self.service = values.build(ServiceParams)
         self.failsafe = values.build(FailsafeParams)
         self.security = values.build(SecurityParams)
-        self.relay.configure(self.service.mission_retry_floor_s, self.service.mission_ack_copies)
+        self.relay.configure(
+            self.service.mission_retry_floor_s, self.service.mission_ack_copies, self.service.mission_probes
+        )
         self.tracker.attitude_timeout_s = self.failsafe.position_timeout_s
         self.rc_encoder = codec.Encoder(self.output_params.rc_sysid, _RC_COMPONENT)
         self.profile = OutputProfile(self.output_params, self.encoder, self.rc_encoder, self.encoder.system_id)

@@ -36,7 +36,7 @@ the FC:
   mission server (src/modules/mavlink/mavlink_mission.cpp: a repeated last item in the idle state is
   answered with the ACK again). A station that never repeats anything unprompted (MAVSDK, QGC) is
   prompted: until the station shows it moved on (any upload frame from it), the FC's last request is
-  sent again every round-trip time-out, at most ``_PROBES`` times, and the item it brings back is
+  sent again every round-trip time-out, at most ``COMP_MIS_PRB`` times, and the item it brings back is
   answered with the remembered ACK. The ACK itself goes ``COMP_MIS_ACKS`` times (default once: MAVSDK
   reads a late copy as the answer to its *next* upload, whatever its mission type).
 
@@ -66,8 +66,6 @@ _REMEMBER_ACK_S = 30.0
 _DUPLICATE_S = 5.0
 _INVALID_SEQUENCE = 13  # MAV_MISSION_INVALID_SEQUENCE
 _ACCEPTED = 0
-#: How often the FC's last request is sent again after its final ACK (the station may not have it).
-_PROBES = 6
 _UPLOAD_IDS = frozenset({39, 44, 45, 73})  # MISSION_ITEM, MISSION_COUNT, MISSION_CLEAR_ALL, MISSION_ITEM_INT
 
 
@@ -170,21 +168,25 @@ class MissionRelay:
         The shortest re-request time-out (``COMP_MIS_RTX``).
     ack_copies
         How many times the FC's final MISSION_ACK is sent to the station (``COMP_MIS_ACKS``).
+    probes
+        How often the FC's last request is sent again after its final ACK (``COMP_MIS_PRB``).
     """
 
-    def __init__(self, floor_s: float = 0.25, ack_copies: int = 1) -> None:
+    def __init__(self, floor_s: float = 0.25, ack_copies: int = 1, probes: int = 6) -> None:
         self.floor_s = floor_s
         self.ack_copies = ack_copies
+        self.probes = probes
         self.counts = RelayCounts()
         self._uploads: dict[tuple[int, int, int], _Upload] = {}
         self._done: dict[tuple[int, int, int], _Done] = {}
         self._round_trips: dict[str, RoundTrip] = {}
         self._recent: dict[str, dict[bytes, float]] = {}
 
-    def configure(self, floor_s: float, ack_copies: int) -> None:
+    def configure(self, floor_s: float, ack_copies: int, probes: int) -> None:
         """New parameter values."""
         self.floor_s = floor_s
         self.ack_copies = ack_copies
+        self.probes = probes
         for trip in self._round_trips.values():
             trip.floor_s = floor_s
 
@@ -280,7 +282,7 @@ class MissionRelay:
         del self._uploads[key]
         if message.result != _ACCEPTED or upload.awaited is None:
             return _FORWARD  # an error ends it: nothing to repeat (the station fails either way)
-        self._done[key] = _Done(frame.raw, upload.count, now, upload.link, upload.request, _PROBES, now)
+        self._done[key] = _Done(frame.raw, upload.count, now, upload.link, upload.request, self.probes, now)
         extra = max(0, self.ack_copies - 1)
         self.counts.acks_repeated += extra
         return Verdict(send=[(upload.link, frame.raw)] * extra)

@@ -51,7 +51,7 @@ from mavlink_sim.boat import Boat
 from mavlink_sim.codec import Message, MissionItem, mavlink
 from mavlink_sim.commands import Commands
 from mavlink_sim.geodesy import LocalFrame
-from mavlink_sim.missions import MissionConfig, MissionServer
+from mavlink_sim.missions import MISSION, RALLY, MissionConfig, MissionServer
 from mavlink_sim.modes import ARDUPILOT_MODES, COMPANION_MODES, PX4_MODES, Mode
 from mavlink_sim.outputs import Outputs, output_config
 from mavlink_sim.sensors import Sensors
@@ -120,7 +120,13 @@ class Autopilot:
         self.home_north_m = world.start_north_m
         self.home_east_m = world.start_east_m
         self.home_lat_deg, self.home_lon_deg = self.frame.to_geodetic(self.home_north_m, self.home_east_m)
-        self.missions = MissionServer(MissionConfig(home_at_zero=not px4), self._home_item, self.frame.to_local)
+        # ArduPilot writes mission and rally items as they arrive (not atomic); PX4's dataman is double-buffered.
+        stored_as_received = frozenset() if px4 else frozenset({MISSION, RALLY})
+        self.missions = MissionServer(
+            MissionConfig(home_at_zero=not px4, stored_as_received=stored_as_received),
+            self._home_item,
+            self.frame.to_local,
+        )
         self.armed = False
         self.mode = Mode.HOLD if px4 else Mode.MANUAL
         self.speed_m_s = float(values["CRUISE_SPEED"]) if "CRUISE_SPEED" in values else 1.0

@@ -11,7 +11,11 @@
   out of order) is answered ``MISSION_ACK(INVALID_SEQUENCE)`` and changes nothing (``handle_mission_item``):
   the transfer goes on. Each item is validated (an error ACK names the problem and a STATUSTEXT explains it)
   and the new list is swapped in on the final ``MISSION_ACK(ACCEPTED)``: a failed upload leaves the old
-  plan intact (atomic, as ArduPilot's fence upload; its mission upload is not). An item after the
+  plan intact (atomic, as ArduPilot's fence upload, MissionItemProtocol_Fence, and PX4's). The types in
+  ``MissionConfig.stored_as_received`` are not atomic, as ArduPilot's mission and rally uploads are not
+  (MissionItemProtocol_Waypoints.cpp / _Rally.cpp ``truncate``: the stored list is cut to the new count
+  at MISSION_COUNT, and ``replace_item`` / ``append_item`` write each item as it arrives): a failed
+  upload leaves the new items received so far over the old ones, cut to the new length. An item after the
   transfer ended is ``MISSION_ACK(ERROR)`` (GCS_Common.cpp ``handle_mission_item``: not receiving), so a
   ground station whose final ACK was lost learns nothing more. A second peer starting an upload of the
   same type while one runs gets ``DENIED``, as do downloads of that type meanwhile; the same peer's new
@@ -108,6 +112,8 @@ class MissionConfig:
     max_items: int = 1000
     retry_s: float = 1.0  # MissionItemProtocol::update: wp_recv_timeout_ms = 1000 (+ stream slow-down)
     upload_timeout_s: float = 8.0  # MissionItemProtocol.h: upload_timeout_ms
+    #: Mission types whose upload writes the store item by item (ArduPilot: mission and rally).
+    stored_as_received: frozenset[int] = frozenset()
 
 
 def validate_item(item: MissionItem, mission_type: int) -> tuple[int, str | None]:  # noqa: PLR0911, PLR0912 - one rule per line
@@ -362,6 +368,8 @@ class MissionServer:
             self._swap(mission_type, ())
             return [codec.mission_ack(*peer, _ACCEPTED, mission_type)]
         self._uploads[mission_type] = _Upload(peer, mission_type, count, [], now_s, now_s)
+        if mission_type in self._config.stored_as_received:
+            self._swap(mission_type, self._stores[mission_type][:count])  # truncate(packet)
         return [codec.mission_request_int(*peer, 0, mission_type)]
 
     def _on_item(self, peer: tuple[int, int], item: MissionItem, now_s: float) -> list[Message]:
@@ -385,6 +393,13 @@ class MissionServer:
             return [codec.mission_ack(*peer, result, mission_type)]
         upload.items.append(item)
         upload.last_receive_s = now_s
+        if mission_type in self._config.stored_as_received:  # replace_item / append_item: stored at once
+            stored = list(self._stores[mission_type])
+            if item.seq < len(stored):
+                stored[item.seq] = item
+            else:
+                stored.append(item)
+            self._swap(mission_type, tuple(stored))
         if len(upload.items) < upload.count:
             upload.last_request_s = now_s
             return [codec.mission_request_int(*peer, len(upload.items), mission_type)]

@@ -101,6 +101,15 @@ COMPANION_SPECS: tuple[ParamSpec, ...] = (
         "Mission upload: times the FC's final MISSION_ACK is sent to the station",
         ParamType.INT8,
     ),
+    ParamSpec(
+        "COMP_MIS_PRB",
+        6,
+        0,
+        20,
+        "",
+        "Mission upload: times the FC's last request is sent again after its final ACK while the station is silent",
+        ParamType.INT8,
+    ),
     ParamSpec("COMP_NVF_HZ", 10.0, 0.0, 50.0, "Hz", "Rate of NAMED_VALUE_FLOAT guidance internals (0 = off)"),
     # --- security (MAVLink 2 signing needs --signing-key; these say how strict it is) -------------
     ParamSpec("COMP_SIGN_GRACE", 60.0, 0.0, 600.0, "s", "Signing: how far behind our timestamp a new stream may start"),
@@ -170,6 +179,7 @@ class ServiceParams:
     internals_rate_hz: float = param("COMP_NVF_HZ")
     mission_retry_floor_s: float = param("COMP_MIS_RTX")
     mission_ack_copies: int = param("COMP_MIS_ACKS")
+    mission_probes: int = param("COMP_MIS_PRB")
 
 
 @dataclass(frozen=True, slots=True)

@@ -3,13 +3,15 @@
 ``python scripts/bench_lossy.py [--client pymavlink|mavsdk] [--runs N] [--loss P] [--delay S]
 [--mavsdk-timeout S] [--direct]`` starts a simulator (ArduPilot flavour, two ``udpin`` endpoints) and
 a companion (in this process, its FC link on the first endpoint, its ground-station endpoint ``udpin``),
-puts a seeded :class:`tests.sim.lossy.LossyProxy` (``--loss`` each way, ``--delay`` each way) in front of
+puts a seeded :class:`mavlink_sim.radio.LossyProxy` (``--loss`` each way, ``--delay`` each way) in front of
 the companion's ground-station port and uploads N plans (Echo Park's mission, fence and rally, every
 position shifted by the run number so each plan differs) through it with the chosen client. After
 each plan a clean station on the simulator's second endpoint downloads the three lists and each list is
 classified (:func:`tests.sim.lossy.outcome`): completed (the station was told ACCEPTED and the vehicle
-stores it), failed cleanly (the station reported failure and the vehicle kept the previous list), or
-not clean (reported failure but stored: the final ACK was lost; ACCEPTED but not stored; broken).
+stores it), failed cleanly (the station reported failure and the vehicle kept the previous list),
+failed partly stored (reported, and the vehicle holds what ArduPilot's non-atomic mission and rally
+uploads leave: the new items received, then the old ones), or not clean (reported failure but stored:
+the final ACK was lost; ACCEPTED but not stored; broken).
 ``--direct`` leaves the companion out (the proxy in front of the simulator) for comparison.
 
 It prints one line per plan and a summary: plans completed, lists by outcome, the median and 90th
@@ -36,12 +38,13 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from companion.app import Companion, CompanionConfig, run
 from mavlink_sim.codec import MissionItem
 from mavlink_sim.pytest_plugin import start_simulator
-from tests.sim.lossy import Impairment, LossyProxy, Station, download_items, outcome, plan_lists, upload_items
+from mavlink_sim.radio import Impairment, LossyProxy
+from tests.sim.lossy import Station, download_items, outcome, plan_lists, upload_items
 
 _NAMES = ("mission", "fence", "rally")
 
 
-def _free_port() -> int:
+def free_port() -> int:
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
         s.bind(("127.0.0.1", 0))
         return int(s.getsockname()[1])
@@ -50,8 +53,12 @@ def _free_port() -> int:
 class CompanionThread:
     """The companion service on its own event loop in a thread."""
 
-    def __init__(self, fc: str, gcs_port: int, state_dir: Path) -> None:
-        self.config = CompanionConfig(fc=fc, gcs=(f"udpin:127.0.0.1:{gcs_port}",), state_dir=state_dir)
+    def __init__(self, fc: str, gcs_port: int, state_dir: Path, params: dict[str, float]) -> None:
+        from params import ParamValues  # noqa: PLC0415
+        from params.definitions import COMPANION_SPECS, GUIDANCE_SPECS  # noqa: PLC0415
+
+        values = ParamValues(GUIDANCE_SPECS + COMPANION_SPECS, params)
+        self.config = CompanionConfig(fc=fc, gcs=(f"udpin:127.0.0.1:{gcs_port}",), state_dir=state_dir, values=values)
         self.app: Companion | None = None
         self._loop = asyncio.new_event_loop()
         self._stop: asyncio.Event | None = None
@@ -154,8 +161,9 @@ def bench(args: argparse.Namespace) -> int:  # noqa: PLR0912, PLR0915 - one meas
     sim = start_simulator(listen=("udpin:127.0.0.1:0", "udpin:127.0.0.1:0"))
     fc_port = int(sim.endpoints[0].rsplit(":", 1)[1])
     clean_port = int(sim.endpoints[1].rsplit(":", 1)[1])
-    gcs_port = _free_port()
+    gcs_port = free_port()
     radio = Impairment(drop=args.loss, delay_s=args.delay, jitter_s=args.jitter)
+    params = {name: float(value) for name, _, value in (p.partition("=") for p in args.param)}
     outcomes: dict[str, int] = {}
     times: list[float] = []
     complete = 0
@@ -164,7 +172,7 @@ def bench(args: argparse.Namespace) -> int:  # noqa: PLR0912, PLR0915 - one meas
         state = Path(stack.enter_context(tempfile.TemporaryDirectory()))
         companion = None
         if not args.direct:
-            companion = stack.enter_context(CompanionThread(f"udpout:127.0.0.1:{fc_port}", gcs_port, state))
+            companion = stack.enter_context(CompanionThread(f"udpout:127.0.0.1:{fc_port}", gcs_port, state, params))
             time.sleep(2.0)
         target = fc_port if args.direct else gcs_port
         proxy = stack.enter_context(LossyProxy(target, radio, radio, seed=args.seed))
@@ -203,7 +211,7 @@ def bench(args: argparse.Namespace) -> int:  # noqa: PLR0912, PLR0915 - one meas
                 complete += 1
                 times.append(took)
             print(f"plan {run_number + 1}: {took:.1f} s {verdicts}", flush=True)
-        print(f"client {args.client}, loss {args.loss} each way, delay {args.delay} s, seed {args.seed}, "
+        print(f"client {args.client}, loss {args.loss} each way, delay {args.delay} s, seed {args.seed}, {params} "
               f"{'direct to the simulator' if args.direct else 'through the companion'}")  # fmt: skip
         print(f"plans completed: {complete}/{args.runs}")
         for name, value in sorted(outcomes.items()):
@@ -229,6 +237,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--seed", type=int, default=1)
     parser.add_argument("--mavsdk-timeout", type=float, default=None, help="Mavsdk::set_timeout_s (default 0.5 s)")
     parser.add_argument("--direct", action="store_true", help="no companion: the proxy in front of the simulator")
+    parser.add_argument("--param", action="append", default=[], help="a companion parameter NAME=VALUE")
     parser.add_argument("--fresh", action="store_true", help="no plan stored before the first upload")
     return bench(parser.parse_args(argv))
 

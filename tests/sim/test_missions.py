@@ -303,3 +303,35 @@ def test_a_legacy_mission_item_with_a_number_that_is_no_coordinate_never_raises(
         message = mavlink.MAVLink_mission_item_message(1, 1, 0, frame, 16, 0, 1, 0, 0, 0, 0, value, value, 0, 0)
         item = mission_item_from_message(message)
         assert (item.x, item.y) == (0, 0)
+
+
+def test_ardupilot_mission_and_rally_uploads_are_not_atomic_the_fence_upload_is():
+    """ArduPilot: MissionItemProtocol_Waypoints.cpp / _Rally.cpp ``truncate`` cut the stored list to the new
+    count at MISSION_COUNT and ``replace_item`` / ``append_item`` store each item as it arrives, so a failed
+    upload leaves the items received so far over the old list; the fence (MissionItemProtocol_Fence) is
+    swapped in whole at the end."""
+    srv = server(stored_as_received=frozenset({MISSION, RALLY}))
+    link = Link(srv)
+    old = [home(), wp(1), wp(2), wp(3)]
+    upload(link, old)
+    new = [home(), wp(1, x=111), wp(2, x=222)]
+    replies = link.send(M.MAVLink_mission_count_message(1, 1, len(new), 0))
+    assert [(it.x, it.y) for it in srv.items(MISSION)] == [(it.x, it.y) for it in old[:3]]  # cut to 3
+    replies = link.send(item_msg(new[0]))
+    replies = link.send(item_msg(new[1]))
+    assert requested(replies) == [2]
+    for k in range(1, 100):  # the last item never comes: cancelled after 8 s
+        link.t = 0.1 * k
+        srv.tick(link.t)
+    assert [it.x for it in srv.items(MISSION)] == [new[0].x, 111, old[2].x]
+    # the fence is atomic: a failed fence upload keeps the old fence
+    fence_items = [wp(i, 34.07 + 0.001 * i, mission_type=FENCE, frame=0, command=5001, param1=3.0) for i in range(3)]
+    upload(link, fence_items, FENCE)
+    before = srv.items(FENCE)
+    assert len(before) == 3
+    link.send(M.MAVLink_mission_count_message(1, 1, 3, FENCE))
+    link.send(item_msg(fence_items[0]))
+    for k in range(100, 300):
+        link.t = 0.1 * k
+        srv.tick(link.t)
+    assert srv.items(FENCE) == before
