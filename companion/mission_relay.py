@@ -62,8 +62,9 @@ ARDUPILOT_RETRY_S = 1.0
 _FORGET_UPLOAD_S = 10.0
 #: How long the FC's final ACK is remembered for a station that repeats its last item.
 _REMEMBER_ACK_S = 30.0
-#: A frame identical to one seen on the same link within this is a radio duplicate.
-_DUPLICATE_S = 5.0
+#: A frame identical to one seen on the same link within this is a radio duplicate (they come within a
+#: round trip; longer would catch a restarted station that numbers its frames from 0 again).
+_DUPLICATE_S = 1.0
 _INVALID_SEQUENCE = 13  # MAV_MISSION_INVALID_SEQUENCE
 _ACCEPTED = 0
 _UPLOAD_IDS = frozenset({39, 44, 45, 73})  # MISSION_ITEM, MISSION_COUNT, MISSION_CLEAR_ALL, MISSION_ITEM_INT

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import subprocess
 import sys
 import tempfile
 import threading
@@ -63,8 +64,18 @@ def fly(args: argparse.Namespace) -> int:  # noqa: PLR0915 - one flight, start t
     gcs_port = free_port()
     radio = Impairment(drop=args.loss, delay_s=args.delay)
     texts: list[tuple[float, str]] = []
+    lockstep: list[str] = []
+
+    def stop_sim() -> None:  # its lockstep summary (frames advanced on a time-out) is its last stderr line
+        sim.process.terminate()
+        with contextlib.suppress(subprocess.TimeoutExpired):
+            sim.process.wait(10)
+        with contextlib.suppress(OSError):
+            lockstep.extend(line for line in Path(sim.stderr_path).read_text().splitlines() if "lockstep" in line)
+        sim.stop()
+
     with contextlib.ExitStack() as stack:
-        stack.callback(sim.stop)
+        stack.callback(stop_sim)
         companion = stack.enter_context(CompanionThread(f"udpout:127.0.0.1:{fc_port}", gcs_port, out / "state", {}))
         assert companion.app is not None
         core = companion.app.core
@@ -126,6 +137,7 @@ def fly(args: argparse.Namespace) -> int:  # noqa: PLR0915 - one flight, start t
     print(f"contacts {contact_count(track)}, deepest zone entry {penetration.depth_m:.2f} m")
     print(f"track {float(t[-1]) - float(t[0]):.0f} s simulated, mission {wall_s:.0f} s wall after arming")
     print(f"relay {relay}")
+    print(lockstep[-1] if lockstep else "nsb-sim: no lockstep summary")
     print(f"out: {out}")
     return 0 if restore and visited + skipped == 22 else 1
 
