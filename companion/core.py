@@ -52,6 +52,7 @@ from companion.guided_commands import (
     check_speed,
     reposition_point,
 )
+from companion.mission_relay import MissionRelay, RoundTrip, Verdict
 from companion.mission_sync import MAX_RANGE_M, MissionDownload, build_mission
 from companion.nav_output import Leg, nav_fields, next_leg
 from companion.outputs import NEUTRAL_DEMAND, ActuatorDemand, OutputProfile, RefusalReporter, demand_from_command
@@ -108,6 +109,9 @@ _NAV_CONTROLLER_OUTPUT = codec.MSG_ID_NAV_CONTROLLER_OUTPUT
 _PX4_AUTO_LOITER = (4 << 16) | (3 << 24)
 #: How long an accepted go-to waits for the FC to show the mode it takes for it before a different mode ends it.
 _GOTO_MODE_WAIT_S = 3.0
+#: Mission-protocol frames the upload relay looks at: MISSION_ITEM, MISSION_REQUEST, MISSION_COUNT,
+#: MISSION_CLEAR_ALL, MISSION_ACK, MISSION_REQUEST_INT, MISSION_ITEM_INT.
+_RELAYED = frozenset({39, 40, 44, 45, 47, 51, 73})
 #: Messages that command a vehicle: refused from a GCS system id other than COMP_GCS_SYSID (when set).
 _COMMANDING = frozenset(
     {11, 23, 38, 39, 41, 44, 45, 48, 69, 70, 73, 75, 76, 82, 84, 86, 110, 243, 323}
@@ -120,14 +124,17 @@ _SW_VERSION = (0 << 24) | (1 << 16) | (0 << 8) | 0
 
 
 class Transmit(NamedTuple):
-    """One frame to send: to these links, now (``urgent``: flush at once, it is an actuator command).
+    """One frame to send: to these links, now.
 
-    No links: the frame is only recorded in the tlog (the internals of the periods the ground stations skip).
+    ``urgent``: flush at once, it is an actuator command; ``alone``: in a datagram of its own, so that
+    the copies of a frame are lost independently. No links: the frame is only recorded in the tlog (the
+    internals of the periods the ground stations skip).
     """
 
     links: tuple[str, ...]
     data: bytes
     urgent: bool = False
+    alone: bool = False
 
 
 class Publication(NamedTuple):
@@ -266,6 +273,8 @@ class CompanionCore:
         self.tracker = StateTracker()
         self.texts = StatusTextQueue()
         self.refusals = RefusalReporter()
+        #: Mission uploads from the stations, made to survive the radio (companion.mission_relay).
+        self.relay = MissionRelay()
         self._apply_params(values)
         self.controller = Controller(GuidanceParams.from_values(values), self.service.control_rate_hz)
         self.commands = CommandQueue(self.encoder)
@@ -290,6 +299,8 @@ class CompanionCore:
         self.download: MissionDownload | None = None
         self._sync_after_s = -math.inf
         self.sync_rerequests = 0  # re-requests of every download so far (lossy-link evidence)
+        #: The FC link's request -> answer time, which the downloads time out on (kept across downloads).
+        self.fc_round_trip = RoundTrip(0.5, self.service.mission_retry_floor_s, 1.5)
         # Ground stations.
         self.gcs_seen_s: float | None = None
         self.gcs_lost = False
@@ -331,6 +342,7 @@ class CompanionCore:
             self._check_position,
             self._refresh_rc,
             self._retry_commands,
+            self._relay_tick,
             self._run_sync,
             self._signing_clock,
             self._pump,
@@ -356,6 +368,11 @@ class CompanionCore:
         self.router.learn(link, frame.src_system, frame.src_component)
         for_us = frame.target_system == self.encoder.system_id and frame.target_component == COMPONENT_ID
         message = frame.message
+        if message is not None and frame.msg_id in _RELAYED and not for_us:
+            try:
+                self._relay(link, frame, message)
+            except Exception as exc:  # the frame is still forwarded
+                self._fault("mission relay", exc)
         if message is not None:
             try:
                 if link == FC:
@@ -367,20 +384,47 @@ class CompanionCore:
         if self._keep:
             self._keep = False  # answered here, not forwarded (a ground station's request that would slow our streams)
         elif not for_us:
-            destinations = tuple(
-                name
-                for name in self.router.destinations(link, frame.target_system, frame.target_component)
-                if name != _LOCAL
-            )
-            if link == FC:
-                if self._gcs_intervals:
-                    destinations = self._paced(destinations, frame.msg_id)
-                if frame.msg_id == _NAV_CONTROLLER_OUTPUT and self.state is not Drive.IDLE:
-                    # ours is the honest one while we drive (companion.nav_output): the FC's stays off the GCS links
-                    destinations = tuple(name for name in destinations if name not in self.gcs_links)
-            if destinations:
-                self._out.append(Transmit(destinations, frame.raw))
+            self._forward(link, frame)
         return self._take()
+
+    def _forward(self, link: str, frame: codec.Frame) -> None:
+        """Route a frame not for us to where its target is (or everywhere), paced for slow ground stations."""
+        destinations = tuple(
+            name
+            for name in self.router.destinations(link, frame.target_system, frame.target_component)
+            if name != _LOCAL
+        )
+        if link == FC:
+            if self._gcs_intervals:
+                destinations = self._paced(destinations, frame.msg_id)
+            if frame.msg_id == _NAV_CONTROLLER_OUTPUT and self.state is not Drive.IDLE:
+                # ours is the honest one while we drive (companion.nav_output): the FC's stays off the GCS links
+                destinations = tuple(name for name in destinations if name not in self.gcs_links)
+        if destinations:
+            self._out.append(Transmit(destinations, frame.raw))
+
+    def _relay(self, link: str, frame: codec.Frame, message: codec.Message) -> None:
+        """Mission uploads between a station and our FC go through :class:`MissionRelay`."""
+        fc_system = self.fc_system or self.encoder.system_id
+        if link == FC:
+            if frame.src_system != fc_system or frame.src_component != AUTOPILOT_COMPONENT or frame.target_system == 0:
+                return
+            verdict = self.relay.from_fc(frame, message, self._now)
+        else:
+            if frame.target_system != fc_system or frame.target_component not in (0, AUTOPILOT_COMPONENT):
+                return
+            verdict = self.relay.from_station(link, frame, message, self._now)
+        self._apply_verdict(verdict)
+
+    def _apply_verdict(self, verdict: Verdict) -> None:
+        if not verdict.forward:
+            self._keep = True
+        for name, data in verdict.send:
+            self._out.append(Transmit((name,), data, alone=True))  # the FC's own frame, as it sent it
+
+    def _relay_tick(self, now: float) -> None:
+        for name, data in self.relay.tick(now):
+            self._out.append(Transmit((name,), data, alone=True))
 
     def _paced(self, destinations: tuple[str, ...], msg_id: int) -> tuple[str, ...]:
         """Leave out the ground stations that asked for ``msg_id`` slower than the FC link carries it."""
@@ -608,6 +652,9 @@ class CompanionCore:
         self.service = values.build(ServiceParams)
         self.failsafe = values.build(FailsafeParams)
         self.security = values.build(SecurityParams)
+        self.relay.configure(
+            self.service.mission_retry_floor_s, self.service.mission_ack_copies, self.service.mission_probes
+        )
         self.tracker.attitude_timeout_s = self.failsafe.position_timeout_s
         self.rc_encoder = codec.Encoder(self.output_params.rc_sysid, _RC_COMPONENT)
         self.profile = OutputProfile(self.output_params, self.encoder, self.rc_encoder, self.encoder.system_id)
@@ -1231,7 +1278,7 @@ class CompanionCore:
         if not self.sync_needed or now < self._sync_after_s or not self.fc_ok or self.fc_heartbeat is None:
             return
         self.sync_needed = False
-        self.download = MissionDownload(self.encoder, self._fc_target())
+        self.download = MissionDownload(self.encoder, self._fc_target(), self.fc_round_trip)
         for frame in self.download.start(now):
             self._send_fc(frame)
 

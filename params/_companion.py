@@ -84,6 +84,32 @@ COMPANION_SPECS: tuple[ParamSpec, ...] = (
         ParamType.INT8,
         {GCS_LOSS_CONTINUE: "continue", GCS_LOSS_HOLD: "hold", GCS_LOSS_RETURN: "return"},
     ),
+    ParamSpec(
+        "COMP_MIS_RTX",
+        0.25,
+        0.05,
+        1.0,
+        "s",
+        "Mission upload: shortest time-out before the FC's request is sent to a station again (else the round trip)",
+    ),
+    ParamSpec(
+        "COMP_MIS_ACKS",
+        1,
+        1,
+        10,
+        "",
+        "Mission upload: times the FC's final MISSION_ACK is sent to the station",
+        ParamType.INT8,
+    ),
+    ParamSpec(
+        "COMP_MIS_PRB",
+        6,
+        0,
+        20,
+        "",
+        "Mission upload: times the FC's last request is sent again after its final ACK while the station is silent",
+        ParamType.INT8,
+    ),
     ParamSpec("COMP_NVF_HZ", 10.0, 0.0, 50.0, "Hz", "Rate of NAMED_VALUE_FLOAT guidance internals (0 = off)"),
     ParamSpec(
         "COMP_NCO_HZ",
@@ -170,6 +196,9 @@ class ServiceParams:
     internals_rate_hz: float = param("COMP_NVF_HZ")
     nav_output_rate_hz: float = param("COMP_NCO_HZ")
     internals_gcs_rate_hz: float = param("COMP_NVF_GCS_HZ")
+    mission_retry_floor_s: float = param("COMP_MIS_RTX")
+    mission_ack_copies: int = param("COMP_MIS_ACKS")
+    mission_probes: int = param("COMP_MIS_PRB")
 
 
 @dataclass(frozen=True, slots=True)
