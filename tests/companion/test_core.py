@@ -136,6 +136,38 @@ def test_gps_fix_lost_is_a_stale_position():
     assert _neutral(pair)
 
 
+def test_a_10_s_gps_dropout_mid_mission_is_sat_out_neutral_and_the_mission_completes():
+    """Issue 9's fault list: GPS gone for 10 s while driving (GPS_RAW_INT without a fix; the FC's estimate goes
+    on dead-reckoning, as ArduPilot's EKF does for a while). The companion is neutral for the whole dropout,
+    says so once, resumes when the fix is back and flies the mission to its end without contact."""
+    pair = Pair()
+    pair.start(AUTO)
+    pair.run(20.0)
+    assert _state(pair) is Drive.DRIVING
+    dropout = {"on": True}
+
+    def no_fix(m):
+        if dropout["on"] and m.get_type() == "GPS_RAW_INT":
+            m.fix_type = 1
+        return m
+
+    pair.alter_fc = no_fix
+    t0 = pair.t
+    assert pair.run(3.0, until=lambda: _state(pair) is Drive.POSITION_LOST)
+    neutral_from = pair.t
+    while pair.t < t0 + 10.0:
+        pair.run(0.5)
+        assert _state(pair) is Drive.POSITION_LOST
+        assert _neutral(pair)
+    dropout["on"] = False
+    assert pair.run(3.0, until=lambda: _state(pair) is Drive.DRIVING)
+    assert pair.t - neutral_from >= 10.0 - (neutral_from - t0) - 1e-6
+    assert pair.texts().count("Position lost: outputs neutral") == 1
+    assert pair.run(400.0, until=lambda: "Restore reached" in pair.texts()), pair.texts()
+    assert len(_reached(pair)) == 3
+    assert pair.boat.contact is None
+
+
 def test_heading_falls_back_to_hdg_then_heading_lost_goes_neutral():
     pair = Pair()
     pair.start(AUTO)
