@@ -44,11 +44,14 @@ def test_px4_small_scenario_completes_in_offboard(tmp_path: Path) -> None:
     modes: set[tuple[int, int]] = set()
     texts: list[str] = []
     tlog = mavutil.mavlink_connection(str(tmp_path / "companion.tlog"))
-    while (msg := tlog.recv_match(blocking=False)) is not None:
-        if msg.get_type() == "HEARTBEAT" and msg.get_srcComponent() == 1 and msg.base_mode & 128:
-            modes.add(((msg.custom_mode >> 16) & 0xFF, msg.custom_mode >> 24))
-        elif msg.get_type() == "STATUSTEXT":
-            texts.append(msg.text)
+    try:
+        while (msg := tlog.recv_match(blocking=False)) is not None:
+            if msg.get_type() == "HEARTBEAT" and msg.get_srcComponent() == 1 and msg.base_mode & 128:
+                modes.add(((msg.custom_mode >> 16) & 0xFF, msg.custom_mode >> 24))
+            elif msg.get_type() == "STATUSTEXT":
+                texts.append(msg.text)
+    finally:
+        tlog.close()  # pymavlink's reader keeps the file open; a ResourceWarning is an error in this suite
     assert _PX4_OFFBOARD in modes  # the autopilot showed OFFBOARD, armed
     assert "AUTO: companion takes OFFBOARD" in texts
     assert "Failsafe activated" not in texts
