@@ -24,9 +24,14 @@ type 6 = RTK fixed) and overrides single figures (see :mod:`mavlink_sim.world`);
 ``world.sensor_noise``.
 Only the readings change: the truth is untouched, and the random draws are the same for any figures.
 
-Every call advances that sensor's own noise process to ``truth.t_s``; the slowly varying position error is
-shared by :meth:`Sensors.gps` and :meth:`Sensors.fused`. Random numbers come from
-``numpy.random.default_rng(seed)``: the same seed and call sequence give the same readings.
+A reading is a function of the simulated time and the seed alone, not of how often or when the sensors were
+read before (issue 11 item 7: which telemetry the simulator builds depends on a ground station's wall-timed
+requests). Each noise source has its own generator (``numpy.random.SeedSequence(seed).spawn``): white noise
+is sampled at the sensor's rate, sample ``k = floor(t * rate)`` drawn in order of ``k`` (skipped ones drawn
+and discarded) and held over its period; every Gauss-Markov process steps on a fixed grid
+(:data:`MARKOV_GRID_S`) from ``t = 0``, read by linear interpolation. Readings at non-decreasing times, in
+any pattern, are the same at the same times. The slowly varying position error is shared by
+:meth:`Sensors.gps` and :meth:`Sensors.fused`.
 """
 
 from __future__ import annotations
@@ -77,46 +82,101 @@ class Estimate:
     yaw_rate_rad_s: float
 
 
+_BLOCK = 1024
+"""Standard normals drawn per block: sample ``k`` of a stream is element ``k`` whatever the calls."""
+
+MARKOV_GRID_S = 0.05
+"""Fixed time step of every Gauss-Markov process (linear interpolation between its grid points).
+
+Small against the shortest time constant (the fused velocity error's 2 s: the interpolation lowers the
+deviation between grid points by under 1 %), and the same for any figures, so the draws are too.
+"""
+
+_INDEX_SLACK = 1e-6
+"""Sample ``k`` starts at ``k / rate``: slack of a time computed as ``k / rate`` a rounding error short."""
+
+
+class _Normals:
+    """An endless sequence of standard normals, element ``k`` a function of the generator and ``k`` only."""
+
+    def __init__(self, rng: np.random.Generator, size: int = 1) -> None:
+        self._rng = rng
+        self._size = size
+        self._base = 0
+        self._block: list[list[float]] = rng.standard_normal((_BLOCK, size)).tolist()
+
+    def sample(self, k: int) -> list[float]:
+        """Element ``k`` (``size`` normals); ``k`` never below the start of the block last read."""
+        while k >= self._base + _BLOCK:
+            self._base += _BLOCK
+            self._block = self._rng.standard_normal((_BLOCK, self._size)).tolist()
+        return self._block[max(0, k - self._base)]
+
+
+class _White:
+    """White noise sampled at ``rate_hz``: sample ``k = floor(t * rate_hz)`` holds over ``[k, k + 1) / rate_hz``.
+
+    Samples are drawn in order of ``k`` from the stream's own generator (skipped ones drawn and discarded), so
+    a reading depends on its time alone, not on how often or when the sensor was read before.
+    """
+
+    def __init__(self, rate_hz: float, rng: np.random.Generator, size: int) -> None:
+        if not (math.isfinite(rate_hz) and rate_hz > 0.0):
+            msg = f"sensor rate must be positive and finite, got {rate_hz!r}"
+            raise ValueError(msg)
+        self._rate_hz = rate_hz
+        self._normals = _Normals(rng, size)
+
+    def at(self, t_s: float) -> list[float]:
+        return self._normals.sample(math.floor(max(0.0, t_s) * self._rate_hz + _INDEX_SLACK))
+
+
 class _Markov:
-    """A first-order Gauss-Markov process advanced to an absolute time (variable step)."""
+    """A first-order Gauss-Markov process, optionally through a first-order smoother, on a fixed time grid.
 
-    def __init__(self, sigma: float, tau_s: float, rng: np.random.Generator) -> None:
-        self.sigma = sigma
-        self.tau_s = tau_s
-        self.rng = rng
-        self.value = sigma * float(rng.standard_normal())
-        self.t_s: float | None = None
+    The process starts stationary at ``t = 0`` and steps every :data:`MARKOV_GRID_S`; a reading at ``t`` is the
+    linear interpolation between the grid points around ``t``, so it depends on ``t`` alone. Times before the
+    grid point the process has reached read that point (the simulator's times never go back).
 
-    def at(self, t_s: float) -> float:
-        if self.t_s is None:
-            self.t_s = t_s
-        elif t_s > self.t_s:
-            a = math.exp(-(t_s - self.t_s) / self.tau_s)
-            self.value = a * self.value + self.sigma * math.sqrt(1.0 - a * a) * float(self.rng.standard_normal())
-            self.t_s = t_s
-        return self.value
-
-
-class _SmoothMarkov:
-    """A Gauss-Markov process passed through a first-order smoother (stationary deviation ``sigma``).
-
-    A slowly varying error without the step-to-step roughness of a first-order process.
+    Parameters
+    ----------
+    sigma : float
+        Stationary standard deviation (of the smoothed output when ``smoothing_s`` > 0).
+    tau_s : float
+        Time constant of the Gauss-Markov process.
+    smoothing_s : float
+        Time constant of the smoother (0: none), which removes the step-to-step roughness of a first-order
+        process.
+    rng : numpy.random.Generator
+        This process's own generator.
     """
 
     def __init__(self, sigma: float, tau_s: float, smoothing_s: float, rng: np.random.Generator) -> None:
-        self._driver = _Markov(sigma * math.sqrt((tau_s + smoothing_s) / tau_s), tau_s, rng)
-        self._smoothing_s = smoothing_s
-        self.value = self._driver.value
-        self.t_s: float | None = None
+        drive_sigma = sigma * math.sqrt((tau_s + smoothing_s) / tau_s)
+        a = math.exp(-MARKOV_GRID_S / tau_s)
+        self._a = a
+        self._q = drive_sigma * math.sqrt(1.0 - a * a)
+        self._b = 1.0 - math.exp(-MARKOV_GRID_S / smoothing_s) if smoothing_s > 0.0 else 1.0
+        self._normals = _Normals(rng)
+        self._k = 0
+        self._drive = drive_sigma * self._normals.sample(0)[0]
+        self._value = self._drive
+        self._next_drive, self._next_value = self._step(1)
+
+    def _step(self, k: int) -> tuple[float, float]:
+        """Drive and output at grid point ``k`` from those at ``k - 1`` (held in ``_drive``, ``_value``)."""
+        drive = self._a * self._drive + self._q * self._normals.sample(k)[0]
+        return drive, self._value + self._b * (drive - self._value)
 
     def at(self, t_s: float) -> float:
-        if self.t_s is None or t_s > self.t_s:
-            previous = self.t_s
-            drive = self._driver.at(t_s)
-            if previous is not None:
-                self.value += (1.0 - math.exp(-(t_s - previous) / self._smoothing_s)) * (drive - self.value)
-            self.t_s = t_s
-        return self.value
+        u = max(0.0, t_s) / MARKOV_GRID_S
+        k = math.floor(u)
+        while self._k < k:
+            self._k += 1
+            self._drive, self._value = self._next_drive, self._next_value
+            self._next_drive, self._next_value = self._step(self._k + 1)
+        w = min(1.0, max(0.0, u - self._k))
+        return self._value + w * (self._next_value - self._value)
 
 
 class Sensors:
@@ -145,20 +205,22 @@ class Sensors:
         self.declination_rad = declination_rad
         self.noise = noise or NoiseFigures()
         n = self.noise
-        root = np.random.SeedSequence(seed)
-        gps_rng, fused_rng, compass_rng, gyro_rng, slow_rng = (np.random.default_rng(s) for s in root.spawn(5))
-        self._gps_rng = gps_rng
-        self._compass_rng = compass_rng
-        self._gyro_rng = gyro_rng
-        self._slow_north = _SmoothMarkov(n.gps_slow_sigma_m, n.gps_slow_tau_s, n.gps_slow_smoothing_s, slow_rng)
-        self._slow_east = _SmoothMarkov(n.gps_slow_sigma_m, n.gps_slow_tau_s, n.gps_slow_smoothing_s, slow_rng)
-        self._fused_vn = _Markov(n.fused_velocity_sigma_m_s, n.fused_velocity_tau_s, fused_rng)
-        self._fused_ve = _Markov(n.fused_velocity_sigma_m_s, n.fused_velocity_tau_s, fused_rng)
-        self._fused_heading = _Markov(n.fused_heading_sigma_rad, n.fused_heading_tau_s, fused_rng)
-        self.compass_bias_rad = n.compass_bias_rad * (1.0 if compass_rng.random() < 0.5 else -1.0)
-        self.compass_deviation_phase_rad = float(compass_rng.uniform(0.0, math.tau))
-        self.gyro_bias_rad_s = n.gyro_bias_sigma_rad_s * float(gyro_rng.standard_normal())
-        self.fused_yaw_rate_bias_rad_s = n.fused_yaw_rate_bias_rad_s * (1.0 if gyro_rng.random() < 0.5 else -1.0)
+        # One generator per noise source, so no source's draws depend on how often another one is read.
+        streams = (np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(9))
+        constants = next(streams)
+        slow = n.gps_slow_sigma_m, n.gps_slow_tau_s, n.gps_slow_smoothing_s
+        self._slow_north = _Markov(*slow, next(streams))
+        self._slow_east = _Markov(*slow, next(streams))
+        self._fused_vn = _Markov(n.fused_velocity_sigma_m_s, n.fused_velocity_tau_s, 0.0, next(streams))
+        self._fused_ve = _Markov(n.fused_velocity_sigma_m_s, n.fused_velocity_tau_s, 0.0, next(streams))
+        self._fused_heading = _Markov(n.fused_heading_sigma_rad, n.fused_heading_tau_s, 0.0, next(streams))
+        self._gps_white = _White(rates.gps_hz, next(streams), 4)  # north, east, v_north, v_east
+        self._compass_white = _White(rates.compass_hz, next(streams), 1)
+        self._gyro_white = _White(rates.gyro_hz, next(streams), 1)
+        self.compass_bias_rad = n.compass_bias_rad * (1.0 if constants.random() < 0.5 else -1.0)
+        self.compass_deviation_phase_rad = float(constants.uniform(0.0, math.tau))
+        self.gyro_bias_rad_s = n.gyro_bias_sigma_rad_s * float(constants.standard_normal())
+        self.fused_yaw_rate_bias_rad_s = n.fused_yaw_rate_bias_rad_s * (1.0 if constants.random() < 0.5 else -1.0)
         self._gyro_sigma = n.gyro_density_rad_s_sqrt_hz * math.sqrt(0.5 * rates.gyro_hz)
 
     def slow_position_error_m(self, t_s: float) -> tuple[float, float]:
@@ -171,9 +233,8 @@ class Sensors:
     def gps(self, truth: Truth) -> GpsFix:
         """One GPS fix of ``truth``."""
         n = self.noise
-        rng = self._gps_rng
         en, ee = self.slow_position_error_m(truth.t_s)
-        white = rng.standard_normal(4).tolist()
+        white = self._gps_white.at(truth.t_s)
         vn = truth.velocity_north_m_s + n.gps_velocity_sigma_m_s * white[2]
         ve = truth.velocity_east_m_s + n.gps_velocity_sigma_m_s * white[3]
         return GpsFix(
@@ -193,33 +254,33 @@ class Sensors:
 
     def compass(self, truth: Truth) -> float:
         """Heading (true, (-pi, pi]) from the magnetometer: noise, bias and deviation, declination applied."""
-        return self.compass_of(truth.heading_rad)
+        return self.compass_of(truth.heading_rad, truth.t_s)
 
-    def compass_of(self, heading_rad: float) -> float:
-        """:meth:`compass` of a true heading alone (no :class:`Truth` snapshot needed)."""
+    def compass_of(self, heading_rad: float, t_s: float) -> float:
+        """:meth:`compass` of a true heading at time ``t_s`` alone (no :class:`Truth` snapshot needed)."""
         magnetic = heading_rad - self.declination_rad
         reading = (
             magnetic
             + self.compass_bias_rad
             + self._deviation(magnetic)
-            + self.noise.compass_white_sigma_rad * float(self._compass_rng.standard_normal())
+            + self.noise.compass_white_sigma_rad * self._compass_white.at(t_s)[0]
         )
         return wrap_to_pi(reading + self.declination_rad)
 
     def gyro(self, truth: Truth) -> float:
         """Yaw rate (rad/s, + bow to starboard) from the rate gyro: turn-on bias plus white noise."""
-        return self.gyro_of(truth.r_rad_s)
+        return self.gyro_of(truth.r_rad_s, truth.t_s)
 
-    def gyro_of(self, yaw_rate_rad_s: float) -> float:
-        """:meth:`gyro` of a true yaw rate alone (no :class:`Truth` snapshot needed)."""
-        return yaw_rate_rad_s + self.gyro_bias_rad_s + self._gyro_sigma * float(self._gyro_rng.standard_normal())
+    def gyro_of(self, yaw_rate_rad_s: float, t_s: float) -> float:
+        """:meth:`gyro` of a true yaw rate at time ``t_s`` alone (no :class:`Truth` snapshot needed)."""
+        return yaw_rate_rad_s + self.gyro_bias_rad_s + self._gyro_sigma * self._gyro_white.at(t_s)[0]
 
     def fc_state(self, truth: Truth) -> tuple[float, float, float, float, float, float, float]:
         """What a flight controller reports of ``truth``: (t_s, north_m, east_m, v_n, v_e, heading_rad, yaw_rate).
 
         The fused position and velocity (GLOBAL_POSITION_INT), the compass heading and the gyro rate
-        (ATTITUDE), in the order of ``guidance.VesselState``; the noise processes advance as
-        :meth:`fused`, :meth:`compass` and :meth:`gyro` called in that order.
+        (ATTITUDE), in the order of ``guidance.VesselState``, each as :meth:`fused`, :meth:`compass` and
+        :meth:`gyro` read it.
         """
         est = self.fused(truth)
         return (

@@ -531,8 +531,9 @@ class Telemetry:
 
     def _attitude(self, now_s: float) -> Message:
         heading_rad, yaw_rate_rad_s = self._boat.heading_and_rate()  # no Truth snapshot: ~3 of 4 ticks need only this
-        self._heading_rad = self._sensors.compass_of(heading_rad)
-        self._yaw_rate_rad_s = self._sensors.gyro_of(yaw_rate_rad_s)
+        t_s = self._boat.t_s
+        self._heading_rad = self._sensors.compass_of(heading_rad, t_s)
+        self._yaw_rate_rad_s = self._sensors.gyro_of(yaw_rate_rad_s, t_s)
         return codec.attitude(round(now_s * 1000.0), self._heading_rad, self._yaw_rate_rad_s)
 
     def _local_position(self, now_s: float) -> Message:

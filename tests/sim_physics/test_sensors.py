@@ -105,3 +105,62 @@ def test_same_seed_same_readings():
     for k in range(50):
         assert a.gps(at(float(k))) == b.gps(at(float(k)))
         assert a.compass(at(float(k))) == b.compass(at(float(k)))
+
+
+def readings(sensors: Sensors, truth: Truth) -> tuple[object, ...]:
+    """Every kind of reading of ``truth``, each from its own call."""
+    return (
+        sensors.gps(truth),
+        sensors.compass(truth),
+        sensors.gyro(truth),
+        sensors.fused(truth),
+        sensors.fc_state(truth),
+        sensors.slow_position_error_m(truth.t_s),
+    )
+
+
+def test_a_reading_depends_on_the_time_not_on_the_calls_before_it():
+    """Issue 11 item 7: same seed, same readings at the same times, however often the sensors were read.
+
+    One set of sensors is read at every 0.01 s, the other at an irregular tenth of those times, with extra
+    reads of random kinds in between (as a ground station's wall-timed stream requests make the simulator
+    build more or fewer GPS_RAW_INT / ATTITUDE / GLOBAL_POSITION_INT): identical readings at the common times.
+    """
+    every = Sensors(SensorRates(), seed=11)
+    sparse = Sensors(SensorRates(), seed=11)
+    pick = np.random.default_rng(0)
+    kinds = (sparse.gps, sparse.compass, sparse.gyro, sparse.fused, sparse.fc_state)
+    common = 0
+    for k in range(30_000):  # 300 s
+        t = 0.01 * k
+        truth = at(t, heading_rad=math.remainder(0.5 + 0.01 * t, math.tau))
+        reference = readings(every, truth)
+        if pick.random() < 0.1:
+            assert readings(sparse, truth) == reference, f"t = {t}"
+            common += 1
+        for _ in range(int(pick.integers(0, 3))):  # extra reads between this time and the next
+            extra = t + 0.01 * float(pick.random())
+            kinds[int(pick.integers(len(kinds)))](at(extra, heading_rad=0.5 + 0.01 * extra))
+    assert common > 2500
+    # and a sensor first read late reads what one read all along does
+    late = Sensors(SensorRates(), seed=11)
+    final = at(0.01 * 30_000)
+    assert readings(late, final) == readings(every, final)
+
+
+def test_fused_velocity_and_heading_errors_keep_their_sigma_and_time_constant():
+    """The fixed-grid Gauss-Markov processes: 0.03 m/s over 2 s and 0.3 deg over 20 s (VESSEL.md defaults)."""
+    sensors = Sensors(SensorRates(), seed=6)
+    velocity = []
+    heading = []
+    for k in range(60_000):  # 10 Hz for 1.7 h
+        estimate = sensors.fused(at(0.1 * k))
+        velocity.append(estimate.velocity_north_m_s - BASE.velocity_north_m_s)
+        heading.append(math.remainder(estimate.heading_rad - BASE.heading_rad - sensors.compass_bias_rad, math.tau))
+    v = np.array(velocity)
+    assert v.std() == pytest.approx(0.03, rel=0.05)
+    assert np.corrcoef(v[:-20], v[20:])[0, 1] == pytest.approx(math.exp(-1.0), abs=0.05)  # lag 2 s = tau
+    h = np.array(heading)
+    h -= h.mean()  # the deviation at the constant heading is a constant
+    assert math.degrees(h.std()) == pytest.approx(0.3, rel=0.15)
+    assert np.corrcoef(h[:-200], h[200:])[0, 1] == pytest.approx(math.exp(-1.0), abs=0.15)  # lag 20 s = tau
