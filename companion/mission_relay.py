@@ -123,6 +123,7 @@ class _Upload:
     asked_s: float = 0.0  # the last time a request for ``awaited`` went to the station
     repeated: bool = False  # the request for ``awaited`` went more than once (no RTT sample: Karn)
     delivered: bool = False  # the item for ``awaited`` was passed to the FC
+    lost: bool = False  # some request or item of this upload went missing on the way (the radio loses frames)
 
 
 @dataclass(slots=True)
@@ -283,7 +284,11 @@ class MissionRelay:
         del self._uploads[key]
         if message.result != _ACCEPTED or upload.awaited is None:
             return _FORWARD  # an error ends it: nothing to repeat (the station fails either way)
-        self._done[key] = _Done(frame.raw, upload.count, now, upload.link, upload.request, self.probes, now)
+        # Prompt a silent station only where the radio has been losing frames in this very upload: on a clean
+        # link the final ACK arrives, and a prompt (the previous list's last request) reaching a station
+        # that has moved on to its next list is read by MAVSDK as that list's request (it is type-blind).
+        probes = self.probes if upload.lost else 0
+        self._done[key] = _Done(frame.raw, upload.count, now, upload.link, upload.request, probes, now)
         extra = max(0, self.ack_copies - 1)
         self.counts.acks_repeated += extra
         return Verdict(send=[(upload.link, frame.raw)] * extra)
@@ -292,9 +297,9 @@ class MissionRelay:
         if seq == upload.awaited and not upload.delivered:
             if now - upload.asked_s < 0.5 * self.round_trip(upload.link).timeout_s:
                 return Verdict(forward=False)  # we asked for it moments ago
-            upload.repeated = True
+            upload.repeated = upload.lost = True
         elif seq == upload.awaited:
-            upload.delivered, upload.repeated = False, True  # the FC did not get it: asks again
+            upload.delivered, upload.repeated, upload.lost = False, True, True  # the FC did not get it: asks again
         else:
             upload.awaited, upload.first_asked_s, upload.repeated, upload.delivered = seq, now, False, False
         upload.request, upload.asked_s = raw, now
@@ -312,7 +317,7 @@ class MissionRelay:
             if upload.awaited is None or upload.delivered:
                 continue
             if now - upload.asked_s >= self.round_trip(upload.link).timeout_s:
-                upload.asked_s, upload.repeated = now, True
+                upload.asked_s, upload.repeated, upload.lost = now, True, True
                 self.counts.rerequests += 1
                 out.append((upload.link, upload.request))
         for key, done in list(self._done.items()):

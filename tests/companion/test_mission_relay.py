@@ -118,27 +118,42 @@ def test_duplicates_and_out_of_sequence_items_do_not_reach_the_fc():
 
 def test_the_fcs_final_ack_answers_a_repeated_last_item_and_the_station_is_prompted():
     relay = MissionRelay(floor_s=0.25)
-    _started(relay, count=2)
-    assert _station(relay, _frame(_GCS, _item(0)), 0.4).forward
+    first_request = _started(relay, count=2)
+    assert relay.tick(1.02) == [("gcs0", first_request.raw)]  # item 0 lost on the radio: asked again
+    assert _station(relay, _frame(_GCS, _item(0)), 1.1).forward
     last_request = _request(1)
-    assert _fc(relay, last_request, 0.41).forward
-    assert _station(relay, _frame(_GCS, _item(1)), 0.8).forward
+    assert _fc(relay, last_request, 1.11).forward
+    assert _station(relay, _frame(_GCS, _item(1)), 1.5).forward
     ack = _ack(mavlink.MAV_MISSION_ACCEPTED)
-    verdict = _fc(relay, ack, 0.81)
+    verdict = _fc(relay, ack, 1.51)
     assert verdict.forward
     assert verdict.send == []  # COMP_MIS_ACKS 1: the ACK once
     assert not relay.busy
     # no sign of the station: the FC's last request again (byte for byte), so it repeats its last item
-    assert relay.tick(0.85) == []
-    assert relay.tick(1.9) == [("gcs0", last_request.raw)]
-    repeat = _station(relay, _frame(_GCS, _item(1)), 2.3)
+    assert relay.tick(1.55) == []
+    assert relay.tick(2.6) == [("gcs0", last_request.raw)]
+    repeat = _station(relay, _frame(_GCS, _item(1)), 3.0)
     assert not repeat.forward  # the FC would answer ERROR: it is no longer receiving
     assert repeat.send == [("gcs0", ack.raw)]
     # a new upload (any other frame of the station's) stops the prompting
-    assert _station(relay, _frame(_GCS, mavlink.MAVLink_mission_count_message(1, 1, 1, 1)), 2.4).forward
+    assert _station(relay, _frame(_GCS, mavlink.MAVLink_mission_count_message(1, 1, 1, 1)), 3.1).forward
     assert relay.tick(10.0) == []
     assert relay.counts.acks_replayed == 1
     assert relay.counts.probes == 1
+
+
+def test_a_station_on_a_clean_link_is_never_prompted():
+    """Nothing of the upload went missing: the final ACK will arrive, and a prompt after it could reach a station
+    already uploading its next list (MAVSDK reads any mission request as its current list's: type-blind)."""
+    relay = MissionRelay(floor_s=0.25)
+    _started(relay, count=2)
+    assert _station(relay, _frame(_GCS, _item(0)), 0.1).forward
+    assert _fc(relay, _request(1), 0.11).forward
+    assert _station(relay, _frame(_GCS, _item(1)), 0.2).forward
+    assert _fc(relay, _ack(mavlink.MAV_MISSION_ACCEPTED), 0.21).forward
+    assert relay.tick(1.0) == []
+    assert relay.tick(5.0) == []
+    assert relay.counts.probes == 0
 
 
 @pytest.mark.parametrize("result", [mavlink.MAV_MISSION_INVALID_PARAM1, mavlink.MAV_MISSION_OPERATION_CANCELLED])
