@@ -35,6 +35,10 @@ Identity and conventions (see the project's MAVLink notes):
   reports from others are not acted on), and passes actuator commands through as ArduPilot's output
   stage does (:mod:`mavlink_sim.outputs`: no time-out on DO_SET_SERVO, pass-through in every mode).
 * SYS_STATUS carries the geofence bits as ``AC_Fence`` reports them (:mod:`mavlink_sim.fence`).
+* Lua scripts (ArduPilot flavour, ``SCR_ENABLE`` 1, ``scripts=``): run by :mod:`mavlink_sim.scripting` on
+  the autopilot's clock; every received frame is offered to them, their texts and NAMED_VALUE_FLOATs are
+  sent, their parameters join the table, their servo overrides go to the output stage. A script's error
+  stops that script (``Lua: ...`` CRITICAL), never the autopilot.
 * Signing (:mod:`mavlink_sim.signing`) is the run loop's: SETUP_SIGNING is handed to
   :attr:`Autopilot.on_setup_signing`.
 * Commands (:mod:`mavlink_sim.commands`): retried with a higher ``confirmation`` and the same parameters
@@ -44,7 +48,9 @@ Identity and conventions (see the project's MAVLink notes):
 
 from __future__ import annotations
 
-from collections.abc import Callable
+import math
+from collections.abc import Callable, Sequence
+from pathlib import Path
 
 from mavlink_sim import codec
 from mavlink_sim.boat import Boat
@@ -54,10 +60,12 @@ from mavlink_sim.geodesy import LocalFrame
 from mavlink_sim.missions import MissionConfig, MissionServer
 from mavlink_sim.modes import ARDUPILOT_MODES, COMPANION_MODES, PX4_MODES, Mode
 from mavlink_sim.outputs import Outputs, output_config
+from mavlink_sim.scripting import MAX_TEXT, ScriptHost
 from mavlink_sim.sensors import Sensors
 from mavlink_sim.telemetry import Telemetry
 from mavlink_sim.world import World
 from params.protocol import ParamServer
+from params.spec import ParamSpec, ParamType
 from params.values import ParamValues
 
 __all__ = ["ARDUPILOT_MODES", "COMPANION_MODES", "PX4_MODES", "Autopilot", "Mode"]
@@ -75,6 +83,7 @@ _FTP_OPEN_FILE_RO = 4
 _FTP_ACK, _FTP_NAK = 128, 129
 _FTP_ERR_UNKNOWN_COMMAND = 7  # MAV_FTP_ERR_UNKNOWNCOMMAND (the dialect's enum value differs by version)
 _FTP_ERR_FILE_NOT_FOUND = 10
+_SCRIPT_PARAM_LIMIT = 3.4e38  # a script parameter is an AP_Float: any finite float32
 
 
 class Autopilot:
@@ -94,6 +103,8 @@ class Autopilot:
         PX4 identity instead of ArduPilot Rover.
     unix_start_s
         Unix time of simulated time 0 (for SYSTEM_TIME).
+    scripts
+        Lua scripts (the FC's ``APM/scripts``), run when ``SCR_ENABLE`` is 1 (ArduPilot flavour only).
     """
 
     def __init__(
@@ -105,6 +116,7 @@ class Autopilot:
         *,
         px4: bool = False,
         unix_start_s: float = 0.0,
+        scripts: Sequence[Path] = (),
     ) -> None:
         self.world = world
         self.boat = boat
@@ -141,6 +153,15 @@ class Autopilot:
         self._pending: list[Message] = []
         self.bad_commands = 0
         self._apply_values(values)
+        self._now_s = 0.0
+        self._script_outputs = False
+        self._links: dict[int, int] = {}
+        #: The Lua scripting engine (``None`` unless SCR_ENABLE is 1 and there are scripts).
+        self.scripting: ScriptHost | None = None
+        if scripts and not px4 and int(values["SCR_ENABLE"]) == 1:
+            self.scripting = ScriptHost(self, int(values["SCR_VM_I_COUNT"]))
+            for path in scripts:
+                self.scripting.load(Path(path))
         self._handlers: dict[int, Callable[[Message, float, float], None]] = {
             _M.MAVLINK_MSG_ID_COMMAND_LONG: self.commands.on_command_long,
             _M.MAVLINK_MSG_ID_COMMAND_INT: self.commands.on_command_int,
@@ -174,6 +195,10 @@ class Autopilot:
         self, message: Message, now_s: float, wall_s: float | None = None, link: object | None = None
     ) -> list[Message]:
         """Handle one decoded message from a peer (that came on ``link``); returns the messages to send."""
+        if self.scripting is not None:
+            self._now_s = now_s
+            channel = self._links.setdefault(id(link), len(self._links))
+            self.scripting.offer(bytes(message.get_msgbuf()), message.get_msgId(), channel, self.script_millis())
         handler = self._handlers.get(message.get_msgId())
         if handler is None:
             return []
@@ -202,6 +227,13 @@ class Autopilot:
         """Advance the autopilot to ``now_s``: streams that are due, time-outs, contact reports."""
         if self._outputs_stale_at_s is not None:
             self.settle_outputs()
+        scripting = self.scripting
+        if scripting is not None and now_s * 1000.0 >= scripting.next_due_ms():
+            self._now_s = now_s
+            scripting.run_due(self.script_millis())
+            if self._script_outputs:
+                self._script_outputs = False
+                self.apply_outputs(now_s)
         out = self._pending
         self._pending = []
         if now_s >= self._outputs_check_s:  # command time-outs, at 20 Hz
@@ -228,8 +260,13 @@ class Autopilot:
         return out
 
     def next_due_s(self) -> float:
-        """Simulated time at which the next stream is due."""
-        return self.telemetry.next_due_s
+        """Simulated time at which the next stream (or Lua script run) is due."""
+        due = self.telemetry.next_due_s
+        if self.scripting is not None:
+            script_s = self.scripting.next_due_ms() * 1e-3
+            if script_s < due:
+                return script_s
+        return due
 
     def companion_announced(self) -> tuple[bool, int] | None:
         """``(armed, mode)`` as the last HEARTBEAT announced it, if armed in one of :data:`COMPANION_MODES`.
@@ -318,6 +355,62 @@ class Autopilot:
         channels = [getattr(message, f"chan{k}_raw", 0) for k in range(1, 19)]
         if self.outputs.rc_override(message.get_srcSystem(), channels, now_s):
             self.outputs_changed(now_s)
+
+    # --- what Lua scripts reach (mavlink_sim.scripting.ScriptVehicle) ---------------------------------
+
+    def script_millis(self) -> int:
+        """AP_HAL::millis(): the autopilot's clock in whole milliseconds."""
+        return int(self._now_s * 1000.0)
+
+    def script_text(self, severity: int, text: str) -> None:
+        """gcs:send_text: a STATUSTEXT cut to 50 characters (GCS_SEND_TEXT)."""
+        self.statustext(severity, text[:MAX_TEXT])
+
+    def script_named_float(self, name: str, value: float) -> None:
+        """gcs:send_named_float: NAMED_VALUE_FLOAT with the boot time."""
+        self._pending.append(
+            mavlink.MAVLink_named_value_float_message(self.script_millis() & 0xFFFFFFFF, name.encode()[:10], value)
+        )
+
+    def script_param_get(self, name: str) -> float | None:
+        """param:get."""
+        values = self.params.values
+        return float(values[name]) if name in values else None
+
+    def script_param_set(self, name: str, value: float) -> bool:
+        """param:set (the parameter's own checks apply)."""
+        if name not in self.params.values:
+            return False
+        outcome = self.params.set(name, value)
+        if outcome.changed:
+            self._apply_values(self.params.values)
+        return outcome.accepted
+
+    def script_add_param(self, name: str, default: float) -> bool:
+        """param:add_param: a float parameter joins the table (an existing one keeps its value)."""
+        values = self.params.values
+        if name in values:
+            return True
+        if not math.isfinite(default) or abs(default) > _SCRIPT_PARAM_LIMIT:
+            return False
+        spec = ParamSpec(
+            name, default, -_SCRIPT_PARAM_LIMIT, _SCRIPT_PARAM_LIMIT, "", "Lua script parameter", ParamType.REAL32
+        )
+        self.params = ParamServer(ParamValues((*values.specs, spec), dict(values.items())))
+        return True
+
+    def script_servo_override(self, channel: int, pwm_us: int, timeout_ms: int) -> None:
+        """SRV_Channels:set_output_pwm_chan_timeout (0-based channel)."""
+        self.outputs.script_override(channel, pwm_us, timeout_ms, self._now_s)
+        self._script_outputs = True
+
+    def script_armed(self) -> bool:
+        """arming:is_armed."""
+        return self.armed
+
+    def script_mode(self) -> int:
+        """vehicle:get_mode."""
+        return int(self.mode)
 
     # --- parameters -------------------------------------------------------------------------------
 

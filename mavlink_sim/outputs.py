@@ -35,6 +35,18 @@ included: a NaN slot makes its output disarmed); they reach outputs whose functi
 ("Peripheral via Actuator Set"). The values never time out. Disarmed, or with a NaN slot, an output is at
 its disarmed value ``PWM_MAIN_DISn``. DO_SET_SERVO and RC override are not honoured there.
 
+A script's ``SRV_Channels:set_output_pwm_chan_timeout(chan, pwm, timeout_ms)`` (ArduPilot,
+:mod:`mavlink_sim.scripting`), as ``SRV_Channels::set_output_pwm_chan_timeout`` and ``calc_pwm`` do it:
+the PWM is written at once (forced) and the output is *overridden* for ``timeout_ms`` rounded up to whole
+main-loop periods (Rover's 50 Hz, ``SCHEDULER_DEFAULT_LOOP_RATE``; 0 clears the override after the forced
+write). While overridden, a DO_SET_SERVO is accepted but does not change the PWM
+(``SRV_Channel::set_output_pwm`` writes only ``if (!override_active || force)``), and the mixer's
+functions (26, 70, 73, 74) keep the script's PWM (``calc_pwm`` leaves an override alone; afterwards they
+follow the mixer again). ``output_ch`` does not look at the override: a pass-through output still takes
+its RC input whenever it would anyway (no DO_SET_SERVO pending, or the input moved by more than the dead
+zone). When the override ends, a disabled or pass-through output keeps the script's PWM until it is
+commanded again.
+
 ``SIM_CMD_TMO`` > 0 (a test option, off by default: neither autopilot has such a time-out) makes an
 output that no actuator message touched for that long go neutral, with one STATUSTEXT.
 PWM -> normalised: (pwm - trim) / (max - trim) above trim, (pwm - trim) / (trim - min) below, clipped
@@ -63,6 +75,7 @@ _PX4_SLOTS = 6
 _RC_TRIM_US = 1500
 _RC_CHANNELS = 18
 _MODE_MANUAL = 0
+_LOOP_PERIOD_S = 0.02  # Rover's main loop: SCHEDULER_DEFAULT_LOOP_RATE 50 Hz (AP_Scheduler.cpp)
 _NO_OVERRIDES: list[int | None] = [None] * _RC_CHANNELS
 
 # MAV_RESULT numbers (kept here so the module stays free of pymavlink)
@@ -191,6 +204,9 @@ class Outputs:
         self._slots: list[float] = [math.nan] * _PX4_SLOTS
         self._touched_at_s: list[float] = [-math.inf] * count  # last actuator message per output (SIM_CMD_TMO)
         self._timed_out: list[bool] = [False] * count
+        # ArduPilot: SRV_Channels::override_counter (as the time it runs out) and the overriding PWM
+        self._script_until_s: list[float] = [-math.inf] * count
+        self._script_us: list[int] = [0] * count
         self.pwm_us: list[int] = [c.trim_us for c in config.channels]
         self._refreshed: set[int] = set()
         self._wired = frozenset((config.left, config.rudder, config.right))
@@ -221,7 +237,8 @@ class Outputs:
         if channel.function not in _PASS_THROUGH_FUNCTIONS:
             return ServoResult(_FAILED, f"ServoRelayEvent: Channel {output} is already in use")
         i = output - 1
-        self._servo_us[i] = max(0, min(65535, int(pwm_us)))  # the uint16 the command carries, unclamped
+        if now_s >= self._script_until_s[i]:  # set_output_pwm(pwm) does not overwrite an override
+            self._servo_us[i] = max(0, min(65535, int(pwm_us)))  # the uint16 the command carries, unclamped
         self._ignore_small[i] = True
         self._touch(output, now_s)
         return ServoResult(_ACCEPTED)
@@ -259,6 +276,19 @@ class Outputs:
                     self._touch(number, now_s)
         return True
 
+    def script_override(self, index: int, pwm_us: int, timeout_ms: int, now_s: float) -> None:
+        """A script's ``SRV_Channels:set_output_pwm_chan_timeout`` on 0-based output ``index`` (ArduPilot)."""
+        if self._config.is_px4 or not 0 <= index < len(self._config.channels):
+            return  # a channel without an output here: nothing to drive
+        loops = math.ceil(max(0, timeout_ms) * 1e-3 / _LOOP_PERIOD_S - 1e-9)
+        self._script_until_s[index] = now_s + loops * _LOOP_PERIOD_S
+        self._script_us[index] = int(pwm_us)
+        self._servo_us[index] = int(pwm_us)  # set_output_pwm(value, true): forced
+
+    def script_overridden(self, output: int, now_s: float) -> bool:
+        """Whether output ``output`` (1-based) is under a script's override now."""
+        return 1 <= output <= len(self._config.channels) and now_s < self._script_until_s[output - 1]
+
     def _touch(self, number: int, now_s: float) -> None:
         self._refreshed.add(number)
         self._touched_at_s[number - 1] = now_s
@@ -273,7 +303,7 @@ class Outputs:
         else:
             self._read_rc_inputs(now_s)
             for i, channel in enumerate(config.channels):
-                self.pwm_us[i] = self._ardupilot_pwm(i, channel, armed, mode)
+                self.pwm_us[i] = self._ardupilot_pwm(i, channel, armed, mode, now_s < self._script_until_s[i])
         return self._command_timeout(now_s)
 
     def _read_rc_inputs(self, now_s: float) -> None:
@@ -291,7 +321,7 @@ class Outputs:
                 if receiver:
                     self._radio_in[k] = _RC_TRIM_US
 
-    def _ardupilot_pwm(self, i: int, channel: ChannelConfig, armed: bool, mode: int) -> int:
+    def _ardupilot_pwm(self, i: int, channel: ChannelConfig, armed: bool, mode: int, overridden: bool) -> int:
         function = channel.function
         number = i + 1
         if function == 0:
@@ -308,6 +338,8 @@ class Outputs:
                 self._ignore_small[i] = False
             servo = self._servo_us[i]
             return 0 if servo is None else servo
+        if overridden:
+            return self._script_us[i]  # calc_pwm: "don't overwrite a override"
         if armed and mode == _MODE_MANUAL:
             mixed = self._mixer(channel)
             if mixed is not None:

@@ -112,6 +112,19 @@ AUTOPILOT_SPECS: tuple[ParamSpec, ...] = (
     ),
     ParamSpec("FENCE_RADIUS", 300.0, 30.0, 10000.0, "m", "Circle fence radius around home"),
     ParamSpec("ARMING_CHECK", 1, 0, 1, "enum", "Pre-arm checks", ParamType.INT32, {0: "Disabled", 1: "All"}),
+    # AP_Scripting: the simulator runs the .lua files of nsb-sim --scripts DIR (the SD card's APM/scripts)
+    # at start when SCR_ENABLE is 1 (a reboot on a real FC), see mavlink_sim/scripting.py
+    ParamSpec(
+        "SCR_ENABLE",
+        0,
+        0,
+        1,
+        "enum",
+        "Lua scripting (read at boot: the scripts folder runs when 1)",
+        ParamType.INT8,
+        {0: "None", 1: "Lua Scripts"},
+    ),
+    ParamSpec("SCR_VM_I_COUNT", 10000, 1000, 1000000, "", "Lua VM instructions a script run may use", ParamType.INT32),
     *_servo_specs(),
 )
 

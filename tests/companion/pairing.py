@@ -61,6 +61,8 @@ class Pair:
         The companion's store (default: a fresh :class:`MemoryStore`).
     px4
         PX4 flavour of the autopilot.
+    scripts
+        Lua scripts the autopilot runs (with ``SCR_ENABLE`` 1 in ``sim_params``).
     """
 
     def __init__(
@@ -74,6 +76,7 @@ class Pair:
         px4: bool = False,
         signing: Signing | None = None,
         gcs_key: bytes | None = None,
+        scripts: tuple[Path, ...] = (),
     ) -> None:
         self.world = load_world(str(world))
         self.px4 = px4
@@ -82,6 +85,7 @@ class Pair:
         self.boat = Boat(self.world, vessel(self.world.vessel_profile), seed)
         self.sensors = Sensors(self.world.sensors, seed + 1, noise=self.world.sensor_noise)
         self.plan = read_plan(plan, home_at_zero=not px4) if plan is not None else None
+        self.scripts = scripts
         self.t = 0.0
         self._epoch = 0.0  # autopilot time = t - epoch (a reboot starts its clock again)
         self.autopilot = self._new_autopilot()
@@ -111,7 +115,7 @@ class Pair:
         self._next_gcs_heartbeat_s = 0.0
 
     def _new_autopilot(self) -> Autopilot:
-        autopilot = Autopilot(self.world, self.boat, self.sensors, self.sim_values, px4=self.px4)
+        autopilot = Autopilot(self.world, self.boat, self.sensors, self.sim_values, px4=self.px4, scripts=self.scripts)
         if self.plan is not None:
             for kind, items in ((MISSION, self.plan.mission), (FENCE, self.plan.fence), (RALLY, self.plan.rally)):
                 autopilot.missions.replace(kind, items)
