@@ -2,7 +2,8 @@
 
 ``nsb-sim --world FILE [--plan FILE] [--speedup N | --lockstep] [--track FILE] [--listen EP]...
 [--autopilot ardupilot|px4] [--seed N] [--param NAME=VALUE]... [--duration S] [--signing-key FILE]
-[--allow-unsigned EP]...`` (signing: :mod:`mavlink_sim.signing`)
+[--allow-unsigned EP]... [--scripts DIR]`` (signing: :mod:`mavlink_sim.signing`; Lua scripts, run with
+``--param SCR_ENABLE=1`` as ArduPilot runs its ``APM/scripts``: :mod:`mavlink_sim.scripting`)
 
 ``nsb-sim response ...`` is handed to :func:`mavlink_sim.response.main_response`.
 
@@ -79,6 +80,7 @@ class SimConfig:
     duration_s: float | None = None
     signing_key_path: str | None = None
     allow_unsigned: tuple[str, ...] = ()
+    scripts_dir: str | None = None
 
 
 class Simulation:
@@ -103,7 +105,13 @@ class Simulation:
         self.boat = Boat(self.world, vessel(self.world.vessel_profile), seed, physics_dt_s=float(values["SIM_PHYS_DT"]))
         self.sensors = Sensors(self.world.sensors, seed + 1, noise=self.world.sensor_noise)
         self.autopilot = Autopilot(
-            self.world, self.boat, self.sensors, values, px4=config.px4, unix_start_s=time.time()
+            self.world,
+            self.boat,
+            self.sensors,
+            values,
+            px4=config.px4,
+            unix_start_s=time.time(),
+            scripts=script_files(config.scripts_dir),
         )
         if config.plan_path is not None:
             plan = read_plan(config.plan_path, home_at_zero=not config.px4)
@@ -506,7 +514,30 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="EP",
         help="a --listen endpoint that accepts unsigned frames while signing is on (e.g. for MAVSDK), repeatable",
     )
+    parser.add_argument(
+        "--scripts",
+        default=None,
+        metavar="DIR",
+        help=(
+            "the flight controller's Lua scripts folder (APM/scripts): with --param SCR_ENABLE=1 every *.lua in it "
+            "runs as ArduPilot runs it (ArduPilot flavour only; e.g. the companion's FC-side watchdog)"
+        ),
+    )
     return parser
+
+
+def script_files(directory: str | None) -> tuple[Path, ...]:
+    """The scripts of a scripts folder: every ``*.lua`` not starting with a dot (``load_all_scripts_in_dir``).
+
+    Raises :class:`ParamError` when the folder cannot be read.
+    """
+    if directory is None:
+        return ()
+    folder = Path(directory)
+    if not folder.is_dir():
+        msg = f"--scripts: {directory}: not a folder"
+        raise ParamError(msg)
+    return tuple(sorted(p for p in folder.iterdir() if p.suffix == ".lua" and not p.name.startswith(".")))
 
 
 def _parse_param(text: str) -> tuple[str, float]:
@@ -547,6 +578,7 @@ def config_from_args(args: argparse.Namespace) -> SimConfig:
         duration_s=args.duration,
         signing_key_path=args.signing_key,
         allow_unsigned=tuple(args.allow_unsigned),
+        scripts_dir=args.scripts,
     )
 
 

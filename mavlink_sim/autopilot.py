@@ -228,12 +228,14 @@ class Autopilot:
         if self._outputs_stale_at_s is not None:
             self.settle_outputs()
         scripting = self.scripting
-        if scripting is not None and now_s * 1000.0 >= scripting.next_due_ms():
+        if scripting is not None:
             self._now_s = now_s
-            scripting.run_due(self.script_millis())
-            if self._script_outputs:
-                self._script_outputs = False
-                self.apply_outputs(now_s)
+            now_ms = self.script_millis()
+            if now_ms >= scripting.next_due_ms():
+                scripting.run_due(now_ms)
+                if self._script_outputs:
+                    self._script_outputs = False
+                    self.apply_outputs(now_s)
         out = self._pending
         self._pending = []
         if now_s >= self._outputs_check_s:  # command time-outs, at 20 Hz
@@ -359,8 +361,12 @@ class Autopilot:
     # --- what Lua scripts reach (mavlink_sim.scripting.ScriptVehicle) ---------------------------------
 
     def script_millis(self) -> int:
-        """AP_HAL::millis(): the autopilot's clock in whole milliseconds."""
-        return int(self._now_s * 1000.0)
+        """AP_HAL::millis(): the autopilot's clock in whole milliseconds.
+
+        A time that :meth:`next_due_s` gave (a script's due millisecond / 1000) maps back to that very
+        millisecond, whatever the float rounding: the run loop that advanced to it must find it due.
+        """
+        return math.floor(self._now_s * 1000.0 + 1e-6)
 
     def script_text(self, severity: int, text: str) -> None:
         """gcs:send_text: a STATUSTEXT cut to 50 characters (GCS_SEND_TEXT)."""

@@ -8,8 +8,9 @@ card's ``APM/scripts``) when ``SCR_ENABLE`` is 1, as ``AP_Scripting`` / ``lua_sc
   or ``require`` here). A syntax error is reported as ``Lua: Error: <message>`` and the file is skipped.
 * The chunk runs first at once; what a run returns decides what follows (``lua_scripts::run_next_script``):
   nothing -> the script ends quietly; a function and a number -> that function runs again that many
-  milliseconds after the start of this run; a wrong type or count -> ``Lua: <name> did not return a
-  delay (0x3)`` / ``did not return a function (0x6)`` / ``returned bad result count (n)`` and it ends.
+  milliseconds after the start of this run (at least 1 ms: no simulated time passes within a run); a
+  wrong type or count -> ``Lua: <name> did not return a delay (0x4)`` / ``did not return a function
+  (0x3)`` / ``returned bad result count (n)`` (the Lua type codes of what came instead) and it ends.
 * A run that raises ends the script with ``Lua: <message>`` (CRITICAL); a run that executes more than
   ``SCR_VM_I_COUNT`` (at least 1000) VM instructions is stopped by the instruction hook with ``Lua: <name>
   exceeded time limit``. The simulator itself never stops for a script.
@@ -164,18 +165,19 @@ U32.__tostring = function(a) return tostring(a.v) end
 function U32:toint() return self.v end
 function U32:tofloat() return self.v + 0.0 end
 
+-- argument checks of the methods below: argn counts self, the message does not (luaL_argerror on a method)
 local function int_arg(v, argn, what, lo, hi)
   local i = math.type(v) and math.tointeger(v)
-  if i == nil then error(string.format("bad argument #%d to '%s' (number expected)", argn, what), 3) end
-  if i < lo or i > hi then error(string.format("bad argument #%d to '%s' (out of range)", argn, what), 3) end
+  if i == nil then error(string.format("bad argument #%d to '%s' (number expected)", argn - 1, what), 3) end
+  if i < lo or i > hi then error(string.format("bad argument #%d to '%s' (out of range)", argn - 1, what), 3) end
   return i
 end
 local function num_arg(v, argn, what)
-  if math.type(v) == nil then error(string.format("bad argument #%d to '%s' (number expected)", argn, what), 3) end
+  if math.type(v) == nil then error(string.format("bad argument #%d to '%s' (number expected)", argn - 1, what), 3) end
   return v + 0.0
 end
 local function str_arg(v, argn, what)
-  if type(v) ~= "string" then error(string.format("bad argument #%d to '%s' (string expected)", argn, what), 3) end
+  if type(v) ~= "string" then error(string.format("bad argument #%d to '%s' (string expected)", argn - 1, what), 3) end
   return v
 end
 local function self_arg(self, name, what)
@@ -299,7 +301,7 @@ local TYPE_CODES = {["nil"] = 0, boolean = 1, number = 3, string = 4, table = 5,
 local overtime = false
 local function hook()
   overtime = true
-  debug_sethook(hook, "", 1)  -- bail out aggressively, as lua_scripts::hook does
+  debug_sethook(coroutine.running(), hook, "", 1)  -- bail out aggressively, as lua_scripts::hook does
   error("Exceeded CPU time")
 end
 
@@ -309,11 +311,15 @@ local function load_script(source, chunkname)
   return true, fn
 end
 
+-- one run in a thread of its own, so that the instruction hook counts the script's instructions only
 local function run(fn, steps)
   overtime = false
-  debug_sethook(hook, "", steps)
-  local r = table.pack(pcall(fn))
-  debug_sethook()
+  local thread = coroutine.create(fn)
+  debug_sethook(thread, hook, "", steps)
+  local r = table.pack(coroutine.resume(thread))
+  if coroutine.status(thread) == "suspended" then
+    return "error", "attempt to yield from outside a coroutine"
+  end
   if not r[1] then
     if overtime then return "overtime" end
     local m = r[2]
@@ -421,8 +427,9 @@ class ScriptHost:
             function, delay = values
             script.function = function
             delay_ms = float(delay)
-            # (uint64_t)luaL_checknumber: a negative delay wraps to one that never comes
-            script.next_run_ms = start_ms + int(delay_ms) if delay_ms >= 0.0 else float("inf")
+            # (uint64_t)luaL_checknumber: a negative delay wraps to one that never comes. A delay under 1 ms
+            # runs it again 1 ms later: on the FC it would run back to back, here no time passes within a run.
+            script.next_run_ms = start_ms + max(1, int(delay_ms)) if delay_ms >= 0.0 else float("inf")
             return
         self._scripts.remove(script)
         if status == "done":

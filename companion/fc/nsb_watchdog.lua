@@ -21,7 +21,8 @@
     NSBW_TIMEOUT 2.0  s without a companion HEARTBEAT before the outputs go neutral (0.5 .. 30)
     NSBW_MASK    7    outputs to neutralise, bit 0 = SERVO1 (default SERVO1-3: thrusters and rudder)
     NSBW_COMPID  191  MAVLink component id of the companion (1 .. 255)
-  A value out of range is not used: the default is, and the ground station is told once.
+  A value out of range is not used: the default is, and the ground station is told once
+  ("NSBW: NSBW_TIMEOUT=0 bad, using 2.0"). Texts stay within STATUSTEXT's 50 characters.
 --]]
 
 local PARAM_TABLE_KEY = 87
@@ -64,7 +65,7 @@ local function checked(name, value, ok, default, why)
   end
   if warned[name] ~= value then
     warned[name] = value
-    gcs:send_text(SEV_WARNING, string.format("NSBW: %s%s %s %s, using %s", PARAM_PREFIX, name,
+    gcs:send_text(SEV_WARNING, string.format("NSBW: %s%s=%s %s, using %s", PARAM_PREFIX, name,
                                              tostring(value), why, tostring(default)))
   end
   return default
@@ -75,19 +76,19 @@ local function is_integer(v) return v ~= nil and v == v and math.tointeger(v) ~=
 local function timeout_ms()
   local v = NSBW_TIMEOUT:get()
   local ok = v ~= nil and v == v and v >= MIN_TIMEOUT_S and v <= MAX_TIMEOUT_S
-  return checked("TIMEOUT", v, ok, DEFAULT_TIMEOUT_S, "not in 0.5..30 s") * 1000
+  return checked("TIMEOUT", v, ok, DEFAULT_TIMEOUT_S, "bad") * 1000
 end
 
 local function mask()
   local v = NSBW_MASK:get()
   local ok = is_integer(v) and v >= 1 and v <= 0xFFFF
-  return math.tointeger(checked("MASK", v, ok, DEFAULT_MASK, "not a mask of outputs 1..16"))
+  return math.tointeger(checked("MASK", v, ok, DEFAULT_MASK, "bad"))
 end
 
 local function companion_id()
   local v = NSBW_COMPID:get()
   local ok = is_integer(v) and v >= 1 and v <= 255
-  return math.tointeger(checked("COMPID", v, ok, DEFAULT_COMPID, "not a component id 1..255"))
+  return math.tointeger(checked("COMPID", v, ok, DEFAULT_COMPID, "bad"))
 end
 
 local function own_sysid()
@@ -173,7 +174,7 @@ local function update()
     if not lost then
       lost = true
       hold(bits)
-      gcs:send_text(SEV_CRITICAL, string.format("NSBW: companion silent %.1fs, outputs %s neutral",
+      gcs:send_text(SEV_CRITICAL, string.format("NSBW: no companion %.1fs, outputs %s neutral",
                                                 limit_ms / 1000, outputs_text(held)))
     else
       hold(bits)

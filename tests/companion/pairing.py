@@ -91,7 +91,10 @@ class Pair:
         self.autopilot = self._new_autopilot()
         self.store = store if store is not None else MemoryStore()
         values = ParamValues(COMPONENT_SPECS, dict(params or {}))
-        self.core = CompanionCore(CoreConfig(values, (GCS,), signing=signing, unix_offset_s=UNIX_OFFSET_S), self.store)
+        self._core_config = CoreConfig(values, (GCS,), signing=signing, unix_offset_s=UNIX_OFFSET_S)
+        self.core = CompanionCore(self._core_config, self.store)
+        #: False after :meth:`kill_companion`: the core neither runs nor receives (a process killed -9).
+        self.companion_alive = True
         self.decoder = codec.Decoder(datagrams=True)
         self.sim_parser = Parser(datagrams=True)
         self.gcs_mav = mavlink.MAVLink(None, srcSystem=255, srcComponent=190)
@@ -108,6 +111,10 @@ class Pair:
         self.gcs_received: list[Msg] = []
         #: Everything the autopilot received from the companion (decoded by the simulator's parser).
         self.fc_received: list[Msg] = []
+        #: When each of :attr:`fc_received` arrived.
+        self.fc_received_at: list[float] = []
+        #: Everything the autopilot sent, with the time: (t, message), whether the companion got it or not.
+        self.fc_sent: list[tuple[float, Msg]] = []
         self.drop_fc: Callable[[Msg], bool] = lambda m: False
         self.alter_fc: Callable[[Msg], Msg] = lambda m: m
         self.gcs_alive = True
@@ -130,7 +137,8 @@ class Pair:
 
     def _from_fc(self, messages: Iterable[Msg]) -> None:
         for message in messages:
-            if self.drop_fc(message):
+            self.fc_sent.append((self.t, message))
+            if self.drop_fc(message) or not self.companion_alive:
                 continue
             data = self.packer.pack(self.alter_fc(message))
             for frame in self.decoder.feed(data):
@@ -146,10 +154,13 @@ class Pair:
             if FC in transmit.links:
                 for message in self.sim_parser.feed(transmit.data):
                     self.fc_received.append(message)
+                    self.fc_received_at.append(self.t)
                     self._from_fc(self.autopilot.receive(message, self.fc_time))
 
     def gcs_send(self, message: Msg) -> None:
         """A ground station's message, through the companion (which routes it to the FC or answers it)."""
+        if not self.companion_alive:
+            return
         data = bytes(message.pack(self.gcs_mav))
         for frame in self.decoder.feed(data):
             self._deliver(self.core.receive(GCS, frame, self.t))
@@ -173,13 +184,26 @@ class Pair:
             fc_due = self.autopilot.next_due_s()
             if fc_due + self._epoch <= self.t + 1e-9:
                 self._from_fc(self.autopilot.tick(max(self.fc_time, fc_due)))  # no rounding may stall it
-            if self._next_tick_s <= self.t + 1e-9:
+            if self._next_tick_s <= self.t + 1e-9 and self.companion_alive:
                 self._next_tick_s = self.t + TICK_S
                 if self.gcs_alive and self.t >= self._next_gcs_heartbeat_s:
                     self._next_gcs_heartbeat_s = self.t + 1.0
                     self.gcs_send(mavlink.MAVLink_heartbeat_message(6, 8, 0, 0, 4, 3))
                 self._deliver(self.core.tick(self.t))
         return until is not None and until()
+
+    def kill_companion(self) -> None:
+        """The companion process dies at once (kill -9): nothing more from it, nothing reaches it."""
+        self.companion_alive = False
+        self._next_tick_s = math.inf
+
+    def restart_companion(self) -> None:
+        """A new companion process (same parameters and store) starts now."""
+        self.core = CompanionCore(self._core_config, self.store)
+        self.decoder = codec.Decoder(datagrams=True)
+        self.companion_alive = True
+        self._next_tick_s = self.t
+        self._next_gcs_heartbeat_s = self.t
 
     def reboot_fc(self) -> None:
         """The flight controller restarts: a new autopilot (disarmed, its clock from zero), the same boat."""

@@ -9,11 +9,17 @@ the README's profile table:
 * RC override (ArduPilot ``RC_Channel::update``): after ``RC_OVERRIDE_TIME`` (3 s) the outputs follow the
   RC receiver again: with a receiver at neutral the thrusters stop; without one the last value holds.
 * DO_SET_ACTUATOR (PX4 ``FunctionActuatorSet``): latched, holds.
+* DO_SET_SERVO with the FC-side watchdog (companion/fc/nsb_watchdog.lua in the simulator's scripts folder,
+  SCR_ENABLE 1, run under a real Lua 5.3 by mavlink_sim/scripting.py): the thrusters go to trim once the
+  companion's heartbeat has been missing for NSBW_TIMEOUT, and the FC says so. This one runs in real time
+  (the companion's heartbeat is 1 Hz of *its* clock: at 5x it would be 5 s apart in simulated time and
+  trip a 2 s watchdog while the companion lives) with NSBW_TIMEOUT 4 s, set by the station.
 """
 
 from __future__ import annotations
 
 import os
+import shutil
 import signal
 import socket
 import subprocess
@@ -23,6 +29,8 @@ from pathlib import Path
 
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from companion.fc import WATCHDOG_SCRIPT
 
 pytestmark = [pytest.mark.integration, pytest.mark.slow, pytest.mark.serial, pytest.mark.timeout(120)]
 
@@ -50,7 +58,11 @@ class Station:
         self.parser = mavlink.MAVLink(None)
         self.servo: tuple[int, int, int] | None = None
         self.mode: int | None = None
+        self.texts: list[str] = []
+        self.kill_sim_s: float | None = None
+        self.stopped_sim_s: float | None = None  # first SERVO_OUTPUT_RAW at trim after kill_sim_s
         self.sim_time_s = 0.0
+        self.speedup = SPEEDUP
 
     def send(self, message: mavlink.MAVLink_message) -> None:
         self.sock.sendto(message.pack(self.mav), self.peer)
@@ -70,25 +82,39 @@ class Station:
                 if msg.get_type() == "SERVO_OUTPUT_RAW":
                     self.servo = (msg.servo1_raw, msg.servo2_raw, msg.servo3_raw)
                     self.sim_time_s = msg.time_usec * 1e-6
+                    if self.kill_sim_s is not None and self.stopped_sim_s is None and _stopped(self.servo):
+                        self.stopped_sim_s = self.sim_time_s
+                elif msg.get_type() == "STATUSTEXT":
+                    self.texts.append(msg.text)
                 elif msg.get_type() == "HEARTBEAT" and msg.get_srcComponent() == 1:
                     self.mode = msg.custom_mode
 
     def wait_sim(self, seconds: float) -> None:
         """Poll until ``seconds`` of simulated time have passed (SERVO_OUTPUT_RAW carries it)."""
         start = self.sim_time_s
-        deadline = time.monotonic() + 4 * seconds / SPEEDUP + 5.0
+        deadline = time.monotonic() + 4 * seconds / self.speedup + 5.0
         while self.sim_time_s < start + seconds and time.monotonic() < deadline:
             self.poll(0.05)
 
 
 def _fly_and_kill(
-    tmp_path: Path, profile: int, sim_params: list[str], px4: bool = False
+    tmp_path: Path, profile: int, sim_params: list[str], px4: bool = False, stations: list[Station] | None = None
 ) -> tuple[tuple[int, ...], ...]:
-    """Drive, kill -9 the companion; the thruster PWMs at the kill, 1 s and 6 s (simulated) after it."""
+    """Drive, kill -9 the companion; the thruster PWMs at the kill, 1 s and 6 s (simulated) after it.
+
+    ``stations``: a list that gets the station (what it saw) appended.
+    """
     flavour = ["--autopilot", "px4"] if px4 else []
+    watchdog = "SCR_ENABLE=1" in sim_params
+    speedup = 1.0 if watchdog else SPEEDUP
+    if watchdog:
+        scripts = tmp_path / "scripts"  # the FC's APM/scripts
+        scripts.mkdir()
+        shutil.copy(WATCHDOG_SCRIPT, scripts)
+        flavour += ["--scripts", str(scripts)]
     sim = subprocess.Popen(
         [sys.executable, "-m", "mavlink_sim", "--world", str(DATA / "world.toml"), "--plan", str(DATA / "mission.plan"),
-         "--speedup", str(SPEEDUP), "--listen", "udpin:127.0.0.1:0", "--listen", "udpin:127.0.0.1:0", *flavour,
+         "--speedup", str(speedup), "--listen", "udpin:127.0.0.1:0", "--listen", "udpin:127.0.0.1:0", *flavour,
          *(arg for p in sim_params for arg in ("--param", p))],
         stdout=subprocess.PIPE, text=True,
     )  # fmt: skip
@@ -106,7 +132,13 @@ def _fly_and_kill(
         )  # fmt: skip
         assert _ready_endpoints(companion, "nsb-companion: ready") == []
         station = Station(int(watch_endpoint.rsplit(":", 1)[1]))
+        if stations is not None:
+            stations.append(station)
+        station.speedup = speedup
         station.send(mavlink.MAVLink_heartbeat_message(6, 8, 0, 0, 4, 3))
+        if watchdog:
+            station.send(mavlink.MAVLink_param_set_message(1, 1, b"NSBW_TIMEOUT", 4.0, mavlink.MAV_PARAM_TYPE_REAL32))
+            station.command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, mavlink.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW, 50_000)
         station.poll(2.0)  # the companion connects and downloads the plan
         for _ in range(20):
             station.command(mavlink.MAV_CMD_MISSION_START, 0, 0)
@@ -119,6 +151,7 @@ def _fly_and_kill(
         station.wait_sim(2.0)
         os.kill(companion.pid, signal.SIGKILL)
         companion.wait(5)
+        station.kill_sim_s = station.sim_time_s
         at_kill = station.servo
         station.wait_sim(1.0)
         after_1 = station.servo
@@ -164,3 +197,19 @@ def test_rc_override_without_a_receiver_holds_the_last_thrust(tmp_path: Path) ->
 def test_px4_actuator_set_holds_the_last_thrust(tmp_path: Path) -> None:
     _, _, after_6 = _fly_and_kill(tmp_path, 2, [], px4=True)
     assert not _stopped(after_6)
+
+
+def test_do_set_servo_with_the_fc_watchdog_stops_within_its_timeout(tmp_path: Path) -> None:
+    """The real watchdog script, in the simulator's scripts folder, run by the real-process simulator."""
+    stations: list[Station] = []
+    _, _, after_6 = _fly_and_kill(tmp_path, 0, ["SCR_ENABLE=1"], stations=stations)
+    station = stations[0]
+    assert _stopped(after_6)
+    assert after_6[1] == TRIM  # the rudder too (NSBW_MASK 7: outputs 1-3)
+    assert station.texts.count("NSBW: no companion 4.0s, outputs 1,2,3 neutral") == 1  # and not before the kill
+    assert station.kill_sim_s is not None
+    assert station.stopped_sim_s is not None
+    # the last heartbeat came at most at the kill: neutral by NSBW_TIMEOUT + the script's 0.1 s period
+    # (+ SERVO_OUTPUT_RAW's 50 ms and the loopback)
+    print(f"watchdog: thrusters at trim {station.stopped_sim_s - station.kill_sim_s:.2f} s after kill -9")
+    assert station.stopped_sim_s - station.kill_sim_s <= 4.0 + 0.1 + 0.1
