@@ -410,6 +410,11 @@ class Autopilot:
         self.outputs.script_override(channel, pwm_us, timeout_ms, self._now_s)
         self._script_outputs = True
 
+    def script_rc_override(self, rc_channel: int, pwm_us: int) -> None:
+        """RC_Channel:set_override (1-based RC channel)."""
+        self.outputs.script_rc_override(rc_channel, pwm_us, self._now_s)
+        self._script_outputs = True
+
     def script_armed(self) -> bool:
         """arming:is_armed."""
         return self.armed

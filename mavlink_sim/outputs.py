@@ -45,7 +45,8 @@ functions (26, 70, 73, 74) keep the script's PWM (``calc_pwm`` leaves an overrid
 follow the mixer again). ``output_ch`` does not look at the override: a pass-through output still takes
 its RC input whenever it would anyway (no DO_SET_SERVO pending, or the input moved by more than the dead
 zone). When the override ends, a disabled or pass-through output keeps the script's PWM until it is
-commanded again.
+commanded again. A script's ``RC_Channel:set_override(pwm)`` is an RC override like RC_CHANNELS_OVERRIDE's
+(``RC_Channel::set_override``, no SYSID_MYGCS check, RC_OVERRIDE_TIME expiry).
 
 ``SIM_CMD_TMO`` > 0 (a test option, off by default: neither autopilot has such a time-out) makes an
 output that no actuator message touched for that long go neutral, with one STATUSTEXT.
@@ -284,6 +285,18 @@ class Outputs:
         self._script_until_s[index] = now_s + loops * _LOOP_PERIOD_S
         self._script_us[index] = int(pwm_us)
         self._servo_us[index] = int(pwm_us)  # set_output_pwm(value, true): forced
+
+    def script_rc_override(self, rc_channel: int, pwm_us: int, now_s: float) -> None:
+        """A script's ``RC_Channel:set_override`` on RC channel ``rc_channel`` (1-based; ArduPilot).
+
+        ``RC_Channel::set_override(value, millis())``: the same override as RC_CHANNELS_OVERRIDE's, without
+        the SYSID_MYGCS check, with the same RC_OVERRIDE_TIME expiry (0: overrides off, nothing happens).
+        """
+        config = self._config
+        if config.is_px4 or not 1 <= rc_channel <= _RC_CHANNELS or config.override_timeout_s == 0.0:
+            return
+        self._override_us[rc_channel - 1] = int(pwm_us) if pwm_us != 0 else None
+        self._override_at_s[rc_channel - 1] = now_s
 
     def script_overridden(self, output: int, now_s: float) -> bool:
         """Whether output ``output`` (1-based) is under a script's override now."""

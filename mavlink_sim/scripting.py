@@ -31,7 +31,8 @@ the script, as the generated bindings' ``luaL_argcheck`` does):
   a full queue drops the new one (``ObjectBuffer::push``).
 * ``gcs:send_text(severity, text)``, ``gcs:send_named_float(name, value)``.
 * ``SRV_Channels:set_output_pwm_chan_timeout(chan, pwm, timeout_ms)`` (0-based output), applied by
-  :meth:`mavlink_sim.outputs.Outputs.script_override` with ``SRV_Channels``' rules.
+  :meth:`mavlink_sim.outputs.Outputs.script_override` with ``SRV_Channels``' rules;
+  ``rc:get_channel(n):set_override(pwm)`` (RC channel 1-16) by :meth:`~mavlink_sim.outputs.Outputs.script_rc_override`.
 * ``arming:is_armed()``, ``vehicle:get_mode()``.
 
 Not modelled: the scripting heap limit (``SCR_HEAP_SIZE``), the repeats of the last error every 5 s, and
@@ -90,6 +91,10 @@ class ScriptVehicle(Protocol):
 
     def script_servo_override(self, channel: int, pwm_us: int, timeout_ms: int) -> None:
         """SRV_Channels::set_output_pwm_chan_timeout on 0-based output ``channel``."""
+        ...
+
+    def script_rc_override(self, rc_channel: int, pwm_us: int) -> None:
+        """RC_Channel:set_override on 1-based RC channel ``rc_channel``."""
         ...
 
     def script_armed(self) -> bool:
@@ -287,6 +292,21 @@ local function make_env()
                         int_arg(timeout, 4, "set_output_pwm_chan_timeout", 0, 0xFFFF))
   end
   env.SRV_Channels = srv
+  local RC = {}
+  RC.__index = RC
+  function RC:set_override(pwm)
+    if getmetatable(self) ~= RC then error("'set_override' must be called with ':'", 2) end
+    host.rc_override(self.channel, int_arg(pwm, 2, "set_override", 0, 2200))
+  end
+  local rc_channels = {}
+  local rc = {}
+  function rc:get_channel(n)
+    self_arg(self, rc, "get_channel")
+    n = int_arg(n, 2, "get_channel", 1, 16)
+    rc_channels[n] = rc_channels[n] or setmetatable({channel = n}, RC)
+    return rc_channels[n]
+  end
+  env.rc = rc
   local arming = {}
   function arming:is_armed() self_arg(self, arming, "is_armed") return host.armed() end
   env.arming = arming
@@ -375,6 +395,7 @@ class ScriptHost:
             "param_set": lambda name, value: vehicle.script_param_set(_text(name), float(value)),
             "add_param": lambda name, default: vehicle.script_add_param(_text(name), float(default)),
             "servo_override": lambda ch, pwm, tmo: vehicle.script_servo_override(int(ch), int(pwm), int(tmo)),
+            "rc_override": lambda ch, pwm: vehicle.script_rc_override(int(ch), int(pwm)),
             "armed": lambda: bool(vehicle.script_armed()),
             "mode": lambda: int(vehicle.script_mode()),
             "rx_init": self._rx_init,

@@ -2,13 +2,15 @@
   nsb_watchdog.lua - FC-side stop for the nsb-boat companion (ArduPilot Rover 4.5+ scripting).
 
   The companion (nsb-companion, MAVLink component 191 of this vehicle's own system) drives the
-  thrusters with DO_SET_SERVO (OUT_PROFILE 0). ArduPilot never times such a command out
-  (AP_ServoRelayEvents::do_set_servo): if the companion dies, the boat keeps its last thrust. This
-  script watches the companion's HEARTBEAT; when none has arrived for NSBW_TIMEOUT seconds it forces
-  the outputs in NSBW_MASK to their SERVOn_TRIM (SRV_Channels:set_output_pwm_chan_timeout, refreshed
-  while the companion is silent) and tells the ground station once. A DO_SET_SERVO that arrives
-  meanwhile is ignored by ArduPilot (SRV_Channel::set_output_pwm does not overwrite an override).
-  When the heartbeat returns the outputs are released (the companion's next command takes effect).
+  thrusters with DO_SET_SERVO (OUT_PROFILE 0) or RC override (OUT_PROFILE 1). ArduPilot never times a
+  DO_SET_SERVO out (AP_ServoRelayEvents::do_set_servo), and an expired RC override leaves the last
+  value in place when there is no RC receiver: if the companion dies, the boat keeps its last thrust.
+  This script watches the companion's HEARTBEAT; when none has arrived for NSBW_TIMEOUT seconds it
+  forces the outputs in NSBW_MASK to their SERVOn_TRIM (SRV_Channels:set_output_pwm_chan_timeout, and
+  for RC pass-through outputs their RC input too, rc:get_channel(n):set_override; refreshed while the
+  companion is silent) and tells the ground station once. A DO_SET_SERVO that arrives meanwhile is
+  ignored by ArduPilot (SRV_Channel::set_output_pwm does not overwrite an override). When the
+  heartbeat returns the outputs are released (the companion's next command takes effect).
 
   It sends NAMED_VALUE_FLOAT "NSBW" once a second: the timeout in force (s), or 0 when disabled, so
   that the companion can see that an FC-side stop is installed and running.
@@ -130,7 +132,21 @@ local function outputs_text(outputs)
   return table.concat(names, ",")
 end
 
--- force the outputs in the mask to trim, for HOLD_MS from now
+-- the RC input an output passes through (SERVOn_FUNCTION 1: RC n, 51..66: RC 1..16), or nil
+local function rc_source(index)
+  local fn = param:get(string.format("SERVO%d_FUNCTION", index + 1))
+  if fn == 1 then
+    return index + 1
+  elseif fn ~= nil and fn >= 51 and fn <= 66 then
+    return math.tointeger(fn - 50)
+  end
+  return nil
+end
+
+-- force the outputs in the mask to trim, for HOLD_MS from now. A pass-through output copies its RC input
+-- every loop (SRV_Channel::output_ch ignores the override unless a DO_SET_SERVO is pending), so its RC
+-- input is overridden to trim as well (RC_Channel::set_override: OUT_PROFILE 1's RC override, expiring
+-- after RC_OVERRIDE_TIME; without a receiver the input then stays at trim).
 local function hold(bits)
   for index = 0, 15 do
     if bits & (1 << index) ~= 0 then
@@ -138,6 +154,11 @@ local function hold(bits)
       if trim then
         held[index] = math.tointeger(trim) or math.floor(trim + 0.5)
         SRV_Channels:set_output_pwm_chan_timeout(index, held[index], HOLD_MS)
+        local source = rc_source(index)
+        local channel = source and rc:get_channel(source)
+        if channel then
+          channel:set_override(held[index])
+        end
       end
     end
   end

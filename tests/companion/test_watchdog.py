@@ -1,22 +1,25 @@
 """The FC-side watchdog (companion/fc/nsb_watchdog.lua) under a real Lua 5.3, against the simulator's outputs.
 
-The companion's core flies the small pond in OUT_PROFILE 0 (DO_SET_SERVO) with no RC receiver
-(SIM_RC_RX 0), paired in memory with the simulated Rover (:class:`tests.companion.pairing.Pair`), which
-runs the very script file a real flight controller runs from APM/scripts (SCR_ENABLE 1,
-:mod:`mavlink_sim.scripting`). Then the companion dies (kill -9: nothing more from it).
+The companion's core flies the small pond in OUT_PROFILE 0 (DO_SET_SERVO; 1, RC override, where said)
+with no RC receiver (SIM_RC_RX 0), paired in memory with the simulated Rover
+(:class:`tests.companion.pairing.Pair`), which runs the very script file a real flight controller runs
+from APM/scripts (SCR_ENABLE 1, :mod:`mavlink_sim.scripting`). Then the companion dies (kill -9: nothing more from it).
 
 * Without the watchdog the last thrust holds for good: ``AP_ServoRelayEvents::do_set_servo`` has no
-  time-out.
+  time-out (and an expired RC override leaves the last value without a receiver, ``RC_Channel::update``).
 * With it, once no companion HEARTBEAT has arrived for NSBW_TIMEOUT (2 s), the thrusters and the rudder
-  go to SERVOn_TRIM (``SRV_Channels::set_output_pwm_chan_timeout``, refreshed) and stay there; the FC
-  says so once. The companion sends its heartbeat once a second, so the outputs go neutral between
-  NSBW_TIMEOUT - 1 s and NSBW_TIMEOUT + 0.1 s (the script's period) after the kill.
+  go to SERVOn_TRIM (``SRV_Channels::set_output_pwm_chan_timeout`` and, because ``SRV_Channel::output_ch``
+  copies an RC pass-through output's input over any override, ``RC_Channel::set_override`` of its input;
+  refreshed) and stay there; the FC says so once. The companion sends its heartbeat once a second, so
+  the outputs go neutral between NSBW_TIMEOUT - 1 s and NSBW_TIMEOUT + 0.1 s (the script's period) after
+  the kill.
 * A restarted companion's heartbeat releases them and it drives again.
 * A bad NSBW_ value is replaced by its default with one warning, never disabling the stop.
 """
 
 from __future__ import annotations
 
+import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from companion.fc import WATCHDOG_SCRIPT
@@ -27,9 +30,9 @@ UPDATE_S = 0.1  # the script's period (UPDATE_MS)
 LOOP_S = 0.02  # Rover's main loop: the override's time-out is counted in loops
 
 
-def _pair(*, watchdog: bool = True, **sim: float) -> Pair:
+def _pair(*, watchdog: bool = True, profile: int = 0, **sim: float) -> Pair:
     pair = Pair(
-        params={"OUT_PROFILE": 0, "OUT_NOSTOP_OK": 1},
+        params={"OUT_PROFILE": profile, "OUT_NOSTOP_OK": 1},
         sim_params={"SCR_ENABLE": 1, "SIM_RC_RX": 0, **sim},
         scripts=(WATCHDOG_SCRIPT,) if watchdog else (),
     )
@@ -82,8 +85,9 @@ def _kill_and_time_to_neutral(pair: Pair, limit_s: float = 15.0) -> tuple[float,
     return pair.t - kill_s, pair.t - last_hb_s
 
 
-def test_without_the_watchdog_do_set_servo_holds_the_last_thrust_when_the_companion_dies() -> None:
-    pair = _pair(watchdog=False)
+@pytest.mark.parametrize("profile", [0, 1], ids=["do_set_servo", "rc_override"])
+def test_without_the_watchdog_the_last_thrust_holds_when_the_companion_dies(profile: int) -> None:
+    pair = _pair(watchdog=False, profile=profile)
     held = pair.servo_pwm()
     pair.kill_companion()
     pair.run(15.0)
@@ -91,8 +95,9 @@ def test_without_the_watchdog_do_set_servo_holds_the_last_thrust_when_the_compan
     assert not _neutral(pair)
 
 
-def test_the_watchdog_stops_the_thrusters_within_its_timeout_and_keeps_them_stopped() -> None:
-    pair = _pair()
+@pytest.mark.parametrize("profile", [0, 1], ids=["do_set_servo", "rc_override"])
+def test_the_watchdog_stops_the_thrusters_within_its_timeout_and_keeps_them_stopped(profile: int) -> None:
+    pair = _pair(profile=profile)
     assert set(_beacon(pair)) == {2.0}  # the FC announces the watchdog and its timeout
     kill_s = pair.t
     after_kill, after_heartbeat = _kill_and_time_to_neutral(pair)
