@@ -69,6 +69,10 @@ FC = "fc"
 TICK_S = 0.05
 _RC_COMPONENT = 190  # MAV_COMP_ID_MISSIONPLANNER: RC overrides come "from the ground station"
 _HEARTBEAT_S = 1.0
+#: OUT_FC_WDOG 1: the FC-side watchdog (companion/fc/nsb_watchdog.lua) sends NAMED_VALUE_FLOAT NSBW (its
+#: timeout, s; 0 when disabled) once a second; three missed -> it is taken as not running.
+_WATCHDOG_NAME = "NSBW"
+_WATCHDOG_BEACON_S = 3.0
 _SYNC_RETRY_S = 2.0
 _SIGNING_SAVE_S = 30.0
 _TAKE_OVER_RETRY_S = 2.0
@@ -253,6 +257,10 @@ class CompanionCore:
         self.home: tuple[float, float] | None = None
         self.gps_fix_ok = True
         self.estimate_ok = True  # until an EKF_STATUS_REPORT / ESTIMATOR_STATUS says otherwise
+        #: The FC-side watchdog's beacon (OUT_FC_WDOG): when last seen running, and the timeout it reported.
+        self.fc_watchdog_s: float | None = None
+        self.fc_watchdog_timeout_s = 0.0
+        self._watchdog_ok: bool | None = None  # as last told to the operator
         # Mission sync.
         self.sync_needed = False
         self.download: MissionDownload | None = None
@@ -292,6 +300,7 @@ class CompanionCore:
             self._heartbeat,
             self._check_fc,
             self._check_gcs,
+            self._check_watchdog,
             self._check_position,
             self._refresh_rc,
             self._retry_commands,
@@ -590,7 +599,7 @@ class CompanionCore:
             self._to(links, frame)
 
     # --- receiving ------------------------------------------------------------------------------
-    def _from_fc(self, frame: codec.Frame, message: codec.Message, for_us: bool) -> None:  # noqa: PLR0912
+    def _from_fc(self, frame: codec.Frame, message: codec.Message, for_us: bool) -> None:  # noqa: PLR0912, PLR0915
         from_autopilot = frame.src_component == AUTOPILOT_COMPONENT
         match message:
             case codec.GlobalPosition():
@@ -645,6 +654,9 @@ class CompanionCore:
             case codec.Command():
                 if for_us:
                     self._answer(frame, message)
+            case codec.NamedValueFloat():
+                if from_autopilot and message.name == _WATCHDOG_NAME:
+                    self._on_watchdog_beacon(message.value)
             case _:
                 pass
 
@@ -815,7 +827,7 @@ class CompanionCore:
         is made again only when one of them changed.
         """
         hb = self.fc_heartbeat
-        if hb is None or not self.controller.has_mission:
+        if hb is None or not self.controller.has_mission or not self.watchdog_ok:
             return None
         key = (
             hb.autopilot,
@@ -1082,6 +1094,39 @@ class CompanionCore:
             if self.driving:
                 self._fire(Trigger.STAND_DOWN)
             self.say(codec.MAV_SEVERITY_CRITICAL, "FC link lost: outputs neutral")
+
+    @property
+    def watchdog_ok(self) -> bool:
+        """Whether the outputs may drive as far as the FC-side watchdog goes (always, unless OUT_FC_WDOG 1)."""
+        if not self.output_params.fc_watchdog:
+            return True
+        seen = self.fc_watchdog_s
+        return seen is not None and self._now - seen <= _WATCHDOG_BEACON_S
+
+    def _on_watchdog_beacon(self, value: float) -> None:
+        """NSBW from the autopilot: the watchdog's timeout (s) while it runs, 0 when it is disabled."""
+        if math.isfinite(value) and value > 0.0:
+            self.fc_watchdog_s = self._now
+            self.fc_watchdog_timeout_s = value
+        else:
+            self.fc_watchdog_s = None  # disabled (0) or nonsense: no FC-side stop
+        self._check_watchdog(self._now)
+
+    def _check_watchdog(self, now: float) -> None:
+        """OUT_FC_WDOG 1: no beacon for _WATCHDOG_BEACON_S -> outputs neutral (said once), back -> said."""
+        if not self.output_params.fc_watchdog:
+            self._watchdog_ok = None
+            return
+        ok = self.watchdog_ok
+        if ok == self._watchdog_ok:
+            return
+        self._watchdog_ok = ok
+        if ok:
+            self.say(codec.MAV_SEVERITY_INFO, f"FC watchdog running: stops after {self.fc_watchdog_timeout_s:.1f}s")
+        else:
+            if self.driving:
+                self._fire(Trigger.STAND_DOWN)
+            self.say(codec.MAV_SEVERITY_CRITICAL, "FC watchdog not running: outputs neutral")
 
     def _check_gcs(self, now: float) -> None:
         if self.gcs_seen_s is None or self.gcs_lost:

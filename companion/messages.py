@@ -32,6 +32,7 @@ __all__ = [
     "MissionRequest",
     "MissionRequestList",
     "MissionSetCurrent",
+    "NamedValueFloat",
     "ParamRequestList",
     "ParamRequestRead",
     "ParamSet",
@@ -258,6 +259,14 @@ class EstimatorStatus:
 
 
 @dataclass(frozen=True, slots=True)
+class NamedValueFloat:
+    """NAMED_VALUE_FLOAT (251): a name (at most 10 characters) and a value (may be NaN or infinite)."""
+
+    name: str
+    value: float
+
+
+@dataclass(frozen=True, slots=True)
 class StatusText:
     """STATUSTEXT (253)."""
 
@@ -287,5 +296,6 @@ Message = (
     | RequestDataStream
     | FileTransfer
     | EstimatorStatus
+    | NamedValueFloat
     | StatusText
 )

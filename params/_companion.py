@@ -50,6 +50,16 @@ COMPANION_SPECS: tuple[ParamSpec, ...] = (
         {0: "refuse", 1: "accepted"},
     ),
     ParamSpec(
+        "OUT_FC_WDOG",
+        0,
+        0,
+        1,
+        "enum",
+        "The FC runs companion/fc/nsb_watchdog.lua (profiles 0, 1): drive only while its NSBW beacon arrives",
+        ParamType.INT8,
+        {0: "not required", 1: "required (an FC-side stop: OUT_NOSTOP_OK not needed)"},
+    ),
+    ParamSpec(
         "OUT_CH_LEFT", 1, 1, 16, "", "Output (servo/RC channel/actuator slot) of the left thruster", ParamType.INT8
     ),
     ParamSpec("OUT_CH_RUDDER", 2, 1, 16, "", "Output (servo/RC channel/actuator slot) of the rudder", ParamType.INT8),
@@ -112,11 +122,17 @@ COMPANION_RULES: tuple[ParamRule, ...] = (
         "OUT_PWM_MIN < OUT_PWM_TRIM < OUT_PWM_MAX",
     ),
     ParamRule(
-        ("OUT_PROFILE", "OUT_NOSTOP_OK"),
-        lambda profile, accepted: profile == PROFILE_RC_OVERRIDE or accepted == 1,
+        ("OUT_PROFILE", "OUT_NOSTOP_OK", "OUT_FC_WDOG"),
+        lambda profile, accepted, watchdog: profile == PROFILE_RC_OVERRIDE or accepted == 1 or watchdog == 1,
         "OUT_PROFILE 0 (DO_SET_SERVO) and 2 (DO_SET_ACTUATOR) hold the last thrust on the FC if the companion "
         "dies; set OUT_NOSTOP_OK 1 to accept that, or use OUT_PROFILE 1 (RC override: it expires after "
-        "RC_OVERRIDE_TIME, and an RC receiver at neutral then stops the thrusters)",
+        "RC_OVERRIDE_TIME, and an RC receiver at neutral then stops the thrusters), or install "
+        "companion/fc/nsb_watchdog.lua on the FC and set OUT_FC_WDOG 1 (ArduPilot)",
+    ),
+    ParamRule(
+        ("OUT_PROFILE", "OUT_FC_WDOG"),
+        lambda profile, watchdog: watchdog == 0 or profile != PROFILE_ACTUATOR,
+        "OUT_FC_WDOG 1 needs an ArduPilot profile (OUT_PROFILE 0 or 1): PX4 runs no Lua scripts",
     ),
     ParamRule(
         ("OUT_CH_LEFT", "OUT_CH_RUDDER", "OUT_CH_RIGHT"),
@@ -131,6 +147,7 @@ class OutputParams:
     """How demands become actuator messages: profile, channel mapping, PWM range, thrust curve."""
 
     profile: int = param("OUT_PROFILE")
+    fc_watchdog: int = param("OUT_FC_WDOG")
     channel_left: int = param("OUT_CH_LEFT")
     channel_rudder: int = param("OUT_CH_RUDDER")
     channel_right: int = param("OUT_CH_RIGHT")

@@ -19,10 +19,15 @@ from APM/scripts (SCR_ENABLE 1, :mod:`mavlink_sim.scripting`). Then the companio
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from companion.fc import WATCHDOG_SCRIPT
+from companion.paramserver import COMPONENT_SPECS
+from params import ParamValues
+from params.spec import ParamError
 from tests.companion.pairing import GUIDED, Pair
 
 TRIM = 1500
@@ -50,7 +55,7 @@ def _neutral(pair: Pair) -> bool:
 
 def _driving(pair: Pair) -> bool:
     pwm = pair.servo_pwm()
-    return abs(pwm[0] - TRIM) > 30 or abs(pwm[2] - TRIM) > 30
+    return any(p > 0 and abs(p - TRIM) > 30 for p in (pwm[0], pwm[2]))  # 0: no pulse yet
 
 
 def _last_heartbeat_s(pair: Pair) -> float:
@@ -179,3 +184,75 @@ def test_heartbeats_of_other_components_do_not_keep_the_watchdog_quiet() -> None
         pair.autopilot.receive(heartbeat, pair.fc_time)  # a ground station's heartbeat on the FC's own system
         pair.run(0.5)
     assert _neutral(pair)
+
+
+# --- OUT_FC_WDOG: the companion checks that the FC-side stop is there -------------------------------
+
+
+def test_the_parameter_rules_count_the_watchdog_as_an_fc_side_stop_on_ardupilot_only() -> None:
+    ParamValues(COMPONENT_SPECS, {"OUT_PROFILE": 0, "OUT_FC_WDOG": 1})  # no OUT_NOSTOP_OK needed
+    ParamValues(COMPONENT_SPECS, {"OUT_PROFILE": 1, "OUT_FC_WDOG": 1})
+    with pytest.raises(ParamError, match="OUT_NOSTOP_OK"):
+        ParamValues(COMPONENT_SPECS, {"OUT_PROFILE": 0})
+    with pytest.raises(ParamError, match="PX4 runs no Lua"):
+        ParamValues(COMPONENT_SPECS, {"OUT_PROFILE": 2, "OUT_NOSTOP_OK": 1, "OUT_FC_WDOG": 1})
+
+
+def _guarded(scripts: tuple[Path, ...], scr_enable: int = 1) -> Pair:
+    pair = Pair(
+        params={"OUT_PROFILE": 0, "OUT_FC_WDOG": 1},
+        sim_params={"SCR_ENABLE": scr_enable, "SIM_RC_RX": 0},
+        scripts=scripts,
+    )
+    pair.start(GUIDED)
+    return pair
+
+
+def test_with_out_fc_wdog_the_companion_does_not_drive_without_the_watchdog() -> None:
+    pair = _guarded((WATCHDOG_SCRIPT,), scr_enable=0)  # the script is on the card, scripting is off
+    assert not pair.run(20.0, until=lambda: _driving(pair))
+    assert "FC watchdog not running: outputs neutral" in pair.texts()
+    assert not pair.core.driving
+
+
+def test_with_out_fc_wdog_the_companion_drives_while_the_beacon_arrives_and_stops_when_it_ends() -> None:
+    pair = _guarded((WATCHDOG_SCRIPT,))
+    assert pair.run(20.0, until=lambda: _driving(pair)), pair.texts()
+    assert "FC watchdog running: stops after 2.0s" in pair.texts()
+    mark = len(pair.gcs_received)
+    _set(pair, "NSBW_ENABLE", 0.0)  # its beacon says 0: no FC-side stop any more
+    assert pair.run(3.0, until=lambda: _neutral(pair))
+    assert "FC watchdog not running: outputs neutral" in pair.texts(mark)
+    pair.run(10.0)
+    assert _neutral(pair)
+    _set(pair, "NSBW_ENABLE", 1.0)
+    assert pair.run(10.0, until=lambda: _driving(pair))
+
+
+def test_with_out_fc_wdog_a_watchdog_script_that_dies_stops_the_companion(tmp_path: Path) -> None:
+    """A script error ends the script on ArduPilot (lua_scripts::run_next_script): its beacon stops with it."""
+    dying = tmp_path / "nsb_watchdog.lua"
+    dying.write_text(
+        """
+local runs = 0
+local function loop()
+  runs = runs + 1
+  if runs > 8 then error("out of memory") end
+  gcs:send_named_float("NSBW", 2.0)
+  return loop, 1000
+end
+return loop, 0
+""",
+        encoding="utf-8",
+    )
+    pair = _guarded((dying,))
+    assert pair.run(8.0, until=lambda: _driving(pair)), pair.texts()
+    mark = len(pair.gcs_received)
+    assert pair.run(10.0, until=lambda: "FC watchdog not running: outputs neutral" in pair.texts(mark))
+    assert pair.autopilot.scripting is not None
+    assert pair.autopilot.scripting.errors == ["APM/scripts/nsb_watchdog.lua:5: out of memory"]
+    last_beacon_s = max(t for t, m in pair.fc_sent if m.get_type() == "NAMED_VALUE_FLOAT" and m.name == "NSBW")
+    assert pair.t - last_beacon_s <= 3.0 + 0.1  # three beacons missed (+ the core's tick)
+    pair.run(5.0)
+    assert _neutral(pair)
+    assert not pair.core.driving
