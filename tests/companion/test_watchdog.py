@@ -106,6 +106,7 @@ def test_the_watchdog_stops_the_thrusters_within_its_timeout_and_keeps_them_stop
     assert set(_beacon(pair)) == {2.0}  # the FC announces the watchdog and its timeout
     kill_s = pair.t
     after_kill, after_heartbeat = _kill_and_time_to_neutral(pair)
+    print(f"profile {profile}: trim {after_kill:.2f} s after the kill, {after_heartbeat:.2f} s after the heartbeat")
     assert 2.0 < after_heartbeat <= 2.0 + UPDATE_S + LOOP_S
     assert 1.0 <= after_kill <= 2.0 + UPDATE_S + LOOP_S
     assert _fc_texts(pair, kill_s) == ["NSBW: no companion 2.0s, outputs 1,2,3 neutral"]
