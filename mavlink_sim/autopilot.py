@@ -195,10 +195,11 @@ class Autopilot:
         self, message: Message, now_s: float, wall_s: float | None = None, link: object | None = None
     ) -> list[Message]:
         """Handle one decoded message from a peer (that came on ``link``); returns the messages to send."""
-        if self.scripting is not None:
+        scripting = self.scripting
+        if scripting is not None and scripting.accepts(message.get_msgId()):
             self._now_s = now_s
             channel = self._links.setdefault(id(link), len(self._links))
-            self.scripting.offer(bytes(message.get_msgbuf()), message.get_msgId(), channel, self.script_millis())
+            scripting.offer(bytes(message.get_msgbuf()), message.get_msgId(), channel, self.script_millis())
         handler = self._handlers.get(message.get_msgId())
         if handler is None:
             return []

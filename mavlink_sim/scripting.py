@@ -473,6 +473,10 @@ class ScriptHost:
 
     # --- MAVLink receive queue ----------------------------------------------------------------
 
+    def accepts(self, msg_id: int) -> bool:
+        """Whether a script registered ``msg_id`` (checked before the frame is copied for :meth:`offer`)."""
+        return msg_id in self._accept
+
     def offer(self, frame: bytes, msg_id: int, channel: int, now_ms: int) -> None:
         """A frame the autopilot received (``AP_Scripting::handle_message``): queued if its id is registered."""
         queue = self._queue

@@ -65,8 +65,9 @@ local function checked(name, value, ok, default, why)
     warned[name] = nil
     return value
   end
-  if warned[name] ~= value then
-    warned[name] = value
+  local key = tostring(value)  -- (a NaN never equals itself)
+  if warned[name] ~= key then
+    warned[name] = key
     gcs:send_text(SEV_WARNING, string.format("NSBW: %s%s=%s %s, using %s", PARAM_PREFIX, name,
                                              tostring(value), why, tostring(default)))
   end
