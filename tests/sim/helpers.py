@@ -50,6 +50,19 @@ class Bench:
         data = b"".join(self._packer.pack(m) for m in messages)
         return self._parser.feed(data) if data else []
 
+    def teleport(self, north_m: float, east_m: float) -> None:
+        """Put the hull at rest where the FC's *estimate* is at this offset from the start pose.
+
+        The estimate carries the GPS's slowly varying error (time constant 90 s): the truth is placed that
+        far the other way, so that the autopilot's own position checks see the offset whatever the noise.
+        """
+        error_n, error_e = self.sensors.slow_position_error_m(self.boat.t_s)
+        x = self.boat._x
+        north = self.world.start_north_m + north_m - error_n
+        east = self.world.start_east_m + east_m - error_e
+        self.boat._x = (north, east, x[2], 0.0, 0.0, 0.0)
+        self.boat._truth = None
+
     def advance(self, dt: float, step: float = 0.01) -> list[Any]:
         got: list[Any] = []
         for _ in range(round(dt / step)):

@@ -37,9 +37,8 @@ def _bench(*legs: tuple[float, float], **params: float) -> Bench:
 
 
 def _teleport(bench: Bench, north_m: float, east_m: float) -> None:
-    x = bench.boat._x
-    bench.boat._x = (bench.world.start_north_m + north_m, bench.world.start_east_m + east_m, x[2], 0.0, 0.0, 0.0)
-    bench.boat._truth = None
+    """The boat at rest where its estimate is at this offset from the start pose (as if driven there)."""
+    bench.teleport(north_m, east_m)
 
 
 def _set_mode(bench: Bench, pair: tuple[int, int]) -> int:
