@@ -183,6 +183,7 @@ class MissionRelay:
         self._done: dict[tuple[int, int, int], _Done] = {}
         self._round_trips: dict[str, RoundTrip] = {}
         self._recent: dict[str, dict[bytes, float]] = {}
+        self._lossy: set[str] = set()  # links on which an upload ever lost a request or an item
 
     def configure(self, floor_s: float, ack_copies: int, probes: int) -> None:
         """New parameter values."""
@@ -284,10 +285,13 @@ class MissionRelay:
         del self._uploads[key]
         if message.result != _ACCEPTED or upload.awaited is None:
             return _FORWARD  # an error ends it: nothing to repeat (the station fails either way)
-        # Prompt a silent station only where the radio has been losing frames in this very upload: on a clean
-        # link the final ACK arrives, and a prompt (the previous list's last request) reaching a station
-        # that has moved on to its next list is read by MAVSDK as that list's request (it is type-blind).
-        probes = self.probes if upload.lost else 0
+        # Prompt a silent station only on a link that has lost frames of an upload (this one or an earlier
+        # one): on a clean link the final ACK arrives, and a prompt (the previous list's last request)
+        # reaching a station that has moved on to its next list is read by MAVSDK as that list's request
+        # (it is type-blind).
+        if upload.lost:
+            self._lossy.add(upload.link)
+        probes = self.probes if upload.link in self._lossy else 0
         self._done[key] = _Done(frame.raw, upload.count, now, upload.link, upload.request, probes, now)
         extra = max(0, self.ack_copies - 1)
         self.counts.acks_repeated += extra

@@ -48,10 +48,14 @@ def _fc(relay: MissionRelay, frame: codec.Frame, now: float) -> Any:
 
 
 def _started(relay: MissionRelay, count: int = 2) -> codec.Frame:
+    return _started_at(relay, 0.0, count)
+
+
+def _started_at(relay: MissionRelay, t: float, count: int = 2) -> codec.Frame:
     count_frame = _frame(_GCS, mavlink.MAVLink_mission_count_message(1, 1, count, 0))
-    assert _station(relay, count_frame, 0.0).forward
+    assert _station(relay, count_frame, t).forward
     request = _request(0)
-    verdict = _fc(relay, request, 0.01)
+    verdict = _fc(relay, request, t + 0.01)
     assert verdict.forward
     assert verdict.send == []
     return request
@@ -143,8 +147,9 @@ def test_the_fcs_final_ack_answers_a_repeated_last_item_and_the_station_is_promp
 
 
 def test_a_station_on_a_clean_link_is_never_prompted():
-    """Nothing of the upload went missing: the final ACK will arrive, and a prompt after it could reach a station
-    already uploading its next list (MAVSDK reads any mission request as its current list's: type-blind)."""
+    """Nothing of any upload on the link went missing: the final ACK will arrive, and a prompt after it could reach
+    a station already uploading its next list (MAVSDK reads any mission request as its current list's: type-blind).
+    Once an upload on the link lost something, later ones are prompted too (a short list may lose only its ACK)."""
     relay = MissionRelay(floor_s=0.25)
     _started(relay, count=2)
     assert _station(relay, _frame(_GCS, _item(0)), 0.1).forward
@@ -154,6 +159,21 @@ def test_a_station_on_a_clean_link_is_never_prompted():
     assert relay.tick(1.0) == []
     assert relay.tick(5.0) == []
     assert relay.counts.probes == 0
+    # a lossy upload on the same link: from then on, a clean one is prompted as well
+    relay.tick(40.0)  # the first upload's ACK is forgotten
+    first = _started_at(relay, 50.0)
+    assert relay.tick(51.02) == [("gcs0", first.raw)]  # lost: asked again
+    assert _station(relay, _frame(_GCS, _item(0)), 51.1).forward
+    assert _fc(relay, _request(1), 51.11).forward
+    assert _station(relay, _frame(_GCS, _item(1)), 51.2).forward
+    assert _fc(relay, _ack(mavlink.MAV_MISSION_ACCEPTED), 51.21).forward
+    relay.tick(80.0)
+    _started_at(relay, 90.0)
+    assert _station(relay, _frame(_GCS, _item(0)), 90.1).forward
+    assert _fc(relay, _request(1), 90.11).forward
+    assert _station(relay, _frame(_GCS, _item(1)), 90.2).forward
+    assert _fc(relay, _ack(mavlink.MAV_MISSION_ACCEPTED), 90.21).forward
+    assert relay.tick(91.5) != []  # prompted
 
 
 @pytest.mark.parametrize("result", [mavlink.MAV_MISSION_INVALID_PARAM1, mavlink.MAV_MISSION_OPERATION_CANCELLED])
