@@ -12,6 +12,7 @@ import asyncio
 import contextlib
 import math
 import socket
+import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -256,3 +257,42 @@ class GroundStation(UdpPeer):
 
     def heartbeat(self) -> None:
         self.send(mavlink.MAVLink_heartbeat_message(6, 8, 0, 0, 4, 3))
+
+
+class BlockingStation:
+    """A blocking pymavlink station on a simulator endpoint (udpin there: it answers whoever sends).
+
+    For tests of real processes on the wall clock (kill -9, MAVProxy): :meth:`poll` reads for that many
+    seconds and hands every message to :meth:`on_message`, which keeps the outputs (SERVO_OUTPUT_RAW 1-3);
+    subclasses keep more.
+    """
+
+    def __init__(self, port: int, system_id: int = 250) -> None:
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.bind(("127.0.0.1", 0))
+        self.sock.settimeout(0.05)
+        self.peer = ("127.0.0.1", port)
+        self.mav = mavlink.MAVLink(None, srcSystem=system_id, srcComponent=190)
+        self.parser = mavlink.MAVLink(None)
+        self.servo: tuple[int, int, int] | None = None
+
+    def send(self, message: Any) -> None:
+        self.sock.sendto(message.pack(self.mav), self.peer)
+
+    def command(self, command: int, *params: float) -> None:
+        p = [*params] + [0.0] * (7 - len(params))
+        self.send(mavlink.MAVLink_command_long_message(1, 1, command, 0, *p))
+
+    def poll(self, seconds: float) -> None:
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            try:
+                data = self.sock.recv(65536)
+            except TimeoutError:
+                continue
+            for msg in self.parser.parse_buffer(data) or []:
+                self.on_message(msg)
+
+    def on_message(self, msg: Any) -> None:
+        if msg.get_type() == "SERVO_OUTPUT_RAW":
+            self.servo = (msg.servo1_raw, msg.servo2_raw, msg.servo3_raw)

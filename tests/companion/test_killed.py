@@ -24,7 +24,6 @@ from __future__ import annotations
 import os
 import shutil
 import signal
-import socket
 import subprocess
 import sys
 import time
@@ -34,6 +33,7 @@ import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from companion.fc import WATCHDOG_SCRIPT
+from tests.companion.peers import BlockingStation
 
 pytestmark = [pytest.mark.integration, pytest.mark.slow, pytest.mark.serial, pytest.mark.timeout(120)]
 
@@ -49,17 +49,11 @@ def _ready_endpoints(proc: subprocess.Popen[str], prefix: str) -> list[str]:
     return line[len(prefix) :].split()
 
 
-class Station:
-    """A pymavlink station on a simulator endpoint (udpin there: it answers whoever sends)."""
+class Station(BlockingStation):
+    """The operator's station: also the mode, the texts, and when the thrusters stopped after the kill."""
 
     def __init__(self, port: int) -> None:
-        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self.sock.bind(("127.0.0.1", 0))
-        self.sock.settimeout(0.05)
-        self.peer = ("127.0.0.1", port)
-        self.mav = mavlink.MAVLink(None, srcSystem=250, srcComponent=190)
-        self.parser = mavlink.MAVLink(None)
-        self.servo: tuple[int, int, int] | None = None
+        super().__init__(port)
         self.mode: int | None = None
         self.texts: list[str] = []
         self.kill_sim_s: float | None = None
@@ -67,30 +61,18 @@ class Station:
         self.sim_time_s = 0.0
         self.speedup = SPEEDUP
 
-    def send(self, message: mavlink.MAVLink_message) -> None:
-        self.sock.sendto(message.pack(self.mav), self.peer)
-
-    def command(self, command: int, *params: float) -> None:
-        p = [*params] + [0.0] * (7 - len(params))
-        self.send(mavlink.MAVLink_command_long_message(1, 1, command, 0, *p))
-
-    def poll(self, seconds: float) -> None:
-        end = time.monotonic() + seconds
-        while time.monotonic() < end:
-            try:
-                data = self.sock.recv(65536)
-            except TimeoutError:
-                continue
-            for msg in self.parser.parse_buffer(data) or []:
-                if msg.get_type() == "SERVO_OUTPUT_RAW":
-                    self.servo = (msg.servo1_raw, msg.servo2_raw, msg.servo3_raw)
-                    self.sim_time_s = msg.time_usec * 1e-6
-                    if self.kill_sim_s is not None and self.stopped_sim_s is None and _stopped(self.servo):
-                        self.stopped_sim_s = self.sim_time_s
-                elif msg.get_type() == "STATUSTEXT":
-                    self.texts.append(msg.text)
-                elif msg.get_type() == "HEARTBEAT" and msg.get_srcComponent() == 1:
-                    self.mode = msg.custom_mode
+    def on_message(self, msg: mavlink.MAVLink_message) -> None:
+        super().on_message(msg)
+        kind = msg.get_type()
+        if kind == "SERVO_OUTPUT_RAW":
+            self.sim_time_s = msg.time_usec * 1e-6
+            servo = self.servo
+            if servo is not None and self.kill_sim_s is not None and self.stopped_sim_s is None and _stopped(servo):
+                self.stopped_sim_s = self.sim_time_s
+        elif kind == "STATUSTEXT":
+            self.texts.append(msg.text)
+        elif kind == "HEARTBEAT" and msg.get_srcComponent() == 1:
+            self.mode = msg.custom_mode
 
     def wait_sim(self, seconds: float) -> None:
         """Poll until ``seconds`` of simulated time have passed (SERVO_OUTPUT_RAW carries it)."""

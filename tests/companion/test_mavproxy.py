@@ -38,6 +38,7 @@ os.environ["MAVLINK20"] = "1"
 from pymavlink import mavutil
 
 from companion.paramserver import COMPONENT_SPECS
+from tests.companion.peers import BlockingStation
 
 pytest.importorskip("MAVProxy", reason="MAVProxy is in the test extras (pip install -e .[test])")
 
@@ -114,35 +115,8 @@ class Listener:
                     self.texts.append(str(msg.text))
 
 
-class Operator:
+class Operator(BlockingStation):
     """A station of ours on the simulator's second endpoint: arms, starts the mission, reads the outputs."""
-
-    def __init__(self, port: int) -> None:
-        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self.sock.bind(("127.0.0.1", 0))
-        self.sock.settimeout(0.05)
-        self.peer = ("127.0.0.1", port)
-        self.mav = mavlink.MAVLink(None, srcSystem=250, srcComponent=190)
-        self.parser = mavlink.MAVLink(None)
-        self.servo: tuple[int, int, int] | None = None
-
-    def send(self, message: mavlink.MAVLink_message) -> None:
-        self.sock.sendto(message.pack(self.mav), self.peer)
-
-    def command(self, command: int, *params: float) -> None:
-        p = [*params] + [0.0] * (7 - len(params))
-        self.send(mavlink.MAVLink_command_long_message(1, 1, command, 0, *p))
-
-    def poll(self, seconds: float) -> None:
-        end = time.monotonic() + seconds
-        while time.monotonic() < end:
-            try:
-                data = self.sock.recv(65536)
-            except TimeoutError:
-                continue
-            for msg in self.parser.parse_buffer(data) or []:
-                if msg.get_type() == "SERVO_OUTPUT_RAW":
-                    self.servo = (msg.servo1_raw, msg.servo2_raw, msg.servo3_raw)
 
     def driving(self) -> bool:
         return self.servo is not None and abs(self.servo[0] - TRIM) > 30
