@@ -56,6 +56,7 @@ from companion.messages import (
     ParamRequestList,
     ParamRequestRead,
     ParamSet,
+    ParamValue,
     RequestDataStream,
     StatusText,
 )
@@ -87,6 +88,7 @@ __all__ = [
     "ParamRequestList",
     "ParamRequestRead",
     "ParamSet",
+    "ParamValue",
     "RequestDataStream",
     "StatusText",
 ]
@@ -240,6 +242,7 @@ _CONVERTERS: dict[int, Callable[[Any], Message]] = {
     _mav.MAVLINK_MSG_ID_PARAM_REQUEST_LIST: lambda m: ParamRequestList(),
     _mav.MAVLINK_MSG_ID_PARAM_REQUEST_READ: lambda m: ParamRequestRead(m.param_id, m.param_index),
     _mav.MAVLINK_MSG_ID_PARAM_SET: lambda m: ParamSet(m.param_id, m.param_value, m.param_type),
+    _mav.MAVLINK_MSG_ID_PARAM_VALUE: lambda m: ParamValue(m.param_id, float(m.param_value), m.param_type),
     _mav.MAVLINK_MSG_ID_STATUSTEXT: lambda m: StatusText(m.severity, m.text),
     _mav.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT: lambda m: NamedValueFloat(str(m.name), float(m.value)),
     _mav.MAVLINK_MSG_ID_FILE_TRANSFER_PROTOCOL: lambda m: FileTransfer(bytes(m.payload)),
@@ -663,6 +666,10 @@ class Encoder:
         """PARAM_VALUE."""
         return self._pack(_mav.MAVLink_param_value_message(_text(name, 16), value, param_type, count, index))
 
+    def param_request_read(self, target_system: int, target_component: int, name: str) -> bytes:
+        """PARAM_REQUEST_READ by name (param_index -1: the name counts)."""
+        return self._pack(_mav.MAVLink_param_request_read_message(target_system, target_component, _text(name, 16), -1))
+
     def file_transfer(self, target_system: int, target_component: int, payload: bytes) -> bytes:
         """FILE_TRANSFER_PROTOCOL with ``payload`` (at most 251 bytes, zero-padded)."""
         data = list(payload[:251]) + [0] * (251 - min(len(payload), 251))
@@ -724,6 +731,22 @@ _RC_OVERRIDE_ID, _RC_OVERRIDE_EXTRA, _RC_OVERRIDE_PACK = _wire(
         *(f"chan{k}_raw" for k in range(9, 19)),
     ),
 )
+
+
+def param_int(message: ParamValue, *, bytewise: bool) -> int | None:
+    """An integer parameter's value from a PARAM_VALUE; ``None`` if it is not a finite whole number.
+
+    PX4 (``bytewise``) puts the bytes of an INT32 parameter into the float field and says
+    MAV_PARAM_TYPE_INT32 (``MavlinkParametersManager::send_param`` in PX4's ``mavlink_parameters.cpp``
+    memcpy's the int; it advertises MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE); a REAL32 is the
+    float itself. ArduPilot C-casts (PARAM_ENCODE_C_CAST): the float is the number.
+    """
+    value = message.value
+    if bytewise and message.type != _mav.MAV_PARAM_TYPE_REAL32:
+        return int(struct.unpack("<i", struct.pack("<f", value))[0])
+    if not math.isfinite(value) or value != int(value):
+        return None
+    return int(value)
 
 
 def crc_extra(msg_id: int) -> int | None:

@@ -64,7 +64,7 @@ from companion.state import StateTracker
 from companion.statustext import StatusTextQueue
 from guidance import Directive, GuidanceParams, StepOutput, VesselState
 from params import OutputParams, ParamReport, ParamValues, SecurityParams, ServiceParams
-from params._companion import FailsafeParams
+from params._companion import PROFILE_ACTUATOR, FailsafeParams
 
 __all__ = [
     "AUTOPILOT_COMPONENT",
@@ -96,6 +96,12 @@ _WATCHDOG_BEACON_S = 3.0
 _SYNC_RETRY_S = 2.0
 _SIGNING_SAVE_S = 30.0
 _TAKE_OVER_RETRY_S = 2.0
+#: PX4's offboard-loss action, read with PARAM_REQUEST_READ for OUT_PROFILE 2: only 7 (Disarm) stops the
+#: actuator-set outputs when the companion dies (commander_params.c; see _check_offboard_loss).
+_OBL_PARAM = "COM_OBL_RC_ACT"
+_OBL_DISARM = 7
+_OBL_RETRY_S = 1.0  # a PARAM_REQUEST_READ unanswered this long is sent again
+_OBL_TRIES = 5  # ... this many times in all, then the value stays unknown (said) until the next connect/reboot
 #: MAVLink FTP: opcodes and the error code of the NAK (the FTP specification).
 _FTP_TERMINATE_SESSION, _FTP_RESET_SESSIONS, _FTP_ACK, _FTP_NAK, _FTP_FILE_NOT_FOUND = 1, 2, 128, 129, 10
 #: Estimator flags: a horizontal velocity and an absolute horizontal position are needed (bits 2, 16, the
@@ -302,6 +308,11 @@ class CompanionCore:
         self.fc_watchdog_s: float | None = None
         self.fc_watchdog_timeout_s = 0.0
         self._watchdog_ok: bool | None = None  # as last told to the operator
+        #: PX4's COM_OBL_RC_ACT as last read (None: unknown), the reads sent for it, when the next one may go.
+        self.fc_offboard_loss: int | None = None
+        self._obl_reads = 0
+        self._obl_next_s = -math.inf
+        self._obl_told: tuple[int | None] | None = None  # the value last told to the operator (None: nothing)
         # Mission sync.
         self.sync_needed = False
         self.download: MissionDownload | None = None
@@ -348,6 +359,7 @@ class CompanionCore:
             self._check_fc,
             self._check_gcs,
             self._check_watchdog,
+            self._check_offboard_loss,
             self._check_position,
             self._refresh_rc,
             self._retry_commands,
@@ -744,6 +756,9 @@ class CompanionCore:
             case codec.NamedValueFloat():
                 if from_autopilot and message.name == _WATCHDOG_NAME:
                     self._on_watchdog_beacon(message.value)
+            case codec.ParamValue():
+                if from_autopilot and message.name == _OBL_PARAM:
+                    self._on_offboard_loss_value(message)
             case _:
                 pass
 
@@ -960,6 +975,7 @@ class CompanionCore:
             self.controller.pause()  # whatever happened while the link was down, start afresh
             self.say(codec.MAV_SEVERITY_INFO, "FC link up")
             self.sync_needed = True
+            self._forget_offboard_loss()
             setup = _setup_commands(heartbeat.autopilot, self.service.control_rate_hz)
             for frame in self.commands.replace(setup, self._fc_target(), self._now):
                 self._send_fc(frame)
@@ -978,6 +994,7 @@ class CompanionCore:
             not heartbeat.is_armed
             or mode_meaning(heartbeat.autopilot, heartbeat.custom_mode) is not ModeMeaning.TAKE_OVER
             or not self.controller.has_mission
+            or not self.fc_stop_ok
             or self._now < self._take_over_after_s
         ):
             return
@@ -1022,7 +1039,7 @@ class CompanionCore:
         is made again only when one of them changed.
         """
         hb = self.fc_heartbeat
-        if hb is None or not self.controller.has_mission or not self.watchdog_ok:
+        if hb is None or not self.controller.has_mission or not self.watchdog_ok or not self.fc_stop_ok:
             return None
         key = (
             hb.autopilot,
@@ -1204,6 +1221,7 @@ class CompanionCore:
         self._reboots_seen = self.tracker.reboots
         self.say(codec.MAV_SEVERITY_WARNING, "FC rebooted: guidance restarts")
         self.sync_needed = True  # what it holds now is its own word: download the plan again
+        self._forget_offboard_loss()  # and its COM_OBL_RC_ACT may be another one: read it again
         self.estimate_ok = self.gps_fix_ok = True  # until the new FC's own reports say otherwise
         if self.driving:
             self._fire(Trigger.STAND_DOWN)
@@ -1389,6 +1407,64 @@ class CompanionCore:
             if self.driving:
                 self._fire(Trigger.STAND_DOWN)
             self.say(codec.MAV_SEVERITY_CRITICAL, "FC watchdog not running: outputs neutral")
+
+    @property
+    def fc_stop_ok(self) -> bool:
+        """Whether OUT_PROFILE 2 may drive: with OUT_NOSTOP_OK 1, or on PX4 with COM_OBL_RC_ACT 7 (Disarm).
+
+        PX4 holds actuator-set values in every mode (``FunctionActuatorSet``); if the companion dies its
+        setpoint stream stops, and PX4 leaves OFFBOARD for ``COM_OBL_RC_ACT``: only 7 disarms (every output
+        to ``PWM_MAIN_DISn``), the others leave the last thrust on. Profiles 0 and 1 are not concerned here.
+        """
+        if self.output_params.profile != PROFILE_ACTUATOR or self.output_params.nostop_ok:
+            return True
+        return self._is_px4 and self.fc_offboard_loss == _OBL_DISARM
+
+    def _forget_offboard_loss(self) -> None:
+        """A new FC (link up, reboot): COM_OBL_RC_ACT unknown until read again."""
+        self.fc_offboard_loss = None
+        self._obl_reads = 0
+        self._obl_next_s = -math.inf
+
+    def _on_offboard_loss_value(self, message: codec.ParamValue) -> None:
+        """PARAM_VALUE COM_OBL_RC_ACT from a PX4: our read's answer, or a ground station's change passing by."""
+        if not self._is_px4:
+            return
+        self.fc_offboard_loss = codec.param_int(message, bytewise=True)  # PX4 encodes integers bytewise
+        self._obl_reads = _OBL_TRIES  # answered: no more reads until the next connect or reboot
+        self._check_offboard_loss(self._now)
+
+    def _check_offboard_loss(self, now: float) -> None:
+        """OUT_PROFILE 2 on PX4: read COM_OBL_RC_ACT (PARAM_REQUEST_READ, every ``_OBL_RETRY_S``, ``_OBL_TRIES`` times).
+
+        Unless OUT_NOSTOP_OK 1, any value but 7 (or none) -> no driving, said once.
+        """
+        if self.output_params.profile != PROFILE_ACTUATOR or not self._is_px4 or not self.fc_ok:
+            return
+        if self.fc_offboard_loss is None and self._obl_reads < _OBL_TRIES and now >= self._obl_next_s:
+            self._obl_reads += 1
+            self._obl_next_s = now + _OBL_RETRY_S
+            system, component = self._fc_target()
+            self._send_fc(self.encoder.param_request_read(system, component, _OBL_PARAM))
+        if self.output_params.nostop_ok:
+            self._obl_told = None
+            return
+        value = self.fc_offboard_loss
+        if value is None and (self._obl_reads < _OBL_TRIES or now < self._obl_next_s):
+            return  # still asking
+        if self._obl_told == (value,):
+            return
+        self._obl_told = (value,)
+        if value == _OBL_DISARM:
+            self.say(codec.MAV_SEVERITY_INFO, f"PX4 {_OBL_PARAM} 7: offboard loss disarms")
+            return
+        if self.driving:
+            self._fire(Trigger.STAND_DOWN)
+        shown = "unknown" if value is None else str(value)
+        self.say(
+            codec.MAV_SEVERITY_CRITICAL,
+            f"PX4 {_OBL_PARAM} {shown}: offboard loss leaves the thrust on; set it to 7 (Disarm) or OUT_NOSTOP_OK 1",
+        )
 
     def _check_gcs(self, now: float) -> None:
         if self.gcs_seen_s is None or self.gcs_lost:

@@ -31,9 +31,13 @@ What each mode means follows what the real autopilot does in it (the README's mo
   stops and PX4 itself leaves OFFBOARD for ``COM_OBL_RC_ACT``: with 7 (Disarm) every output, the
   DO_SET_ACTUATOR thrusters too, goes to its disarmed value (an FC-side stop within ``COM_OF_LOSS_T``);
   with the default 0 (Position mode, without RC: Hold) the actuator-set thrust stays on
-  (``FunctionActuatorSet`` holds it in every mode). OFFBOARD is :attr:`ModeMeaning.DRIVE` (progress is
-  reported with MISSION_SET_CURRENT, which PX4 takes outside AUTO.MISSION too). AUTO.LOITER ("Hold") on a
-  PX4 rover stops at the loiter point (the rover controller's STOPPING): the companion lets go, as in
+  (``FunctionActuatorSet`` holds it in every mode). So with OUT_PROFILE 2 the companion reads
+  ``COM_OBL_RC_ACT`` (PARAM_REQUEST_READ after each connect and FC reboot, and from any PARAM_VALUE of it
+  passing by) and drives only with 7, unless ``OUT_NOSTOP_OK 1`` accepts the held thrust
+  (``CompanionCore.fc_stop_ok``); otherwise no OFFBOARD, outputs neutral, said once. OFFBOARD is
+  :attr:`ModeMeaning.DRIVE` (progress is reported with MISSION_SET_CURRENT, which PX4 takes outside
+  AUTO.MISSION too). AUTO.LOITER ("Hold") on a PX4 rover stops at the loiter point (the rover
+  controller's STOPPING): the companion lets go, as in
   ArduPilot's HOLD. AUTO.RTL returns.
 * A go-to point (the operator's DO_REPOSITION, accepted by the FC: :mod:`companion.guided_commands`) is flown in the
   mode the FC took for it: GUIDED on ArduPilot (``RUN``, the supervisor flies the point), AUTO.LOITER on

@@ -36,6 +36,7 @@ __all__ = [
     "ParamRequestList",
     "ParamRequestRead",
     "ParamSet",
+    "ParamValue",
     "RequestDataStream",
     "StatusText",
 ]
@@ -220,6 +221,15 @@ class ParamSet:
 
 
 @dataclass(frozen=True, slots=True)
+class ParamValue:
+    """PARAM_VALUE (22): the raw float field and its MAV_PARAM_TYPE (see :func:`companion.codec.param_int`)."""
+
+    name: str
+    value: float
+    type: int
+
+
+@dataclass(frozen=True, slots=True)
 class RequestDataStream:
     """REQUEST_DATA_STREAM (66): a stream group at a rate (ArduPilot: for the link it came on)."""
 
@@ -293,6 +303,7 @@ Message = (
     | ParamRequestList
     | ParamRequestRead
     | ParamSet
+    | ParamValue
     | RequestDataStream
     | FileTransfer
     | EstimatorStatus

@@ -45,7 +45,7 @@ COMPANION_SPECS: tuple[ParamSpec, ...] = (
         0,
         1,
         "enum",
-        "Accept an output profile the FC does not stop if the companion dies (0 and 2: thrusters keep running)",
+        "Accept outputs the FC does not stop if the companion dies (0; 2 unless PX4 COM_OBL_RC_ACT 7)",
         ParamType.INT8,
         {0: "refuse", 1: "accepted"},
     ),
@@ -156,7 +156,9 @@ COMPANION_SPECS: tuple[ParamSpec, ...] = (
 
 
 #: Conditions between the output parameters: an inverted PWM range would reverse a thruster, two
-#: actuators on one output would drive one with the other's command.
+#: actuators on one output would drive one with the other's command. OUT_PROFILE 2 (PX4) needs no
+#: OUT_NOSTOP_OK here: the companion reads PX4's COM_OBL_RC_ACT at run time and drives only with 7
+#: (Disarm on offboard loss) unless OUT_NOSTOP_OK 1 (companion.core, _check_offboard_loss).
 COMPANION_RULES: tuple[ParamRule, ...] = (
     ParamRule(
         ("OUT_PWM_MIN", "OUT_PWM_TRIM", "OUT_PWM_MAX"),
@@ -165,12 +167,13 @@ COMPANION_RULES: tuple[ParamRule, ...] = (
     ),
     ParamRule(
         ("OUT_PROFILE", "OUT_NOSTOP_OK", "OUT_FC_WDOG"),
-        lambda profile, accepted, watchdog: profile == PROFILE_RC_OVERRIDE or accepted == 1 or watchdog == 1,
-        "OUT_PROFILE 0 (DO_SET_SERVO) and 2 (DO_SET_ACTUATOR) hold the last thrust on the FC if the companion "
-        "dies (on PX4 only COM_OBL_RC_ACT 7, Disarm on offboard loss, stops it, and the companion cannot check "
-        "that at start); set OUT_NOSTOP_OK 1 to accept that, or use OUT_PROFILE 1 (RC override: it expires after "
-        "RC_OVERRIDE_TIME, and an RC receiver at neutral then stops the thrusters), or install "
-        "companion/fc/nsb_watchdog.lua on the FC and set OUT_FC_WDOG 1 (ArduPilot)",
+        lambda profile, accepted, watchdog: (
+            profile in (PROFILE_RC_OVERRIDE, PROFILE_ACTUATOR) or accepted == 1 or watchdog == 1
+        ),
+        "OUT_PROFILE 0 (DO_SET_SERVO) holds the last thrust on the FC if the companion dies; set OUT_NOSTOP_OK 1 "
+        "to accept that, or use OUT_PROFILE 1 (RC override: it expires after RC_OVERRIDE_TIME, and an RC receiver "
+        "at neutral then stops the thrusters), or install companion/fc/nsb_watchdog.lua on the FC and set "
+        "OUT_FC_WDOG 1 (ArduPilot)",
     ),
     ParamRule(
         ("OUT_PROFILE", "OUT_FC_WDOG"),
@@ -190,6 +193,7 @@ class OutputParams:
     """How demands become actuator messages: profile, channel mapping, PWM range, thrust curve."""
 
     profile: int = param("OUT_PROFILE")
+    nostop_ok: int = param("OUT_NOSTOP_OK")
     fc_watchdog: int = param("OUT_FC_WDOG")
     channel_left: int = param("OUT_CH_LEFT")
     channel_rudder: int = param("OUT_CH_RUDDER")

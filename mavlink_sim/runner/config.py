@@ -151,14 +151,14 @@ def companion_command(config: RunConfig, sim_port: int, gcs_port: int, state_dir
 #: The simulator's PX4 set-up for the companion's OFFBOARD strategy: offboard loss disarms (PX4's default 0,
 #: Position mode, falls back to Hold without RC and leaves the DO_SET_ACTUATOR thrust on).
 PX4_SIM_PARAMS = {"COM_OBL_RC_ACT": 7}
-#: The companion's PX4 output profile: DO_SET_ACTUATOR, acknowledged (see :data:`PX4_WHY`).
-PX4_COMPANION_PARAMS = {"OUT_PROFILE": 2, "OUT_NOSTOP_OK": 1}
+#: The companion's PX4 output profile: DO_SET_ACTUATOR (see :data:`PX4_WHY`).
+PX4_COMPANION_PARAMS = {"OUT_PROFILE": 2}
 PX4_PARM_NAME = "px4.parm"
 PX4_WHY = (
-    "nsb-run: PX4: the companion drives OUT_PROFILE 2 (DO_SET_ACTUATOR) with OUT_NOSTOP_OK 1 set: PX4 holds "
-    "actuator-set values in every mode, and the only FC-side stop is PX4's own offboard-loss action, which "
-    "the companion cannot check at start; the simulator's PX4 is set COM_OBL_RC_ACT 7 (Disarm), so if the "
-    "companion dies PX4 leaves OFFBOARD after COM_OF_LOSS_T (1 s) and disarms: every output to its disarmed value"
+    "nsb-run: PX4: the companion drives OUT_PROFILE 2 (DO_SET_ACTUATOR): PX4 holds actuator-set values in "
+    "every mode, and the only FC-side stop is PX4's own offboard-loss action; the simulator's PX4 is set "
+    "COM_OBL_RC_ACT 7 (Disarm), which the companion reads before it drives, so if the companion dies PX4 "
+    "leaves OFFBOARD after COM_OF_LOSS_T (1 s) and disarms: every output to its disarmed value"
 )
 
 

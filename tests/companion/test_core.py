@@ -10,6 +10,7 @@ from __future__ import annotations
 import hashlib
 import itertools
 import math
+import struct
 from typing import Any
 
 import pytest
@@ -721,6 +722,112 @@ def test_hold_on_px4_lets_go_and_the_setpoint_stream_stops():
     pair.run(3.0)
     assert not _setpoints(pair, mark)
     assert pair.autopilot.mode == HOLD
+
+
+# --- PX4: the companion reads COM_OBL_RC_ACT before it drives OUT_PROFILE 2 -------------------------
+_OBL_TEXT = "PX4 COM_OBL_RC_ACT 0: offboard loss leaves the thrust on; set it to 7 (Disarm) or OUT_NOSTOP_OK 1"
+
+
+def _obl_reads(pair: Pair, since: int = 0) -> int:
+    """PARAM_REQUEST_READ COM_OBL_RC_ACT frames that reached the FC."""
+    return sum(1 for m in pair.of_type("PARAM_REQUEST_READ", since) if m.param_id == "COM_OBL_RC_ACT")
+
+
+def _bytewise(value: int) -> float:
+    """An INT32 parameter value as PX4 puts it in PARAM_SET/PARAM_VALUE's float (mavlink_parameters.cpp)."""
+    return float(struct.unpack("<f", struct.pack("<i", value))[0])
+
+
+def test_px4_with_offboard_loss_disarm_flies_the_whole_mission_without_the_acknowledgement():
+    """PX4 holds actuator-set values in every mode; with COM_OBL_RC_ACT 7 a lost setpoint stream disarms it
+    (commander failsafe: the offboard-loss action). The companion reads the parameter (PARAM_REQUEST_READ by
+    name; PX4 answers INT32 bytewise) and drives OUT_PROFILE 2 without OUT_NOSTOP_OK."""
+    pair = Pair(px4=True, params={"OUT_PROFILE": 2}, sim_params={"COM_OBL_RC_ACT": 7})
+    pair.start(AUTO)
+    assert pair.core.fc_offboard_loss == 7
+    assert _obl_reads(pair) == 1  # answered at once: no retries
+    assert "PX4 COM_OBL_RC_ACT 7: offboard loss disarms" in pair.texts()
+    assert pair.run(5.0, until=lambda: pair.autopilot.mode == GUIDED), pair.texts()
+    for _ in range(400):
+        if "Restore reached" in pair.texts():
+            break
+        pair.run(1.0)
+    assert "Restore reached" in pair.texts()
+    assert len(_reached(pair)) == 3
+    assert pair.autopilot.mode == GUIDED
+    assert "Failsafe activated" not in pair.texts()
+
+
+def test_px4_without_offboard_loss_disarm_does_not_drive_and_says_so_once_until_a_gcs_sets_it():
+    """COM_OBL_RC_ACT 0 (PX4's default: Position mode, Hold without RC) leaves the last actuator-set thrust on
+    if the companion dies: it does not take OFFBOARD, the outputs stay neutral, the operator is told once.
+    A ground station's PARAM_SET through the companion changes it: PX4's PARAM_VALUE passes by, and the
+    companion drives."""
+    pair = Pair(px4=True, params={"OUT_PROFILE": 2}, sim_params={"COM_OBL_RC_ACT": 0})
+    pair.start(AUTO)
+    pair.run(8.0)
+    assert pair.core.fc_offboard_loss == 0
+    assert pair.texts().count(_OBL_TEXT) == 1
+    assert pair.autopilot.mode == AUTO
+    assert _state(pair) is Drive.IDLE
+    assert _neutral(pair)
+    assert not _setpoints(pair)
+    reads = _obl_reads(pair)
+    pair.gcs_send(mavlink.MAVLink_param_set_message(1, 1, b"COM_OBL_RC_ACT", _bytewise(7), 6))
+    assert pair.run(5.0, until=lambda: pair.autopilot.mode == GUIDED), pair.texts()
+    assert pair.run(2.0, until=lambda: _state(pair) is Drive.DRIVING)
+    assert pair.core.fc_offboard_loss == 7
+    assert _obl_reads(pair) == reads  # told by the PARAM_VALUE passing by, not asked again
+    assert pair.texts().count(_OBL_TEXT) == 1
+
+
+def test_px4_offboard_loss_is_read_again_after_an_fc_reboot():
+    """A rebooted FC may hold another COM_OBL_RC_ACT (a parameter file changed): the companion reads it again
+    and does not drive with 0."""
+    pair = Pair(px4=True, params={"OUT_PROFILE": 2}, sim_params={"COM_OBL_RC_ACT": 7})
+    pair.start(AUTO)
+    assert pair.run(5.0, until=lambda: _state(pair) is Drive.DRIVING)
+    mark = len(pair.fc_received)
+    pair.reboot_fc()
+    pair.autopilot.params.set("COM_OBL_RC_ACT", 0)
+    pair.run(3.0)
+    assert _obl_reads(pair, mark) >= 1
+    assert pair.core.fc_offboard_loss == 0
+    assert _OBL_TEXT in pair.texts()
+    pair.start(AUTO)
+    pair.run(5.0)
+    assert _state(pair) is Drive.IDLE
+    assert pair.autopilot.mode == AUTO
+
+
+def test_px4_with_the_acknowledgement_drives_whatever_the_offboard_loss_action():
+    """OUT_NOSTOP_OK 1 accepts the held thrust: COM_OBL_RC_ACT 0 is read but does not stop the companion."""
+    pair = Pair(px4=True, params={"OUT_PROFILE": 2, "OUT_NOSTOP_OK": 1}, sim_params={"COM_OBL_RC_ACT": 0})
+    pair.start(AUTO)
+    assert pair.run(5.0, until=lambda: pair.autopilot.mode == GUIDED), pair.texts()
+    assert pair.run(2.0, until=lambda: _state(pair) is Drive.DRIVING)
+    assert not [t for t in pair.texts() if "COM_OBL_RC_ACT" in t]
+
+
+def test_px4_offboard_loss_values_are_decoded_bytewise_and_nonsense_is_unknown():
+    """PX4 sends INT32 parameters with the int's bytes in the float field; a REAL32 is the float itself."""
+    assert codec.param_int(codec.ParamValue("COM_OBL_RC_ACT", _bytewise(7), 6), bytewise=True) == 7
+    assert codec.param_int(codec.ParamValue("COM_OBL_RC_ACT", 7.0, 9), bytewise=True) == 7
+    assert codec.param_int(codec.ParamValue("COM_OBL_RC_ACT", math.nan, 9), bytewise=True) is None
+    assert codec.param_int(codec.ParamValue("COM_OBL_RC_ACT", math.inf, 6), bytewise=False) is None
+    assert codec.param_int(codec.ParamValue("COM_OBL_RC_ACT", 6.5, 6), bytewise=False) is None
+
+
+def test_px4_offboard_loss_read_is_retried_a_bounded_number_of_times():
+    """An FC that never answers: a few reads, one second apart, then "unknown" said once and no driving."""
+    pair = Pair(px4=True, params={"OUT_PROFILE": 2}, sim_params={"COM_OBL_RC_ACT": 7})
+    pair.drop_fc = lambda m: m.get_type() == "PARAM_VALUE"
+    pair.run(15.0)
+    assert _obl_reads(pair) == 5
+    assert pair.core.fc_offboard_loss is None
+    unknown = "PX4 COM_OBL_RC_ACT unknown: offboard loss leaves the thrust on; set it to 7 (Disarm) or OUT_NOSTOP_OK 1"
+    assert pair.texts().count(unknown) == 1
+    assert not pair.core.fc_stop_ok
 
 
 # --- the companion keeps its own telemetry rates ---------------------------------------------------

@@ -3,9 +3,9 @@
 Real processes (the simulator as PX4 1.14, the companion, MAVSDK as the ground station): MAVSDK imports the
 plan with PX4's numbering (no home item: plan item i is mission seq i), uploads it and starts the mission
 (for PX4 a mode change to AUTO.MISSION, no MAV_CMD_MISSION_START) and arms; the companion takes OFFBOARD
-(:mod:`companion.failsafe`) and drives with DO_SET_ACTUATOR (OUT_PROFILE 2). The runner sets the
-acknowledgement OUT_NOSTOP_OK 1 and says why, and the simulator's COM_OBL_RC_ACT 7 (offboard loss: Disarm,
-PX4's failsafe.cpp ``fromOffboardLossActParam``).
+(:mod:`companion.failsafe`) and drives with DO_SET_ACTUATOR (OUT_PROFILE 2) without OUT_NOSTOP_OK: the
+runner sets the simulator's COM_OBL_RC_ACT 7 (offboard loss: Disarm, PX4's failsafe.cpp
+``fromOffboardLossActParam``) and says why, and the companion reads it (PARAM_REQUEST_READ) before it drives.
 """
 
 from __future__ import annotations
@@ -34,7 +34,7 @@ def test_px4_small_scenario_completes_in_offboard(tmp_path: Path) -> None:
     assert report_path.exists(), f"no report; status {result.returncode}\n{result.stderr}\n{logs}"
     report = json.loads(report_path.read_text())
     assert result.returncode == 0, f"{report}\n{result.stderr}\n{logs}"
-    assert "OUT_NOSTOP_OK 1" in result.stderr
+    assert "OUT_NOSTOP_OK" not in result.stderr
     assert "COM_OBL_RC_ACT 7" in result.stderr
     assert report["completed"] is True
     assert report["restore_reached"] is True
