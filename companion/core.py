@@ -312,7 +312,7 @@ class CompanionCore:
         self.fc_offboard_loss: int | None = None
         self._obl_reads = 0
         self._obl_next_s = -math.inf
-        self._obl_told: tuple[int | None] | None = None  # the value last told to the operator (None: nothing)
+        self._obl_told: tuple[int | str | None] | None = None  # the value last told to the operator (None: nothing)
         # Mission sync.
         self.sync_needed = False
         self.download: MissionDownload | None = None
@@ -1439,7 +1439,12 @@ class CompanionCore:
 
         Unless OUT_NOSTOP_OK 1, any value but 7 (or none) -> no driving, said once.
         """
-        if self.output_params.profile != PROFILE_ACTUATOR or not self._is_px4 or not self.fc_ok:
+        if self.output_params.profile != PROFILE_ACTUATOR or self.fc_heartbeat is None or not self.fc_ok:
+            return
+        if not self._is_px4:
+            if not self.output_params.nostop_ok and self._obl_told != ("not PX4",):
+                self._obl_told = ("not PX4",)
+                self.say(codec.MAV_SEVERITY_CRITICAL, "OUT_PROFILE 2 needs a PX4 FC (or OUT_NOSTOP_OK 1): not driving")
             return
         if self.fc_offboard_loss is None and self._obl_reads < _OBL_TRIES and now >= self._obl_next_s:
             self._obl_reads += 1

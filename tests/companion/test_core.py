@@ -670,7 +670,7 @@ def test_hold_on_ardupilot_stops_the_motors_and_the_boat_drifts():
     assert pair.core.controller.memory.hold_station is None
 
 
-#: DO_SET_ACTUATOR; its FC-side stop is PX4's offboard-loss Disarm, which the companion cannot check at start.
+#: DO_SET_ACTUATOR, acknowledged: the simulator's PX4 has its default COM_OBL_RC_ACT 0 (no FC-side stop).
 _PX4_PROFILE = {"OUT_PROFILE": 2, "OUT_NOSTOP_OK": 1}
 
 
@@ -809,6 +809,16 @@ def test_px4_with_the_acknowledgement_drives_whatever_the_offboard_loss_action()
     assert not [t for t in pair.texts() if "COM_OBL_RC_ACT" in t]
 
 
+def test_actuator_profile_on_an_ardupilot_fc_does_not_drive_without_the_acknowledgement():
+    """ArduPilot has no COM_OBL_RC_ACT: OUT_PROFILE 2 without OUT_NOSTOP_OK does not drive there, and says so."""
+    pair = Pair(params={"OUT_PROFILE": 2})
+    pair.start(AUTO)
+    pair.run(5.0)
+    assert _state(pair) is Drive.IDLE
+    assert pair.texts().count("OUT_PROFILE 2 needs a PX4 FC (or OUT_NOSTOP_OK 1): not driving") == 1
+    assert not pair.of_type("PARAM_REQUEST_READ")
+
+
 def test_px4_offboard_loss_values_are_decoded_bytewise_and_nonsense_is_unknown():
     """PX4 sends INT32 parameters with the int's bytes in the float field; a REAL32 is the float itself."""
     assert codec.param_int(codec.ParamValue("COM_OBL_RC_ACT", _bytewise(7), 6), bytewise=True) == 7
@@ -920,7 +930,8 @@ def test_a_bad_estimate_from_the_fc_goes_neutral_and_a_good_one_resumes():
 
 
 def test_a_profile_without_an_fc_side_stop_needs_the_acknowledgement():
-    """DO_SET_SERVO (and PX4's actuator set) hold on the FC when the companion dies; RC override times out."""
+    """DO_SET_SERVO holds on the FC when the companion dies; RC override times out. (PX4's actuator set is
+    checked at run time: the COM_OBL_RC_ACT tests above.)"""
     pair = Pair()
     assert pair.core.output_params.profile == 1  # the default: RC override, stopped by RC_OVERRIDE_TIME
     pair.run(1.0)
