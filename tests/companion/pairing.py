@@ -253,9 +253,11 @@ class Pair:
 
     # --- what was seen --------------------------------------------------------------------------
     def forget_received(self) -> None:
-        """Drop what the ground station and the FC received so far (long runs keep memory flat)."""
+        """Drop what the ground station and the FC received and sent so far (long runs keep memory flat)."""
         self.gcs_received.clear()
         self.fc_received.clear()
+        self.fc_received_at.clear()
+        self.fc_sent.clear()
         self._texts, self._texts_seen, self._open_text_id = [], 0, 0
 
     def texts(self, since: int = 0) -> list[str]:
