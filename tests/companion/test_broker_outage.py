@@ -5,8 +5,14 @@ real links and its MQTT bridge, a real mosquitto and a pymavlink ground station.
 broker is stopped; while it is down the boat must go on reaching targets and the companion on streaming its
 internals to the ground station (in lockstep the simulator advances only as the companion answers, so a
 control loop held up by MQTT would stop the boat); the bridge buffers the events. When the broker is back,
-every buffered event arrives once: the ``bridge_seq`` numbers the subscriber sees are 1, 2, 3 ... without a
-gap or a repeat, and the ``target_reached`` events are exactly the targets the ground station saw reached.
+every buffered event arrives: the ``bridge_seq`` numbers the subscriber sees are 1, 2, 3 ... without a gap,
+and the ``target_reached`` events are exactly the targets the ground station saw reached.
+
+A repeat is allowed, only around the broker's stop: QoS 1 is at-least-once (MQTT 3.1.1, 4.3.2). The event
+whose PUBLISH the broker took just as it was stopped, before its PUBACK left, is sent again by the bridge on
+its new connection; the broker may redeliver to the subscriber's persistent session what it had in flight.
+A consumer drops repeats by ``bridge_seq`` (the bridge's documented contract). The CI run that showed it
+had ``7`` twice.
 
 The outage lasts three targets (some 20 simulated seconds), not a minute: the bridge's behaviour while the
 broker is away depends on how many events wait (bounded by ``event_buffer``, 1000, far above what a minute
@@ -18,6 +24,7 @@ from __future__ import annotations
 
 import asyncio
 import importlib.resources
+import itertools
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -62,8 +69,16 @@ def _reached(gcs: GroundStation, since: int = 0) -> list[int]:
     return [m.seq for m in gcs.of_type("MISSION_ITEM_REACHED", since) if m.get_srcComponent() == 191]
 
 
-def _events(sub: Subscriber, bridge: MqttBridge) -> list[dict[str, Any]]:
+def _deliveries(sub: Subscriber, bridge: MqttBridge) -> list[dict[str, Any]]:
     return [m.json() for m in sub.on(bridge.topics.events)]
+
+
+def _events(sub: Subscriber, bridge: MqttBridge) -> list[dict[str, Any]]:
+    """The events as a consumer keeps them: the first delivery of each ``bridge_seq``."""
+    seen: dict[int, dict[str, Any]] = {}
+    for event in _deliveries(sub, bridge):
+        seen.setdefault(event["bridge_seq"], event)
+    return list(seen.values())
 
 
 def _targets(sub: Subscriber, bridge: MqttBridge) -> list[int]:
@@ -141,10 +156,19 @@ async def test_a_broker_outage_mid_mission_leaves_control_alone_and_delivers_eac
     # control went on: targets reached and internals streamed while the broker was down
     assert len(during) >= OUTAGE_TARGETS
     assert len(internals) >= 10
-    # each event once, in order, none lost: the bridge numbers them 1, 2, 3 ...
+    # every event, in order, none lost: the bridge numbers them 1, 2, 3 ...
     events = _events(sub, bridge)
     seqs = [e["bridge_seq"] for e in events]
     assert seqs == list(range(1, len(seqs) + 1)), seqs
+    # ... and a repeat only of what was in flight when the broker stopped: each event at most twice, the
+    # repeats queued before the broker came back, and the deliveries still in order
+    deliveries = _deliveries(sub, bridge)
+    delivered = [e["bridge_seq"] for e in deliveries]
+    repeated = {s for s in delivered if delivered.count(s) > 1}
+    assert all(delivered.count(s) == 2 for s in repeated), delivered
+    assert all(e["bridge_unix_s"] <= up_unix_s for e in events if e["bridge_seq"] in repeated), delivered
+    assert len(repeated) <= 2, delivered  # the bridge's one PUBLISH in flight, the broker's one to the subscriber
+    assert all(a <= b for a, b in itertools.pairwise(delivered)), delivered
     assert len(seqs) == bridge.events_published
     assert bridge.events_dropped == 0
     assert bridge.connections == 2
