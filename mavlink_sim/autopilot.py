@@ -79,6 +79,18 @@ _SEV_WARNING: int = mavlink.MAV_SEVERITY_WARNING
 
 _OUTPUT_CHECK_S = 0.05
 _MISSION_CHECK_S = 0.1  # AP_Mission::update runs in the 10 Hz+ mode update
+#: A check due this close after a tick runs in that tick: the checks' and the streams' times are sums of
+#: their periods, which round differently (0.7999999999999999 against 0.8), and a tick of its own a
+#: femtosecond later would cost a whole tick.
+_DUE_EPS_S = 1e-6
+
+
+def _next_check(due_s: float, now_s: float, period_s: float) -> float:
+    """The next time of a periodic check that ran at ``now_s`` (due at ``due_s``): on its own grid."""
+    next_s = due_s + period_s
+    return next_s if next_s > now_s else now_s + period_s
+
+
 _MIS_DONE_ACRO, _MIS_DONE_MANUAL = 2, 3
 _ACC_IGNORE = 0b111000000  # POSITION_TARGET_TYPEMASK_AX/AY/AZ_IGNORE
 
@@ -250,16 +262,16 @@ class Autopilot:
                     self.apply_outputs(now_s)
         out = self._pending
         self._pending = []
-        if now_s >= self._outputs_check_s:  # command time-outs, at 20 Hz
-            self._outputs_check_s = now_s + _OUTPUT_CHECK_S
+        if now_s >= self._outputs_check_s - _DUE_EPS_S:  # command time-outs, at 20 Hz
+            self._outputs_check_s = _next_check(self._outputs_check_s, now_s, _OUTPUT_CHECK_S)
             self.apply_outputs(now_s)
             if self._pending:
                 out.extend(self._pending)
                 self._pending = []
         if self.is_px4 and self.mode == Mode.GUIDED and self.armed:
             self._check_offboard(now_s)
-        if self.mode == Mode.AUTO and now_s >= self._next_mission_check_s:
-            self._next_mission_check_s = now_s + _MISSION_CHECK_S
+        if self.mode == Mode.AUTO and now_s >= self._next_mission_check_s - _DUE_EPS_S:
+            self._next_mission_check_s = _next_check(self._next_mission_check_s, now_s, _MISSION_CHECK_S)
             self._run_mission(now_s, out)
         contact = self.boat.contact
         if contact is not None and contact != self._contact_reported:
@@ -276,8 +288,16 @@ class Autopilot:
         return out
 
     def next_due_s(self) -> float:
-        """Simulated time at which the next stream (or Lua script run) is due."""
+        """Simulated time at which the next stream, output check, mission check or Lua script run is due.
+
+        The checks have times of their own (``_OUTPUT_CHECK_S``, ``_MISSION_CHECK_S``): a tick is not only
+        for the streams, which may all be slower than the checks (a companion's 10 Hz per-link rates).
+        """
         due = self.telemetry.next_due_s
+        if self._outputs_check_s < due - _DUE_EPS_S:  # within it: the stream's tick runs the check
+            due = self._outputs_check_s
+        if self.mode == Mode.AUTO and self._next_mission_check_s < due - _DUE_EPS_S:
+            due = self._next_mission_check_s
         if self.scripting is not None:
             script_s = self.scripting.next_due_ms() * 1e-3
             if script_s < due:

@@ -239,8 +239,9 @@ class Telemetry:
         """The links there are now (the simulation's channels; ``None``: not known). While every one of
         them has rates of its own, a message due only in the shared table is not built: no reading is
         drawn for a message no link gets (ArduPilot runs one GCS_MAVLINK per channel with its own rates,
-        GCS_Common.cpp ``set_message_interval`` / ``update_send``). The shared table keeps its schedule,
-        so the autopilot is ticked at the same times."""
+        GCS_Common.cpp ``set_message_interval`` / ``update_send``). Its schedule is not kept either (the
+        autopilot is not ticked for it); when a link without rates of its own appears, the shared streams
+        start again at once, each due from then on (as a new channel's streams start in ArduPilot)."""
         self.sync_rc_stream()
 
     # --- scheduling ---------------------------------------------------------------------------------
@@ -293,7 +294,7 @@ class Telemetry:
         for msg_id, stream in self.streams.items():
             shared_due = False
             interval = stream.interval_s
-            if interval > 0.0:
+            if interval > 0.0 and shared_used:
                 next_s = stream.next_s
                 if now_s >= next_s:
                     shared_due = True
