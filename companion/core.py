@@ -89,6 +89,9 @@ FC = "fc"
 TICK_S = 0.05
 _RC_COMPONENT = 190  # MAV_COMP_ID_MISSIONPLANNER: RC overrides come "from the ground station"
 _HEARTBEAT_S = 1.0
+#: RC override refresh on the companion's own clock (the FC's not seen moving): not sooner than this,
+#: which keeps ArduPilot's default RC_OVERRIDE_TIME (3 s) away and a lockstep run repeatable (see _refresh_rc).
+_RC_WALL_REFRESH_S = 1.0
 #: OUT_FC_WDOG 1: the FC-side watchdog (companion/fc/nsb_watchdog.lua) sends NAMED_VALUE_FLOAT NSBW (its
 #: timeout, s; 0 when disabled) once a second; three missed -> it is taken as not running.
 _WATCHDOG_NAME = "NSBW"
@@ -327,6 +330,7 @@ class CompanionCore:
         self.last_position_s: float | None = None
         self.last_output: list[bytes] = []
         self.last_output_s = -math.inf
+        self.last_output_fc_s: float | None = None  # the FC clock (its telemetry's) when they were sent
         self.last_internals_s = -math.inf
         self.last_nav_output_s = -math.inf
         self._leg: Leg | None = None  # NAV_CONTROLLER_OUTPUT's leg (companion.nav_output)
@@ -1178,6 +1182,7 @@ class CompanionCore:
             self._send_fc(frame, urgent=True)
         self.last_output = frames
         self.last_output_s = self._now
+        self.last_output_fc_s = self.tracker.fc_time_s
         if keep_alive and self._is_px4:
             self._send_setpoint()
 
@@ -1496,16 +1501,29 @@ class CompanionCore:
             self._fire(Trigger.POSITION_STALE)
 
     def _refresh_rc(self, now: float) -> None:
-        """RC overrides time out on the FC (RC_OVERRIDE_TIME): the last ones again at ``OUT_RC_HZ``."""
-        if (
-            self.driving
-            and self.profile.is_rc_override
-            and self.last_output
-            and now - self.last_output_s >= 1.0 / self.output_params.rc_rate_hz
-        ):
+        """RC overrides time out on the FC (RC_OVERRIDE_TIME): the last ones again at ``OUT_RC_HZ``.
+
+        The FC counts the time-out on its own clock, so the refresh follows that clock while its telemetry
+        shows it moving (FC time since the last output); only while it is not seen moving does the
+        companion's own clock decide, and then not before :data:`_RC_WALL_REFRESH_S`. A lockstep
+        simulator's clock moves only when the companion answers, and a refresh sent on the wall clock
+        during a stall of the machine would arrive as the answer to the next frame, which then ran on the
+        previous period's command (and every later one a frame late): runs at load were not repeatable.
+        """
+        if not (self.driving and self.profile.is_rc_override and self.last_output):
+            return
+        period_s = 1.0 / self.output_params.rc_rate_hz
+        fc_now = self.tracker.fc_time_s
+        sent_fc = self.last_output_fc_s
+        if fc_now is not None and sent_fc is not None and fc_now > sent_fc:
+            due = fc_now - sent_fc >= period_s
+        else:
+            due = now - self.last_output_s >= max(period_s, _RC_WALL_REFRESH_S)
+        if due:
             for frame in self.last_output:
                 self._send_fc(frame, urgent=True)
             self.last_output_s = now
+            self.last_output_fc_s = fc_now
 
 
 _LOCAL = "companion"

@@ -300,6 +300,7 @@ class Simulation:
         autopilot.settle_outputs()
         if self.signing.active:
             self.signing.follow_clock(time.time())  # as the vehicle's GPS time moves its timestamp on
+        behind = False
         while True:
             due = autopilot.next_due_s()
             if due > t_s + _EPS:
@@ -311,13 +312,18 @@ class Simulation:
             send(autopilot.tick(self._t, wall))
             if time.monotonic() - wall > _ADVANCE_BUDGET_S:
                 # Behind the clock (streams asked for more than this machine can build): drop the stream
-                # slots up to t_s instead of spiralling, so the loop returns to the event loop (and a
-                # SIGTERM) at once.
+                # slots up to t_s instead of spiralling, and return to the event loop (and a SIGTERM) at
+                # once, after one tick at t_s for the checks still due (each once, then due after t_s:
+                # an overdue check must neither be dropped nor starve the streams of the next frame).
                 autopilot.telemetry.skip_to(t_s)
                 self.streams_skipped += 1
+                behind = True
+                break
         if t_s > self._t:
             boat.advance(t_s - self._t)
             self._t = t_s
+        if behind:
+            send(autopilot.tick(self._t, wall))
         if self.track is not None and self._t + _EPS >= self._next_track_s:
             truth = boat.truth
             lat, lon = autopilot.frame.to_geodetic(truth.north_m, truth.east_m)
@@ -649,7 +655,8 @@ async def _serve(sim: Simulation) -> int:
         print(
             f"nsb-sim: lockstep {clock.frames} frames, {clock.timed_out_frames} advanced on a time-out, "
             f"{clock.missed_frames} of them while a peer was driving, {clock.settled_answers} late answers settled, "
-            f"{clock.held_frames} held until armed in a companion mode",
+            f"{clock.held_frames} held until armed in a companion mode, "
+            f"{sim.streams_skipped} behind the clock (stream slots dropped)",
             file=sys.stderr,
             flush=True,
         )

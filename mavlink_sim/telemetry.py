@@ -289,8 +289,7 @@ class Telemetry:
         builders = self.builders
         last = self._last
         next_due = math.inf
-        links = self.links
-        shared_used = links is None or any(link not in own for link in links())
+        shared_used = self._shared_used()
         for msg_id, stream in self.streams.items():
             shared_due = False
             interval = stream.interval_s
@@ -359,8 +358,18 @@ class Telemetry:
                     out.append(built)
         return out
 
+    def _shared_used(self) -> bool:
+        """Whether some link streams by the shared table (has no rates of its own); see :attr:`links`."""
+        own = self._own
+        if not own:
+            return True
+        links = self.links
+        return links is None or any(link not in own for link in links())
+
     def _reschedule(self) -> None:
-        tables = [self.streams, *self._own.values()]
+        tables = [*self._own.values()]
+        if self._shared_used():  # an unused shared table is not scheduled (as in _stream_per_link)
+            tables.append(self.streams)
         self.next_due_s = min(
             (s.next_s for table in tables for s in table.values() if s.interval_s > 0.0), default=math.inf
         )

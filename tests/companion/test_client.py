@@ -174,10 +174,11 @@ async def test_rc_override_profile_from_gcs_sysid(tmp_path):
         assert last.chan4_raw == 65535
         assert last.chan9_raw == 0
         assert rig.fc.servo_commands() == []
-        # telemetry pauses: the override is refreshed at OUT_RC_HZ anyway (until the position time-out)
+        # telemetry pauses (the FC's clock is not seen moving): the override is refreshed on the
+        # companion's own clock, once a second (until the position time-out): RC_OVERRIDE_TIME is 3 s
         n = len(rig.fc.of_type("RC_CHANNELS_OVERRIDE"))
-        await asyncio.sleep(0.5)
-        assert len(rig.fc.of_type("RC_CHANNELS_OVERRIDE")) >= n + 3
+        await asyncio.sleep(1.3)
+        assert 1 <= len(rig.fc.of_type("RC_CHANNELS_OVERRIDE")) - n <= 2
         # disarm: released with 0
         rig.fc.armed = False
         rig.fc.heartbeat()

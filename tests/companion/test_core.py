@@ -121,6 +121,38 @@ def test_position_lost_goes_neutral_then_resumes():
     assert "Position back: resuming" in pair.texts()
 
 
+def _overrides(pair: Pair) -> int:
+    return sum(1 for m in pair.fc_received if m.get_type() == "RC_CHANNELS_OVERRIDE")
+
+
+def test_rc_override_refresh_follows_the_fc_clock_and_on_our_own_waits_a_second():
+    """The override is refreshed on the FC's clock (ArduPilot counts RC_OVERRIDE_TIME on its own).
+
+    While the FC's clock is not seen moving (a lockstep simulator waiting for its answer, a stalled
+    machine, a telemetry outage) the companion's own clock refreshes it, but not before 1 s: a refresh
+    on the wall clock reached a lockstep simulator as the answer to its next frame, which then ran on
+    the previous period's command (Echo Park runs at load were not repeatable).
+    """
+    pair = Pair()
+    pair.start(AUTO)
+    pair.run(3.0)
+    assert _state(pair) is Drive.DRIVING
+    before = _overrides(pair)
+    t = pair.core.last_output_s  # the last period's outputs
+    for dt in (0.1, 0.2, 0.4, 0.6, 0.8, 0.95):  # only the core's clock moves
+        pair._deliver(pair.core.tick(t + dt))
+    assert _overrides(pair) == before
+    pair._deliver(pair.core.tick(t + 1.05))
+    assert _overrides(pair) == before + 1
+    # the FC's clock moves (ATTITUDE) but no position comes, so no control period sends: refreshed at
+    # OUT_RC_HZ (10 Hz) of FC time until the position time-out
+    pair.drop_fc = lambda m: m.get_type() == "GLOBAL_POSITION_INT"
+    before = _overrides(pair)
+    pair.run(0.55)
+    assert _state(pair) is Drive.DRIVING
+    assert 4 <= _overrides(pair) - before <= 7
+
+
 def test_gps_fix_lost_is_a_stale_position():
     pair = Pair()
     pair.start(AUTO)
