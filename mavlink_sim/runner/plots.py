@@ -11,7 +11,7 @@ frame (metres north/east) and in seconds; this module does no file reading.
 from __future__ import annotations
 
 import math
-from collections.abc import Collection, Sequence
+from collections.abc import Callable, Collection, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -23,6 +23,7 @@ from mavlink_sim.runner.track import FloatArray
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
+    from matplotlib.legend import Legend
 
 __all__ = ["FIGURES", "FIRST_WINDOW_S", "MapLayers", "PathData", "draw_figures", "unwrapped_deg"]
 
@@ -218,9 +219,48 @@ def _draw_series(
 
 
 def _save(fig: Figure, path: Path) -> Path:
+    if _REMEMBER_BEST_LEGEND:
+        _remember_best_legend(fig)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     return path
+
+
+_REMEMBER_BEST_LEGEND = True
+"""Off only in the test that proves the figures the same without it."""
+
+
+def _remember_best_legend(fig: Figure) -> None:
+    """Search each ``loc="best"`` legend's place once per layout, not at every call during a save.
+
+    matplotlib searches the place again each time the legend's extent is asked for (the layout asks
+    once, the save four more times), and each search goes through every vertex of every line: with a
+    whole mission's series that is about half of drawing a figure. Between those calls nothing that
+    the search reads changes (the figure is complete before it is laid out and saved) except the
+    axes' place in pixels (the layout, the save's dpi), which is part of the key: the answer is the one
+    matplotlib's own search gives, so the figure is the same (``tests/runner/test_plots_and_tlog.py``).
+    A matplotlib without that search method is left alone.
+    """
+    for ax in fig.axes:
+        legend = ax.get_legend()
+        search = getattr(legend, "_find_best_position", None)
+        if legend is not None and search is not None:
+            setattr(legend, "_find_best_position", _RememberedSearch(legend, search))  # noqa: B010 - this one's own
+
+
+class _RememberedSearch:
+    """A legend's ``_find_best_position``, searched once per (legend size, axes place in pixels)."""
+
+    def __init__(self, legend: Legend, search: Callable[[float, float, object], tuple[float, float]]) -> None:
+        self.legend = legend
+        self.search = search
+        self.found: dict[tuple[float, ...], tuple[float, float]] = {}
+
+    def __call__(self, width: float, height: float, renderer: object) -> tuple[float, float]:
+        key = (width, height, *self.legend.get_bbox_to_anchor().bounds)
+        if key not in self.found:
+            self.found[key] = self.search(width, height, renderer)
+        return self.found[key]
 
 
 #: Every figure, in the order :func:`draw_figures` writes them (file name without ``.png``).

@@ -90,7 +90,7 @@ def _job(flight: Path, out: Path, names: tuple[str, ...]) -> FigureJob:
 
 
 def test_figure_process_draws_what_the_runner_would(flight: Path, tmp_path: Path) -> None:
-    """The worker (two processes per job) writes the same files, in FIGURES order, as drawing in-process."""
+    """The worker (a forked process per figure, jobs drawn at once) writes the same files, in FIGURES order, as drawing in-process."""
     worker = FigureWorker()
     worker.submit(_job(flight, tmp_path / "worker", tuple(n for n in FIGURES if not n.startswith("path_"))))
     worker.submit(_job(flight, tmp_path / "worker", ("path_300s", "path_full")))
@@ -154,3 +154,39 @@ def test_figure_process_background_job_then_the_rest(flight: Path, tmp_path: Pat
     assert [p.stem for p in written] == list(FIGURES)
     for path in written:
         assert path.read_bytes().startswith(PNG)
+
+
+def test_best_legend_searched_once_per_layout_gives_the_same_files(
+    flight: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Remembering each ``loc="best"`` legend's place (plots._remember_best_legend) writes byte-identical PNGs.
+
+    With it matplotlib's search runs once per layout (twice per figure: the layout, then the save at its
+    own dpi), without it five times; the search's answer depends on the axes' place in pixels, which the
+    layout changes, so a place remembered across it would move the legend and change the files.
+    """
+    from matplotlib.legend import Legend  # noqa: PLC0415 - matplotlib only where something is drawn
+
+    from mavlink_sim.runner import plots  # noqa: PLC0415
+
+    searches = 0
+    search = getattr(Legend, "_find_best_position")  # noqa: B009 - private: not in the stubs
+
+    def counted(self: Legend, width: float, height: float, renderer: object) -> tuple[float, float]:
+        nonlocal searches
+        searches += 1
+        return search(self, width, height, renderer)  # type: ignore[no-any-return]
+
+    monkeypatch.setattr(Legend, "_find_best_position", counted)
+    files: dict[bool, list[bytes]] = {}
+    counts: dict[bool, int] = {}
+    for remember in (False, True):
+        monkeypatch.setattr(plots, "_REMEMBER_BEST_LEGEND", remember)
+        searches = 0
+        written = draw_here(_job(flight, tmp_path / str(remember), FIGURES))
+        assert [p.stem for p in written] == list(FIGURES)
+        files[remember] = [p.read_bytes() for p in written]
+        counts[remember] = searches
+    assert files[True] == files[False]
+    assert counts[True] == 2 * len(FIGURES)
+    assert counts[False] > counts[True]
