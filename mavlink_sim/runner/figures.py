@@ -1,9 +1,9 @@
 """The figures of a run, drawn in a process of their own (``python -m mavlink_sim.runner.figures``).
 
 nsb-run starts this worker when the mission starts: it imports matplotlib and draws once (about 0.6 s of
-CPU) while the mission flies, then waits for :class:`FigureJob` values. Each figure of a job is drawn by
-a child the worker forks for it (a process without threads, so this is safe), and the worker reads the
-next job while they draw, so jobs handed over one after the other draw at the same time on every core.
+CPU) while the mission flies, then waits for :class:`FigureJob` values. A job is drawn by children the
+worker forks for it (a process without threads, so this is safe), and the worker reads the next job
+while they draw, so jobs handed over one after the other draw at the same time on every core.
 The runner hands it the first 300 s as soon as the tlog and the track are complete past them, as a
 *background* job (its children niced, so they take only CPU the mission leaves); after the run, the
 whole-mission time series as soon as the tlog is read, then the maps once the track is (with their
@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import gc
 import importlib
 import logging
 import os
@@ -139,11 +140,11 @@ def _subset(job: FigureJob, names: Sequence[str]) -> FigureJob:
 
 
 class _Child:
-    """One figure drawn by a forked child; :attr:`answer` once it has answered (or died)."""
+    """Some figures drawn by a forked child; :attr:`answer` once it has answered (or died)."""
 
-    def __init__(self, job: FigureJob, name: str, nice: int) -> None:
-        self.name = name
-        self.pid, self.read_end = _fork_drawing(_subset(job, (name,)), nice)
+    def __init__(self, job: FigureJob, names: Sequence[str], nice: int) -> None:
+        self.names = tuple(names)
+        self.pid, self.read_end = _fork_drawing(_subset(job, self.names), nice)
         self.answer: tuple[str, object] | None = None
 
     def collect(self) -> None:
@@ -154,7 +155,7 @@ class _Child:
             os.close(self.read_end)
             os.waitpid(self.pid, 0)
         ok = isinstance(answer, tuple) and len(answer) == 2 and answer[0] in ("ok", "error")
-        self.answer = answer if ok else ("error", f"{self.name}: the drawing process died")  # type: ignore[assignment]
+        self.answer = answer if ok else ("error", f"{', '.join(self.names)}: the drawing process died")  # type: ignore[assignment]
 
     def kill(self) -> None:
         """End it unanswered (nobody waits for it any more)."""
@@ -165,10 +166,12 @@ class _Child:
 
 
 class _Entry:
-    """A job being drawn, one forked child per figure; answered in the order the jobs came.
+    """A job being drawn by forked children; answered in the order the jobs came.
 
-    A *background* job stays open (its children niced) until the next job or the end of the input
-    closes it: what it has not finished by then is ended, and drawn with the next job.
+    A job's figures are drawn by two children (every other figure each: a process draws its second
+    figure with its caches warm, so two figures in one child cost less than one in each of two). A
+    *background* job has a niced child per figure and stays open until the next job or the end of the
+    input closes it: the figures not finished by then are ended, and drawn with the next job.
     """
 
     NICE = 10
@@ -176,9 +179,14 @@ class _Entry:
     def __init__(self, job: FigureJob | None) -> None:
         self.background = job is not None and job.background
         self.open = self.background
-        nice = self.NICE if self.background else 0
-        self.children = [] if job is None else [_Child(job, name, nice) for name in FIGURES if name in job.names]
         self.fixed: tuple[str, object] | None = None
+        names = [] if job is None else [name for name in FIGURES if name in job.names]
+        if job is None or not names:
+            self.children: list[_Child] = []
+        elif self.background:
+            self.children = [_Child(job, (name,), self.NICE) for name in names]
+        else:
+            self.children = [_Child(job, part, 0) for part in (names[0::2], names[1::2]) if part]
 
     @classmethod
     def answered(cls, answer: tuple[str, object]) -> _Entry:
@@ -197,9 +205,9 @@ class _Entry:
         for child in self.children:
             if child.answer is None:
                 child.kill()
-                child.answer = ("missing", child.name)
+                child.answer = ("missing", child.names)
             if child.answer[0] != "ok":
-                missing.append(child.name)
+                missing += child.names
         return tuple(missing)
 
     def done(self) -> bool:
@@ -235,13 +243,17 @@ def _warm_up() -> None:
     ax.legend()
     fig.tight_layout()
     fig.savefig(io.BytesIO(), format="png", dpi=20)
+    # what is loaded now is shared with every child it forks: out of the collector's sight, or each child's
+    # first collections would touch (and so copy) every page of it
+    gc.collect()
+    gc.freeze()
 
 
 def main() -> int:
     """The worker: jobs from stdin, answers (``("ok", files)`` or ``("error", text)``) to stdout, until EOF.
 
-    Every figure of a job is drawn by a child forked for it, and the next job is read while they draw, so
-    jobs handed over one after the other (the time series, then the maps) draw at once on every core. A
+    A job is drawn by children forked for it (:class:`_Entry`), and the next job is read while they draw,
+    so jobs handed over one after the other (the time series, then the maps) draw at once on every core. A
     ``background`` job's children are niced; it is answered when the next job comes, and whatever it had
     not finished by then is drawn with that job. Without ``fork`` every job is drawn here, in turn.
     """

@@ -339,7 +339,10 @@ def run_scenario(
 def _run_and_report(
     config: RunConfig, scenario: Scenario, progress: ProgressBar, figures: _Figures, launch: Launch | None
 ) -> tuple[dict[str, object], int]:
-    during = _During(TlogReader(config.tlog_path), figures)
+    # the report asks twice for every row (its own minimum, then the hull search's bounds): once each, and
+    # for the rows written during the mission, then (the runner polls the track as it grows)
+    clearance = functools.cache(functools.partial(clearance_m, scenario.world))
+    during = _During(TlogReader(config.tlog_path), figures, clearance)
     outcome = asyncio.run(fly(config, scenario, progress, during, launch))
     mark("ground station closed")
     flight_log, notes = _read_log(during.tlog)
@@ -400,8 +403,6 @@ def _run_and_report(
             "notes": notes,
         },
     )
-    # the report asks twice for every row (its own minimum, then the hull search's bounds): once each
-    clearance = functools.cache(functools.partial(clearance_m, scenario.world))
     report = build_report(facts, track, clearance, judge_inputs(scenario))
     mark("report built")
     if config.plots_dir is not None:
@@ -548,19 +549,31 @@ class _Figures:
 class _During:
     """What the runner does while the mission flies (:func:`fly`'s ``during``)."""
 
-    def __init__(self, tlog: TlogReader, figures: _Figures) -> None:
+    def __init__(
+        self, tlog: TlogReader, figures: _Figures, clearance: Callable[[float, float], float] | None = None
+    ) -> None:
         self.tlog = tlog
         self.figures = figures
+        self.clearance = clearance
+        self._cleared = 0  # the track rows whose clearance is known
 
     def armed(self) -> None:
         """The mission started: start the figure process."""
         self.figures.start()
 
     def tick(self, tail: TrackTail) -> None:
-        """Read what the tlog has grown by; draw the first 300 s when they are complete."""
+        """Read what the tlog has grown by; draw the first 300 s when they are complete.
+
+        Also ask ``clearance`` (a cache the report then asks again) for the track's new rows, so that the
+        report after the mission finds most of them known.
+        """
         with contextlib.suppress(TlogError):  # read again, and reported, after the run
             self.tlog.poll()
         self.figures.early(tail, self.tlog)
+        if self.clearance is not None:
+            for north, east in zip(tail.north_m[self._cleared :], tail.east_m[self._cleared :], strict=True):
+                self.clearance(north, east)
+            self._cleared = len(tail.north_m)
 
 
 def _first_contact(track: Track) -> tuple[tuple[float, float], ...]:
