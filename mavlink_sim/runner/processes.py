@@ -8,12 +8,12 @@ Starting is plain :class:`subprocess.Popen`, with no event loop needed: nsb-run 
 thing, before it has even imported what it needs to check the scenario, so they load their modules while
 the runner loads its own. The event loop takes the pipe over when it first waits on the child (the pipe
 holds what the child printed meanwhile); the child has exited when the pipe reaches its end (it is then
-reaped in a worker thread, the only blocking call).
+reaped in a worker thread, the only blocking call). asyncio itself is imported only there, where something
+waits on a child: the children start before the runner has spent the ~0.05 s it takes to import.
 """
 
 from __future__ import annotations
 
-import asyncio
 import contextlib
 import os
 import signal
@@ -22,7 +22,10 @@ import time
 from collections import deque
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    import asyncio
 
 __all__ = ["ChildProcess", "ProcessFailedError"]
 
@@ -99,6 +102,8 @@ class ChildProcess:
 
     async def _drained(self) -> asyncio.Task[None]:
         """The task copying the child's output (started on the running loop at the first call)."""
+        import asyncio  # noqa: PLC0415 - see the module's docstring
+
         assert self._process is not None
         assert self._process.stdout is not None
         if self._drain is None:
@@ -117,6 +122,8 @@ class ChildProcess:
         ProcessFailedError
             The child exited, or printed no ready line within ``timeout_s``.
         """
+        import asyncio  # noqa: PLC0415 - see the module's docstring
+
         drain = await self._drained()
         assert self._ready is not None
         assert self._process is not None
@@ -136,6 +143,8 @@ class ChildProcess:
         )
 
     async def _copy_output(self, reader: asyncio.StreamReader) -> None:
+        import asyncio  # noqa: PLC0415 - see the module's docstring
+
         assert self._process is not None
         with self.log_path.open("wb") as log:
             while True:
@@ -154,6 +163,8 @@ class ChildProcess:
 
     async def wait_exit(self) -> int:
         """Wait until the child exits (for watching it during a run)."""
+        import asyncio  # noqa: PLC0415 - see the module's docstring
+
         await asyncio.shield(await self._drained())
         assert self._process is not None
         code = self._process.returncode
@@ -162,6 +173,8 @@ class ChildProcess:
 
     async def stop(self, grace_s: float = 5.0) -> int | None:
         """SIGTERM, wait up to ``grace_s``, then SIGKILL; returns the exit status (None if never started)."""
+        import asyncio  # noqa: PLC0415 - see the module's docstring
+
         process = self._process
         if process is None:
             return None
