@@ -11,10 +11,12 @@ from __future__ import annotations
 import argparse
 import logging
 import math
+import os
 import sys
 import tempfile
 from collections.abc import Sequence
 from pathlib import Path
+from typing import NoReturn
 
 from mavlink_sim.runner.config import PX4_WHY, Launch, RunConfig, default_plan, default_suite, default_world
 from mavlink_sim.runner.processes import ProcessFailedError
@@ -24,12 +26,14 @@ from mavlink_sim.runner.timeline import mark
 # Everything else (the scenario's checks, the run itself, campaigns and suites) is imported where it is used:
 # a single run starts its children before that (most of a second of imports: see config.py).
 
-__all__ = ["build_parser", "main"]
+__all__ = ["build_parser", "cli", "main"]
 
 EXIT_COMPLETED = 0
 EXIT_FAILED = 1
 EXIT_BAD_INPUT = 2
 DEFAULT_TIMEOUT_S = 3600.0
+_single_run_done = False
+"""Set by a single run that has stopped its children, its figure process and MAVSDK (see :func:`cli`)."""
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -309,8 +313,27 @@ def _fly_one(args: argparse.Namespace, world_path: Path, plan_path: Path, timeou
         print(f"  report: {config.report_path}", file=sys.stderr)
         if config.plots_dir is not None:
             print(f"  figures: {config.plots_dir}", file=sys.stderr)
+    global _single_run_done  # noqa: PLW0603 - read by cli(), the command's entry point, once main() returns
+    _single_run_done = True
     return status
 
 
+def cli() -> NoReturn:
+    """The ``nsb-run`` command: :func:`main`, then exit without the interpreter's teardown after a single run.
+
+    Once a single run has written its report, every process it started has exited and its files are
+    closed; what is left is the interpreter's own teardown (freeing every module and object, MAVSDK's
+    library), 0.15 - 0.4 s of wall time here for nothing the user gets. So the log and the standard
+    streams are flushed and the process ends at once (``os._exit``). Suites and campaigns exit as usual.
+    """
+    status = main()
+    if not _single_run_done:
+        sys.exit(status)
+    logging.shutdown()
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(status)
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    cli()

@@ -25,7 +25,7 @@ MISSING = [m for m in ("mavlink_sim.__main__", "companion.__main__") if importli
 @pytest.mark.skipif(bool(MISSING), reason=f"not built yet: {', '.join(MISSING)} (nsb-sim / nsb-companion)")
 def test_small_scenario_completes(tmp_path: Path) -> None:
     argv = [sys.executable, "-m", "mavlink_sim.runner", "--world", str(DATA / "world.toml")]
-    argv += ["--plan", str(DATA / "mission.plan"), "--lockstep", "--out", str(tmp_path), "--quiet"]
+    argv += ["--plan", str(DATA / "mission.plan"), "--lockstep", "--out", str(tmp_path)]
     argv += ["--timeout-s", "400", "--wall-timeout-s", "100"]
     result = subprocess.run(argv, capture_output=True, text=True, timeout=140, check=False)
     report_path = tmp_path / "report.json"
@@ -49,3 +49,8 @@ def test_small_scenario_completes(tmp_path: Path) -> None:
     figures = sorted(p.name for p in (tmp_path / "plots").glob("*.png"))
     assert "path_full.png" in figures
     assert "speed_full.png" in figures
+    # the summary and the log's last lines are out although the command ends without the interpreter's
+    # teardown (cli(): os._exit after flushing)
+    assert "timeline: report written" in (tmp_path / "runner.log").read_text()
+    assert "nsb-run: small: COMPLETED" in result.stderr
+    assert result.stderr.rstrip().endswith(f"figures: {tmp_path / 'plots'}")
