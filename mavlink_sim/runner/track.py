@@ -157,6 +157,9 @@ def trim_track_file(path: str | Path, end_s: float) -> int:
 class TrackTail:
     """Follow a track file while the simulator writes it: the latest simulated time and any contact.
 
+    Every complete row is also kept whole, read as :func:`parse_track` reads it, so that after the run
+    :meth:`track` gives the track without reading the file again.
+
     Parameters
     ----------
     path
@@ -173,6 +176,10 @@ class TrackTail:
         """Every row's ``t_s`` so far, with :attr:`north_m` and :attr:`east_m` (the path as far as it is written)."""
         self.north_m: list[float] = []
         self.east_m: list[float] = []
+        self._rows: list[list[float]] = []
+        self._contacts: list[str] = []
+        self._lines = 0  # complete lines read, the header included
+        self._clean = True  # every line so far is one parse_track reads without an error
 
     def poll(self) -> None:
         """Read what was appended since the last call and update :attr:`time_s` and :attr:`contact`."""
@@ -187,17 +194,57 @@ class TrackTail:
         lines = data.split(b"\n")
         self._partial = lines.pop()
         for line in lines:
-            fields = line.split(b",")
-            if len(fields) != len(TRACK_COLUMNS) or fields[0] == b"t_s":
-                continue
-            try:
-                t_s, north_m, east_m = float(fields[0]), float(fields[3]), float(fields[4])
-            except ValueError:
-                continue
-            self.time_s = t_s
-            self.t_s.append(t_s)
-            self.north_m.append(north_m)
-            self.east_m.append(east_m)
-            name = fields[-1].strip().decode("utf-8", "replace")
-            if name and self.contact is None:
-                self.contact = name
+            self._lines += 1
+            if self._lines == 1:
+                self._clean = self._clean and line.decode("utf-8", "replace").strip() == _HEADER
+            self._read_row(line)
+
+    def _read_row(self, line: bytes) -> None:
+        fields = line.split(b",")
+        if len(fields) != len(TRACK_COLUMNS) or fields[0] == b"t_s":
+            if self._lines > 1 and line.strip():  # not the header, not blank: parse_track would refuse it
+                self._clean = False
+            return
+        try:
+            t_s, north_m, east_m = float(fields[0]), float(fields[3]), float(fields[4])
+        except ValueError:
+            self._clean = False
+            return
+        self.time_s = t_s
+        self.t_s.append(t_s)
+        self.north_m.append(north_m)
+        self.east_m.append(east_m)
+        name = fields[-1].strip().decode("utf-8", "replace")
+        if name and self.contact is None:
+            self.contact = name
+        if self._clean:
+            try:  # as parse_track: text, the carriage return off, every numeric field a float
+                text = line.decode("utf-8").rstrip("\r").split(",")
+                self._rows.append([float(f) for f in text[: len(TRACK_COLUMNS) - 1]])
+                self._contacts.append(text[-1].strip())
+            except (UnicodeDecodeError, ValueError):
+                self._clean = False
+
+    def track(self, end_s: float | None = None) -> Track | None:
+        """The rows read so far as :func:`load_track` gives them, cut after ``end_s`` as :func:`trim_track_file` cuts.
+
+        Returns
+        -------
+        ``load_track(path)`` of the file as far as it has been polled, after ``trim_track_file(path,
+        end_s)`` when ``end_s`` is given; None when some line is not one :func:`parse_track` reads (then
+        read the file: its error names the line), or nothing has been read.
+        """
+        if not self._clean or self._lines == 0:
+            return None
+        try:  # load_track decodes the whole file, an unfinished last line too
+            self._partial.decode("utf-8")
+        except UnicodeDecodeError:
+            return None
+        count = len(self._rows)
+        if end_s is not None:
+            limit = end_s + 1e-3
+            count = next((i for i, row in enumerate(self._rows) if not row[0] <= limit), count)
+        numeric = len(TRACK_COLUMNS) - 1
+        data = np.array(self._rows[:count], dtype=np.float64).reshape(-1, numeric)
+        columns = {column: data[:, i].copy() for i, column in enumerate(TRACK_COLUMNS[:numeric])}
+        return Track(columns=columns, contact=tuple(self._contacts[:count]))

@@ -6,11 +6,12 @@ import json
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
 
 from mavlink_sim.runner.plan import PlanError, load_plan, parse_plan
 from mavlink_sim.runner.scenario import default_plan
-from mavlink_sim.runner.track import TrackError, TrackTail, parse_track
+from mavlink_sim.runner.track import Track, TrackError, TrackTail, load_track, parse_track, trim_track_file
 
 from .synth import HEADER, track_text
 
@@ -93,3 +94,68 @@ def test_track_tail_follows_appends_across_partial_lines(tmp_path: Path) -> None
         handle.write(text[cut:])
     tail.poll()
     assert (tail.time_s, tail.contact) == (0.2, "rock")
+
+
+def _poll_in_pieces(path: Path, text: bytes, step: int) -> TrackTail:
+    tail = TrackTail(path)
+    path.write_bytes(b"")
+    for start in range(0, len(text), step):
+        with path.open("ab") as out:
+            out.write(text[start : start + step])
+        tail.poll()
+    return tail
+
+
+def _same(a: Track | None, b: Track) -> None:
+    assert a is not None
+    assert a.contact == b.contact
+    assert list(a.columns) == list(b.columns)
+    for name, values in b.columns.items():
+        np.testing.assert_array_equal(a[name], values)
+
+
+@pytest.mark.parametrize("crlf", [False, True])
+@pytest.mark.parametrize("end_s", [None, -1.0, 0.0, 12.3, 12.3004, 29.9, 1e9])
+def test_track_tail_rows_are_the_trimmed_file_as_load_track_reads_it(
+    tmp_path: Path, crlf: bool, end_s: float | None
+) -> None:
+    """TrackTail.track(end_s) is load_track after trim_track_file(end_s): the runner's track without reading it again.
+
+    Polled in pieces that cut lines anywhere; blank lines and an unfinished last line as load_track
+    and the trim take them; a contact from row 200 on.
+    """
+    points = [(0.1 * i, 0.5 * i, -0.25 * i) for i in range(300)]
+    text = track_text(points, contact_from=200)
+    lines = text.split("\n")
+    text = "\n".join([*lines[:50], "", *lines[50:-1]]) + "\n" + "29.99,34.0"  # a blank line, an unfinished one
+    if crlf:
+        text = text.replace("\n", "\r\n")
+    data = text.encode()
+    for step in (1_000_003, 4096, 777):
+        path = tmp_path / f"t{step}.csv"
+        tail = _poll_in_pieces(path, data, step)
+        mine = tail.track(end_s)
+        if end_s is not None:
+            trim_track_file(path, end_s)
+        _same(mine, load_track(path))
+
+
+@pytest.mark.parametrize(
+    "bad",
+    [
+        "not,the,header\n",  # the first line is not the header
+        "HEADER\n1.0,x,0,0,0,0,0,0,0,0,0,0,0,0,\n",  # a field that is no number
+        "HEADER\n1.0,0,0\n",  # too few fields
+        "HEADER\nHEADER\n",  # the header again
+        "HEADER\n1.0,0,0,0,0,0,0,0,0,0,0,0,0,0,\xff\n",  # not UTF-8 (load_track refuses the file)
+        "HEADER\n1.0,0,0,0,0,0,0,0,0,0,0,0,0,0,\n2.0,\xff",  # nor in the unfinished last line
+    ],
+)
+def test_track_tail_rows_refused_where_load_track_refuses(tmp_path: Path, bad: str) -> None:
+    """Where load_track raises, TrackTail.track gives None (the runner then reads the file for its error)."""
+    path = tmp_path / "bad.csv"
+    data = bad.replace("HEADER", HEADER).encode("latin-1")
+    tail = _poll_in_pieces(path, data, 5)
+    assert tail.track() is None
+    with pytest.raises(TrackError):
+        load_track(path)
