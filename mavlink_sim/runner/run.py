@@ -297,7 +297,25 @@ def _read_track(config: RunConfig, notes: list[str]) -> Track | None:
         return None
 
 
-def end_time(outcome: RunOutcome, flight_log: FlightLog | None, config: RunConfig) -> float | None:
+def _cut_track(config: RunConfig, end_s: float | None, tail: TrackTail | None, notes: list[str]) -> Track | None:
+    """Cut the track file at ``end_s`` (if given) and the track as it is then: from the tail, else read.
+
+    The tail's rows are the file's (:meth:`~mavlink_sim.runner.track.TrackTail.track`); the file is read
+    only without a tail, or where :func:`load_track` would refuse it (its error goes into ``notes``).
+    """
+    if end_s is not None:
+        try:
+            trim_track_file(config.track_path, end_s)
+        except TrackError as exc:
+            notes.append(f"track: {exc}")
+            end_s = None  # the file stays whole
+    track = tail.track(end_s) if tail is not None else None
+    return track if track is not None else _read_track(config, notes)
+
+
+def end_time(
+    outcome: RunOutcome, flight_log: FlightLog | None, config: RunConfig, tail: TrackTail | None = None
+) -> float | None:
     """Simulated time of the event that ended the run, where the simulation decides it; else ``None``.
 
     ``Restore reached``: its flight-controller time in the companion's tlog; a contact: the first contact row
@@ -309,10 +327,12 @@ def end_time(outcome: RunOutcome, flight_log: FlightLog | None, config: RunConfi
         times = [e.sim_time_s for e in flight_log.events if e.kind is EventKind.RESTORE and e.sim_time_s is not None]
         return times[0] if times else None
     if reason == ExitReason.CONTACT:
-        try:
-            track = load_track(config.track_path)
-        except TrackError:
-            return None
+        track = tail.track() if tail is not None else None
+        if track is None:
+            try:
+                track = load_track(config.track_path)
+            except TrackError:
+                return None
         hits = [i for i, name in enumerate(track.contact) if name]
         return float(track["t_s"][hits[0]]) if hits else None
     if reason == ExitReason.TIMEOUT and outcome.detail.startswith("simulated time"):
@@ -358,13 +378,9 @@ def _run_and_report(
             mission_start = flight_log.mission_start_s
         time_source = "tlog (flight-controller time)"
     figures.draw_series(flight_log, mission_start)  # drawn while the track is read and the report computed
-    end_s = end_time(outcome, flight_log, config)
-    if end_s is not None:
-        try:
-            trim_track_file(config.track_path, end_s)
-        except TrackError as exc:
-            notes.append(f"track: {exc}")
-    track = _read_track(config, notes)
+    if during.tail is not None:  # the rows the simulator wrote as it stopped
+        during.tail.poll()
+    track = _cut_track(config, end_time(outcome, flight_log, config, during.tail), during.tail, notes)
     mark("track read")
     figures.draw_maps(track, deepest_mark(track, scenario.zones()) if track is not None else None)
     sim_elapsed = None
@@ -556,6 +572,8 @@ class _During:
         self.figures = figures
         self.clearance = clearance
         self._cleared = 0  # the track rows whose clearance is known
+        self.tail: TrackTail | None = None
+        """The follower's track tail, once the mission has started (the runner's track after it)."""
 
     def armed(self) -> None:
         """The mission started: start the figure process."""
@@ -567,6 +585,7 @@ class _During:
         Also ask ``clearance`` (a cache the report then asks again) for the track's new rows, so that the
         report after the mission finds most of them known.
         """
+        self.tail = tail
         with contextlib.suppress(TlogError):  # read again, and reported, after the run
             self.tlog.poll()
         self.figures.early(tail, self.tlog)
