@@ -1,15 +1,13 @@
 """The figures of a run, drawn in a process of their own (``python -m mavlink_sim.runner.figures``).
 
 nsb-run starts this worker when the mission starts: it imports matplotlib and draws once (about 0.6 s of
-CPU) while the mission flies, then waits for :class:`FigureJob` values. A job is drawn by children the
-worker forks for it (a process without threads, so this is safe), and the worker reads the next job
-while they draw, so jobs handed over one after the other draw at the same time on every core.
-The runner hands it the first 300 s as soon as the tlog and the track are complete past them, as a
-*background* job (its children niced, so they take only CPU the mission leaves); after the run, the
-whole-mission time series as soon as the tlog is read, then the maps once the track is (with their
-marks), while the runner computes the report. Whatever the background job had not finished when the
-next job came is ended and drawn with that job. The runner never imports matplotlib, and after the
-mission only the whole-mission figures are left to draw.
+CPU) while the mission flies, then waits for :class:`FigureJob` values. The runner hands it the first
+300 s as soon as the tlog and the track are complete past them, as a *background* job: a child forked at
+a lower priority draws those while the mission goes on, so they take only CPU the mission leaves. After
+the run the rest follows in one job (with the maps' marks from the report); the worker draws it in two
+processes (it forks once: a process without threads, so this is safe), together with whatever the
+background child had not finished (it is ended), and answers with the files written. The runner never
+imports matplotlib, and after the mission only the whole-mission figures are left to draw.
 
 Jobs and answers cross the pipes as length-prefixed pickles: both ends are this module, in processes of
 the same user. A worker that fails to start, dies or does not answer in time costs nothing but the wait:
@@ -19,7 +17,6 @@ the runner then draws the missing figures itself (:func:`draw_here`).
 from __future__ import annotations
 
 import contextlib
-import dataclasses
 import gc
 import importlib
 import logging
@@ -32,7 +29,6 @@ import subprocess
 import sys
 import time
 import traceback
-from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -135,99 +131,61 @@ def _fork_drawing(job: FigureJob, nice: int = 0) -> tuple[int, int]:
     return pid, read_end
 
 
+def _collect(pid: int, read_end: int) -> list[Path]:
+    """The files a forked drawing wrote (waits for it); raises if it failed."""
+    try:
+        answer = _read(read_end)
+    finally:
+        os.close(read_end)
+        os.waitpid(pid, 0)
+    if not isinstance(answer, tuple) or answer[0] != "ok":
+        raise RuntimeError(answer[1] if isinstance(answer, tuple) else "the drawing process died")
+    return list(answer[1])
+
+
+def _in_two(job: FigureJob) -> list[Path]:
+    """Draw a job's figures in two processes (a forked child takes every other one); the files in order."""
+    names = [name for name in FIGURES if name in job.names]
+    if len(names) < 2 or not hasattr(os, "fork"):
+        return draw_here(job)
+    mine, theirs = names[0::2], names[1::2]
+    pid, read_end = _fork_drawing(_subset(job, theirs))
+    try:
+        written = draw_here(_subset(job, mine))
+    finally:
+        theirs_written = _collect(pid, read_end)
+    return sorted(written + theirs_written, key=lambda p: FIGURES.index(p.stem))
+
+
 def _subset(job: FigureJob, names: Sequence[str]) -> FigureJob:
     return FigureJob(job.out_dir, job.layers, job.path, job.named, job.t0_s, job.title, tuple(names))
 
 
-class _Child:
-    """Some figures drawn by a forked child; :attr:`answer` once it has answered (or died)."""
+class _Background:
+    """A job drawn meanwhile by a niced child (the first 300 s, while the mission flies)."""
 
-    def __init__(self, job: FigureJob, names: Sequence[str], nice: int) -> None:
-        self.names = tuple(names)
-        self.pid, self.read_end = _fork_drawing(_subset(job, self.names), nice)
-        self.answer: tuple[str, object] | None = None
+    NICE = 10
 
-    def collect(self) -> None:
-        """Read its answer (the pipe is readable: it answered, or died) and reap it."""
+    def __init__(self, job: FigureJob) -> None:
+        self.names = job.names
+        self.pid, self.read_end = _fork_drawing(job, self.NICE)
+
+    def finish(self) -> tuple[list[Path], tuple[str, ...]]:
+        """The files it wrote, and the figures still to draw: all of them if it had not finished (it is ended)."""
+        done, _ = os.waitpid(self.pid, os.WNOHANG)
+        if done == 0:  # still drawing at the end of the mission: the next job draws these at full priority
+            with contextlib.suppress(OSError):
+                os.kill(self.pid, signal.SIGKILL)
+            os.waitpid(self.pid, 0)
+            os.close(self.read_end)
+            return [], self.names
         try:
             answer = _read(self.read_end)
         finally:
             os.close(self.read_end)
-            os.waitpid(self.pid, 0)
-        ok = isinstance(answer, tuple) and len(answer) == 2 and answer[0] in ("ok", "error")
-        self.answer = answer if ok else ("error", f"{', '.join(self.names)}: the drawing process died")  # type: ignore[assignment]
-
-    def kill(self) -> None:
-        """End it unanswered (nobody waits for it any more)."""
-        with contextlib.suppress(OSError):
-            os.kill(self.pid, signal.SIGKILL)
-        os.waitpid(self.pid, 0)
-        os.close(self.read_end)
-
-
-class _Entry:
-    """A job being drawn by forked children; answered in the order the jobs came.
-
-    A job's figures are drawn by two children (every other figure each: a process draws its second
-    figure with its caches warm, so two figures in one child cost less than one in each of two). A
-    *background* job has a niced child per figure and stays open until the next job or the end of the
-    input closes it: the figures not finished by then are ended, and drawn with the next job.
-    """
-
-    NICE = 10
-
-    def __init__(self, job: FigureJob | None) -> None:
-        self.background = job is not None and job.background
-        self.open = self.background
-        self.fixed: tuple[str, object] | None = None
-        names = [] if job is None else [name for name in FIGURES if name in job.names]
-        if job is None or not names:
-            self.children: list[_Child] = []
-        elif self.background:
-            self.children = [_Child(job, (name,), self.NICE) for name in names]
-        else:
-            self.children = [_Child(job, part, 0) for part in (names[0::2], names[1::2]) if part]
-
-    @classmethod
-    def answered(cls, answer: tuple[str, object]) -> _Entry:
-        """A job answered already (drawn here, or refused), queued behind those still drawing."""
-        entry = cls(None)
-        entry.fixed = answer
-        return entry
-
-    def pending(self) -> list[_Child]:
-        return [child for child in self.children if child.answer is None]
-
-    def close(self) -> tuple[str, ...]:
-        """Close a background job: end its unfinished children; returns the figures it did not draw."""
-        self.open = False
-        missing: list[str] = []
-        for child in self.children:
-            if child.answer is None:
-                child.kill()
-                child.answer = ("missing", child.names)
-            if child.answer[0] != "ok":
-                missing += child.names
-        return tuple(missing)
-
-    def done(self) -> bool:
-        return not self.open and not self.pending()
-
-    def answer(self) -> tuple[str, object]:
-        if self.fixed is not None:
-            return self.fixed
-        written: list[Path] = []
-        errors: list[str] = []
-        for child in self.children:
-            assert child.answer is not None
-            kind, value = child.answer
-            if kind == "ok":
-                written += value  # type: ignore[arg-type]
-            elif kind == "error":
-                errors.append(str(value))
-        if errors and not self.background:  # a background job's failures are drawn again with the next job
-            return "error", "\n".join(errors)
-        return "ok", sorted(written, key=lambda p: FIGURES.index(p.stem))
+        if isinstance(answer, tuple) and answer[0] == "ok":
+            return list(answer[1]), ()
+        return [], self.names
 
 
 def _warm_up() -> None:
@@ -252,41 +210,32 @@ def _warm_up() -> None:
 def main() -> int:
     """The worker: jobs from stdin, answers (``("ok", files)`` or ``("error", text)``) to stdout, until EOF.
 
-    A job is drawn by children forked for it (:class:`_Entry`), and the next job is read while they draw,
-    so jobs handed over one after the other (the time series, then the maps) draw at once on every core. A
-    ``background`` job's children are niced; it is answered when the next job comes, and whatever it had
-    not finished by then is drawn with that job. Without ``fork`` every job is drawn here, in turn.
+    A ``background`` job is drawn by a niced child while the worker waits for the next job, and answered
+    just before that one; whatever it had not finished by then is drawn with the next job.
     """
     _warm_up()
-    stdin, stdout = sys.stdin.fileno(), sys.stdout.buffer
-    entries: deque[_Entry] = deque()
-    reading = True
-    while reading:
-        while entries and entries[0].done():
-            _write(stdout, entries.popleft().answer())
-        waiting = {child.read_end: child for entry in entries for child in entry.pending()}
-        readable, _, _ = select.select([stdin, *waiting], [], [])
-        for fd in readable:
-            if fd in waiting:
-                waiting[fd].collect()
-        if stdin not in readable:
-            continue
-        job = _read(stdin)
-        if job is None:  # the runner has every answer it wanted: end what is still drawing
-            reading = False
-            for entry in entries:
-                for child in entry.pending():
-                    child.kill()
-            continue
+    stdout = sys.stdout.buffer
+    background: _Background | None = None
+    while True:
+        job = _read(sys.stdin.fileno())
+        if job is None:
+            if background is not None:
+                background.finish()  # ends it if it is still drawing: nobody is waiting for it any more
+            return 0
         try:
             if not isinstance(job, FigureJob):
                 raise TypeError(f"not a FigureJob: {type(job).__name__}")
-            missing = tuple(name for entry in entries if entry.open for name in entry.close())
-            job = dataclasses.replace(job, names=(*job.names, *missing)) if missing else job
-            entries.append(_Entry(job) if hasattr(os, "fork") else _Entry.answered(("ok", draw_here(job))))
+            if background is not None:
+                written, missing = background.finish()
+                background = None
+                _write(stdout, ("ok", written))
+                job = _subset(job, (*job.names, *missing))
+            if job.background and hasattr(os, "fork"):
+                background = _Background(job)
+                continue
+            _write(stdout, ("ok", _in_two(job)))
         except Exception:  # the runner draws what is missing itself
-            entries.append(_Entry.answered(("error", traceback.format_exc())))
-    return 0
+            _write(stdout, ("error", traceback.format_exc()))
 
 
 # --- the runner's side ------------------------------------------------------------------------------------

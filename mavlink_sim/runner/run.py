@@ -51,10 +51,10 @@ from mavlink_sim.runner.gcs import GroundStation, GroundStationError
 from mavlink_sim.runner.plots import FIGURES, FIRST_WINDOW_S, PathData
 from mavlink_sim.runner.processes import ChildProcess, ProcessFailedError
 from mavlink_sim.runner.progress import ProgressBar
-from mavlink_sim.runner.report import ExitReason, JudgeInputs, RunFacts, Zone, build_report, max_zone_penetration
+from mavlink_sim.runner.report import ExitReason, JudgeInputs, RunFacts, build_report
 from mavlink_sim.runner.scenario import Scenario
 from mavlink_sim.runner.timeline import mark
-from mavlink_sim.runner.tlog_read import FlightLog, Series, TlogError, TlogReader
+from mavlink_sim.runner.tlog_read import FlightLog, TlogError, TlogReader
 from mavlink_sim.runner.track import Track, TrackError, TrackTail, load_track, trim_track_file
 from mavlink_sim.world import clearance_m, hull_gap
 from params.vessels import VESSELS
@@ -377,12 +377,10 @@ def _run_and_report(
         if flight_log.mission_start_s is not None:
             mission_start = flight_log.mission_start_s
         time_source = "tlog (flight-controller time)"
-    figures.draw_series(flight_log, mission_start)  # drawn while the track is read and the report computed
     if during.tail is not None:  # the rows the simulator wrote as it stopped
         during.tail.poll()
     track = _cut_track(config, end_time(outcome, flight_log, config, during.tail), during.tail, notes)
     mark("track read")
-    figures.draw_maps(track, deepest_mark(track, scenario.zones()) if track is not None else None)
     sim_elapsed = None
     wall = outcome.wall_time_s
     overall = None
@@ -422,6 +420,7 @@ def _run_and_report(
     report = build_report(facts, track, clearance, judge_inputs(scenario))
     mark("report built")
     if config.plots_dir is not None:
+        figures.draw_rest(track, flight_log, mission_start, deepest_entry(report))
         report["figures"] = [str(p) for p in figures.results()]
         mark("figures drawn")
     config.report_path.parent.mkdir(parents=True, exist_ok=True)
@@ -430,19 +429,14 @@ def _run_and_report(
     return report, 0 if report["completed"] else 1
 
 
-def deepest_mark(track: Track, zones: Sequence[Zone]) -> tuple[float, float, str] | None:
-    """The deepest zone entry as the map marks it, from the track (where the report puts it).
-
-    The map is handed over before the report is computed: this is the report's own
-    :func:`~mavlink_sim.runner.report.max_zone_penetration`, rounded as the report rounds it.
-    """
-    deepest = max_zone_penetration(track, zones)
-    depth = round(deepest.depth_m, 3)
-    if deepest.index is None or depth <= 0.0:
+def deepest_entry(report: dict[str, object]) -> tuple[float, float, str] | None:
+    """The deepest zone entry as the map marks it: ``(north_m, east_m, "<depth> m into <zone>")``, or None."""
+    depth = report.get("max_zone_penetration_m")
+    at = report.get("max_zone_penetration_at")
+    zone = report.get("max_zone_penetration_zone")
+    if not isinstance(depth, float) or not isinstance(at, dict) or depth <= 0.0:
         return None
-    i = deepest.index
-    north, east = round(float(track["north_m"][i]), 2), round(float(track["east_m"][i]), 2)
-    return north, east, f"{depth:.2f} m into {deepest.zone}"
+    return float(at["north_m"]), float(at["east_m"]), f"{depth:.2f} m into {zone}"
 
 
 def judge_inputs(scenario: Scenario) -> JudgeInputs:
@@ -475,9 +469,6 @@ class _Figures:
         self.scenario = scenario
         self._worker: FigureWorker | None = None
         self._early_t0: float | None = None
-        self._t0: float | None = None
-        """The time axes' origin for the figures after the mission (:meth:`draw_series`)."""
-        self._named: dict[str, Series] = {}
 
     def start(self) -> None:
         """Start the figure process (it imports matplotlib while the mission flies)."""
@@ -505,52 +496,36 @@ class _Figures:
         self._early_t0 = t0
         mark("first 300 s handed to the figure process")
 
-    def draw_series(self, flight_log: FlightLog | None, mission_start_s: float | None) -> None:
-        """Hand over the time-series figures not drawn yet (they need the tlog, not the track).
-
-        Without a mission start they wait for :meth:`draw_maps`, which starts their time axes at the
-        track's start instead.
-        """
-        self._named = flight_log.named if flight_log is not None else {}
-        self._t0 = mission_start_s if mission_start_s is not None and math.isfinite(mission_start_s) else None
-        if self.config.plots_dir is None or self._t0 is None:
-            return
-        self._submit(None, tuple(name for name in self._missing() if not name.startswith("path_")))
-
-    def draw_maps(self, track: Track | None, deepest: tuple[float, float, str] | None) -> None:
-        """Hand over the maps not drawn yet, with the marks (the first contact, ``deepest``): the last job.
-
-        The first-window map is drawn again when there is a mark (the early one has none).
-        """
+    def draw_rest(
+        self,
+        track: Track | None,
+        flight_log: FlightLog | None,
+        mission_start_s: float | None,
+        deepest: tuple[float, float, str] | None,
+    ) -> None:
+        """Hand over every figure not drawn yet (or drawn from data that has changed)."""
         if self.config.plots_dir is None:
             return
+        if self._worker is None:  # the mission never started: every figure is drawn here
+            self._worker = FigureWorker(start=False)
+        t0 = mission_start_s
+        if t0 is None or not math.isfinite(t0):
+            t0 = float(track["t_s"][0]) if track is not None and len(track) else 0.0
         path = None
         contacts: tuple[tuple[float, float], ...] = ()
         if track is not None and len(track):
             contacts = _first_contact(track)
             path = PathData(track["t_s"], track["north_m"], track["east_m"], "truth track", contacts, deepest)
-        names = [name for name in self._missing() if name.startswith("path_")]
-        if self._t0 is None:  # no mission start: the time series were left for this job, the track's start
-            self._t0 = float(track["t_s"][0]) if track is not None and len(track) else 0.0
-            names = list(self._missing())
-        elif contacts or deepest is not None:
-            names.append("path_300s")  # the early map has no marks
-        self._submit(path, tuple(names))
-
-    def _missing(self) -> tuple[str, ...]:
-        """The figures the first-window job has not drawn (all of them if it drew from another start)."""
-        if self._early_t0 is not None and self._early_t0 == self._t0:
-            return tuple(name for name in FIGURES if name not in self.FIRST)
-        return FIGURES
-
-    def _submit(self, path: PathData | None, names: tuple[str, ...]) -> None:
-        out, t0 = self.config.plots_dir, self._t0
-        if out is None or t0 is None:
-            return
-        if self._worker is None:  # the mission never started: every figure is drawn here
-            self._worker = FigureWorker(start=False)
-        ordered = tuple(name for name in FIGURES if name in names)
-        self._worker.submit(FigureJob(out, self.scenario.layers(), path, self._named, t0, self.scenario.name, ordered))
+        names = set(FIGURES)
+        if self._early_t0 is not None and self._early_t0 == t0:
+            names -= set(self.FIRST)
+            if contacts or deepest is not None:
+                names.add("path_300s")  # the early map has no marks
+        named = flight_log.named if flight_log is not None else {}
+        job = FigureJob(
+            self.config.plots_dir, self.scenario.layers(), path, named, t0, self.scenario.name, tuple(sorted(names))
+        )
+        self._worker.submit(job)
 
     def results(self) -> list[Path]:
         """Every figure written, in :data:`~mavlink_sim.runner.plots.FIGURES` order."""

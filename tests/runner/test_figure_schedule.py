@@ -1,4 +1,4 @@
-"""Which figures nsb-run draws after the mission, and in which jobs, when the first 300 s were drawn during it."""
+"""Which figures nsb-run draws after the mission when the first 300 s were drawn during it."""
 
 from __future__ import annotations
 
@@ -61,23 +61,5 @@ def test_after_the_mission_only_what_is_missing_or_changed(
     expected: set[str],
 ) -> None:
     figures, worker = _figures(tmp_path, early_t0)
-    figures.draw_series(None, 0.0)
-    assert len(worker.jobs) == 1  # the time series first: before the track is read
-    figures.draw_maps(_track(contact), deepest)
-    series, maps = (set(job.names) for job in worker.jobs)
-    assert series == {n for n in expected if not n.startswith("path_")}
-    assert maps == {n for n in expected if n.startswith("path_")}
-    assert worker.jobs[0].path is None
-    assert worker.jobs[1].path is not None
-    assert worker.jobs[1].path.deepest == deepest
-    assert len(worker.jobs[1].path.contacts) == (1 if contact else 0)
-
-
-def test_without_a_mission_start_every_figure_waits_for_the_track(tmp_path: Path) -> None:
-    """No mission start (a run that never started): one job after the track, its time axes at the track's start."""
-    figures, worker = _figures(tmp_path, None)
-    figures.draw_series(None, None)
-    assert worker.jobs == []
-    figures.draw_maps(_track(), None)
-    assert [set(job.names) for job in worker.jobs] == [set(FIGURES)]
-    assert worker.jobs[0].t0_s == 0.0
+    figures.draw_rest(_track(contact), None, 0.0, deepest)
+    assert [set(job.names) for job in worker.jobs] == [expected]

@@ -31,7 +31,7 @@ from mavlink_sim.runner.report import (
     straight_tour,
     zone_depth,
 )
-from mavlink_sim.runner.run import deepest_mark
+from mavlink_sim.runner.run import deepest_entry
 from mavlink_sim.runner.scenario import plan_zones
 from mavlink_sim.runner.track import parse_track
 from mavlink_sim.world import clearance_m, hull_gap, load_world, point_in_polygon
@@ -118,16 +118,6 @@ def test_restore_error_over_the_last_ten_seconds() -> None:
     assert restore_error(_track([]), (0.0, 0.0)) is None
 
 
-def deepest_entry(report: dict[str, object]) -> tuple[float, float, str] | None:
-    """The oracle of :func:`deepest_mark`: the deepest zone entry read back from the report's own keys."""
-    depth = report.get("max_zone_penetration_m")
-    at = report.get("max_zone_penetration_at")
-    zone = report.get("max_zone_penetration_zone")
-    if not isinstance(depth, float) or not isinstance(at, dict) or depth <= 0.0:
-        return None
-    return float(at["north_m"]), float(at["east_m"]), f"{depth:.2f} m into {zone}"
-
-
 def _facts(events, targets):
     return RunFacts(
         scenario="synthetic",
@@ -174,8 +164,6 @@ def test_build_report_judge_keys_known_answers() -> None:
     assert report["min_obstacle_clearance_name"] == "rock"  # rock r=2 at (10, 25): nearest from (12, 20) onwards
     assert isinstance(report["min_obstacle_clearance_m"], float)
     assert deepest_entry(report) == (20.0, 20.0, "14.14 m into keep-in 1")
-    # the map's mark, computed from the track before the report: the report's own figures
-    assert deepest_mark(_track(points), judge.zones) == deepest_entry(report)
     json.dumps(report, allow_nan=False)
 
     # without judge inputs: no zones -> 0.0; no hull, no restore point -> None
@@ -186,7 +174,6 @@ def test_build_report_judge_keys_known_answers() -> None:
     assert bare["restore_error_m"] is None
     assert bare["path_ratio"] == 1.0
     assert deepest_entry(bare) is None
-    assert deepest_mark(_track(points), ()) is None
     # no track at all: every judge key None
     none = build_report(_facts(events, targets), None, None, judge)
     assert all(none[k] is None for k in JUDGE_KEYS)

@@ -90,10 +90,7 @@ def _job(flight: Path, out: Path, names: tuple[str, ...]) -> FigureJob:
 
 
 def test_figure_process_draws_what_the_runner_would(flight: Path, tmp_path: Path) -> None:
-    """The worker (a forked process per figure, jobs drawn at once) writes the same files as drawing in-process.
-
-    In FIGURES order, each job answered in turn.
-    """
+    """The worker (two processes per job) writes the same files, in FIGURES order, as drawing in-process."""
     worker = FigureWorker()
     worker.submit(_job(flight, tmp_path / "worker", tuple(n for n in FIGURES if not n.startswith("path_"))))
     worker.submit(_job(flight, tmp_path / "worker", ("path_300s", "path_full")))
