@@ -17,6 +17,7 @@ the runner then draws the missing figures itself (:func:`draw_here`).
 from __future__ import annotations
 
 import contextlib
+import gc
 import importlib
 import logging
 import os
@@ -200,6 +201,10 @@ def _warm_up() -> None:
     ax.legend()
     fig.tight_layout()
     fig.savefig(io.BytesIO(), format="png", dpi=20)
+    # what is loaded now is shared with every child it forks: out of the collector's sight, or each child's
+    # first collections would touch (and so copy) every page of it
+    gc.collect()
+    gc.freeze()
 
 
 def main() -> int:

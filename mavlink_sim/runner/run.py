@@ -297,7 +297,25 @@ def _read_track(config: RunConfig, notes: list[str]) -> Track | None:
         return None
 
 
-def end_time(outcome: RunOutcome, flight_log: FlightLog | None, config: RunConfig) -> float | None:
+def _cut_track(config: RunConfig, end_s: float | None, tail: TrackTail | None, notes: list[str]) -> Track | None:
+    """Cut the track file at ``end_s`` (if given) and the track as it is then: from the tail, else read.
+
+    The tail's rows are the file's (:meth:`~mavlink_sim.runner.track.TrackTail.track`); the file is read
+    only without a tail, or where :func:`load_track` would refuse it (its error goes into ``notes``).
+    """
+    if end_s is not None:
+        try:
+            trim_track_file(config.track_path, end_s)
+        except TrackError as exc:
+            notes.append(f"track: {exc}")
+            end_s = None  # the file stays whole
+    track = tail.track(end_s) if tail is not None else None
+    return track if track is not None else _read_track(config, notes)
+
+
+def end_time(
+    outcome: RunOutcome, flight_log: FlightLog | None, config: RunConfig, tail: TrackTail | None = None
+) -> float | None:
     """Simulated time of the event that ended the run, where the simulation decides it; else ``None``.
 
     ``Restore reached``: its flight-controller time in the companion's tlog; a contact: the first contact row
@@ -309,10 +327,12 @@ def end_time(outcome: RunOutcome, flight_log: FlightLog | None, config: RunConfi
         times = [e.sim_time_s for e in flight_log.events if e.kind is EventKind.RESTORE and e.sim_time_s is not None]
         return times[0] if times else None
     if reason == ExitReason.CONTACT:
-        try:
-            track = load_track(config.track_path)
-        except TrackError:
-            return None
+        track = tail.track() if tail is not None else None
+        if track is None:
+            try:
+                track = load_track(config.track_path)
+            except TrackError:
+                return None
         hits = [i for i, name in enumerate(track.contact) if name]
         return float(track["t_s"][hits[0]]) if hits else None
     if reason == ExitReason.TIMEOUT and outcome.detail.startswith("simulated time"):
@@ -339,19 +359,14 @@ def run_scenario(
 def _run_and_report(
     config: RunConfig, scenario: Scenario, progress: ProgressBar, figures: _Figures, launch: Launch | None
 ) -> tuple[dict[str, object], int]:
-    during = _During(TlogReader(config.tlog_path), figures)
+    # the report asks twice for every row (its own minimum, then the hull search's bounds): once each, and
+    # for the rows written during the mission, then (the runner polls the track as it grows)
+    clearance = functools.cache(functools.partial(clearance_m, scenario.world))
+    during = _During(TlogReader(config.tlog_path), figures, clearance)
     outcome = asyncio.run(fly(config, scenario, progress, during, launch))
     mark("ground station closed")
     flight_log, notes = _read_log(during.tlog)
     mark("tlog read")
-    end_s = end_time(outcome, flight_log, config)
-    if end_s is not None:
-        try:
-            trim_track_file(config.track_path, end_s)
-        except TrackError as exc:
-            notes.append(f"track: {exc}")
-    track = _read_track(config, notes)
-    mark("track read")
     events: Sequence[RunEvent] = outcome.events
     mission_start = outcome.mission_start_s
     time_source = "track tail (live)"
@@ -362,6 +377,10 @@ def _run_and_report(
         if flight_log.mission_start_s is not None:
             mission_start = flight_log.mission_start_s
         time_source = "tlog (flight-controller time)"
+    if during.tail is not None:  # the rows the simulator wrote as it stopped
+        during.tail.poll()
+    track = _cut_track(config, end_time(outcome, flight_log, config, during.tail), during.tail, notes)
+    mark("track read")
     sim_elapsed = None
     wall = outcome.wall_time_s
     overall = None
@@ -398,8 +417,6 @@ def _run_and_report(
             "notes": notes,
         },
     )
-    # the report asks twice for every row (its own minimum, then the hull search's bounds): once each
-    clearance = functools.cache(functools.partial(clearance_m, scenario.world))
     report = build_report(facts, track, clearance, judge_inputs(scenario))
     mark("report built")
     if config.plots_dir is not None:
@@ -523,19 +540,34 @@ class _Figures:
 class _During:
     """What the runner does while the mission flies (:func:`fly`'s ``during``)."""
 
-    def __init__(self, tlog: TlogReader, figures: _Figures) -> None:
+    def __init__(
+        self, tlog: TlogReader, figures: _Figures, clearance: Callable[[float, float], float] | None = None
+    ) -> None:
         self.tlog = tlog
         self.figures = figures
+        self.clearance = clearance
+        self._cleared = 0  # the track rows whose clearance is known
+        self.tail: TrackTail | None = None
+        """The follower's track tail, once the mission has started (the runner's track after it)."""
 
     def armed(self) -> None:
         """The mission started: start the figure process."""
         self.figures.start()
 
     def tick(self, tail: TrackTail) -> None:
-        """Read what the tlog has grown by; draw the first 300 s when they are complete."""
+        """Read what the tlog has grown by; draw the first 300 s when they are complete.
+
+        Also ask ``clearance`` (a cache the report then asks again) for the track's new rows, so that the
+        report after the mission finds most of them known.
+        """
+        self.tail = tail
         with contextlib.suppress(TlogError):  # read again, and reported, after the run
             self.tlog.poll()
         self.figures.early(tail, self.tlog)
+        if self.clearance is not None:
+            for north, east in zip(tail.north_m[self._cleared :], tail.east_m[self._cleared :], strict=True):
+                self.clearance(north, east)
+            self._cleared = len(tail.north_m)
 
 
 def _first_contact(track: Track) -> tuple[tuple[float, float], ...]:
