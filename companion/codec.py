@@ -208,7 +208,10 @@ def _attitude(m: Any) -> Attitude:  # noqa: ANN401
 
 
 def _mission_item(m: Any) -> MissionItem:  # noqa: ANN401
-    return MissionItem(m.seq, m.frame, m.command, m.param1, m.param2, m.param3, m.param4, m.x, m.y, m.z, m.mission_type)
+    return MissionItem(
+        m.seq, m.frame, m.command, m.param1, m.param2, m.param3, m.param4, m.x, m.y, m.z, m.mission_type,
+        m.current, m.autocontinue,
+    )  # fmt: skip
 
 
 def _command_long(m: Any) -> Command:  # noqa: ANN401
@@ -639,6 +642,20 @@ class Encoder:
     def mission_ack(self, target_system: int, target_component: int, result: int, mission_type: int) -> bytes:
         """MISSION_ACK."""
         return self._pack(_mav.MAVLink_mission_ack_message(target_system, target_component, result, mission_type))
+
+    def mission_count(self, target_system: int, target_component: int, count: int, mission_type: int) -> bytes:
+        """MISSION_COUNT (an upload of ``count`` items)."""
+        return self._pack(_mav.MAVLink_mission_count_message(target_system, target_component, count, mission_type))
+
+    def mission_item_int(self, target_system: int, target_component: int, item: MissionItem) -> bytes:
+        """MISSION_ITEM_INT carrying every field of ``item`` as it is."""
+        return self._pack(
+            _mav.MAVLink_mission_item_int_message(
+                target_system, target_component, item.seq, item.frame, item.command, item.current,
+                item.autocontinue, item.param1, item.param2, item.param3, item.param4, item.x, item.y, item.z,
+                item.mission_type,
+            )
+        )  # fmt: skip
 
     def mission_item_reached(self, seq: int) -> bytes:
         """MISSION_ITEM_REACHED."""

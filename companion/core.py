@@ -53,6 +53,7 @@ from companion.guided_commands import (
     reposition_point,
 )
 from companion.mission_relay import MissionRelay, RoundTrip, Verdict
+from companion.mission_restore import PlanRestore
 from companion.mission_sync import MAX_RANGE_M, MissionDownload, build_mission
 from companion.nav_output import Leg, nav_fields, next_leg
 from companion.outputs import NEUTRAL_DEMAND, ActuatorDemand, OutputProfile, RefusalReporter, demand_from_command
@@ -320,6 +321,9 @@ class CompanionCore:
         self.sync_rerequests = 0  # re-requests of every download so far (lossy-link evidence)
         #: The FC link's request -> answer time, which the downloads time out on (kept across downloads).
         self.fc_round_trip = RoundTrip(0.5, self.service.mission_retry_floor_s, 1.5)
+        #: The previous mission or rally list put back after a failed upload (companion.mission_restore).
+        self.restore = PlanRestore(self.encoder, self.fc_round_trip)
+        self.restore.enabled = bool(self.service.mission_restore)
         # Ground stations.
         self.gcs_seen_s: float | None = None
         self.gcs_lost = False
@@ -364,6 +368,7 @@ class CompanionCore:
             self._refresh_rc,
             self._retry_commands,
             self._relay_tick,
+            self._restore_tick,
             self._run_sync,
             self._signing_clock,
             self._pump,
@@ -435,7 +440,11 @@ class CompanionCore:
             if frame.target_system != fc_system or frame.target_component not in (0, AUTOPILOT_COMPONENT):
                 return
             verdict = self.relay.from_station(link, frame, message, self._now)
+            if verdict.forward and isinstance(message, codec.MissionCount):
+                for data in self.restore.station_upload(message.mission_type):  # before the station's count
+                    self._send_fc(data)
         self._apply_verdict(verdict)
+        self._upload_outcomes()
 
     def _apply_verdict(self, verdict: Verdict) -> None:
         if not verdict.forward:
@@ -446,6 +455,31 @@ class CompanionCore:
     def _relay_tick(self, now: float) -> None:
         for name, data in self.relay.tick(now):
             self._out.append(Transmit((name,), data, alone=True))
+        self._upload_outcomes()
+
+    def _upload_outcomes(self) -> None:
+        """Relayed uploads that failed: the previous list goes back (ArduPilot's mission and rally)."""
+        ardupilot = self.fc_heartbeat is not None and self.fc_heartbeat.autopilot == codec.MAV_AUTOPILOT_ARDUPILOTMEGA
+        for mission_type, why in self.relay.failed:
+            self.restore.upload_failed(mission_type, why, ardupilot=ardupilot)
+        self.relay.failed.clear()
+        self._restore_texts()
+
+    def _restore_tick(self, now: float) -> None:
+        busy = [kind for kind in (0, 1, 2) if self.relay.uploading(kind)]
+        may_start = self.fc_ok and self.download is None
+        for data in self.restore.tick(now, self._fc_target(), may_start=may_start, busy=busy):
+            self._send_fc(data)
+        self._restore_texts()
+
+    def _restore_texts(self) -> None:
+        for severity, text in self.restore.texts:
+            self.say(severity, text)
+        self.restore.texts.clear()
+        if self.restore.restored:  # re-sync as after any upload: the same lists, the same identity
+            self.restore.restored.clear()
+            self.sync_needed = True
+            self._sync_after_s = -math.inf
 
     def _paced(self, destinations: tuple[str, ...], msg_id: int) -> tuple[str, ...]:
         """Leave out the ground stations that asked for ``msg_id`` slower than the FC link carries it."""
@@ -676,6 +710,8 @@ class CompanionCore:
         self.relay.configure(
             self.service.mission_retry_floor_s, self.service.mission_ack_copies, self.service.mission_probes
         )
+        if hasattr(self, "restore"):
+            self.restore.enabled = bool(self.service.mission_restore)
         self.tracker.attitude_timeout_s = self.failsafe.position_timeout_s
         self.rc_encoder = codec.Encoder(self.output_params.rc_sysid, _RC_COMPONENT)
         self.profile = OutputProfile(self.output_params, self.encoder, self.rc_encoder, self.encoder.system_id)
@@ -731,9 +767,19 @@ class CompanionCore:
                     for out in self.download.feed(message, self._now):
                         self._send_fc(out)
                     self._sync_progress()
+            case codec.MissionRequest():
+                if for_us:
+                    for out in self.restore.feed(message, self._now):
+                        self._send_fc(out)
+                    self._restore_texts()
             case codec.MissionAck():
                 if for_us:
-                    if self.download is not None:
+                    upload = self.restore.upload
+                    if upload is not None and upload.mission_type == message.mission_type:
+                        for out in self.restore.feed(message, self._now):
+                            self._send_fc(out)
+                        self._restore_texts()
+                    elif self.download is not None:
                         for out in self.download.feed(message, self._now):
                             self._send_fc(out)
                         self._sync_progress()
@@ -741,6 +787,7 @@ class CompanionCore:
                     # An upload (or clear) by a ground station just finished: the plan changed. Download it
                     # now, even if a sync failed a moment ago (the upload had cancelled it): the retry's
                     # wait is for a failing FC, and this one has just answered.
+                    self.restore.changed(message.mission_type)
                     self.sync_needed = True
                     self._sync_after_s = -math.inf
             case codec.CommandAck():
@@ -1307,8 +1354,11 @@ class CompanionCore:
             return
         if not self.sync_needed or now < self._sync_after_s or not self.fc_ok or self.fc_heartbeat is None:
             return
+        if self.restore.holds_sync:
+            return  # a list is being put back: download it after
         self.sync_needed = False
         self.download = MissionDownload(self.encoder, self._fc_target(), self.fc_round_trip)
+        self.restore.download_started()
         for frame in self.download.start(now):
             self._send_fc(frame)
 
@@ -1322,6 +1372,13 @@ class CompanionCore:
         try:
             if download.error is not None:
                 raise download.error
+            self.restore.synced(download.lists)
+            if self.restore.partial:
+                # A failed upload left the FC a partial list (companion.mission_restore): never drive from it.
+                names = ", ".join(sorted({0: "mission", 1: "fence", 2: "rally"}[k] for k in self.restore.partial))
+                keeping = "keeping the previous plan" if self.controller.mission is not None else "no plan: idle"
+                self.say(codec.MAV_SEVERITY_WARNING, f"Mission sync: FC holds a partial {names}; {keeping}")
+                return
             self._use_plan(*download.lists)
         except MissionSyncError as exc:
             keeping = "keeping the previous plan" if self.controller.mission is not None else "no plan: idle"

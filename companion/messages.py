@@ -108,7 +108,11 @@ class MissionCount:
 
 @dataclass(frozen=True, slots=True)
 class MissionItem:
-    """MISSION_ITEM_INT (73); ``x``/``y`` stay as sent (degE7 for global frames)."""
+    """MISSION_ITEM_INT (73); ``x``/``y`` stay as sent (degE7 for global frames).
+
+    Every field of the message is kept (``current`` and ``autocontinue`` too), so that a downloaded list
+    can be uploaded back unchanged (:class:`companion.mission_sync.MissionUpload`).
+    """
 
     seq: int
     frame: int
@@ -121,6 +125,8 @@ class MissionItem:
     y: int
     z: float
     mission_type: int
+    current: int = 0
+    autocontinue: int = 1
 
     @property
     def lat_deg(self) -> float:

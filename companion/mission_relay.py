@@ -40,6 +40,15 @@ the FC:
   answered with the remembered ACK. The ACK itself goes ``COMP_MIS_ACKS`` times (default once: MAVSDK
   reads a late copy as the answer to its *next* upload, whatever its mission type).
 
+* **an upload that ends without success is reported** (:attr:`MissionRelay.failed`: its mission type and
+  why), once it had begun (the FC asked for an item: ArduPilot has cut its stored list to the new count by
+  then, MissionItemProtocol::handle_mission_count ``truncate``): the FC's final MISSION_ACK is an error
+  (OPERATION_CANCELLED after its 8 s time-out, an item refused), or nothing came for ``_FORGET_UPLOAD_S``.
+  A station's own MISSION_ACK (it gives up) does not end the FC's upload on ArduPilot (MissionItemProtocol
+  has no MISSION_ACK handler; GCS_Common.cpp ignores it while receiving): the relay stops re-requesting
+  for it but waits for the FC's own end. The companion puts the previous list back
+  (:mod:`companion.mission_restore`).
+
 :class:`RoundTrip` is also what the companion's own downloads from the FC (:mod:`companion.mission_sync`)
 time out on. The relay is sans-I/O: frames and time in, ``(link, bytes)`` to send out.
 """
@@ -124,6 +133,7 @@ class _Upload:
     repeated: bool = False  # the request for ``awaited`` went more than once (no RTT sample: Karn)
     delivered: bool = False  # the item for ``awaited`` was passed to the FC
     lost: bool = False  # some request or item of this upload went missing on the way (the radio loses frames)
+    cancelled: bool = False  # the station sent MISSION_ACK (gave up): no more re-requests for it
 
 
 @dataclass(slots=True)
@@ -184,6 +194,8 @@ class MissionRelay:
         self._round_trips: dict[str, RoundTrip] = {}
         self._recent: dict[str, dict[bytes, float]] = {}
         self._lossy: set[str] = set()  # links on which an upload ever lost a request or an item
+        #: Uploads that began and ended without success, (mission type, why), for the owner to drain.
+        self.failed: list[tuple[int, str]] = []
 
     def configure(self, floor_s: float, ack_copies: int, probes: int) -> None:
         """New parameter values."""
@@ -205,13 +217,19 @@ class MissionRelay:
         """Whether an upload is being relayed."""
         return bool(self._uploads)
 
+    def uploading(self, mission_type: int) -> bool:
+        """Whether a station's upload of ``mission_type`` is under way (the FC is receiving that list)."""
+        return any(key[2] == mission_type for key in self._uploads)
+
     # --- station -> FC ----------------------------------------------------------------------------
 
     def from_station(self, link: str, frame: codec.Frame, message: object, now: float) -> Verdict:  # noqa: PLR0911 - one answer per case
         """A mission frame from a station on ``link`` addressed to the FC."""
         if frame.msg_id not in _UPLOAD_IDS:
             if isinstance(message, MissionAck):
-                self._uploads.pop((frame.src_system, frame.src_component, message.mission_type), None)
+                upload = self._uploads.get((frame.src_system, frame.src_component, message.mission_type))
+                if upload is not None:
+                    upload.cancelled = True  # the FC's upload goes on until the FC ends it (ArduPilot)
             return _FORWARD
         if self._duplicate(link, frame.raw, now):
             self.counts.duplicates_dropped += 1
@@ -283,6 +301,8 @@ class MissionRelay:
             self.counts.invalid_sequence_withheld += 1  # ArduPilot goes on and asks again; MAVSDK would abort
             return Verdict(forward=False)
         del self._uploads[key]
+        if message.result != _ACCEPTED and upload.awaited is not None:
+            self.failed.append((key[2], f"the FC answered MISSION_ACK {message.result}"))
         if message.result != _ACCEPTED or upload.awaited is None:
             return _FORWARD  # an error ends it: nothing to repeat (the station fails either way)
         # Prompt a silent station only on a link that has lost frames of an upload (this one or an earlier
@@ -298,6 +318,8 @@ class MissionRelay:
         return Verdict(send=[(upload.link, frame.raw)] * extra)
 
     def _on_request(self, upload: _Upload, raw: bytes, seq: int, now: float) -> Verdict:
+        if upload.cancelled:
+            return _FORWARD  # the station gave up: the FC's own requests pass as they are
         if seq == upload.awaited and not upload.delivered:
             if now - upload.asked_s < 0.5 * self.round_trip(upload.link).timeout_s:
                 return Verdict(forward=False)  # we asked for it moments ago
@@ -317,8 +339,10 @@ class MissionRelay:
         for key, upload in list(self._uploads.items()):
             if now - upload.active_s > _FORGET_UPLOAD_S:
                 del self._uploads[key]
+                if upload.awaited is not None:
+                    self.failed.append((key[2], f"no answer for {_FORGET_UPLOAD_S:g} s"))
                 continue
-            if upload.awaited is None or upload.delivered:
+            if upload.awaited is None or upload.delivered or upload.cancelled:
                 continue
             if now - upload.asked_s >= self.round_trip(upload.link).timeout_s:
                 upload.asked_s, upload.repeated, upload.lost = now, True, True

@@ -36,13 +36,13 @@ from dataclasses import dataclass
 from pyproj.exceptions import ProjError
 
 from companion import codec
-from companion.codec import MissionAck, MissionCount, MissionItem
+from companion.codec import MissionAck, MissionCount, MissionItem, MissionRequest
 from companion.errors import MissionSyncError
 from companion.mission_relay import RoundTrip
 from companion.state import LocalFrame
 from guidance import CircleZone, Mission, PolygonZone, Target, Zone
 
-__all__ = ["MAX_RANGE_M", "MissionDownload", "SyncedMission", "build_mission", "mission_identity"]
+__all__ = ["MAX_RANGE_M", "MissionDownload", "MissionUpload", "SyncedMission", "build_mission", "mission_identity"]
 
 _COMMAND_NAMES = {
     codec.MAV_CMD_DO_CHANGE_SPEED: "DO_CHANGE_SPEED",
@@ -318,7 +318,79 @@ _POLYGON_COMMANDS = (codec.MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION, codec.MAV
 _CIRCLE_COMMANDS = (codec.MAV_CMD_NAV_FENCE_CIRCLE_INCLUSION, codec.MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION)
 
 
-class MissionDownload:
+class _Exchange:
+    """What the companion's two mission clients share: the time-out on the FC link's round trip, retries.
+
+    A step (one request, or one frame of an upload) is sent, and :meth:`tick` sends it again when no
+    answer came within the round trip's time-out; the answer to a step sent once is a round-trip sample
+    (Karn's rule). After ``retries`` sends of one step without an answer the exchange fails.
+    """
+
+    def __init__(
+        self, encoder: codec.Encoder, target: tuple[int, int], round_trip: RoundTrip | None, retries: int
+    ) -> None:
+        self._encoder = encoder
+        self.target = target
+        self._system, self._component = target
+        self.round_trip = round_trip if round_trip is not None else RoundTrip(0.5, 0.25, 1.5)
+        self._retries = retries
+        self._asked_s = 0.0
+        self._attempts = 0
+        self._deadline_s = math.inf
+        self.error: MissionSyncError | None = None
+        self.rerequests = 0
+
+    @property
+    def done(self) -> bool:
+        """Whether the exchange is over."""
+        raise NotImplementedError
+
+    @property
+    def mission_type(self) -> int:
+        """The list being transferred."""
+        raise NotImplementedError
+
+    def _sent(self, now_s: float, *, factor: float = 1.0) -> None:
+        """A step went out: its time-out starts."""
+        self._attempts += 1
+        self._asked_s = now_s
+        self._deadline_s = now_s + factor * self.round_trip.timeout_s
+
+    def _answered(self, now_s: float) -> None:
+        """The current step was answered."""
+        if self._attempts == 1:
+            self.round_trip.sample(now_s - self._asked_s)
+        self._attempts = 0
+        self._deadline_s = math.inf
+
+    def tick(self, now_s: float) -> list[bytes]:
+        """Send the current step again on a time-out; fail after the last retry."""
+        if self.done or now_s < self._deadline_s:
+            return []
+        self.rerequests += 1
+        if self._attempts >= self._retries:
+            self._fail(self._unanswered())
+            return []
+        return [self._repeat(now_s)]
+
+    def _unanswered(self) -> str:
+        """Why it failed when the last retry went unanswered."""
+        raise NotImplementedError
+
+    def _repeat(self, now_s: float) -> bytes:
+        raise NotImplementedError
+
+    def _fail(self, reason: str) -> None:
+        self.error = MissionSyncError(f"{_TYPE_NAMES.get(self.mission_type, 'mission')} {self._verb}: {reason}")
+        self._deadline_s = math.inf
+
+    _verb = "transfer"
+
+
+_TYPE_NAMES = {0: "mission", 1: "fence", 2: "rally"}
+
+
+class MissionDownload(_Exchange):
     """Downloads mission, fence and rally from the FC's component 1, in that order (sans-I/O).
 
     :meth:`start` returns the first request; :meth:`feed` takes every mission message the FC addressed
@@ -345,22 +417,15 @@ class MissionDownload:
         codec.MAV_MISSION_TYPE_FENCE,
         codec.MAV_MISSION_TYPE_RALLY,
     )
+    _verb = "download"
 
     def __init__(
         self, encoder: codec.Encoder, target: tuple[int, int], round_trip: RoundTrip | None = None, retries: int = 5
     ) -> None:
-        self._encoder = encoder
-        self._system, self._component = target
-        self.round_trip = round_trip if round_trip is not None else RoundTrip(0.5, 0.25, 1.5)
-        self._retries = retries
-        self._asked_s = 0.0
+        super().__init__(encoder, target, round_trip, retries)
         self.lists: list[list[MissionItem]] = []
-        self.error: MissionSyncError | None = None
-        self.rerequests = 0
         self._items: list[MissionItem] = []
         self._count: int | None = None  # None while waiting for MISSION_COUNT
-        self._attempts = 0
-        self._deadline_s = math.inf
 
     @property
     def done(self) -> bool:
@@ -377,21 +442,23 @@ class MissionDownload:
         return [self._request(now_s)]
 
     def _request(self, now_s: float) -> bytes:
-        self._attempts += 1
-        self._asked_s = now_s
-        timeout_s = self.round_trip.timeout_s
         if self._count is None:
-            self._deadline_s = now_s + 2 * timeout_s
+            self._sent(now_s, factor=2.0)
             return self._encoder.mission_request_list(self._system, self._component, self.mission_type)
-        self._deadline_s = now_s + timeout_s
+        self._sent(now_s)
         seq = len(self._items)
         return self._encoder.mission_request_int(self._system, self._component, seq, self.mission_type)
 
+    _repeat = _request
+
+    def _unanswered(self) -> str:
+        if self._count is None:
+            return f"no MISSION_COUNT after {self._retries} requests"
+        return f"item {len(self._items)} of {self._count} not received after {self._retries} requests"
+
     def _next(self, now_s: float) -> list[bytes]:
         """The current step succeeded: request the next item, or end this list and start the next one."""
-        if self._attempts == 1:
-            self.round_trip.sample(now_s - self._asked_s)
-        self._attempts = 0
+        self._answered(now_s)
         assert self._count is not None
         if len(self._items) < self._count:
             return [self._request(now_s)]
@@ -400,7 +467,6 @@ class MissionDownload:
         self._items = []
         self._count = None
         if self.done:
-            self._deadline_s = math.inf
             return [ack]
         return [ack, self._request(now_s)]
 
@@ -425,23 +491,107 @@ class MissionDownload:
             return self._next(now_s)
         return []
 
-    def tick(self, now_s: float) -> list[bytes]:
-        """Re-request on a time-out; fail after the last retry."""
-        if self.done or now_s < self._deadline_s:
-            return []
-        self.rerequests += 1
-        if self._attempts >= self._retries:
-            if self._count is None:
-                self._fail(f"no MISSION_COUNT after {self._retries} requests")
-            else:
-                self._fail(f"item {len(self._items)} of {self._count} not received after {self._retries} requests")
-            return []
-        return [self._request(now_s)]
 
-    def _fail(self, reason: str) -> None:
-        names = {0: "mission", 1: "fence", 2: "rally"}
-        self.error = MissionSyncError(f"{names[self.mission_type]} download: {reason}")
-        self._deadline_s = math.inf
+class MissionUpload(_Exchange):
+    """Uploads one list to the FC's component 1 as a ground station does (sans-I/O).
+
+    The companion's own upload: the previous plan's list put back after a station's upload failed
+    (:mod:`companion.mission_restore`). The client side of the MAVLink mission protocol's upload
+    (https://mavlink.io/en/services/mission.html, "Upload a Mission to the Vehicle"): MISSION_COUNT,
+    then every MISSION_REQUEST(_INT) for a seq < count is answered with that item (again, if the FC
+    asks again: its own re-request, ArduPilot MissionItemProtocol::update every second), until the FC's
+    MISSION_ACK. With no answer within the round trip's time-out the last frame is sent again (the
+    count waits twice that), at most ``retries`` times. INVALID_SEQUENCE is what ArduPilot answers to an
+    unexpected item while the transfer goes on (MissionItemProtocol::handle_mission_item): ignored; any
+    other error ACK ends the upload with :attr:`error`. :attr:`accepted` once the FC's
+    MISSION_ACK(ACCEPTED) came after the last item. Items go out with every field as downloaded
+    (:meth:`companion.codec.Encoder.mission_item_int`).
+
+    Parameters
+    ----------
+    encoder, target, round_trip, retries
+        As :class:`MissionDownload`'s.
+    mission_type
+        The list's type.
+    items
+        The list, in seq order (seq 0 .. n-1).
+    """
+
+    _verb = "upload"
+
+    def __init__(  # noqa: PLR0917 - the list and the link's parts
+        self,
+        encoder: codec.Encoder,
+        target: tuple[int, int],
+        mission_type: int,
+        items: Sequence[MissionItem],
+        round_trip: RoundTrip | None = None,
+        retries: int = 5,
+    ) -> None:
+        super().__init__(encoder, target, round_trip, retries)
+        self._type = mission_type
+        self.items = tuple(items)
+        self.accepted = False
+        self._last = b""  # the frame of the current step (the count or an item)
+        self._sent_seq: int | None = None  # the highest item sent (None: only the count)
+
+    @property
+    def done(self) -> bool:
+        """Whether the upload is over (accepted, or an error)."""
+        return self.accepted or self.error is not None
+
+    @property
+    def mission_type(self) -> int:
+        """The list being uploaded."""
+        return self._type
+
+    def start(self, now_s: float) -> list[bytes]:
+        """MISSION_COUNT."""
+        self._last = self._encoder.mission_count(self._system, self._component, len(self.items), self._type)
+        self._sent(now_s, factor=2.0)
+        return [self._last]
+
+    def _repeat(self, now_s: float) -> bytes:
+        self._sent(now_s)
+        return self._last
+
+    def _unanswered(self) -> str:
+        step = "MISSION_COUNT" if self._sent_seq is None else f"item {self._sent_seq} of {len(self.items)}"
+        return f"no answer to {step} after {self._retries} sends"
+
+    def _item(self, seq: int) -> bytes:
+        return self._encoder.mission_item_int(self._system, self._component, self.items[seq])
+
+    def feed(self, message: MissionRequest | MissionAck, now_s: float) -> list[bytes]:
+        """Take one MISSION_REQUEST(_INT) or MISSION_ACK addressed to the companion; the frames to send next."""
+        if self.done or message.mission_type != self._type:
+            return []
+        last = len(self.items) - 1
+        if isinstance(message, MissionAck):
+            if message.result == codec.MAV_MISSION_ACCEPTED:
+                if self._sent_seq == last or not self.items:
+                    self._answered(now_s)
+                    self.accepted = True
+                return []  # (an ACCEPTED before the last item is a stale answer)
+            if message.result != _INVALID_SEQUENCE:
+                self._fail(f"refused with MISSION_ACK {message.result}")
+            return []
+        seq = message.seq
+        if not 0 <= seq <= last:
+            self._fail(f"the FC asked for item {seq} of {len(self.items)}")
+            return []
+        if self._sent_seq is None or seq == self._sent_seq + 1:
+            self._answered(now_s)  # the request is the answer to the previous step
+            self._sent_seq = seq
+        elif seq > self._sent_seq:
+            return []  # a skip ahead: not how the protocol goes
+        # seq <= the highest sent: the FC asks again (its retry; our item was lost): send it again
+        self._last = self._item(seq)
+        self._sent(now_s)
+        return [self._last]
+
+
+_INVALID_SEQUENCE = 13  # MAV_MISSION_INVALID_SEQUENCE
 
 
 #: More items than any autopilot stores (ArduPilot's largest mission storage holds a few thousand).

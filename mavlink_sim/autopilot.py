@@ -138,7 +138,11 @@ class Autopilot:
         # ArduPilot writes mission and rally items as they arrive (not atomic); PX4's dataman is double-buffered.
         stored_as_received = frozenset() if px4 else frozenset({MISSION, RALLY})
         self.missions = MissionServer(
-            MissionConfig(home_at_zero=not px4, stored_as_received=stored_as_received),
+            MissionConfig(
+                home_at_zero=not px4,
+                stored_as_received=stored_as_received,
+                ack_cancels=frozenset({mavlink.MAV_MISSION_OPERATION_CANCELLED}) if px4 else frozenset(),
+            ),
             self._home_item,
             self.frame.to_local,
         )

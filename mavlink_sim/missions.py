@@ -19,7 +19,9 @@
   transfer ended is ``MISSION_ACK(ERROR)`` (GCS_Common.cpp ``handle_mission_item``: not receiving), so a
   ground station whose final ACK was lost learns nothing more. A second peer starting an upload of the
   same type while one runs gets ``DENIED``, as do downloads of that type meanwhile; the same peer's new
-  ``MISSION_COUNT`` restarts. ``count == 0`` clears at once.
+  ``MISSION_COUNT`` restarts. ``count == 0`` clears at once. The uploading peer's ``MISSION_ACK`` ends
+  its upload only where the autopilot says so (``MissionConfig.ack_cancels``: ArduPilot never, PX4 on
+  OPERATION_CANCELLED).
 * **Download**: ``MISSION_REQUEST_LIST`` -> ``MISSION_COUNT``; any ``MISSION_REQUEST_INT`` /
   ``MISSION_REQUEST`` for seq < count, any order, any number of times -> ``MISSION_ITEM_INT``; seq >=
   count -> ``INVALID_SEQUENCE``. The final ACK is accepted but not required.
@@ -114,6 +116,11 @@ class MissionConfig:
     upload_timeout_s: float = 8.0  # MissionItemProtocol.h: upload_timeout_ms
     #: Mission types whose upload writes the store item by item (ArduPilot: mission and rally).
     stored_as_received: frozenset[int] = frozenset()
+    #: MISSION_ACK results from the uploading peer that end its upload. ArduPilot: none (MissionItemProtocol
+    #: has no MISSION_ACK handler; GCS_Common.cpp's handle_common_mission_message ignores it, "not used"):
+    #: the upload stays open until its 8 s time-out. PX4: OPERATION_CANCELLED in the GETLIST state
+    #: (mavlink_mission.cpp handle_mission_ack).
+    ack_cancels: frozenset[int] = frozenset()
 
 
 def validate_item(item: MissionItem, mission_type: int) -> tuple[int, str | None]:  # noqa: PLR0911, PLR0912 - one rule per line
@@ -327,8 +334,8 @@ class MissionServer:
             return self._on_clear(peer, mission_type)
         if msg_id == mavlink.MAVLINK_MSG_ID_MISSION_ACK:
             upload = self._uploads.get(mission_type)
-            if upload is not None and upload.peer == peer:  # the ground station gave up
-                del self._uploads[mission_type]
+            if upload is not None and upload.peer == peer and int(message.type) in self._config.ack_cancels:
+                del self._uploads[mission_type]  # the ground station gave up (PX4)
             return []
         return []
 

@@ -120,6 +120,16 @@ COMPANION_SPECS: tuple[ParamSpec, ...] = (
         "Mission upload: times the FC's last request is sent again after its final ACK while the station is silent",
         ParamType.INT8,
     ),
+    ParamSpec(
+        "COMP_MIS_RST",
+        1,
+        0,
+        1,
+        "enum",
+        "Mission upload: after a failed ArduPilot mission or rally upload, upload the previous list back",
+        ParamType.INT8,
+        {0: "off", 1: "restore"},
+    ),
     ParamSpec("COMP_NVF_HZ", 10.0, 0.0, 50.0, "Hz", "Rate of NAMED_VALUE_FLOAT guidance internals (0 = off)"),
     ParamSpec(
         "COMP_NCO_HZ",
@@ -220,6 +230,7 @@ class ServiceParams:
     mission_retry_floor_s: float = param("COMP_MIS_RTX")
     mission_ack_copies: int = param("COMP_MIS_ACKS")
     mission_probes: int = param("COMP_MIS_PRB")
+    mission_restore: int = param("COMP_MIS_RST")
 
 
 @dataclass(frozen=True, slots=True)

@@ -192,3 +192,27 @@ def test_an_upload_the_relay_did_not_see_start_is_left_alone():
     assert _station(relay, _frame(_GCS, _item(3)), 0.1).forward
     assert _fc(relay, _ack(mavlink.MAV_MISSION_ERROR), 0.2).forward
     assert relay.tick(100.0) == []
+
+
+def test_an_upload_that_began_and_ended_without_success_is_reported_once():
+    """The FC's final error ACK (OPERATION_CANCELLED after ArduPilot's 8 s upload_timeout_ms) or silence past the
+    forget time: :attr:`MissionRelay.failed`. A station's own MISSION_ACK does not end it (ArduPilot goes on)."""
+    relay = MissionRelay()
+    _started(relay)
+    cancel = _frame(_GCS, mavlink.MAVLink_mission_ack_message(1, 1, mavlink.MAV_MISSION_OPERATION_CANCELLED, 0))
+    assert _station(relay, cancel, 0.5).forward
+    assert relay.uploading(0)
+    assert relay.tick(3.0) == []  # no re-request for a station that gave up
+    assert relay.failed == []
+    assert _fc(relay, _ack(mavlink.MAV_MISSION_OPERATION_CANCELLED), 8.1).forward
+    assert relay.failed == [(0, "the FC answered MISSION_ACK 15")]
+    assert not relay.uploading(0)
+    silent = MissionRelay()
+    _started(silent)
+    silent.tick(20.0)
+    assert silent.failed == [(0, "no answer for 10 s")]
+    refused = MissionRelay()  # refused at the count (DENIED, NO_SPACE): the FC's list was not touched
+    count = _frame(_GCS, mavlink.MAVLink_mission_count_message(1, 1, 2, 0))
+    _station(refused, count, 0.0)
+    _fc(refused, _ack(mavlink.MAV_MISSION_DENIED), 0.01)
+    assert refused.failed == []

@@ -335,3 +335,23 @@ def test_ardupilot_mission_and_rally_uploads_are_not_atomic_the_fence_upload_is(
         link.t = 0.1 * k
         srv.tick(link.t)
     assert srv.items(FENCE) == before
+
+
+def test_the_uploaders_mission_ack_ends_its_upload_only_where_the_autopilot_says_so():
+    """ArduPilot has no MISSION_ACK handler in MissionItemProtocol (GCS_Common.cpp: "not used"): a station
+    that gives up leaves the upload open until the 8 s time-out, so another peer is still DENIED; PX4 ends
+    it on OPERATION_CANCELLED in the GETLIST state (mavlink_mission.cpp handle_mission_ack)."""
+    cancel = M.MAVLink_mission_ack_message(1, 1, mavlink.MAV_MISSION_OPERATION_CANCELLED, 0)
+    ardupilot = server(stored_as_received=frozenset({MISSION, RALLY}))
+    link, other = Link(ardupilot), Link(ardupilot, OTHER)
+    link.send(M.MAVLink_mission_count_message(1, 1, 3, 0))
+    assert link.send(cancel) == []
+    assert acks(other.send(M.MAVLink_mission_count_message(1, 1, 2, 0))) == [mavlink.MAV_MISSION_DENIED]
+    assert requested(link.send(item_msg(home()))) == [1]  # still receiving from the first station
+    link.t = 9.0
+    assert acks(ardupilot.tick(link.t)) == [mavlink.MAV_MISSION_OPERATION_CANCELLED]
+    px4 = server(home_at_zero=False, ack_cancels=frozenset({mavlink.MAV_MISSION_OPERATION_CANCELLED}))
+    link, other = Link(px4), Link(px4, OTHER)
+    link.send(M.MAVLink_mission_count_message(1, 1, 3, 0))
+    link.send(cancel)
+    assert requested(other.send(M.MAVLink_mission_count_message(1, 1, 2, 0))) == [0]
