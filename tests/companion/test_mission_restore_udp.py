@@ -21,6 +21,7 @@ import pytest
 
 from companion.app import Companion, CompanionConfig, run
 from companion.paramserver import COMPONENT_SPECS
+from companion.messages import MissionItem as CompanionItem
 from mavlink_sim.codec import MissionItem
 from params import ParamValues
 from tests.sim.lossy import M, Station, download_items, plan_lists, upload_items
@@ -34,7 +35,7 @@ def _free_port() -> int:
         return int(s.getsockname()[1])
 
 
-def _signature(items: Sequence[MissionItem]) -> list[tuple[int, int, int]]:
+def _signature(items: Sequence[MissionItem | CompanionItem]) -> list[tuple[int, int, int]]:
     return [(it.command, it.x, it.y) for it in items]
 
 
