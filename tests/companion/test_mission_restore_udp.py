@@ -20,8 +20,8 @@ from collections.abc import Callable, Sequence
 import pytest
 
 from companion.app import Companion, CompanionConfig, run
-from companion.paramserver import COMPONENT_SPECS
 from companion.messages import MissionItem as CompanionItem
+from companion.paramserver import COMPONENT_SPECS
 from mavlink_sim.codec import MissionItem
 from params import ParamValues
 from tests.sim.lossy import M, Station, download_items, plan_lists, upload_items
