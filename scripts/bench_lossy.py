@@ -14,8 +14,16 @@ uploads leave: the new items received, then the old ones), or not clean (reporte
 the final ACK was lost; ACCEPTED but not stored; broken).
 ``--direct`` leaves the companion out (the proxy in front of the simulator) for comparison.
 
-It prints one line per plan and a summary: plans completed, lists by outcome, the median and 90th
-percentile of a completed plan's upload time, and the companion relay's counters.
+Through the companion a failed ArduPilot mission or rally list is put back by the companion
+(companion/mission_restore.py): after a failure the bench waits for the vehicle's 8 s time-out and the
+companion's restore before it downloads. It checks, and prints, that every plan either completed (every
+list told ACCEPTED and downloaded back identical) or failed with every list that did not complete back to
+the previous plan's list ("failed, previous kept"; "all three previous" when no list of it completed);
+anything else is "NOT CLEAN" and the exit status is 1.
+
+It prints one line per plan and a summary: plans completed, plans failed clean, lists by outcome, the
+median and 90th percentile of a completed plan's upload time, and the companion relay's and restorer's
+counters.
 """
 
 from __future__ import annotations
@@ -166,7 +174,7 @@ def bench(args: argparse.Namespace) -> int:  # noqa: PLR0912, PLR0915 - one meas
     params = {name: float(value) for name, _, value in (p.partition("=") for p in args.param)}
     outcomes: dict[str, int] = {}
     times: list[float] = []
-    complete = 0
+    complete = failed_clean = failed_all_previous = not_clean = 0
     with contextlib.ExitStack() as stack:
         stack.callback(sim.stop)
         state = Path(stack.enter_context(tempfile.TemporaryDirectory()))
@@ -198,6 +206,8 @@ def bench(args: argparse.Namespace) -> int:  # noqa: PLR0912, PLR0915 - one meas
             took = time.monotonic() - start
             if any(r != "accepted" for r in results.values()):
                 time.sleep(9.0)  # a transfer the station gave up on times out on the vehicle (8 s)
+                if companion is not None and companion.app is not None:
+                    _settle(companion.app, 10.0)  # ... and the companion puts the previous list back
             verdicts = {}
             for kind in (0, 1, 2):
                 what = outcome(results[kind], download_items(clean, kind), wanted[kind], stored[kind])
@@ -210,10 +220,27 @@ def bench(args: argparse.Namespace) -> int:  # noqa: PLR0912, PLR0915 - one meas
             if all(v == "completed" for v in verdicts.values()):
                 complete += 1
                 times.append(took)
-            print(f"plan {run_number + 1}: {took:.1f} s {verdicts}", flush=True)
+                plan = "completed"
+            elif all(v == "completed" or v.startswith("failed cleanly") for v in verdicts.values()):
+                previous_all = not any(v == "completed" for v in verdicts.values())
+                plan = "failed, previous kept" + (" (all three previous)" if previous_all else "")
+                failed_clean += 1
+                failed_all_previous += previous_all
+            else:
+                plan = "NOT CLEAN"
+                not_clean += 1
+            print(f"plan {run_number + 1}: {took:.1f} s {plan} {verdicts}", flush=True)
         print(f"client {args.client}, loss {args.loss} each way, delay {args.delay} s, seed {args.seed}, {params} "
               f"{'direct to the simulator' if args.direct else 'through the companion'}")  # fmt: skip
-        print(f"plans completed: {complete}/{args.runs}")
+        print(f"plans completed (every list ACCEPTED and downloaded back identical): {complete}/{args.runs}")
+        print(
+            f"plans failed with every list not completed back to the previous plan's: {failed_clean}/{args.runs}"
+            f" ({failed_all_previous} of them with all three lists the previous plan's)"
+        )
+        print(f"plans neither: {not_clean}/{args.runs}")
+        print(
+            f"CHECK every plan completed or failed with the previous lists kept: {'PASS' if not not_clean else 'FAIL'}"
+        )
         for name, value in sorted(outcomes.items()):
             print(f"  {name}: {value}")
         if times:
@@ -223,7 +250,18 @@ def bench(args: argparse.Namespace) -> int:  # noqa: PLR0912, PLR0915 - one meas
         print(f"proxy: {proxy.counts}")
         if companion is not None and companion.app is not None:
             print(f"relay: {companion.app.core.relay.counts}")
-    return 0
+            print(f"restore: {companion.app.core.restore.counts}")
+    return 1 if not_clean else 0
+
+
+def _settle(app: Companion, timeout_s: float) -> None:
+    """Wait until the companion has no restore pending or running and no relayed upload (read across threads)."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        core = app.core
+        if not core.restore.holds_sync and not core.relay.busy:
+            return
+        time.sleep(0.1)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
