@@ -710,8 +710,6 @@ class CompanionCore:
         self.relay.configure(
             self.service.mission_retry_floor_s, self.service.mission_ack_copies, self.service.mission_probes
         )
-        if hasattr(self, "restore"):
-            self.restore.enabled = bool(self.service.mission_restore)
         self.tracker.attitude_timeout_s = self.failsafe.position_timeout_s
         self.rc_encoder = codec.Encoder(self.output_params.rc_sysid, _RC_COMPONENT)
         self.profile = OutputProfile(self.output_params, self.encoder, self.rc_encoder, self.encoder.system_id)
@@ -721,6 +719,7 @@ class CompanionCore:
         was_rc = self.profile.is_rc_override
         release = self.profile.release_frames() if self.driving else []
         self._apply_params(values)
+        self.restore.enabled = bool(self.service.mission_restore)
         self.controller.set_params(GuidanceParams.from_values(values), self.service.control_rate_hz)
         if was_rc and not self.profile.is_rc_override:
             for frame in release:

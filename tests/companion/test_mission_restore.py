@@ -217,3 +217,41 @@ def test_restore_off_reports_and_keeps_the_previous_plan():
     assert pair.run(5.0, until=lambda: any("FC holds a partial mission" in t for t in pair.texts()))
     assert pair.core.controller.mission is mission
     assert _state(pair) is Drive.DRIVING
+
+
+def _to_companion(m: Any, name: str) -> bool:
+    return bool(m.get_type() == name and m.target_component == _COMPANION)
+
+
+def test_restore_survives_lost_requests_and_fails_cleanly_when_the_fc_never_answers():
+    """The restore re-sends on the FC link's round trip (MissionUpload: the count again while no request came);
+    when the FC never asks, it gives up after 5 sends, says so, and the partial list is never adopted."""
+    pair = Pair()
+    pair.start(AUTO)
+    assert pair.run(5.0, until=lambda: _state(pair) is Drive.DRIVING)
+    before = _fields(pair.autopilot.missions.items(MISSION))
+    lost = [2]
+
+    def lose_two(m: Any) -> bool:  # the FC's first two item requests to the companion are lost
+        if _to_companion(m, "MISSION_REQUEST_INT") and lost[0] > 0:
+            lost[0] -= 1
+            return True
+        return False
+
+    pair.drop_fc = lose_two
+    _partial_upload(pair, _new_mission(pair), sent=3)
+    assert pair.run(15.0, until=lambda: bool(_restored(pair))), pair.texts()
+    assert _fields(pair.autopilot.missions.items(MISSION)) == before
+    sends = len(_from_companion(pair, "MISSION_COUNT")) + len(_from_companion(pair, "MISSION_ITEM_INT"))
+    assert sends > 1 + len(before)  # the count or an item went again
+    # now the FC's requests to the companion never arrive: the restore fails after its retries
+    mission = pair.core.controller.mission
+    pair.drop_fc = lambda m: _to_companion(m, "MISSION_REQUEST_INT") or _to_companion(m, "MISSION_REQUEST")
+    _partial_upload(pair, _new_mission(pair), sent=3)
+    assert pair.run(30.0, until=lambda: any("restore failed" in t for t in pair.texts())), pair.texts()
+    assert pair.core.restore.counts.failed == 1
+    assert pair.core.restore.partial == {MISSION}
+    pair.drop_fc = lambda m: False
+    pair.core.sync_needed = True  # whatever makes it download again: the partial list is refused
+    assert pair.run(5.0, until=lambda: any("FC holds a partial mission" in t for t in pair.texts()))
+    assert pair.core.controller.mission is mission
