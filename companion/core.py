@@ -460,8 +460,8 @@ class CompanionCore:
     def _upload_outcomes(self) -> None:
         """Relayed uploads that failed: the previous list goes back (ArduPilot's mission and rally)."""
         ardupilot = self.fc_heartbeat is not None and self.fc_heartbeat.autopilot == codec.MAV_AUTOPILOT_ARDUPILOTMEGA
-        for mission_type, why in self.relay.failed:
-            self.restore.upload_failed(mission_type, why, ardupilot=ardupilot)
+        for failed in self.relay.failed:
+            self.restore.upload_failed(failed, ardupilot=ardupilot)
         self.relay.failed.clear()
         self._restore_texts()
 
@@ -762,7 +762,11 @@ class CompanionCore:
             case codec.MissionCurrent():
                 self.mission_state = message.mission_state
             case codec.MissionCount() | codec.MissionItem():
-                if for_us and self.download is not None:
+                if for_us and self.restore.active(message.mission_type):
+                    for out in self.restore.feed(message, self._now):
+                        self._send_fc(out)
+                    self._restore_texts()
+                elif for_us and self.download is not None:
                     for out in self.download.feed(message, self._now):
                         self._send_fc(out)
                     self._sync_progress()
@@ -773,8 +777,7 @@ class CompanionCore:
                     self._restore_texts()
             case codec.MissionAck():
                 if for_us:
-                    upload = self.restore.upload
-                    if upload is not None and upload.mission_type == message.mission_type:
+                    if self.restore.active(message.mission_type):
                         for out in self.restore.feed(message, self._now):
                             self._send_fc(out)
                         self._restore_texts()

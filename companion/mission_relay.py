@@ -61,7 +61,7 @@ from dataclasses import dataclass, field
 from companion import codec
 from companion.messages import MissionAck, MissionCount, MissionItem, MissionRequest
 
-__all__ = ["ARDUPILOT_RETRY_S", "MissionRelay", "RoundTrip"]
+__all__ = ["ARDUPILOT_RETRY_S", "FailedUpload", "MissionRelay", "RoundTrip"]
 
 #: ArduPilot's own re-request interval (MissionItemProtocol::update, wp_recv_timeout_ms = 1000): the
 #: relay never waits longer than this before asking again (the FC would ask itself).
@@ -136,6 +136,16 @@ class _Upload:
     cancelled: bool = False  # the station sent MISSION_ACK (gave up): no more re-requests for it
 
 
+@dataclass(frozen=True, slots=True)
+class FailedUpload:
+    """A station's upload that began and ended without success."""
+
+    mission_type: int
+    why: str
+    count: int  # the MISSION_COUNT it started with
+    stored: int  # items the FC took (the seq it asked for last): ArduPilot wrote them over its list
+
+
 @dataclass(slots=True)
 class _Done:
     ack: bytes  # the FC's final MISSION_ACK, as it sent it
@@ -194,8 +204,8 @@ class MissionRelay:
         self._round_trips: dict[str, RoundTrip] = {}
         self._recent: dict[str, dict[bytes, float]] = {}
         self._lossy: set[str] = set()  # links on which an upload ever lost a request or an item
-        #: Uploads that began and ended without success, (mission type, why), for the owner to drain.
-        self.failed: list[tuple[int, str]] = []
+        #: Uploads that began and ended without success, for the owner to drain.
+        self.failed: list[FailedUpload] = []
 
     def configure(self, floor_s: float, ack_copies: int, probes: int) -> None:
         """New parameter values."""
@@ -302,7 +312,8 @@ class MissionRelay:
             return Verdict(forward=False)
         del self._uploads[key]
         if message.result != _ACCEPTED and upload.awaited is not None:
-            self.failed.append((key[2], f"the FC answered MISSION_ACK {message.result}"))
+            why = f"the FC answered MISSION_ACK {message.result}"
+            self.failed.append(FailedUpload(key[2], why, upload.count, upload.awaited))
         if message.result != _ACCEPTED or upload.awaited is None:
             return _FORWARD  # an error ends it: nothing to repeat (the station fails either way)
         # Prompt a silent station only on a link that has lost frames of an upload (this one or an earlier
@@ -340,7 +351,8 @@ class MissionRelay:
             if now - upload.active_s > _FORGET_UPLOAD_S:
                 del self._uploads[key]
                 if upload.awaited is not None:
-                    self.failed.append((key[2], f"no answer for {_FORGET_UPLOAD_S:g} s"))
+                    why = f"no answer for {_FORGET_UPLOAD_S:g} s"
+                    self.failed.append(FailedUpload(key[2], why, upload.count, upload.awaited))
                 continue
             if upload.awaited is None or upload.delivered or upload.cancelled:
                 continue

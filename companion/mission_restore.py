@@ -22,6 +22,12 @@ re-syncs; the operator is told once, by a WARNING. Until then, and for good if t
 or the restore fails, the type is marked :attr:`PlanRestore.partial`: the FC holds a partial list and the
 owner must not adopt a download of it (the companion keeps driving its previous plan).
 
+The copy is checked against the FC before it goes back: the companion first downloads the FC's list of that
+type and restores only if it is what ArduPilot leaves of the copy after that upload (:func:`left_over`:
+the new items stored, then the copy's, cut to the new count). Anything else means the list changed where
+the companion could not see it (a ground station on another FC port): it is not overwritten, and the
+operator is told.
+
 A station's new upload of the list being restored takes priority: the restore is dropped, and because
 ArduPilot lets nobody else start an upload of that type while it receives from us (``handle_mission_count``:
 DENIED for another sysid/compid; the uploader's MISSION_ACK does not end it, there is no handler) and
@@ -36,11 +42,11 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 from companion import codec
-from companion.messages import MissionAck, MissionItem, MissionRequest
-from companion.mission_relay import RoundTrip
-from companion.mission_sync import MissionUpload
+from companion.messages import MissionAck, MissionCount, MissionItem, MissionRequest
+from companion.mission_relay import FailedUpload, RoundTrip
+from companion.mission_sync import MissionDownload, MissionUpload
 
-__all__ = ["ARDUPILOT_NON_ATOMIC", "PlanRestore", "RestoreCounts"]
+__all__ = ["ARDUPILOT_NON_ATOMIC", "PlanRestore", "RestoreCounts", "left_over"]
 
 #: The lists ArduPilot writes item by item as they arrive (mission, rally).
 ARDUPILOT_NON_ATOMIC = frozenset({codec.MAV_MISSION_TYPE_MISSION, codec.MAV_MISSION_TYPE_RALLY})
@@ -56,8 +62,29 @@ class RestoreCounts:
     restored: int = 0  # a previous list put back
     failed: int = 0  # the restore upload itself failed
     dropped: int = 0  # a station's new upload took priority
-    unknown: int = 0  # nothing to restore (never synced, or changed since)
+    unknown: int = 0  # nothing to restore (never synced, changed since, or changed elsewhere)
     off: int = 0  # a failed upload not restored because COMP_MIS_RST is 0
+
+
+def _key(item: MissionItem) -> tuple[object, ...]:
+    """What identifies a stored item (``current`` is the FC's progress, not the plan; NaN by its repr)."""
+    return (
+        item.frame, item.command, repr(item.param1), repr(item.param2), repr(item.param3), repr(item.param4),
+        item.x, item.y, repr(item.z), item.autocontinue,
+    )  # fmt: skip
+
+
+def left_over(on_fc: Sequence[MissionItem], copy: Sequence[MissionItem], count: int, stored: int) -> bool:
+    """Whether ``on_fc`` is what ArduPilot leaves of ``copy`` after an upload of ``count`` items that stored ``stored``.
+
+    MISSION_COUNT cut the list to ``count`` (AP_Mission / AP_Rally ``truncate``: only ever shorter), then
+    items 0 .. stored-1 were written over it or appended: the list is ``max(stored, min(count, len(copy)))``
+    long and from ``stored`` on still the copy's.
+    """
+    length = max(stored, min(count, len(copy)))
+    if len(on_fc) != length:
+        return False
+    return all(_key(on_fc[seq]) == _key(copy[seq]) for seq in range(stored, length))
 
 
 class PlanRestore:
@@ -78,13 +105,15 @@ class PlanRestore:
         self.counts = RestoreCounts()
         #: Operator texts (severity, text), for the owner to drain.
         self.texts: list[tuple[int, str]] = []
-        #: The restore under way.
+        #: The restore under way, and the download that checks the FC's list first.
         self.upload: MissionUpload | None = None
+        self.check: MissionDownload | None = None
+        self._checking: FailedUpload | None = None
         #: Types restored since the owner last looked (it re-syncs).
         self.restored: list[int] = []
         #: Types the FC holds partly written by a failed upload (not restored, or not yet).
         self.partial: set[int] = set()
-        self._pending: list[int] = []
+        self._pending: list[FailedUpload] = []
         self._known: dict[int, tuple[tuple[MissionItem, ...], int]] = {}
         self._generation = dict.fromkeys(_TYPES, 0)
         self._download_generation: dict[int, int] = {}
@@ -118,12 +147,21 @@ class PlanRestore:
     @property
     def holds_sync(self) -> bool:
         """Whether a download now would read a list being restored (the owner waits)."""
-        return bool(self._pending) or self.upload is not None
+        return bool(self._pending) or self.upload is not None or self.check is not None
+
+    def active(self, mission_type: int) -> bool:
+        """Whether the FC's mission messages of ``mission_type`` to the companion are ours (check or restore)."""
+        running = self.upload if self.upload is not None else self.check
+        return running is not None and running.mission_type == mission_type
+
+    def _queued(self, mission_type: int) -> bool:
+        return any(f.mission_type == mission_type for f in self._pending) or self.active(mission_type)
 
     # --- events -------------------------------------------------------------------------------------
 
-    def upload_failed(self, mission_type: int, why: str, *, ardupilot: bool) -> None:
-        """A station's upload of ``mission_type`` ended without success (:attr:`MissionRelay.failed`)."""
+    def upload_failed(self, failed: FailedUpload, *, ardupilot: bool) -> None:
+        """A station's upload ended without success (:attr:`companion.mission_relay.MissionRelay.failed`)."""
+        mission_type, why = failed.mission_type, failed.why
         if not ardupilot or mission_type not in ARDUPILOT_NON_ATOMIC:
             return  # atomic: the FC kept its previous list
         self._download_generation[mission_type] = -1  # a download under way may have read the partial list
@@ -133,8 +171,8 @@ class PlanRestore:
             self.counts.off += 1
             self._say(f"{name.capitalize()} upload failed ({why}): FC holds a partial {name}, not restored")
             return
-        if mission_type not in self._pending and not (self.upload and self.upload.mission_type == mission_type):
-            self._pending.append(mission_type)
+        if not self._queued(mission_type):
+            self._pending.append(failed)
 
     def station_upload(self, mission_type: int) -> list[bytes]:
         """A station's MISSION_COUNT of ``mission_type`` goes to the FC: it takes priority over a restore.
@@ -147,22 +185,28 @@ class PlanRestore:
             self.upload = None
             system, component = upload.target
             out.append(self._encoder.mission_count(system, component, 0, mission_type))
-        elif mission_type in self._pending:
-            self._pending.remove(mission_type)
+        elif self.check is not None and self.check.mission_type == mission_type:
+            self.check = self._checking = None  # a download holds nothing on the FC
+        elif any(f.mission_type == mission_type for f in self._pending):
+            self._pending = [f for f in self._pending if f.mission_type != mission_type]
         else:
             return out
         self.counts.dropped += 1
         self._say(f"{_NAMES[mission_type].capitalize()} restore dropped: a ground station is uploading")
         return out
 
-    def feed(self, message: MissionRequest | MissionAck, now_s: float) -> list[bytes]:
-        """A MISSION_REQUEST(_INT) or MISSION_ACK from the FC addressed to the companion."""
-        upload = self.upload
-        if upload is None:
+    def feed(self, message: MissionRequest | MissionAck | MissionCount | MissionItem, now_s: float) -> list[bytes]:
+        """A mission message from the FC addressed to the companion (see :meth:`active`)."""
+        if self.upload is not None:
+            if isinstance(message, MissionRequest | MissionAck):
+                out = self.upload.feed(message, now_s)
+                self._finish()
+                return out
             return []
-        out = upload.feed(message, now_s)
-        self._finish()
-        return out
+        if self.check is not None and not isinstance(message, MissionRequest):
+            out = self.check.feed(message, now_s)
+            return out + self._checked(now_s)
+        return []
 
     def tick(self, now_s: float, target: tuple[int, int], *, may_start: bool, busy: Sequence[int] = ()) -> list[bytes]:
         """Time: the restore's re-sends, or the next one started (``may_start``, its type not ``busy``)."""
@@ -171,20 +215,42 @@ class PlanRestore:
             out = upload.tick(now_s)
             self._finish()
             return out
+        if self.check is not None:
+            return self.check.tick(now_s) + self._checked(now_s)
         if not may_start:
             return []
-        for kind in list(self._pending):
+        for failed in list(self._pending):
+            kind = failed.mission_type
             if kind in busy:
                 continue  # a station is uploading it again: the FC would deny ours
-            self._pending.remove(kind)
-            items = self.previous(kind)
-            if items is None:
+            self._pending.remove(failed)
+            if self.previous(kind) is None:
                 self.counts.unknown += 1
                 self._say(f"{_NAMES[kind].capitalize()} upload failed: no previous {_NAMES[kind]} to restore")
                 continue
-            self.upload = MissionUpload(self._encoder, target, kind, items, self._round_trip)
-            return self.upload.start(now_s)
+            self.check, self._checking = MissionDownload(self._encoder, target, self._round_trip, types=(kind,)), failed
+            return self.check.start(now_s)
         return []
+
+    def _checked(self, now_s: float) -> list[bytes]:
+        """The check download is over: restore if the FC holds what the failed upload left of our copy."""
+        check, failed = self.check, self._checking
+        if check is None or failed is None or not check.done:
+            return []
+        self.check = self._checking = None
+        kind = failed.mission_type
+        name = _NAMES[kind]
+        items = self.previous(kind)
+        if check.error is not None or items is None:
+            self.counts.failed += 1
+            self._say(f"{name.capitalize()} restore failed ({check.error}): FC holds a partial {name}")
+            return []
+        if not left_over(check.lists[0], items, failed.count, failed.stored):
+            self.counts.unknown += 1
+            self._say(f"{name.capitalize()} upload failed: FC's {name} changed elsewhere, not restored")
+            return []
+        self.upload = MissionUpload(self._encoder, check.target, kind, items, self._round_trip)
+        return self.upload.start(now_s)
 
     def _finish(self) -> None:
         upload = self.upload

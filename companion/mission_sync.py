@@ -410,6 +410,8 @@ class MissionDownload(_Exchange):
         after twice that), and it learns from every answer to a request sent once (Karn's rule).
     retries
         Requests of one step without an answer before the download fails.
+    types
+        The lists to download, in order (default all three).
     """
 
     TYPES: tuple[int, ...] = (
@@ -420,9 +422,15 @@ class MissionDownload(_Exchange):
     _verb = "download"
 
     def __init__(
-        self, encoder: codec.Encoder, target: tuple[int, int], round_trip: RoundTrip | None = None, retries: int = 5
+        self,
+        encoder: codec.Encoder,
+        target: tuple[int, int],
+        round_trip: RoundTrip | None = None,
+        retries: int = 5,
+        types: tuple[int, ...] = TYPES,
     ) -> None:
         super().__init__(encoder, target, round_trip, retries)
+        self.types = types
         self.lists: list[list[MissionItem]] = []
         self._items: list[MissionItem] = []
         self._count: int | None = None  # None while waiting for MISSION_COUNT
@@ -430,12 +438,12 @@ class MissionDownload(_Exchange):
     @property
     def done(self) -> bool:
         """Whether the download is over (all three lists, or an error)."""
-        return self.error is not None or len(self.lists) == len(self.TYPES)
+        return self.error is not None or len(self.lists) == len(self.types)
 
     @property
     def mission_type(self) -> int:
         """The list being downloaded."""
-        return self.TYPES[min(len(self.lists), len(self.TYPES) - 1)]
+        return self.types[min(len(self.lists), len(self.types) - 1)]
 
     def start(self, now_s: float) -> list[bytes]:
         """The first request."""

@@ -194,8 +194,17 @@ def bench(args: argparse.Namespace) -> int:  # noqa: PLR0912, PLR0915 - one meas
             loop.run_until_complete(client.open())
         stored = {kind: [] for kind in (0, 1, 2)} if args.fresh else plan_lists(0)
         if not args.fresh:
-            for kind in (0, 1, 2):
-                assert upload_items(clean, stored[kind], kind) == "accepted"
+            # The first plan goes through the companion over a clean link (not the radio), so that the
+            # companion knows the FC's lists as a station on its radio port would have left them.
+            first = Station(target, system_id=251)
+            try:
+                for kind in (0, 1, 2):
+                    assert upload_items(first, stored[kind], kind) == "accepted"
+            finally:
+                first.close()
+            if companion is not None and companion.app is not None:
+                _settle(companion.app, 10.0)
+                time.sleep(2.0)  # the companion's download of the first plan
         for run_number in range(args.runs):
             wanted = plan_lists(run_number + 1)
             start = time.monotonic()

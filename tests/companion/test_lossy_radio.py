@@ -6,8 +6,9 @@ mission server re-requests after 1 s, answers an unexpected seq INVALID_SEQUENCE
 completion ERROR, sends its final ACK once -- libraries/GCS_MAVLink/MissionItemProtocol.cpp). The
 station follows the MAVLink mission protocol (mavlink-devguide en/services/mission.md: it repeats the
 last item when the final ACK does not come). Every list must end clean: completed (told ACCEPTED, and
-a clean download from the simulator gives it back), or failed with the previous list intact (for
-ArduPilot's mission and rally, whose uploads are not atomic: what a failed upload leaves). Without
+a clean download from the simulator gives it back), or failed with the previous list intact (ArduPilot's
+mission and rally uploads are not atomic: the companion puts the previous list back,
+companion/mission_restore.py). Without
 the companion's relay (companion/mission_relay.py) a lost final ACK leaves the station told ERROR for
 a list the vehicle stored. The figure for 100 Echo Park plans is ``scripts/bench_lossy.py``.
 """
@@ -69,14 +70,17 @@ async def test_plans_through_30_percent_loss_and_the_companion_end_clean(nsb_sim
                     station.close()
                 if any(r != "accepted" for r in results.values()):
                     await asyncio.sleep(9.0)  # a transfer given up on times out on the vehicle (8 s)
+                    for _ in range(100):  # ... and the companion restores the previous list
+                        if not apps[0].core.restore.holds_sync:
+                            break
+                        await asyncio.sleep(0.1)
                 for kind in (0, 1, 2):
                     stored = await asyncio.to_thread(download_items, clean, kind)
                     what = outcome(results[kind], stored, wanted[kind], before[kind])
                     verdicts.append(what)
                     if what == "completed" or "stored" in what:
                         before[kind] = wanted[kind]
-        ok = ("failed cleanly", "failed partly stored")  # the latter: ArduPilot's non-atomic mission/rally
-        assert all(v == "completed" or v.startswith(ok) for v in verdicts), verdicts
+        assert all(v == "completed" or v.startswith("failed cleanly") for v in verdicts), verdicts
         assert verdicts.count("completed") >= 5, verdicts
         counts = apps[0].core.relay.counts
         assert counts.rerequests > 0  # the relay asked again at the radio's pace

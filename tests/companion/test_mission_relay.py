@@ -15,7 +15,7 @@ import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from companion import codec
-from companion.mission_relay import ARDUPILOT_RETRY_S, MissionRelay, RoundTrip
+from companion.mission_relay import ARDUPILOT_RETRY_S, FailedUpload, MissionRelay, RoundTrip
 
 _GCS, _FC = mavlink.MAVLink(None, 255, 190), mavlink.MAVLink(None, 1, 1)
 
@@ -205,12 +205,12 @@ def test_an_upload_that_began_and_ended_without_success_is_reported_once():
     assert relay.tick(3.0) == []  # no re-request for a station that gave up
     assert relay.failed == []
     assert _fc(relay, _ack(mavlink.MAV_MISSION_OPERATION_CANCELLED), 8.1).forward
-    assert relay.failed == [(0, "the FC answered MISSION_ACK 15")]
+    assert relay.failed == [FailedUpload(0, "the FC answered MISSION_ACK 15", 2, 0)]
     assert not relay.uploading(0)
     silent = MissionRelay()
     _started(silent)
     silent.tick(20.0)
-    assert silent.failed == [(0, "no answer for 10 s")]
+    assert silent.failed == [FailedUpload(0, "no answer for 10 s", 2, 0)]
     refused = MissionRelay()  # refused at the count (DENIED, NO_SPACE): the FC's list was not touched
     count = _frame(_GCS, mavlink.MAVLink_mission_count_message(1, 1, 2, 0))
     _station(refused, count, 0.0)

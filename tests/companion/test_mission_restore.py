@@ -13,12 +13,17 @@ atomic, nothing to restore.
 
 from __future__ import annotations
 
+import dataclasses
+import math
 import struct
 from typing import Any
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from companion.core import Drive
+from companion.messages import MissionItem
+from companion.mission_restore import left_over
+from mavlink_sim.codec import mission_item_from_message
 from mavlink_sim.missions import MISSION
 from tests.companion.pairing import AUTO, Pair
 
@@ -255,3 +260,34 @@ def test_restore_survives_lost_requests_and_fails_cleanly_when_the_fc_never_answ
     pair.core.sync_needed = True  # whatever makes it download again: the partial list is refused
     assert pair.run(5.0, until=lambda: any("FC holds a partial mission" in t for t in pair.texts()))
     assert pair.core.controller.mission is mission
+
+
+def test_left_over_is_what_a_failed_ardupilot_upload_leaves_of_the_copy():
+    """MissionItemProtocol::handle_mission_count truncates (only ever shorter), handle_mission_item writes items
+    0 .. stored-1 over the list or appends them: the rest must still be the copy's."""
+    copy = [MissionItem(k, 3, 16, 0.0, 1.5, 0.0, math.nan, 100 + k, 200, 0.0, 0) for k in range(5)]
+    new = [dataclasses.replace(it, x=900 + it.seq) for it in copy]
+    assert left_over([*new[:2], *copy[2:4]], copy, count=4, stored=2)  # cut to 4, two new items
+    assert left_over([*new[:2], *copy[2:]], copy, count=7, stored=2)  # a longer upload: nothing cut yet
+    assert left_over([*new, new[0]], copy, count=7, stored=6)  # appended past the copy's end
+    assert left_over([dataclasses.replace(copy[0], current=1), *copy[1:]], copy, count=5, stored=0)
+    assert not left_over([*new[:2], *copy[2:]], copy, count=4, stored=2)  # not cut: not from this upload
+    assert not left_over([*new[:3], *copy[3:4]], copy, count=4, stored=2)  # item 2 is not the copy's
+    assert not left_over(copy[:1], copy, count=4, stored=0)  # changed elsewhere
+
+
+def test_a_list_changed_where_the_companion_could_not_see_is_not_overwritten():
+    """Another station on another FC port replaced the mission: the FC's list after the failed upload is not what
+    it would leave of the companion's copy, so the copy does not go back."""
+    pair = Pair()
+    pair.start(AUTO)
+    assert pair.run(5.0, until=lambda: _state(pair) is Drive.DRIVING)
+    elsewhere = [mission_item_from_message(m) for m in _new_mission(pair, 8)]
+    pair.autopilot.missions.replace(MISSION, elsewhere)  # not through the companion: it never hears of it
+    _partial_upload(pair, _new_mission(pair, 6), sent=2)
+    left = _fields(pair.autopilot.missions.items(MISSION))
+    assert pair.run(12.0, until=lambda: any("changed elsewhere" in t for t in pair.texts())), pair.texts()
+    assert "Mission upload failed: FC's mission changed elsewhere, not restored" in pair.texts()
+    assert _fields(pair.autopilot.missions.items(MISSION)) == left
+    assert not _from_companion(pair, "MISSION_COUNT")
+    assert pair.core.restore.counts.unknown == 1
