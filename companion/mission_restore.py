@@ -126,6 +126,7 @@ class PlanRestore:
             if kind in self._generation:
                 self._generation[kind] += 1
                 self.partial.discard(kind)
+                self._pending = [f for f in self._pending if f.mission_type != kind]  # a new list: nothing to undo
 
     def download_started(self) -> None:
         """A download of the three lists starts now."""
