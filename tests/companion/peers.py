@@ -13,7 +13,7 @@ import contextlib
 import math
 import socket
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import AsyncIterator, Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -296,3 +296,50 @@ class BlockingStation:
     def on_message(self, msg: Any) -> None:
         if msg.get_type() == "SERVO_OUTPUT_RAW":
             self.servo = (msg.servo1_raw, msg.servo2_raw, msg.servo3_raw)
+
+
+def free_udp_port() -> int:
+    """A UDP port free on loopback now (for an endpoint that must be named before it is opened)."""
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+@dataclass
+class CompanionOnSim:
+    """What :func:`companion_on_sim` yields: the clean station, the companion's GCS port, the running app(s)."""
+
+    clean: Any  # tests.sim.lossy.Station on the simulator's second port
+    gcs_port: int
+    apps: list[Any]  # companion.app.Companion, once ready
+
+
+@contextlib.asynccontextmanager
+async def companion_on_sim(nsb_sim_factory: Callable[..., Any], state_dir: Any) -> AsyncIterator[CompanionOnSim]:
+    """The real simulator with two ports: the companion (in process) on the first as its FC link, a clean
+    pymavlink station (system 250) on the second, and the companion's ground-station port free for the
+    test's station; everything closed and the companion stopped afterwards."""
+    from companion.app import CompanionConfig, run  # noqa: PLC0415 - the peers module serves tests that run no companion
+    from companion.paramserver import COMPONENT_SPECS  # noqa: PLC0415
+    from params import ParamValues  # noqa: PLC0415
+    from tests.sim.lossy import Station  # noqa: PLC0415
+
+    sim = nsb_sim_factory(listen=("udpin:127.0.0.1:0", "udpin:127.0.0.1:0"))
+    fc_port, clean_port = (int(e.rsplit(":", 1)[1]) for e in sim.endpoints[:2])
+    gcs_port = free_udp_port()
+    apps: list[Any] = []
+    config = CompanionConfig(
+        fc=f"udpout:127.0.0.1:{fc_port}",
+        gcs=(f"udpin:127.0.0.1:{gcs_port}",),
+        values=ParamValues(COMPONENT_SPECS),
+        state_dir=state_dir,
+    )
+    stop = asyncio.Event()
+    task = asyncio.create_task(run(config, ready=apps.append, stop=stop))
+    clean = Station(clean_port, system_id=250)
+    try:
+        yield CompanionOnSim(clean, gcs_port, apps)
+    finally:
+        clean.close()
+        stop.set()
+        await asyncio.wait_for(task, 10)

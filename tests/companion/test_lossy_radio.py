@@ -16,43 +16,22 @@ a list the vehicle stored. The figure for 100 Echo Park plans is ``scripts/bench
 from __future__ import annotations
 
 import asyncio
-import socket
 from pathlib import Path
 
 import pytest
 
-from companion.app import Companion, CompanionConfig, run
-from companion.paramserver import COMPONENT_SPECS
-from params import ParamValues
+from tests.companion.peers import companion_on_sim
 from tests.sim.lossy import Impairment, LossyProxy, Station, download_items, outcome, plan_lists, upload_items
 
 pytestmark = [pytest.mark.integration, pytest.mark.serial, pytest.mark.slow]  # radio timing on the wall clock
 SMALL = Path(__file__).resolve().parents[1] / "runner" / "data" / "small" / "mission.plan"
 
 
-def _free_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
 @pytest.mark.timeout(240)
 async def test_plans_through_30_percent_loss_and_the_companion_end_clean(nsb_sim_factory, tmp_path):
-    sim = nsb_sim_factory(listen=("udpin:127.0.0.1:0", "udpin:127.0.0.1:0"))
-    fc_port, clean_port = (int(e.rsplit(":", 1)[1]) for e in sim.endpoints[:2])
-    gcs_port = _free_port()
-    apps: list[Companion] = []
-    config = CompanionConfig(
-        fc=f"udpout:127.0.0.1:{fc_port}",
-        gcs=(f"udpin:127.0.0.1:{gcs_port}",),
-        values=ParamValues(COMPONENT_SPECS),
-        state_dir=tmp_path,
-    )
-    stop = asyncio.Event()
-    task = asyncio.create_task(run(config, ready=apps.append, stop=stop))
-    clean = Station(clean_port, system_id=250)
-    radio = Impairment(drop=0.3, delay_s=0.2)
-    try:
+    async with companion_on_sim(nsb_sim_factory, tmp_path) as rig:
+        clean, apps, gcs_port = rig.clean, rig.apps, rig.gcs_port
+        radio = Impairment(drop=0.3, delay_s=0.2)
         before = plan_lists(0, SMALL)
         for kind in (0, 1, 2):
             assert await asyncio.to_thread(upload_items, clean, before[kind], kind) == "accepted"
@@ -84,7 +63,3 @@ async def test_plans_through_30_percent_loss_and_the_companion_end_clean(nsb_sim
         assert verdicts.count("completed") >= 5, verdicts
         counts = apps[0].core.relay.counts
         assert counts.rerequests > 0  # the relay asked again at the radio's pace
-    finally:
-        clean.close()
-        stop.set()
-        await asyncio.wait_for(task, 10)

@@ -13,26 +13,17 @@ from __future__ import annotations
 
 import asyncio
 import dataclasses
-import socket
 import time
 from collections.abc import Callable, Sequence
 
 import pytest
 
-from companion.app import Companion, CompanionConfig, run
 from companion.messages import MissionItem as CompanionItem
-from companion.paramserver import COMPONENT_SPECS
 from mavlink_sim.codec import MissionItem
-from params import ParamValues
+from tests.companion.peers import companion_on_sim
 from tests.sim.lossy import M, Station, download_items, plan_lists, upload_items
 
 pytestmark = [pytest.mark.integration, pytest.mark.serial, pytest.mark.slow]  # the FC's 8 s time-out, twice
-
-
-def _free_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 def _signature(items: Sequence[MissionItem | CompanionItem]) -> list[tuple[int, int, int]]:
@@ -70,49 +61,35 @@ async def _wait(condition: Callable[[], bool], timeout_s: float) -> None:
 
 @pytest.mark.timeout(120)
 async def test_silent_station_half_way_through_plan_b_leaves_plan_a_on_the_fc(nsb_sim_factory, tmp_path):
-    sim = nsb_sim_factory(listen=("udpin:127.0.0.1:0", "udpin:127.0.0.1:0"))
-    fc_port, clean_port = (int(e.rsplit(":", 1)[1]) for e in sim.endpoints[:2])
-    gcs_port = _free_port()
-    apps: list[Companion] = []
-    config = CompanionConfig(
-        fc=f"udpout:127.0.0.1:{fc_port}",
-        gcs=(f"udpin:127.0.0.1:{gcs_port}",),
-        values=ParamValues(COMPONENT_SPECS),
-        state_dir=tmp_path,
-    )
-    stop = asyncio.Event()
-    task = asyncio.create_task(run(config, ready=apps.append, stop=stop))
-    clean = Station(clean_port, system_id=250)
-    station = Station(gcs_port)
-    try:
-        await _wait(lambda: bool(apps) and apps[0].core.controller.mission is not None, 20.0)
-        core = apps[0].core
-        plan_a, plan_b = plan_lists(1), plan_lists(2)
-        for kind in (0, 1, 2):
-            assert await asyncio.to_thread(upload_items, station, plan_a[kind], kind) == "accepted"
-        # the companion synced plan A (its copy is what it restores)
-        await _wait(lambda: core.restore.previous(0) is not None and core.restore.previous(2) is not None, 10.0)
-        previous = core.restore.previous(0)
-        assert previous is not None
-        assert _signature(previous) == _signature(plan_a[0])
-        identity = core.controller.mission.mission_id if core.controller.mission else None
-        # plan B's mission: half of it, then silence
-        await asyncio.to_thread(_upload_part, station, plan_b[0], 0, len(plan_b[0]) // 2)
-        assert await asyncio.to_thread(download_items, clean, 1) == _signature(plan_a[1])  # the fence is untouched
-        await _wait(lambda: core.restore.counts.restored == 1, 15.0)
-        # plan B's rally (two points this time): one, then silence
-        rally_b = [*plan_b[2], dataclasses.replace(plan_b[2][0], seq=1, x=plan_b[2][0].x + 500)]
-        await asyncio.to_thread(_upload_part, station, rally_b, 2, 1)
-        await _wait(lambda: core.restore.counts.restored == 2, 15.0)
-        assert core.restore.counts.failed == 0
-        for kind in (0, 1, 2):
-            assert await asyncio.to_thread(download_items, clean, kind) == _signature(plan_a[kind]), kind
-        await _wait(lambda: not core.sync_needed and core.download is None, 10.0)
-        mission = core.controller.mission
-        assert mission is not None
-        assert mission.mission_id == identity  # the re-sync found plan A again
-    finally:
-        station.close()
-        clean.close()
-        stop.set()
-        await asyncio.wait_for(task, 10)
+    async with companion_on_sim(nsb_sim_factory, tmp_path) as rig:
+        clean, apps = rig.clean, rig.apps
+        station = Station(rig.gcs_port)
+        try:
+            await _wait(lambda: bool(apps) and apps[0].core.controller.mission is not None, 20.0)
+            core = apps[0].core
+            plan_a, plan_b = plan_lists(1), plan_lists(2)
+            for kind in (0, 1, 2):
+                assert await asyncio.to_thread(upload_items, station, plan_a[kind], kind) == "accepted"
+            # the companion synced plan A (its copy is what it restores)
+            await _wait(lambda: core.restore.previous(0) is not None and core.restore.previous(2) is not None, 10.0)
+            previous = core.restore.previous(0)
+            assert previous is not None
+            assert _signature(previous) == _signature(plan_a[0])
+            identity = core.controller.mission.mission_id if core.controller.mission else None
+            # plan B's mission: half of it, then silence
+            await asyncio.to_thread(_upload_part, station, plan_b[0], 0, len(plan_b[0]) // 2)
+            assert await asyncio.to_thread(download_items, clean, 1) == _signature(plan_a[1])  # the fence is untouched
+            await _wait(lambda: core.restore.counts.restored == 1, 15.0)
+            # plan B's rally (two points this time): one, then silence
+            rally_b = [*plan_b[2], dataclasses.replace(plan_b[2][0], seq=1, x=plan_b[2][0].x + 500)]
+            await asyncio.to_thread(_upload_part, station, rally_b, 2, 1)
+            await _wait(lambda: core.restore.counts.restored == 2, 15.0)
+            assert core.restore.counts.failed == 0
+            for kind in (0, 1, 2):
+                assert await asyncio.to_thread(download_items, clean, kind) == _signature(plan_a[kind]), kind
+            await _wait(lambda: not core.sync_needed and core.download is None, 10.0)
+            mission = core.controller.mission
+            assert mission is not None
+            assert mission.mission_id == identity  # the re-sync found plan A again
+        finally:
+            station.close()
