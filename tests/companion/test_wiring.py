@@ -70,7 +70,8 @@ async def test_tlog_records_both_directions(tmp_path):
 
 async def test_mqtt_bridge_gets_state_internals_and_events(tmp_path, mosquitto_broker: Mosquitto):
     config = MqttConfig.from_url(mosquitto_broker.url, vessel_id="t1", state_rate_hz=20.0)
-    async with Subscriber(mosquitto_broker.host, mosquitto_broker.port, "nsb/t1/#") as sub:
+    # persistent: a reconnect of the test's own client (a stall at load) must not lose the QoS 1 events
+    async with Subscriber(mosquitto_broker.host, mosquitto_broker.port, "nsb/t1/#", persistent=True) as sub:
         async with companion_rig(tmp_path, mqtt=(config,)) as rig:
             rig.fc.set_mission(HOME, WAYPOINTS)
             rig.fc.armed, rig.fc.mode = True, 10

@@ -77,6 +77,10 @@ class Subscriber:
                         self.received.append(Received(str(message.topic), data, message.retain))
                         self._changed.set()
             except aiomqtt.MqttError:
+                task = asyncio.current_task()
+                if task is not None and task.cancelling():
+                    # cancelled, and the client's disconnect failed on the way out: end, do not reconnect
+                    raise asyncio.CancelledError from None
                 await asyncio.sleep(0.02)
 
     async def __aenter__(self) -> Subscriber:
