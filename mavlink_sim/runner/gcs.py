@@ -3,15 +3,15 @@
 It listens where a ground station listens (``udpin://127.0.0.1:PORT``, the companion's ``--gcs udpout``),
 waits for the autopilot's heartbeat (routed through the companion), imports the QGroundControl plan with
 MAVSDK's own importer, uploads geofence, rally points and then the mission, waits until the companion has
-the whole plan (its ``Mission: N targets, M zones``), arms, then starts the mission (MAVSDK sends
-``DO_SET_MODE(AUTO)`` then ``MAV_CMD_MISSION_START``). Arming comes first because MAVSDK's ``arm()``
-switches an ArduPilot vehicle it already sees in AUTO to HOLD before it arms (``ActionImpl::arm_async``,
-``need_hold_before_arm_apm``: Mission, RTL or Land): with the mission started first, whether the run
-flew or sat armed in HOLD depended on whether the AUTO heartbeat had reached MAVSDK before ``arm()``
-(at load it had: a suite scenario stood still until its wall-clock time-out). In lockstep the simulator
-holds its time until it is armed in AUTO (:mod:`mavlink_sim.clock`), so every step of the operator lands
-at the same simulated time, with the companion's plan complete: the same world, plan and seed fly the
-same mission, bit for bit.
+the whole plan (its ``Mission: N targets, M zones``), starts the mission (MAVSDK sends ``DO_SET_MODE(AUTO)``
+then ``MAV_CMD_MISSION_START``) and arms last. In lockstep the simulator holds its time until it is armed in
+AUTO (:mod:`mavlink_sim.clock`), so in that order every step of the operator lands at the same simulated
+time, with the companion's plan complete: the same world, plan and seed fly the same mission, bit for bit.
+(Arming first would release the time at ``DO_SET_MODE(AUTO)``, before ``MISSION_START`` is through:
+not repeatable.) A known race, not handled yet: MAVSDK's ``arm()`` switches an ArduPilot it already sees in
+AUTO to HOLD before it arms (``ActionImpl::arm_async``, ``need_hold_before_arm_apm``), so when the AUTO
+heartbeat reaches MAVSDK before ``arm()`` (seen once at load 10) the run sits armed in HOLD until its
+wall-clock time-out; arming with a plain COMMAND_LONG, as QGroundControl does, would avoid it.
 Before arming it waits only for the companion's plan and for one position report the companion has
 handled with it (at most one repeat of the held frame, :meth:`GroundStation.wait_plan_synced`). An earlier
 version also waited ~1.8 s for the companion's STATUSTEXT pacing bucket to refill; the companion paces its
@@ -260,13 +260,13 @@ class GroundStation:
         await self._mission.start_mission()
 
     async def start_and_arm(self, attempts: int = 10, retry_s: float = 1.0) -> None:
-        """Arm, then start the mission (AUTO): so MAVSDK never puts the vehicle in HOLD first (module docstring).
+        """Start the mission (AUTO), then arm: arming is the operator's last step (see the module docstring).
 
         Each step is retried a few times (a fresh vehicle may still be getting ready, e.g. its GPS fix).
         """
         assert self._action is not None
         assert self._mission is not None
-        for what, call in (("arm", self._action.arm), ("start_mission", self._mission.start_mission)):
+        for what, call in (("start_mission", self._mission.start_mission), ("arm", self._action.arm)):
             for attempt in range(1, attempts + 1):
                 try:
                     await call()
