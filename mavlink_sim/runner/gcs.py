@@ -8,10 +8,10 @@ then ``MAV_CMD_MISSION_START``) and arms last. In lockstep the simulator holds i
 AUTO (:mod:`mavlink_sim.clock`), so in that order every step of the operator lands at the same simulated
 time, with the companion's plan complete: the same world, plan and seed fly the same mission, bit for bit.
 (Arming first would release the time at ``DO_SET_MODE(AUTO)``, before ``MISSION_START`` is through:
-not repeatable.) A known race, not handled yet: MAVSDK's ``arm()`` switches an ArduPilot it already sees in
-AUTO to HOLD before it arms (``ActionImpl::arm_async``, ``need_hold_before_arm_apm``), so when the AUTO
-heartbeat reaches MAVSDK before ``arm()`` (seen once at load 10) the run sits armed in HOLD until its
-wall-clock time-out; arming with a plain COMMAND_LONG, as QGroundControl does, would avoid it.
+not repeatable.) It arms with a plain ``MAV_CMD_COMPONENT_ARM_DISARM`` through MAVSDK's MavlinkDirect, as
+QGroundControl sends it, not with MAVSDK's ``arm()``: that one switches an ArduPilot it already sees in AUTO
+to HOLD before it arms (``ActionImpl::arm_async``, ``need_hold_before_arm_apm``), so whenever the AUTO
+heartbeat had reached MAVSDK first (seen at load 10) the run sat armed in HOLD until its wall-clock time-out.
 Before arming it waits only for the companion's plan and for one position report the companion has
 handled with it (at most one repeat of the held frame, :meth:`GroundStation.wait_plan_synced`). An earlier
 version also waited ~1.8 s for the companion's STATUSTEXT pacing bucket to refill; the companion paces its
@@ -40,6 +40,7 @@ from mavsdk.asyncio import Autopilot, ComponentType, Configuration, Mavsdk
 from mavsdk.asyncio.plugins.action import ActionAsync
 from mavsdk.asyncio.plugins.mavlink_direct import MavlinkDirectAsync
 from mavsdk.asyncio.plugins.mission_raw import MissionRawAsync
+from mavsdk.plugins.mavlink_direct import MavlinkMessage
 
 from mavlink_sim.runner.events import EventKind, RunEvent, StatusTextAssembler, parse_statustext
 
@@ -80,6 +81,7 @@ class GroundStation:
         self._mission: MissionRawAsync | None = None
         self._action: ActionAsync | None = None
         self._direct: MavlinkDirectAsync | None = None
+        self._autopilot_system = 1  # the autopilot's system id, from its messages (ArduPilot's SYSID_THISMAV)
         self._events: asyncio.Queue[RunEvent] = asyncio.Queue()
         self.autopilot = Autopilot.UNKNOWN
         self._listeners: list[asyncio.Task[None]] = []
@@ -146,6 +148,7 @@ class GroundStation:
             if message_name == "SYSTEM_TIME":
                 if message.component_id == AUTOPILOT_COMPID:
                     self.sim_time_s = int(fields.get("time_boot_ms", 0)) / 1000.0
+                    self._autopilot_system = message.system_id
             elif message_name == "STATUSTEXT":
                 self._on_statustext(message.system_id, message.component_id, fields)
             elif message.component_id == COMPANION_COMPID:
@@ -259,6 +262,27 @@ class GroundStation:
         assert self._mission is not None
         await self._mission.start_mission()
 
+    async def _arm(self) -> None:
+        """MAV_CMD_COMPONENT_ARM_DISARM(1) to the autopilot and its final COMMAND_ACK (no mode change first)."""
+        assert self._direct is not None
+        params = {f"param{i}": 0.0 for i in range(1, 8)} | {"param1": 1.0}
+        fields = {"target_system": self._autopilot_system, "target_component": AUTOPILOT_COMPID, "command": 400}
+        command = MavlinkMessage(
+            message_name="COMMAND_LONG",
+            target_system_id=self._autopilot_system,
+            target_component_id=AUTOPILOT_COMPID,
+            fields_json=json.dumps(fields | {"confirmation": 0} | params),
+        )
+        ack = await self._direct.send_command(command)
+        try:
+            result = json.loads(ack.fields_json).get("result")
+        except (json.JSONDecodeError, TypeError, AttributeError) as exc:
+            msg = f"arm: no final COMMAND_ACK ({exc})"
+            raise GroundStationError(msg) from exc
+        if result != 0:
+            msg = f"arm refused: MAV_RESULT {result}"
+            raise GroundStationError(msg)
+
     async def start_and_arm(self, attempts: int = 10, retry_s: float = 1.0) -> None:
         """Start the mission (AUTO), then arm: arming is the operator's last step (see the module docstring).
 
@@ -266,7 +290,7 @@ class GroundStation:
         """
         assert self._action is not None
         assert self._mission is not None
-        for what, call in (("start_mission", self._mission.start_mission), ("arm", self._action.arm)):
+        for what, call in (("start_mission", self._mission.start_mission), ("arm", self._arm)):
             for attempt in range(1, attempts + 1):
                 try:
                     await call()
