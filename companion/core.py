@@ -54,7 +54,7 @@ from companion.guided_commands import (
 )
 from companion.mission_relay import MissionRelay, RoundTrip, Verdict
 from companion.mission_restore import PlanRestore
-from companion.mission_sync import MAX_RANGE_M, MissionDownload, build_mission
+from companion.mission_sync import MAX_RANGE_M, MISSION_TYPE_NAMES, MissionDownload, build_mission
 from companion.nav_output import Leg, nav_fields, next_leg
 from companion.outputs import NEUTRAL_DEMAND, ActuatorDemand, OutputProfile, RefusalReporter, demand_from_command
 from companion.paramserver import CompanionParams
@@ -476,6 +476,14 @@ class CompanionCore:
             self._send_fc(data)
         self._restore_texts()
 
+    def _feed_restore(
+        self, message: codec.MissionCount | codec.MissionItem | codec.MissionRequest | codec.MissionAck
+    ) -> None:
+        """An FC's answer during a restore upload (or its check download): what to send, what to say."""
+        for out in self.restore.feed(message, self._now):
+            self._send_fc(out)
+        self._restore_texts()
+
     def _restore_texts(self) -> None:
         for severity, text in self.restore.texts:
             self.say(severity, text)
@@ -767,24 +775,18 @@ class CompanionCore:
                 self.mission_state = message.mission_state
             case codec.MissionCount() | codec.MissionItem():
                 if for_us and self.restore.active(message.mission_type):
-                    for out in self.restore.feed(message, self._now):
-                        self._send_fc(out)
-                    self._restore_texts()
+                    self._feed_restore(message)
                 elif for_us and self.download is not None:
                     for out in self.download.feed(message, self._now):
                         self._send_fc(out)
                     self._sync_progress()
             case codec.MissionRequest():
                 if for_us:
-                    for out in self.restore.feed(message, self._now):
-                        self._send_fc(out)
-                    self._restore_texts()
+                    self._feed_restore(message)
             case codec.MissionAck():
                 if for_us:
                     if self.restore.active(message.mission_type):
-                        for out in self.restore.feed(message, self._now):
-                            self._send_fc(out)
-                        self._restore_texts()
+                        self._feed_restore(message)
                     elif self.download is not None:
                         for out in self.download.feed(message, self._now):
                             self._send_fc(out)
@@ -1382,7 +1384,7 @@ class CompanionCore:
             self.restore.synced(download.lists)
             if self.restore.partial:
                 # A failed upload left the FC a partial list (companion.mission_restore): never drive from it.
-                names = ", ".join(sorted({0: "mission", 1: "fence", 2: "rally"}[k] for k in self.restore.partial))
+                names = ", ".join(sorted(MISSION_TYPE_NAMES[k] for k in self.restore.partial))
                 keeping = "keeping the previous plan" if self.controller.mission is not None else "no plan: idle"
                 self.say(codec.MAV_SEVERITY_WARNING, f"Mission sync: FC holds a partial {names}; {keeping}")
                 return

@@ -44,7 +44,7 @@ from dataclasses import dataclass
 from companion import codec
 from companion.messages import MissionAck, MissionCount, MissionItem, MissionRequest
 from companion.mission_relay import FailedUpload, RoundTrip
-from companion.mission_sync import MissionDownload, MissionUpload
+from companion.mission_sync import MISSION_TYPE_NAMES, MissionDownload, MissionUpload
 
 __all__ = ["ARDUPILOT_NON_ATOMIC", "PlanRestore", "RestoreCounts", "left_over"]
 
@@ -52,7 +52,6 @@ __all__ = ["ARDUPILOT_NON_ATOMIC", "PlanRestore", "RestoreCounts", "left_over"]
 ARDUPILOT_NON_ATOMIC = frozenset({codec.MAV_MISSION_TYPE_MISSION, codec.MAV_MISSION_TYPE_RALLY})
 _TYPES = (codec.MAV_MISSION_TYPE_MISSION, codec.MAV_MISSION_TYPE_FENCE, codec.MAV_MISSION_TYPE_RALLY)
 _ALL_TYPES = 255
-_NAMES = {0: "mission", 1: "fence", 2: "rally"}
 
 
 @dataclass(slots=True)
@@ -167,7 +166,7 @@ class PlanRestore:
             return  # atomic: the FC kept its previous list
         self._download_generation[mission_type] = -1  # a download under way may have read the partial list
         self.partial.add(mission_type)
-        name = _NAMES[mission_type]
+        name = MISSION_TYPE_NAMES[mission_type]
         if not self.enabled:
             self.counts.off += 1
             self._say(f"{name.capitalize()} upload failed ({why}): FC holds a partial {name}, not restored")
@@ -193,7 +192,7 @@ class PlanRestore:
         else:
             return out
         self.counts.dropped += 1
-        self._say(f"{_NAMES[mission_type].capitalize()} restore dropped: a ground station is uploading")
+        self._say(f"{MISSION_TYPE_NAMES[mission_type].capitalize()} restore dropped: a ground station is uploading")
         return out
 
     def feed(self, message: MissionRequest | MissionAck | MissionCount | MissionItem, now_s: float) -> list[bytes]:
@@ -227,7 +226,8 @@ class PlanRestore:
             self._pending.remove(failed)
             if self.previous(kind) is None:
                 self.counts.unknown += 1
-                self._say(f"{_NAMES[kind].capitalize()} upload failed: no previous {_NAMES[kind]} to restore")
+                name = MISSION_TYPE_NAMES[kind]
+                self._say(f"{name.capitalize()} upload failed: no previous {name} to restore")
                 continue
             self.check, self._checking = MissionDownload(self._encoder, target, self._round_trip, types=(kind,)), failed
             return self.check.start(now_s)
@@ -240,7 +240,7 @@ class PlanRestore:
             return []
         self.check = self._checking = None
         kind = failed.mission_type
-        name = _NAMES[kind]
+        name = MISSION_TYPE_NAMES[kind]
         items = self.previous(kind)
         if check.error is not None or items is None:
             self.counts.failed += 1
@@ -258,7 +258,7 @@ class PlanRestore:
         if upload is None or not upload.done:
             return
         self.upload = None
-        name = _NAMES[upload.mission_type]
+        name = MISSION_TYPE_NAMES[upload.mission_type]
         if upload.accepted:
             self.counts.restored += 1
             self.partial.discard(upload.mission_type)

@@ -42,7 +42,15 @@ from companion.mission_relay import RoundTrip
 from companion.state import LocalFrame
 from guidance import CircleZone, Mission, PolygonZone, Target, Zone
 
-__all__ = ["MAX_RANGE_M", "MissionDownload", "MissionUpload", "SyncedMission", "build_mission", "mission_identity"]
+__all__ = [
+    "MAX_RANGE_M",
+    "MISSION_TYPE_NAMES",
+    "MissionDownload",
+    "MissionUpload",
+    "SyncedMission",
+    "build_mission",
+    "mission_identity",
+]
 
 _COMMAND_NAMES = {
     codec.MAV_CMD_DO_CHANGE_SPEED: "DO_CHANGE_SPEED",
@@ -381,13 +389,14 @@ class _Exchange:
         raise NotImplementedError
 
     def _fail(self, reason: str) -> None:
-        self.error = MissionSyncError(f"{_TYPE_NAMES.get(self.mission_type, 'mission')} {self._verb}: {reason}")
+        self.error = MissionSyncError(f"{MISSION_TYPE_NAMES.get(self.mission_type, 'mission')} {self._verb}: {reason}")
         self._deadline_s = math.inf
 
     _verb = "transfer"
 
 
-_TYPE_NAMES = {0: "mission", 1: "fence", 2: "rally"}
+#: MAV_MISSION_TYPE 0, 1, 2 as the operator reads them.
+MISSION_TYPE_NAMES = {0: "mission", 1: "fence", 2: "rally"}
 
 
 class MissionDownload(_Exchange):
